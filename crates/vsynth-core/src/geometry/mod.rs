@@ -1,0 +1,1 @@
+//! Geometry helpers shared by several pipelines (polygons, rasterisation, transforms).

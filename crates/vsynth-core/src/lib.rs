@@ -1,0 +1,22 @@
+//! vsynth-core: the building blocks shared by every vsynth pipeline.
+//!
+//! Frames are `image::RgbImage` (8-bit interleaved RGB). The crate provides
+//! video I/O behind one random-access [`video::FrameSource`], the temporal
+//! median background (thesis §2.3.1.1), image processing kernels, the shared
+//! point tracker and geometry helpers, and the [`progress::Progress`] handle
+//! through which long algorithms report progress and notice cancellation.
+//! It knows nothing of HTTP, async runtimes or databases.
+
+pub mod background;
+pub mod error;
+pub mod geometry;
+pub mod imgproc;
+pub mod progress;
+pub mod track;
+pub mod video;
+
+pub use error::CoreError;
+pub use progress::{NoProgress, Progress};
+
+/// The frame type used throughout vsynth: 8-bit interleaved RGB.
+pub type Frame = image::RgbImage;

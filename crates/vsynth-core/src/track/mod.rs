@@ -1,0 +1,1 @@
+//! Point tracking shared by the sprites and panorama pipelines.

@@ -1,0 +1,220 @@
+//! Video and image-sequence I/O behind one random-access [`FrameSource`].
+//!
+//! Native readers: Y4M (4:2:0/4:4:4/mono, 8-bit), ZIP or TAR archives of
+//! numbered PNG/JPEG frames, single PNG/JPEG images. Everything else
+//! (MP4/MOV/MKV/WebM/AVI) is decoded by an `ffmpeg` subprocess over raw pipes,
+//! once, into an on-disk frame cache that then serves random access.
+//! Writers: Y4M, ZIP of PNGs, and H.264 MP4 through ffmpeg.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{CoreError, Frame, Progress};
+
+/// What a probe learns about a video or image sequence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VideoInfo {
+    pub width: u32,
+    pub height: u32,
+    pub frame_count: u64,
+    /// Frames per second (25 when the container does not say).
+    pub fps: f64,
+    /// Container: "y4m", "zip", "tar", "png", "jpeg", or ffmpeg's format name (e.g. "mov,mp4,m4a,3gp,3g2,mj2").
+    pub container: String,
+    /// Codec name when decoded by ffmpeg (e.g. "h264").
+    pub codec: Option<String>,
+}
+
+/// The on-disk formats we recognise by content (never by file name).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MediaFormat {
+    Y4m,
+    Zip,
+    Tar,
+    Png,
+    Jpeg,
+    /// Anything else: handed to ffmpeg.
+    Ffmpeg,
+}
+
+/// Safety limits applied to every untrusted input.
+#[derive(Debug, Clone)]
+pub struct MediaLimits {
+    pub max_width: u32,
+    pub max_height: u32,
+    pub max_frames: u64,
+    /// Wall-clock limit for one ffmpeg invocation.
+    pub ffmpeg_timeout: Duration,
+    /// The ffmpeg executable (looked up on PATH when relative).
+    pub ffmpeg: PathBuf,
+    /// The ffprobe executable.
+    pub ffprobe: PathBuf,
+}
+
+impl Default for MediaLimits {
+    fn default() -> Self {
+        Self {
+            max_width: 8192,
+            max_height: 8192,
+            max_frames: 100_000,
+            ffmpeg_timeout: Duration::from_secs(600),
+            ffmpeg: PathBuf::from("ffmpeg"),
+            ffprobe: PathBuf::from("ffprobe"),
+        }
+    }
+}
+
+/// Random access to the frames of a video without holding it all in memory.
+pub trait FrameSource: Send {
+    fn info(&self) -> &VideoInfo;
+    /// Decode frame `index` (0-based) as RGB8.
+    fn frame(&mut self, index: u64) -> Result<Frame, CoreError>;
+}
+
+/// A source over frames already in memory (tests, procedural scenes, small clips).
+pub struct MemorySource {
+    info: VideoInfo,
+    frames: Vec<Frame>,
+}
+
+impl MemorySource {
+    /// All frames must share one size; `fps` must be positive.
+    pub fn new(frames: Vec<Frame>, fps: f64) -> Result<Self, CoreError> {
+        let first = frames.first().ok_or(CoreError::NoFrames)?;
+        let (w, h) = first.dimensions();
+        if let Some((i, f)) = frames.iter().enumerate().find(|(_, f)| f.dimensions() != (w, h)) {
+            return Err(CoreError::invalid(
+                format!("frames[{i}]"),
+                format!("{w}x{h}"),
+                format!("{}x{}", f.width(), f.height()),
+            ));
+        }
+        if !(fps.is_finite() && fps > 0.0) {
+            return Err(CoreError::invalid("fps", "a positive number", fps));
+        }
+        Ok(Self {
+            info: VideoInfo {
+                width: w,
+                height: h,
+                frame_count: frames.len() as u64,
+                fps,
+                container: "memory".into(),
+                codec: None,
+            },
+            frames,
+        })
+    }
+}
+
+impl FrameSource for MemorySource {
+    fn info(&self) -> &VideoInfo {
+        &self.info
+    }
+    fn frame(&mut self, index: u64) -> Result<Frame, CoreError> {
+        self.frames
+            .get(index as usize)
+            .cloned()
+            .ok_or(CoreError::FrameOutOfRange {
+                index,
+                count: self.info.frame_count,
+            })
+    }
+}
+
+/// Recognise the format of a file from its first bytes.
+pub fn sniff(path: &Path) -> Result<MediaFormat, CoreError> {
+    let _ = path;
+    todo!()
+}
+
+/// True when the configured ffmpeg and ffprobe can be executed.
+pub fn ffmpeg_available(limits: &MediaLimits) -> bool {
+    let _ = limits;
+    todo!()
+}
+
+/// Read the metadata of a media file, validating it against `limits`.
+/// Corrupt or truncated files and files with zero frames are errors.
+pub fn probe(path: &Path, limits: &MediaLimits) -> Result<VideoInfo, CoreError> {
+    let _ = (path, limits);
+    todo!()
+}
+
+/// Open a media file for random frame access. ffmpeg-decoded media is decoded
+/// once into `cache_dir` (created if missing; reused when already complete).
+pub fn open(
+    path: &Path,
+    limits: &MediaLimits,
+    cache_dir: &Path,
+) -> Result<Box<dyn FrameSource>, CoreError> {
+    let _ = (path, limits, cache_dir);
+    todo!()
+}
+
+/// Output container for [`create_writer`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OutputFormat {
+    /// H.264 in MP4 via ffmpeg (yuv420p, even dimensions enforced by padding).
+    Mp4,
+    /// Native 4:2:0 Y4M... or 4:4:4 when lossless colour matters.
+    Y4m,
+    /// ZIP of `000000.png`, `000001.png`, ...
+    Zip,
+}
+
+impl OutputFormat {
+    pub fn media_type(self) -> &'static str {
+        match self {
+            OutputFormat::Mp4 => "video/mp4",
+            OutputFormat::Y4m => "video/x-yuv4mpeg",
+            OutputFormat::Zip => "application/zip",
+        }
+    }
+}
+
+/// A streaming sink for frames of one size.
+pub trait FrameSink {
+    fn push(&mut self, frame: &Frame) -> Result<(), CoreError>;
+    /// Flush and close; the file is complete only after this returns Ok.
+    fn finish(self: Box<Self>) -> Result<(), CoreError>;
+}
+
+/// Create a writer for `width`×`height` frames at `fps` into `path`.
+pub fn create_writer(
+    path: &Path,
+    format: OutputFormat,
+    width: u32,
+    height: u32,
+    fps: f64,
+    limits: &MediaLimits,
+) -> Result<Box<dyn FrameSink>, CoreError> {
+    let _ = (path, format, width, height, fps, limits);
+    todo!()
+}
+
+/// Options for [`transcode`].
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct TranscodeParams {
+    /// Output frame rate; frames are dropped or repeated to match. None keeps the input rate.
+    pub fps: Option<f64>,
+    /// Output width; height follows the aspect ratio when `height` is None.
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+}
+
+/// Re-encode `src` into `dst` with the given format, rate and size.
+pub fn transcode(
+    src: &mut dyn FrameSource,
+    dst: &Path,
+    format: OutputFormat,
+    params: &TranscodeParams,
+    limits: &MediaLimits,
+    progress: &dyn Progress,
+) -> Result<VideoInfo, CoreError> {
+    let _ = (src, dst, format, params, limits, progress);
+    todo!()
+}

@@ -1,0 +1,3 @@
+//! Procedural scenes with exact ground truth for tests, benches and `vsynth demo`.
+
+pub mod shapes;

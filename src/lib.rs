@@ -1,0 +1,1 @@
+//! vsynth service library.
