@@ -1,9 +1,17 @@
 //! Static background estimation (thesis §2.3.1.1): the per-pixel temporal median.
+//!
+//! The median is exact (the lower median for an even count). Selected frames
+//! are gathered band by band into frame-major buffers within the memory
+//! budget, and each run of 64 pixel-channels is solved by a branchless
+//! bitwise radix selection (see [`select`]), which the compiler vectorises.
 
 use serde::{Deserialize, Serialize};
 
 use crate::video::FrameSource;
 use crate::{CoreError, Frame, Progress};
+
+mod bands;
+mod select;
 
 /// Parameters of [`temporal_median`].
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -34,6 +42,5 @@ pub fn temporal_median(
     params: &MedianParams,
     progress: &dyn Progress,
 ) -> Result<Frame, CoreError> {
-    let _ = (src, params, progress);
-    todo!()
+    bands::temporal_median(src, params, progress)
 }

@@ -13,6 +13,27 @@ use serde::{Deserialize, Serialize};
 
 use crate::{CoreError, Frame, Progress};
 
+mod archive;
+mod ffmpeg;
+mod frame_cache;
+mod image_check;
+mod limits;
+mod mp4_write;
+mod natural;
+pub mod resize;
+mod sniff;
+mod still;
+mod transcode;
+mod y4m_read;
+mod y4m_write;
+mod yuv;
+mod zip_write;
+
+#[cfg(test)]
+mod tests;
+
+pub use y4m_write::Y4mChroma;
+
 /// What a probe learns about a video or image sequence.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VideoInfo {
@@ -85,7 +106,11 @@ impl MemorySource {
     pub fn new(frames: Vec<Frame>, fps: f64) -> Result<Self, CoreError> {
         let first = frames.first().ok_or(CoreError::NoFrames)?;
         let (w, h) = first.dimensions();
-        if let Some((i, f)) = frames.iter().enumerate().find(|(_, f)| f.dimensions() != (w, h)) {
+        if let Some((i, f)) = frames
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f.dimensions() != (w, h))
+        {
             return Err(CoreError::invalid(
                 format!("frames[{i}]"),
                 format!("{w}x{h}"),
@@ -126,21 +151,21 @@ impl FrameSource for MemorySource {
 
 /// Recognise the format of a file from its first bytes.
 pub fn sniff(path: &Path) -> Result<MediaFormat, CoreError> {
-    let _ = path;
-    todo!()
+    sniff::sniff_path(path)
 }
 
 /// True when the configured ffmpeg and ffprobe can be executed.
 pub fn ffmpeg_available(limits: &MediaLimits) -> bool {
-    let _ = limits;
-    todo!()
+    ffmpeg::available(limits)
 }
 
 /// Read the metadata of a media file, validating it against `limits`.
 /// Corrupt or truncated files and files with zero frames are errors.
 pub fn probe(path: &Path, limits: &MediaLimits) -> Result<VideoInfo, CoreError> {
-    let _ = (path, limits);
-    todo!()
+    match sniff(path)? {
+        MediaFormat::Ffmpeg => ffmpeg::probe(path, limits),
+        _ => Ok(open_native(path, limits)?.info().clone()),
+    }
 }
 
 /// Open a media file for random frame access. ffmpeg-decoded media is decoded
@@ -150,8 +175,25 @@ pub fn open(
     limits: &MediaLimits,
     cache_dir: &Path,
 ) -> Result<Box<dyn FrameSource>, CoreError> {
-    let _ = (path, limits, cache_dir);
-    todo!()
+    match sniff(path)? {
+        MediaFormat::Ffmpeg => Ok(Box::new(frame_cache::open_cached(path, limits, cache_dir)?)),
+        _ => open_native(path, limits),
+    }
+}
+
+/// Open a file whose format we read ourselves (everything except [`MediaFormat::Ffmpeg`]).
+fn open_native(path: &Path, limits: &MediaLimits) -> Result<Box<dyn FrameSource>, CoreError> {
+    Ok(match sniff(path)? {
+        MediaFormat::Y4m => Box::new(y4m_read::Y4mSource::open(path, limits)?),
+        MediaFormat::Zip => Box::new(archive::ArchiveSource::open_zip(path, limits)?),
+        MediaFormat::Tar => Box::new(archive::ArchiveSource::open_tar(path, limits)?),
+        MediaFormat::Png | MediaFormat::Jpeg => Box::new(still::StillSource::open(path, limits)?),
+        MediaFormat::Ffmpeg => {
+            return Err(CoreError::Unsupported(
+                "not a natively readable format".into(),
+            ))
+        }
+    })
 }
 
 /// Output container for [`create_writer`].
@@ -184,6 +226,11 @@ pub trait FrameSink {
 }
 
 /// Create a writer for `width`×`height` frames at `fps` into `path`.
+///
+/// Output goes to a temporary file next to `path` that is renamed over
+/// `path` by [`FrameSink::finish`], so a failed or abandoned write never
+/// leaves a half file under the final name. Y4M is written as 4:2:0
+/// (`C420jpeg`); use [`create_y4m_writer`] for 4:4:4.
 pub fn create_writer(
     path: &Path,
     format: OutputFormat,
@@ -192,8 +239,55 @@ pub fn create_writer(
     fps: f64,
     limits: &MediaLimits,
 ) -> Result<Box<dyn FrameSink>, CoreError> {
-    let _ = (path, format, width, height, fps, limits);
-    todo!()
+    check_writer_args(width, height, fps, limits)?;
+    Ok(match format {
+        OutputFormat::Y4m => Box::new(y4m_write::Y4mWriter::create(
+            path,
+            width,
+            height,
+            fps,
+            Y4mChroma::C420jpeg,
+        )?),
+        OutputFormat::Zip => Box::new(zip_write::ZipPngWriter::create(path, width, height)?),
+        OutputFormat::Mp4 => Box::new(mp4_write::Mp4Writer::create(
+            path, width, height, fps, limits,
+        )?),
+    })
+}
+
+/// Create a Y4M writer with an explicit chroma layout.
+pub fn create_y4m_writer(
+    path: &Path,
+    width: u32,
+    height: u32,
+    fps: f64,
+    chroma: Y4mChroma,
+    limits: &MediaLimits,
+) -> Result<Box<dyn FrameSink>, CoreError> {
+    check_writer_args(width, height, fps, limits)?;
+    Ok(Box::new(y4m_write::Y4mWriter::create(
+        path, width, height, fps, chroma,
+    )?))
+}
+
+fn check_writer_args(
+    width: u32,
+    height: u32,
+    fps: f64,
+    limits: &MediaLimits,
+) -> Result<(), CoreError> {
+    if width == 0 || height == 0 {
+        return Err(CoreError::invalid(
+            "size",
+            "positive width and height",
+            format!("{width}x{height}"),
+        ));
+    }
+    limits::check_size(width, height, limits)?;
+    if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
+        return Err(CoreError::invalid("fps", "a number in (0, 1000]", fps));
+    }
+    Ok(())
 }
 
 /// Options for [`transcode`].
@@ -215,6 +309,5 @@ pub fn transcode(
     limits: &MediaLimits,
     progress: &dyn Progress,
 ) -> Result<VideoInfo, CoreError> {
-    let _ = (src, dst, format, params, limits, progress);
-    todo!()
+    transcode::run(src, dst, format, params, limits, progress)
 }

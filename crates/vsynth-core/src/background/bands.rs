@@ -1,0 +1,237 @@
+//! Gathering frames band by band within a memory budget, and solving each band.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use rayon::prelude::*;
+
+use super::select::{select_lanes, LANES};
+use super::MedianParams;
+use crate::progress::checkpoint;
+use crate::video::FrameSource;
+use crate::{CoreError, Frame, Progress};
+
+/// Lane blocks per rayon task: big enough to amortise scheduling, small
+/// enough that cancellation is noticed quickly.
+const BLOCKS_PER_TASK: usize = 16;
+
+pub(super) fn temporal_median(
+    src: &mut dyn FrameSource,
+    params: &MedianParams,
+    progress: &dyn Progress,
+) -> Result<Frame, CoreError> {
+    let info = src.info().clone();
+    let indices = selected_frames(info.frame_count, params)?;
+    let n = indices.len();
+    let (w, h) = (info.width, info.height);
+    let row_bytes = w as usize * 3;
+    let frame_bytes = row_bytes as u64 * u64::from(h);
+    let rows_per_group = rows_per_group(
+        n as u64,
+        row_bytes as u64,
+        h,
+        frame_bytes,
+        params.memory_budget_bytes,
+    )?;
+    let groups = (h as usize).div_ceil(rows_per_group);
+    let rank = ((n - 1) / 2) as u32;
+    let mut out = vec![0u8; frame_bytes as usize];
+    let mut buf: Vec<u8> = Vec::new();
+    let canceled = AtomicBool::new(false);
+    let total = (groups * n) as f64;
+    for g in 0..groups {
+        let y0 = g * rows_per_group;
+        let y1 = (y0 + rows_per_group).min(h as usize);
+        let band = (y1 - y0) * row_bytes;
+        buf.resize(band * n, 0);
+        for (j, &idx) in indices.iter().enumerate() {
+            checkpoint(progress)?;
+            let frame = src.frame(idx)?;
+            if frame.dimensions() != (w, h) {
+                return Err(CoreError::Corrupt(format!(
+                    "frame {idx} is {}x{}, the video is {w}x{h}",
+                    frame.width(),
+                    frame.height()
+                )));
+            }
+            buf[j * band..(j + 1) * band]
+                .copy_from_slice(&frame.as_raw()[y0 * row_bytes..y1 * row_bytes]);
+            if j % 8 == 0 {
+                let done = (g * n + j + 1) as f64 / total;
+                progress.report("median", 0.95 * done, "reading frames");
+            }
+        }
+        let out_band = &mut out[y0 * row_bytes..y1 * row_bytes];
+        let data = &buf[..];
+        out_band
+            .par_chunks_mut(LANES * BLOCKS_PER_TASK)
+            .enumerate()
+            .for_each(|(t, chunk)| {
+                if canceled.load(Ordering::Relaxed) || progress.is_canceled() {
+                    canceled.store(true, Ordering::Relaxed);
+                    return;
+                }
+                let base = t * LANES * BLOCKS_PER_TASK;
+                for (b, lanes) in chunk.chunks_mut(LANES).enumerate() {
+                    select_lanes(data, n, band, base + b * LANES, rank, lanes);
+                }
+            });
+        if canceled.load(Ordering::Relaxed) {
+            return Err(CoreError::Canceled);
+        }
+        progress.report(
+            "median",
+            0.95 * ((g + 1) * n) as f64 / total,
+            "computing median",
+        );
+    }
+    progress.report("median", 1.0, "done");
+    Frame::from_raw(w, h, out).ok_or_else(|| CoreError::Corrupt("median buffer size".into()))
+}
+
+/// Indices of the frames the parameters select.
+fn selected_frames(count: u64, params: &MedianParams) -> Result<Vec<u64>, CoreError> {
+    if params.step == 0 {
+        return Err(CoreError::invalid("step", "at least 1", 0));
+    }
+    if params.max_frames == Some(0) {
+        return Err(CoreError::invalid("max_frames", "at least 1 (or none)", 0));
+    }
+    let max = params.max_frames.unwrap_or(u64::MAX);
+    let selected = count.div_ceil(params.step).min(max);
+    if selected == 0 {
+        return Err(CoreError::NoFrames);
+    }
+    if selected > u64::from(u32::MAX) {
+        return Err(CoreError::LimitExceeded {
+            what: "median frames".into(),
+            limit: u32::MAX.into(),
+            got: selected,
+        });
+    }
+    Ok((0..selected).map(|i| i * params.step).collect())
+}
+
+/// How many image rows of all `n` frames fit in the budget, next to one
+/// decoded frame and the output.
+fn rows_per_group(
+    n: u64,
+    row_bytes: u64,
+    height: u32,
+    frame_bytes: u64,
+    budget: u64,
+) -> Result<usize, CoreError> {
+    let per_row = n.saturating_mul(row_bytes);
+    let fixed = frame_bytes.saturating_mul(2);
+    let rows = budget.saturating_sub(fixed) / per_row.max(1);
+    if rows == 0 {
+        return Err(CoreError::LimitExceeded {
+            what: "memory needed for one row of every selected frame".into(),
+            limit: budget,
+            got: per_row.saturating_add(fixed),
+        });
+    }
+    Ok(rows.min(u64::from(height)) as usize)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::background::temporal_median;
+    use crate::video::MemorySource;
+    use crate::NoProgress;
+
+    fn random_frames(n: usize, w: u32, h: u32, seed: u64) -> Vec<Frame> {
+        let mut s = seed | 1;
+        (0..n)
+            .map(|_| {
+                Frame::from_fn(w, h, |_, _| {
+                    let mut px = [0u8; 3];
+                    for c in &mut px {
+                        s ^= s << 13;
+                        s ^= s >> 7;
+                        s ^= s << 17;
+                        *c = (s >> 24) as u8;
+                    }
+                    image::Rgb(px)
+                })
+            })
+            .collect()
+    }
+
+    fn naive_median(frames: &[&Frame]) -> Frame {
+        let (w, h) = frames[0].dimensions();
+        let mut out = Frame::new(w, h);
+        for (i, v) in out.iter_mut().enumerate() {
+            let mut s: Vec<u8> = frames.iter().map(|f| f.as_raw()[i]).collect();
+            s.sort_unstable();
+            *v = s[(s.len() - 1) / 2];
+        }
+        out
+    }
+
+    #[test]
+    fn median_equals_a_naive_sort_with_banding_step_and_max_frames() {
+        let frames = random_frames(12, 37, 23, 99);
+        let all: Vec<&Frame> = frames.iter().collect();
+        let picked: Vec<&Frame> = frames.iter().step_by(3).take(3).collect();
+        let mut src = MemorySource::new(frames.clone(), 25.0).unwrap();
+        let full = temporal_median(&mut src, &MedianParams::default(), &NoProgress).unwrap();
+        assert_eq!(full, naive_median(&all));
+        // A budget of a few rows forces many band groups.
+        let frame_bytes = 37 * 23 * 3;
+        let tight = MedianParams {
+            memory_budget_bytes: 2 * frame_bytes + 12 * 37 * 3 * 4,
+            ..MedianParams::default()
+        };
+        assert_eq!(
+            temporal_median(&mut src, &tight, &NoProgress).unwrap(),
+            full
+        );
+        let sub = MedianParams {
+            step: 3,
+            max_frames: Some(3),
+            ..MedianParams::default()
+        };
+        assert_eq!(
+            temporal_median(&mut src, &sub, &NoProgress).unwrap(),
+            naive_median(&picked)
+        );
+    }
+
+    #[test]
+    fn bad_parameters_and_a_too_small_budget_are_errors() {
+        let mut src = MemorySource::new(random_frames(3, 8, 8, 1), 25.0).unwrap();
+        let p = |step, max_frames, memory_budget_bytes| MedianParams {
+            step,
+            max_frames,
+            memory_budget_bytes,
+        };
+        assert!(matches!(
+            temporal_median(&mut src, &p(0, None, 1 << 20), &NoProgress),
+            Err(CoreError::InvalidInput { .. })
+        ));
+        assert!(matches!(
+            temporal_median(&mut src, &p(1, Some(0), 1 << 20), &NoProgress),
+            Err(CoreError::InvalidInput { .. })
+        ));
+        assert!(matches!(
+            temporal_median(&mut src, &p(1, None, 100), &NoProgress),
+            Err(CoreError::LimitExceeded { .. })
+        ));
+    }
+
+    struct CancelAfter(std::sync::atomic::AtomicUsize);
+    impl Progress for CancelAfter {
+        fn report(&self, _: &str, _: f64, _: &str) {}
+        fn is_canceled(&self) -> bool {
+            self.0.fetch_add(1, Ordering::Relaxed) >= 2
+        }
+    }
+
+    #[test]
+    fn cancellation_stops_the_median() {
+        let mut src = MemorySource::new(random_frames(5, 8, 8, 2), 25.0).unwrap();
+        let r = temporal_median(&mut src, &MedianParams::default(), &CancelAfter(0.into()));
+        assert!(matches!(r, Err(CoreError::Canceled)));
+    }
+}
