@@ -1,3 +1,5 @@
 //! Procedural scenes with exact ground truth for tests, benches and `vsynth demo`.
 
+pub mod puppet;
 pub mod shapes;
+pub mod traffic;

@@ -1,0 +1,84 @@
+//! The crate's one error type.
+
+use vsynth_core::CoreError;
+
+/// Errors from the traffic analysis, proposal and synthesis stages.
+#[derive(Debug, thiserror::Error)]
+pub enum TrafficError {
+    /// An input or parameter is outside what the algorithm accepts.
+    /// `vehicle` names the offending vehicle (annotation or scenario instance index) when there is one.
+    #[error("invalid {}`{field}`: expected {expected}, got {got}", vehicle.as_ref().map(|v| format!("vehicle {v} ")).unwrap_or_default())]
+    InvalidInput {
+        vehicle: Option<String>,
+        field: String,
+        expected: String,
+        got: String,
+    },
+    /// A numerical step failed (e.g. a trajectory fit with a pole inside the time span).
+    #[error("numerical failure{}: {message}", vehicle.as_ref().map(|v| format!(" for vehicle {v}")).unwrap_or_default())]
+    Numerical {
+        vehicle: Option<String>,
+        message: String,
+    },
+    /// A stored scene blob is damaged or of an unknown version.
+    #[error("corrupt scene data: {0}")]
+    CorruptScene(String),
+    /// The caller canceled the work.
+    #[error("canceled")]
+    Canceled,
+    /// An error from vsynth-core (media, background estimation).
+    #[error(transparent)]
+    Core(CoreError),
+    /// The frame sink passed to synthesis returned an error.
+    #[error("frame sink failed: {0}")]
+    Sink(String),
+}
+
+impl From<CoreError> for TrafficError {
+    fn from(e: CoreError) -> Self {
+        match e {
+            CoreError::Canceled => TrafficError::Canceled,
+            e => TrafficError::Core(e),
+        }
+    }
+}
+
+impl TrafficError {
+    /// An [`TrafficError::InvalidInput`] not tied to a vehicle.
+    pub fn invalid(
+        field: impl Into<String>,
+        expected: impl Into<String>,
+        got: impl ToString,
+    ) -> Self {
+        TrafficError::InvalidInput {
+            vehicle: None,
+            field: field.into(),
+            expected: expected.into(),
+            got: got.to_string(),
+        }
+    }
+
+    /// An [`TrafficError::InvalidInput`] naming vehicle `vehicle`.
+    pub fn invalid_vehicle(
+        vehicle: impl ToString,
+        field: impl Into<String>,
+        expected: impl Into<String>,
+        got: impl ToString,
+    ) -> Self {
+        TrafficError::InvalidInput {
+            vehicle: Some(vehicle.to_string()),
+            field: field.into(),
+            expected: expected.into(),
+            got: got.to_string(),
+        }
+    }
+}
+
+/// Return `Err(TrafficError::Canceled)` when the caller canceled.
+pub fn checkpoint(progress: &dyn vsynth_core::Progress) -> Result<(), TrafficError> {
+    if progress.is_canceled() {
+        Err(TrafficError::Canceled)
+    } else {
+        Ok(())
+    }
+}

@@ -1,0 +1,22 @@
+//! vsynth-traffic: video-based synthesis for rigid objects (thesis chapter 2,
+//! §2.3–2.4, "Video-Based Synthesis for Rigid Objects").
+//!
+//! Analysis ([`analyze`]): background, occlusion map (§2.3.1.2), polygon
+//! masks for intermediate frames (§2.3.1.3), window trajectories (eq. 2.1),
+//! sprites and shadow maps and a PCA appearance model per vehicle (eq. 2.2)
+//! with autoregressive extrapolation of frames cut by the border or occluded.
+//! Synthesis ([`synthesize`], §2.3.2): scenarios of vehicle instances with
+//! speed profiles, a car-following model, back-to-front rendering with soft
+//! masks and shadow maps, occlusion-map restoration and exact ground truth.
+//! Proposals ([`propose`]) suggest annotations from background differences.
+
+pub mod annotation;
+pub mod ar;
+mod error;
+pub mod extract;
+pub mod masks;
+pub mod occlusion;
+pub mod pca;
+pub mod trajectory;
+
+pub use error::{checkpoint, TrafficError};

@@ -1,0 +1,230 @@
+//! Window trajectories (thesis eq. 2.1): every window corner coordinate
+//! follows `x(t) = (a·t + b) / (t + c)`, the image motion of a point moving
+//! at constant speed toward (or away from) a perspective camera.
+//!
+//! Three keyframes determine a, b, c exactly; more are fitted by linear least
+//! squares on `a·t + b − c·x = x·t`. Time is normalised around the keyframes
+//! for conditioning. When the points are (nearly) collinear in (t, x) the
+//! motion is linear (c → ∞) and a linear model is used. Fits whose pole
+//! `t = −c` lies inside the vehicle's time span are rejected.
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::annotation::Rect;
+
+/// One coordinate of a trajectory as a function of the frame index.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Curve {
+    /// `x(s) = (a·s + b) / (s + c)` with `s = (t − t0) / scale`.
+    Hyperbolic {
+        a: f64,
+        b: f64,
+        c: f64,
+        t0: f64,
+        scale: f64,
+    },
+    /// `x(s) = p·s + q` with `s = (t − t0) / scale`.
+    Linear { p: f64, q: f64, t0: f64, scale: f64 },
+}
+
+impl Curve {
+    /// Value at (fractional) frame `t`.
+    pub fn eval(&self, t: f64) -> f64 {
+        match *self {
+            Curve::Hyperbolic { a, b, c, t0, scale } => {
+                let s = (t - t0) / scale;
+                (a * s + b) / (s + c)
+            }
+            Curve::Linear { p, q, t0, scale } => p * (t - t0) / scale + q,
+        }
+    }
+
+    /// The pole in frames, when the curve has one.
+    pub fn pole(&self) -> Option<f64> {
+        match *self {
+            Curve::Hyperbolic { c, t0, scale, .. } => Some(t0 - c * scale),
+            Curve::Linear { .. } => None,
+        }
+    }
+
+    /// The limit for t → ±∞ (the vanishing coordinate), when the curve has one.
+    pub fn asymptote(&self) -> Option<f64> {
+        match *self {
+            Curve::Hyperbolic { a, .. } => Some(a),
+            Curve::Linear { .. } => None,
+        }
+    }
+
+    /// Fit samples `(t, x)` (at least 3, distinct t). `span` is the time range the
+    /// curve must be valid on (no pole inside, with a small margin).
+    pub fn fit(ts: &[f64], xs: &[f64], span: (f64, f64)) -> Result<Curve, String> {
+        let n = ts.len();
+        if n < 3 || xs.len() != n {
+            return Err(format!("need at least 3 samples, got {n}"));
+        }
+        let t0 = ts.iter().sum::<f64>() / n as f64;
+        let scale = (ts.iter().fold(f64::MIN, |m, t| m.max(*t))
+            - ts.iter().fold(f64::MAX, |m, t| m.min(*t)))
+        .max(1.0);
+        let s: Vec<f64> = ts.iter().map(|t| (t - t0) / scale).collect();
+        // Linear least squares first: it is the fallback and the collinearity test.
+        let lin = {
+            let a = DMatrix::from_fn(n, 2, |i, j| if j == 0 { s[i] } else { 1.0 });
+            let b = DVector::from_column_slice(xs);
+            let sol = a
+                .svd(true, true)
+                .solve(&b, 1e-12)
+                .map_err(|e| e.to_string())?;
+            Curve::Linear {
+                p: sol[0],
+                q: sol[1],
+                t0,
+                scale,
+            }
+        };
+        let xr =
+            xs.iter().fold(f64::MIN, |m, x| m.max(*x)) - xs.iter().fold(f64::MAX, |m, x| m.min(*x));
+        let lin_res = ts
+            .iter()
+            .zip(xs)
+            .map(|(t, x)| (lin.eval(*t) - x).abs())
+            .fold(0.0, f64::max);
+        if lin_res <= 1e-6 * (1.0 + xr) {
+            return Ok(lin);
+        }
+        let a = DMatrix::from_fn(n, 3, |i, j| match j {
+            0 => s[i],
+            1 => 1.0,
+            _ => -xs[i],
+        });
+        let b = DVector::from_fn(n, |i, _| xs[i] * s[i]);
+        let sol = a
+            .svd(true, true)
+            .solve(&b, 1e-14)
+            .map_err(|e| e.to_string())?;
+        let hyp = Curve::Hyperbolic {
+            a: sol[0],
+            b: sol[1],
+            c: sol[2],
+            t0,
+            scale,
+        };
+        if !sol.iter().all(|v| v.is_finite()) {
+            return Ok(lin);
+        }
+        // Nearly linear motion gives a huge c: the linear model is then as good.
+        let hyp_res = ts
+            .iter()
+            .zip(xs)
+            .map(|(t, x)| (hyp.eval(*t) - x).abs())
+            .fold(0.0, f64::max);
+        if sol[2].abs() > 1e6 || !hyp_res.is_finite() {
+            return Ok(lin);
+        }
+        if let Some(p) = hyp.pole() {
+            let margin = 0.5;
+            if p >= span.0 - margin && p <= span.1 + margin {
+                if lin_res < 0.5 {
+                    return Ok(lin);
+                }
+                return Err(format!(
+                    "the fitted curve has a pole at frame {p:.2}, inside the vehicle's span {:.0}..{:.0}",
+                    span.0, span.1
+                ));
+            }
+        }
+        Ok(hyp)
+    }
+}
+
+/// The four window edges as functions of time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WindowTrajectory {
+    pub x0: Curve,
+    pub y0: Curve,
+    pub x1: Curve,
+    pub y1: Curve,
+}
+
+impl WindowTrajectory {
+    /// Fit each window edge over keyframes `(frame, window)`; `span` is the valid time range.
+    /// Errors name the failing edge.
+    pub fn fit(keys: &[(f64, Rect)], span: (f64, f64)) -> Result<Self, (String, String)> {
+        let ts: Vec<f64> = keys.iter().map(|k| k.0).collect();
+        let f = |name: &str, g: &dyn Fn(&Rect) -> f64| {
+            let xs: Vec<f64> = keys.iter().map(|k| g(&k.1)).collect();
+            Curve::fit(&ts, &xs, span).map_err(|e| (name.to_string(), e))
+        };
+        Ok(Self {
+            x0: f("window.x0", &|r| r.x0)?,
+            y0: f("window.y0", &|r| r.y0)?,
+            x1: f("window.x1", &|r| r.x1)?,
+            y1: f("window.y1", &|r| r.y1)?,
+        })
+    }
+
+    /// The window at (fractional) frame `t`.
+    pub fn at(&self, t: f64) -> Rect {
+        Rect::new(
+            self.x0.eval(t),
+            self.y0.eval(t),
+            self.x1.eval(t),
+            self.y1.eval(t),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn three_samples_recover_known_a_b_c_exactly() {
+        let truth = |t: f64| (3.0 * t + 500.0) / (t - 400.0);
+        let ts = [10.0, 60.0, 150.0];
+        let xs: Vec<f64> = ts.iter().map(|t| truth(*t)).collect();
+        let c = Curve::fit(&ts, &xs, (0.0, 200.0)).unwrap();
+        for t in [0.0, 37.5, 99.0, 200.0] {
+            assert!(
+                (c.eval(t) - truth(t)).abs() < 1e-7,
+                "t={t}: {} vs {}",
+                c.eval(t),
+                truth(t)
+            );
+        }
+        assert!((c.pole().unwrap() - 400.0).abs() < 1e-6);
+        assert!((c.asymptote().unwrap() - 3.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn more_samples_are_fitted_by_least_squares_through_noise() {
+        let truth = |t: f64| (120.0 * t - 2000.0) / (t - 300.0);
+        let ts: Vec<f64> = (0..12).map(|i| i as f64 * 20.0).collect();
+        let xs: Vec<f64> = ts
+            .iter()
+            .enumerate()
+            .map(|(i, t)| truth(*t) + if i % 2 == 0 { 0.05 } else { -0.05 })
+            .collect();
+        let c = Curve::fit(&ts, &xs, (0.0, 220.0)).unwrap();
+        for t in [5.0, 110.0, 215.0] {
+            assert!((c.eval(t) - truth(t)).abs() < 0.2);
+        }
+    }
+
+    #[test]
+    fn linear_motion_falls_back_to_a_line() {
+        let c = Curve::fit(&[0.0, 1.0, 2.0, 3.0], &[5.0, 7.0, 9.0, 11.0], (0.0, 3.0)).unwrap();
+        assert!(matches!(c, Curve::Linear { .. }));
+        assert!((c.eval(10.0) - 25.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_pole_inside_the_span_is_rejected() {
+        let truth = |t: f64| (2.0 * t + 10.0) / (t - 50.0);
+        let ts = [0.0, 20.0, 40.0];
+        let xs: Vec<f64> = ts.iter().map(|t| truth(*t)).collect();
+        assert!(Curve::fit(&ts, &xs, (0.0, 100.0)).is_err());
+        assert!(Curve::fit(&ts, &xs, (0.0, 45.0)).is_ok());
+    }
+}
