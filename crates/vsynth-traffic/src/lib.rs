@@ -10,13 +10,21 @@
 //! masks and shadow maps, occlusion-map restoration and exact ground truth.
 //! Proposals ([`propose`]) suggest annotations from background differences.
 
+pub mod analyze;
 pub mod annotation;
 pub mod ar;
 mod error;
 pub mod extract;
 pub mod masks;
+pub mod model;
 pub mod occlusion;
 pub mod pca;
+pub mod procedural;
+pub mod scene;
 pub mod trajectory;
 
 pub use error::{checkpoint, TrafficError};
+
+pub use analyze::{analyze, analyze_with_background, AnalyzeParams};
+pub use annotation::{Keyframe, Rect, VehicleAnnotation};
+pub use scene::Scene;

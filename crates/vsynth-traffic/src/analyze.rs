@@ -1,0 +1,654 @@
+//! The analysis stage (thesis §2.3.1): background (§2.3.1.1), occlusion map
+//! (§2.3.1.2), per-vehicle trajectories (eq. 2.1) and masks (§2.3.1.3),
+//! sprites, shadow maps and the PCA appearance model with autoregressive
+//! completion (§2.3.1.4). Frames where a vehicle's window is cut by the image
+//! border or its mask covers static (occluder) pixels are left out of the PCA.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use vsynth_core::background::{temporal_median, MedianParams};
+use vsynth_core::geometry::{polygon_bounds, rasterize_coverage_region, Point};
+use vsynth_core::progress::SubProgress;
+use vsynth_core::video::FrameSource;
+use vsynth_core::{Frame, Progress};
+
+use crate::annotation::{validate_annotations, Rect, VehicleAnnotation};
+use crate::extract::{make_shadow, make_sprite, Rgb3, WindowMap};
+use crate::masks::{
+    equalize_polygons, interpolate_polygon, soft_mask, to_image_coords, to_window_coords,
+};
+use crate::model::{build_vector, split_vector, to_f16_bits, window_poly_to_sprite, VehicleModel};
+use crate::occlusion::{occlusion_map, OcclusionMap, OcclusionParams};
+use crate::pca::{self, Keep};
+use crate::scene::{Road, Scene, SceneStats};
+use crate::trajectory::WindowTrajectory;
+use crate::{checkpoint, TrafficError};
+
+/// Parameters of [`analyze`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AnalyzeParams {
+    /// Temporal-median background settings.
+    pub background: MedianParams,
+    /// Occlusion-map settings (threshold T = 0.012).
+    pub occlusion: OcclusionParams,
+    /// Number of PCA components kept (k).
+    pub components: usize,
+    /// Optional energy fraction (0..1]: keep the fewest components reaching it (capped by `components`).
+    pub energy: Option<f64>,
+    /// Longest side of the common sprite size (the largest window is scaled down to it).
+    pub max_sprite_side: usize,
+    /// Gaussian σ (sprite pixels) softening the rasterised masks.
+    pub mask_softness: f32,
+    /// Weight of mask vertex coordinates (sprite pixels) in the PCA vector.
+    pub vertex_scale: f32,
+    /// Most vertices of the equalised mask polygons.
+    pub max_vertices: usize,
+    /// A frame is left out of the PCA when more than this fraction of its mask covers static pixels.
+    pub max_occluded_fraction: f64,
+    /// Extend each vehicle's span by this many frames before its first and after its last keyframe
+    /// (those frames are observed when fully visible, else extrapolated).
+    pub extend_frames: u64,
+    /// Highest autoregressive order tried (chosen by SBC).
+    pub ar_max_order: usize,
+    /// Extrapolated coefficients are clamped to the observed range widened by this fraction.
+    pub ar_slack: f64,
+    /// Horizon row; None = estimated from the trajectories.
+    pub horizon_y: Option<f64>,
+    /// Focal length in pixels; None = image width.
+    pub focal_px: Option<f64>,
+    /// Camera height above the road, metres (scales gaps for car following).
+    pub camera_height_m: f64,
+}
+
+impl Default for AnalyzeParams {
+    fn default() -> Self {
+        Self {
+            background: MedianParams::default(),
+            occlusion: OcclusionParams::default(),
+            components: 20,
+            energy: None,
+            max_sprite_side: 160,
+            mask_softness: 0.7,
+            vertex_scale: 0.05,
+            max_vertices: 96,
+            max_occluded_fraction: 0.03,
+            extend_frames: 0,
+            ar_max_order: 6,
+            ar_slack: 0.25,
+            horizon_y: None,
+            focal_px: None,
+            camera_height_m: 6.0,
+        }
+    }
+}
+
+impl AnalyzeParams {
+    fn validate(&self) -> Result<(), TrafficError> {
+        if self.components == 0 {
+            return Err(TrafficError::invalid("components", "at least 1", 0));
+        }
+        if let Some(e) = self.energy {
+            if !(e > 0.0 && e <= 1.0) {
+                return Err(TrafficError::invalid("energy", "a fraction in (0, 1]", e));
+            }
+        }
+        if self.max_sprite_side < 4 {
+            return Err(TrafficError::invalid(
+                "max_sprite_side",
+                "at least 4",
+                self.max_sprite_side,
+            ));
+        }
+        if !(self.mask_softness >= 0.0 && self.mask_softness < 20.0) {
+            return Err(TrafficError::invalid(
+                "mask_softness",
+                "0..20",
+                self.mask_softness,
+            ));
+        }
+        if !(self.vertex_scale > 0.0 && self.vertex_scale.is_finite()) {
+            return Err(TrafficError::invalid(
+                "vertex_scale",
+                "a positive number",
+                self.vertex_scale,
+            ));
+        }
+        if self.max_vertices < 3 {
+            return Err(TrafficError::invalid(
+                "max_vertices",
+                "at least 3",
+                self.max_vertices,
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.max_occluded_fraction) {
+            return Err(TrafficError::invalid(
+                "max_occluded_fraction",
+                "0..1",
+                self.max_occluded_fraction,
+            ));
+        }
+        if !(self.camera_height_m > 0.0 && self.camera_height_m.is_finite()) {
+            return Err(TrafficError::invalid(
+                "camera_height_m",
+                "a positive number",
+                self.camera_height_m,
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Analyse `source`: temporal-median background, occlusion map, then every vehicle.
+pub fn analyze(
+    source: &mut dyn FrameSource,
+    vehicles: &[VehicleAnnotation],
+    params: &AnalyzeParams,
+    progress: &dyn Progress,
+) -> Result<Scene, TrafficError> {
+    params.validate()?;
+    let info = source.info().clone();
+    validate_annotations(vehicles, info.width, info.height, info.frame_count)?;
+    let bg = temporal_median(
+        source,
+        &params.background,
+        &SubProgress::new(progress, 0.0, 0.3),
+    )?;
+    analyze_with_background(
+        source,
+        &bg,
+        None,
+        vehicles,
+        params,
+        &SubProgress::new(progress, 0.3, 1.0),
+    )
+}
+
+/// A vehicle's plan: everything known before the pixels are read.
+struct Plan {
+    name: String,
+    first: i64,
+    last: i64,
+    traj: WindowTrajectory,
+    w: usize,
+    h: usize,
+    windows: Vec<Rect>,
+    polys: Vec<Vec<Point>>,
+    observed: Vec<bool>,
+    front_row: Vec<f32>,
+    mask_width: Vec<f32>,
+    samples: Vec<Vec<f32>>,
+    raw_bytes: u64,
+}
+
+/// Analyse with a known background and optionally a given (e.g. user-edited) occlusion map.
+pub fn analyze_with_background(
+    source: &mut dyn FrameSource,
+    background: &Frame,
+    occlusion: Option<OcclusionMap>,
+    vehicles: &[VehicleAnnotation],
+    params: &AnalyzeParams,
+    progress: &dyn Progress,
+) -> Result<Scene, TrafficError> {
+    let started = std::time::Instant::now();
+    params.validate()?;
+    let info = source.info().clone();
+    validate_annotations(vehicles, info.width, info.height, info.frame_count)?;
+    if background.dimensions() != (info.width, info.height) {
+        return Err(TrafficError::invalid(
+            "background",
+            format!("{}x{}", info.width, info.height),
+            format!("{}x{}", background.width(), background.height()),
+        ));
+    }
+    let occ = match occlusion {
+        Some(o) => {
+            if (o.width, o.height) != (info.width, info.height) {
+                return Err(TrafficError::invalid(
+                    "occlusion_map",
+                    format!("{}x{}", info.width, info.height),
+                    format!("{}x{}", o.width, o.height),
+                ));
+            }
+            o
+        }
+        None => occlusion_map(
+            source,
+            background,
+            &params.occlusion,
+            &SubProgress::new(progress, 0.0, 0.3),
+        )?,
+    };
+    let mut plans = vehicles
+        .iter()
+        .enumerate()
+        .map(|(i, v)| plan_vehicle(i, v, &occ, params, info.frame_count))
+        .collect::<Result<Vec<_>, _>>()?;
+
+    // One pass over the frames: every vehicle observed in a frame samples it.
+    let t_min = plans.iter().map(|p| p.first).min().unwrap_or(0);
+    let t_max = plans.iter().map(|p| p.last).max().unwrap_or(-1);
+    for t in t_min..=t_max {
+        let wanted = plans
+            .iter()
+            .any(|p| t >= p.first && t <= p.last && p.observed[(t - p.first) as usize]);
+        if !wanted {
+            continue;
+        }
+        checkpoint(progress)?;
+        let frame = source.frame(t as u64)?;
+        plans.par_iter_mut().for_each(|p| {
+            if t < p.first || t > p.last || !p.observed[(t - p.first) as usize] {
+                return;
+            }
+            let i = (t - p.first) as usize;
+            let map = WindowMap {
+                window: p.windows[i],
+                w: p.w,
+                h: p.h,
+            };
+            let content = sample_window(&frame, &map);
+            let bgw = sample_window(background, &map);
+            let mask = soft_mask(
+                &window_poly_to_sprite(&p.polys[i], p.w, p.h),
+                p.w,
+                p.h,
+                params.mask_softness,
+            );
+            let sigma = (p.w.max(p.h) as f32 / 6.0).max(1.0);
+            let sprite = make_sprite(&content, &mask, sigma);
+            let shadow = make_shadow(&content, &bgw, &mask);
+            p.samples.push(build_vector(
+                &p.polys[i],
+                &map,
+                params.vertex_scale,
+                &sprite,
+                &shadow,
+            ));
+        });
+        progress.report(
+            "analysis: sampling",
+            0.3 + 0.5 * (t - t_min) as f64 / (t_max - t_min + 1) as f64,
+            "",
+        );
+    }
+    checkpoint(progress)?;
+    progress.report("analysis: PCA", 0.85, "");
+    let mut models = plans
+        .into_par_iter()
+        .map(|p| build_model(p, background, params))
+        .collect::<Result<Vec<_>, _>>()?;
+    let road = assign_lanes(&mut models, vehicles, params, info.width, info.height);
+    let (background_png, occlusion_png) = Scene::encode_images(background, &occ)?;
+    let raw: u64 = models.iter().map(|m| m.raw_window_bytes).sum();
+    let mb: u64 = models.iter().map(|m| m.model_bytes()).sum();
+    let mean_psnr =
+        models.iter().map(|m| m.recon_psnr_db).sum::<f64>() / models.len().max(1) as f64;
+    progress.report("analysis", 1.0, "done");
+    Ok(Scene {
+        width: info.width,
+        height: info.height,
+        fps: info.fps,
+        frame_count: info.frame_count,
+        background_png,
+        occlusion_png,
+        road,
+        vehicles: models,
+        stats: SceneStats {
+            raw_window_bytes: raw,
+            model_bytes: mb,
+            compression_ratio: raw as f64 / mb.max(1) as f64,
+            analyze_seconds: started.elapsed().as_secs_f64(),
+            mean_recon_psnr_db: mean_psnr,
+        },
+    })
+}
+
+/// Bilinear RGB sample of a frame at real coordinates (clamped to the border), 0..1.
+#[inline]
+pub fn sample_rgb(f: &Frame, x: f64, y: f64) -> [f32; 3] {
+    let (w, h) = (f.width() as i64, f.height() as i64);
+    let x0 = x.floor();
+    let y0 = y.floor();
+    let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
+    let (xi, yi) = (x0 as i64, y0 as i64);
+    let px = |xx: i64, yy: i64| f.get_pixel(xx.clamp(0, w - 1) as u32, yy.clamp(0, h - 1) as u32);
+    let (a, b, c, d) = (
+        px(xi, yi),
+        px(xi + 1, yi),
+        px(xi, yi + 1),
+        px(xi + 1, yi + 1),
+    );
+    let mut out = [0f32; 3];
+    for k in 0..3 {
+        let top = a[k] as f32 * (1.0 - fx) + b[k] as f32 * fx;
+        let bot = c[k] as f32 * (1.0 - fx) + d[k] as f32 * fx;
+        out[k] = (top * (1.0 - fy) + bot * fy) / 255.0;
+    }
+    out
+}
+
+/// Resample a window of a frame to the map's sprite size.
+pub fn sample_window(f: &Frame, map: &WindowMap) -> Rgb3 {
+    let mut out: Rgb3 =
+        std::array::from_fn(|_| vsynth_core::imgproc::Plane::new(map.w, map.h, 0.0));
+    for j in 0..map.h {
+        for i in 0..map.w {
+            let (x, y) = map.to_image(i as f64, j as f64);
+            let v = sample_rgb(f, x, y);
+            for c in 0..3 {
+                out[c].data[j * map.w + i] = v[c];
+            }
+        }
+    }
+    out
+}
+
+/// Fraction of a polygon's coverage that falls on static pixels of the occlusion map.
+pub fn occluded_fraction(poly: &[Point], occ: &OcclusionMap) -> f64 {
+    let Some(b) = polygon_bounds(poly) else {
+        return 1.0;
+    };
+    let x0 = b.0.floor() as i64 - 1;
+    let y0 = b.1.floor() as i64 - 1;
+    let w = (b.2.ceil() as i64 + 2 - x0).max(1) as usize;
+    let h = (b.3.ceil() as i64 + 2 - y0).max(1) as usize;
+    let cov = rasterize_coverage_region(poly, x0, y0, w, h, 2);
+    let (mut tot, mut stat) = (0.0, 0.0);
+    for j in 0..h {
+        for i in 0..w {
+            let c = cov[j * w + i] as f64;
+            if c <= 0.0 {
+                continue;
+            }
+            tot += c;
+            let (x, y) = (x0 + i as i64, y0 + j as i64);
+            let inside = x >= 0 && y >= 0 && x < occ.width as i64 && y < occ.height as i64;
+            if !inside || !occ.is_fluctuating(x as u32, y as u32) {
+                stat += c;
+            }
+        }
+    }
+    if tot > 0.0 {
+        stat / tot
+    } else {
+        1.0
+    }
+}
+
+fn plan_vehicle(
+    index: usize,
+    v: &VehicleAnnotation,
+    occ: &OcclusionMap,
+    params: &AnalyzeParams,
+    frame_count: u64,
+) -> Result<Plan, TrafficError> {
+    let name = v.name(index);
+    let id = v.id.clone().unwrap_or_else(|| format!("#{index}"));
+    let kf = &v.keyframes;
+    let first = kf[0].frame.saturating_sub(params.extend_frames) as i64;
+    let last = (kf[kf.len() - 1].frame + params.extend_frames).min(frame_count - 1) as i64;
+    let keys: Vec<(f64, Rect)> = kf.iter().map(|k| (k.frame as f64, k.window)).collect();
+    let traj =
+        WindowTrajectory::fit(&keys, (first as f64, last as f64)).map_err(|(field, msg)| {
+            TrafficError::Numerical {
+                vehicle: Some(name.clone()),
+                message: format!("{field}: {msg}"),
+            }
+        })?;
+    let max_w = kf.iter().map(|k| k.window.width()).fold(0.0, f64::max);
+    let max_h = kf.iter().map(|k| k.window.height()).fold(0.0, f64::max);
+    let s = (params.max_sprite_side as f64 / max_w.max(max_h)).min(1.0);
+    let (w, h) = (
+        ((max_w * s).ceil() as usize).max(4),
+        ((max_h * s).ceil() as usize).max(4),
+    );
+    let wc: Vec<Vec<Point>> = kf
+        .iter()
+        .map(|k| to_window_coords(&k.mask, &k.window))
+        .collect();
+    let eq = equalize_polygons(&wc, params.max_vertices);
+    let times: Vec<f64> = kf.iter().map(|k| k.frame as f64).collect();
+    let n = (last - first + 1) as usize;
+    let mut windows = Vec::with_capacity(n);
+    let mut polys = Vec::with_capacity(n);
+    let mut observed = Vec::with_capacity(n);
+    let mut front_row = Vec::with_capacity(n);
+    let mut mask_width = Vec::with_capacity(n);
+    let mut raw = 0u64;
+    for t in first..=last {
+        let win = traj.at(t as f64);
+        if !(win.width() > 1.0 && win.height() > 1.0) {
+            return Err(TrafficError::Numerical {
+                vehicle: Some(name.clone()),
+                message: format!("the fitted window collapses at frame {t}: {win:?}"),
+            });
+        }
+        let poly = interpolate_polygon(&times, &eq, t as f64);
+        let img_poly = to_image_coords(&poly, &win);
+        let b = polygon_bounds(&img_poly).unwrap_or((0.0, 0.0, 0.0, 0.0));
+        front_row.push(b.3 as f32);
+        mask_width.push((b.2 - b.0) as f32);
+        let inside = win.inside(occ.width, occ.height);
+        observed.push(inside && occluded_fraction(&img_poly, occ) <= params.max_occluded_fraction);
+        raw += (win.width().round() * win.height().round()).max(0.0) as u64 * 3;
+        windows.push(win);
+        polys.push(poly);
+    }
+    if observed.iter().filter(|o| **o).count() < 2 {
+        return Err(TrafficError::invalid_vehicle(
+            name,
+            "keyframes",
+            "a vehicle fully visible and unoccluded in at least 2 frames of its span",
+            format!("{} usable frames", observed.iter().filter(|o| **o).count()),
+        ));
+    }
+    Ok(Plan {
+        name: id,
+        first,
+        last,
+        traj,
+        w,
+        h,
+        windows,
+        polys,
+        observed,
+        front_row,
+        mask_width,
+        samples: Vec::new(),
+        raw_bytes: raw,
+    })
+}
+
+/// Fit the PCA, complete the coefficients by AR and measure the reconstruction.
+fn build_model(
+    p: Plan,
+    background: &Frame,
+    params: &AnalyzeParams,
+) -> Result<VehicleModel, TrafficError> {
+    let pca = pca::fit(
+        &p.samples,
+        Keep {
+            k: params.components,
+            energy: params.energy,
+        },
+    );
+    let k = pca.basis.len();
+    let n = p.observed.len();
+    let obs_idx: Vec<usize> = (0..n).filter(|i| p.observed[*i]).collect();
+    let mut coeffs = vec![0f32; n * k];
+    for comp in 0..k {
+        let mut series: Vec<Option<f64>> = vec![None; n];
+        for (si, &fi) in obs_idx.iter().enumerate() {
+            series[fi] = Some(pca.coeffs[si][comp] as f64);
+        }
+        let filled = crate::ar::fill_gaps(&series, params.ar_max_order, params.ar_slack);
+        for (fi, v) in filled.iter().enumerate() {
+            coeffs[fi * k + comp] = *v as f32;
+        }
+    }
+    let mut basis = Vec::with_capacity(k * pca.dim);
+    for b in &pca.basis {
+        basis.extend(to_f16_bits(b));
+    }
+    let mut model = VehicleModel {
+        id: p.name,
+        lane: 0,
+        first_frame: p.first,
+        last_frame: p.last,
+        trajectory: p.traj,
+        sprite_width: p.w,
+        sprite_height: p.h,
+        n_vertices: p.polys.first().map(|q| q.len()).unwrap_or(0),
+        vertex_scale: params.vertex_scale,
+        mask_softness: params.mask_softness,
+        dim: pca.dim,
+        eigenvalues: pca.eigenvalues.clone(),
+        mean_f16: to_f16_bits(&pca.mean),
+        basis_f16: basis,
+        coeffs,
+        observed: p.observed,
+        front_row: p.front_row,
+        mask_width: p.mask_width,
+        keyframes: Vec::new(),
+        recon_psnr_db: 0.0,
+        raw_window_bytes: p.raw_bytes,
+    };
+    // Reconstruction quality over the observed frames (windows composited on the background).
+    let dec = model.decode();
+    let mut se = 0.0;
+    let mut count = 0usize;
+    for (si, &fi) in obs_idx.iter().enumerate() {
+        let win = p.windows[fi];
+        let map = WindowMap {
+            window: win,
+            w: p.w,
+            h: p.h,
+        };
+        let bgw = sample_window(background, &map);
+        let orig = split_vector(&model, &p.samples[si], win);
+        let rec =
+            crate::pca::reconstruct(&dec.mean, &dec.basis, &model.coeffs[fi * k..(fi + 1) * k]);
+        let rec = split_vector(&model, &rec, win);
+        se += composite_se(&orig, &rec, &bgw);
+        count += 3 * p.w * p.h;
+    }
+    drop(dec);
+    model.recon_psnr_db = psnr(se / count.max(1) as f64);
+    Ok(model)
+}
+
+/// Sum of squared differences between two appearances composited over `bg`.
+pub fn composite_se(a: &crate::model::Appearance, b: &crate::model::Appearance, bg: &Rgb3) -> f64 {
+    let mut se = 0.0;
+    for i in 0..a.mask.data.len() {
+        for c in 0..3 {
+            let g = bg[c].data[i];
+            let va = a.mask.data[i] * a.sprite[c].data[i]
+                + (1.0 - a.mask.data[i]) * g * a.shadow[c].data[i];
+            let vb = b.mask.data[i] * b.sprite[c].data[i]
+                + (1.0 - b.mask.data[i]) * g * b.shadow[c].data[i];
+            let d = (va.clamp(0.0, 1.0) - vb.clamp(0.0, 1.0)) as f64;
+            se += d * d;
+        }
+    }
+    se
+}
+
+/// PSNR (dB) of a mean squared error on a 0..1 scale.
+pub fn psnr(mse: f64) -> f64 {
+    if mse <= 1e-12 {
+        120.0
+    } else {
+        10.0 * (1.0 / mse).log10()
+    }
+}
+
+/// Estimate the horizon and group vehicles into lanes by where their paths meet the bottom row.
+fn assign_lanes(
+    models: &mut [VehicleModel],
+    ann: &[VehicleAnnotation],
+    params: &AnalyzeParams,
+    width: u32,
+    height: u32,
+) -> Road {
+    let min_front = models
+        .iter()
+        .flat_map(|m| m.front_row.iter().copied())
+        .fold(f32::INFINITY, f32::min) as f64;
+    let mut hs: Vec<f64> = models
+        .iter()
+        .filter_map(|m| m.trajectory.y1.asymptote())
+        .filter(|a| a.is_finite() && *a < min_front - 1.0 && *a > -(height as f64) * 2.0)
+        .collect();
+    hs.sort_by(|a, b| a.total_cmp(b));
+    let horizon = params
+        .horizon_y
+        .or_else(|| hs.get(hs.len() / 2).copied())
+        .unwrap_or(min_front - 0.25 * height as f64);
+    let bottom = height as f64;
+    // Lane key: x where the path of the window's bottom centre meets the bottom row.
+    let keys: Vec<(f64, f64)> = models
+        .iter()
+        .map(|m| {
+            let mut pts = Vec::new();
+            for t in m.first_frame..=m.last_frame {
+                let w = m.trajectory.at(t as f64);
+                pts.push(((w.y1 - horizon).max(1.0), (w.x0 + w.x1) / 2.0, w.width()));
+            }
+            // x − vx = β·(y − h): lines through the vanishing point (vx at the horizon).
+            let n = pts.len() as f64;
+            let (sy, sx) = (
+                pts.iter().map(|p| p.0).sum::<f64>() / n,
+                pts.iter().map(|p| p.1).sum::<f64>() / n,
+            );
+            let cov: f64 = pts.iter().map(|p| (p.0 - sy) * (p.1 - sx)).sum();
+            let var: f64 = pts
+                .iter()
+                .map(|p| (p.0 - sy).powi(2))
+                .sum::<f64>()
+                .max(1e-9);
+            let beta = cov / var;
+            let key = sx + beta * ((bottom - horizon) - sy);
+            let scale = pts
+                .iter()
+                .map(|p| p.2 * (bottom - horizon) / p.0)
+                .sum::<f64>()
+                / n;
+            (key, scale)
+        })
+        .collect();
+    let mut widths: Vec<f64> = keys.iter().map(|k| k.1).collect();
+    widths.sort_by(|a, b| a.total_cmp(b));
+    let gap = 0.5
+        * widths
+            .get(widths.len() / 2)
+            .copied()
+            .unwrap_or(width as f64 / 4.0);
+    let mut order: Vec<usize> = (0..models.len()).collect();
+    order.sort_by(|&a, &b| keys[a].0.total_cmp(&keys[b].0));
+    let mut lane = 0usize;
+    let mut last: Option<f64> = None;
+    let mut auto = vec![0usize; models.len()];
+    for &i in &order {
+        if let Some(l) = last {
+            if keys[i].0 - l > gap {
+                lane += 1;
+            }
+        }
+        last = Some(keys[i].0);
+        auto[i] = lane;
+    }
+    let mut lanes = 0;
+    for (i, m) in models.iter_mut().enumerate() {
+        m.lane = ann[i].lane.unwrap_or(auto[i]);
+        m.keyframes = ann[i].keyframes.clone();
+        lanes = lanes.max(m.lane + 1);
+    }
+    Road {
+        horizon_y: horizon,
+        focal_px: params.focal_px.unwrap_or(width as f64),
+        camera_height_m: params.camera_height_m,
+        lanes,
+    }
+}

@@ -1,0 +1,47 @@
+//! Analysis of the procedural traffic scene against its exact truth.
+
+use vsynth_core::NoProgress;
+use vsynth_traffic::procedural::procedural_clip;
+use vsynth_traffic::{analyze_with_background, AnalyzeParams, Scene};
+
+#[test]
+fn analysing_the_procedural_scene_reconstructs_vehicle_windows_well() {
+    let clip = procedural_clip(240, 180, 3, 110, 3);
+    assert_eq!(clip.annotations.len(), 3);
+    let mut src = clip.source(25.0).unwrap();
+    let scene = analyze_with_background(
+        &mut src,
+        clip.scene.background(),
+        None,
+        &clip.annotations,
+        &AnalyzeParams::default(),
+        &NoProgress,
+    )
+    .unwrap();
+    for v in &scene.vehicles {
+        let obs = v.observed.iter().filter(|o| **o).count();
+        println!(
+            "{} lane {} span {}..{} observed {obs} k {} psnr {:.2} dB",
+            v.id,
+            v.lane,
+            v.first_frame,
+            v.last_frame,
+            v.k(),
+            v.recon_psnr_db
+        );
+        assert!(v.recon_psnr_db > 30.0, "{}: {}", v.id, v.recon_psnr_db);
+    }
+    println!(
+        "compression {:.1}x, horizon {:.1}, lanes {}",
+        scene.stats.compression_ratio, scene.road.horizon_y, scene.road.lanes
+    );
+    assert!(scene.stats.compression_ratio > 0.0 && scene.stats.model_bytes > 0);
+    let bytes = scene.to_bytes().unwrap();
+    let back = Scene::from_bytes(&bytes).unwrap();
+    assert_eq!(back, scene);
+    let png = scene.mean_appearance_png(0).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
+    scene
+        .sprite_png_at(1, scene.vehicles[1].first_frame as f64 + 3.5)
+        .unwrap();
+}
