@@ -12,7 +12,10 @@ use crate::{CoreError, Frame, Progress};
 
 /// Lane blocks per rayon task: big enough to amortise scheduling, small
 /// enough that cancellation is noticed quickly.
-const BLOCKS_PER_TASK: usize = 16;
+const BLOCKS_PER_TASK: usize = 4;
+
+/// Bytes of all frames' rows gathered per band when partial reads are cheap.
+const CHEAP_GROUP_BYTES: usize = 16 << 20;
 
 pub(super) fn temporal_median(
     src: &mut dyn FrameSource,
@@ -25,43 +28,49 @@ pub(super) fn temporal_median(
     let (w, h) = (info.width, info.height);
     let row_bytes = w as usize * 3;
     let frame_bytes = row_bytes as u64 * u64::from(h);
-    let rows_per_group = rows_per_group(
+    let mut rows_per_group = rows_per_group(
         n as u64,
         row_bytes as u64,
         h,
         frame_bytes,
         params.memory_budget_bytes,
     )?;
+    if src.cheap_row_reads() {
+        // Thin bands keep the working set small and reuse the same memory,
+        // which beats holding every frame (page faults, cache misses).
+        let thin = (CHEAP_GROUP_BYTES / (n * row_bytes).max(1)).max(1);
+        rows_per_group = rows_per_group.min(thin);
+    }
     let groups = (h as usize).div_ceil(rows_per_group);
     let rank = ((n - 1) / 2) as u32;
     let mut out = vec![0u8; frame_bytes as usize];
-    let mut buf: Vec<u8> = Vec::new();
     let canceled = AtomicBool::new(false);
     let total = (groups * n) as f64;
     for g in 0..groups {
         let y0 = g * rows_per_group;
         let y1 = (y0 + rows_per_group).min(h as usize);
         let band = (y1 - y0) * row_bytes;
-        buf.resize(band * n, 0);
+        // The bands are kept as the sources return them: no second copy.
+        let mut bands: Vec<Frame> = Vec::with_capacity(n);
         for (j, &idx) in indices.iter().enumerate() {
             checkpoint(progress)?;
-            let frame = src.frame(idx)?;
-            if frame.dimensions() != (w, h) {
+            let part = src.frame_rows(idx, y0 as u32, (y1 - y0) as u32)?;
+            if part.as_raw().len() != band {
                 return Err(CoreError::Corrupt(format!(
-                    "frame {idx} is {}x{}, the video is {w}x{h}",
-                    frame.width(),
-                    frame.height()
+                    "frame {idx} rows {y0}..{y1} are {}x{}, expected {w}x{}",
+                    part.width(),
+                    part.height(),
+                    y1 - y0
                 )));
             }
-            buf[j * band..(j + 1) * band]
-                .copy_from_slice(&frame.as_raw()[y0 * row_bytes..y1 * row_bytes]);
+            bands.push(part);
             if j % 8 == 0 {
                 let done = (g * n + j + 1) as f64 / total;
                 progress.report("median", 0.95 * done, "reading frames");
             }
         }
+        let rows: Vec<&[u8]> = bands.iter().map(|b| b.as_raw().as_slice()).collect();
         let out_band = &mut out[y0 * row_bytes..y1 * row_bytes];
-        let data = &buf[..];
         out_band
             .par_chunks_mut(LANES * BLOCKS_PER_TASK)
             .enumerate()
@@ -72,9 +81,11 @@ pub(super) fn temporal_median(
                 }
                 let base = t * LANES * BLOCKS_PER_TASK;
                 for (b, lanes) in chunk.chunks_mut(LANES).enumerate() {
-                    select_lanes(data, n, band, base + b * LANES, rank, lanes);
+                    select_lanes(&rows, base + b * LANES, rank, lanes);
                 }
             });
+        drop(rows);
+        drop(bands);
         if canceled.load(Ordering::Relaxed) {
             return Err(CoreError::Canceled);
         }
@@ -218,6 +229,35 @@ mod tests {
             temporal_median(&mut src, &p(1, None, 100), &NoProgress),
             Err(CoreError::LimitExceeded { .. })
         ));
+    }
+
+    /// A source with only whole-frame reads, to exercise budget-sized bands.
+    struct WholeFrames(MemorySource);
+    impl FrameSource for WholeFrames {
+        fn info(&self) -> &crate::video::VideoInfo {
+            self.0.info()
+        }
+        fn frame(&mut self, index: u64) -> Result<Frame, CoreError> {
+            self.0.frame(index)
+        }
+    }
+
+    #[test]
+    fn whole_frame_sources_give_the_same_median_in_one_or_many_bands() {
+        let frames = random_frames(9, 70, 31, 5);
+        let all: Vec<&Frame> = frames.iter().collect();
+        let expected = naive_median(&all);
+        let mut src = WholeFrames(MemorySource::new(frames.clone(), 25.0).unwrap());
+        for budget in [1 << 30, 2 * 70 * 31 * 3 + 9 * 70 * 3 * 5] {
+            let p = MedianParams {
+                memory_budget_bytes: budget,
+                ..MedianParams::default()
+            };
+            assert_eq!(
+                temporal_median(&mut src, &p, &NoProgress).unwrap(),
+                expected
+            );
+        }
     }
 
     struct CancelAfter(std::sync::atomic::AtomicUsize);

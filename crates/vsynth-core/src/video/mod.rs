@@ -93,6 +93,39 @@ pub trait FrameSource: Send {
     fn info(&self) -> &VideoInfo;
     /// Decode frame `index` (0-based) as RGB8.
     fn frame(&mut self, index: u64) -> Result<Frame, CoreError>;
+
+    /// Rows `y0..y0 + rows` of frame `index`, as a `width`×`rows` image.
+    /// Sources that can read part of a frame cheaply override this; band
+    /// algorithms such as the temporal median use it to re-read less.
+    fn frame_rows(&mut self, index: u64, y0: u32, rows: u32) -> Result<Frame, CoreError> {
+        let frame = self.frame(index)?;
+        crop_rows(&frame, y0, rows)
+    }
+
+    /// True when [`FrameSource::frame_rows`] costs about its share of a
+    /// whole frame (no full decode per call), so callers may read many
+    /// thin bands instead of holding whole frames.
+    fn cheap_row_reads(&self) -> bool {
+        false
+    }
+}
+
+/// Copy rows `y0..y0 + rows` of `frame` into a new image.
+pub(crate) fn crop_rows(frame: &Frame, y0: u32, rows: u32) -> Result<Frame, CoreError> {
+    let (w, h) = frame.dimensions();
+    let end = y0
+        .checked_add(rows)
+        .filter(|&e| e <= h && rows > 0)
+        .ok_or_else(|| {
+            CoreError::invalid(
+                "rows",
+                format!("a non-empty range within 0..{h}"),
+                format!("{y0}+{rows}"),
+            )
+        })?;
+    let row_bytes = w as usize * 3;
+    let raw = frame.as_raw()[y0 as usize * row_bytes..end as usize * row_bytes].to_vec();
+    Frame::from_raw(w, rows, raw).ok_or_else(|| CoreError::Corrupt("row range size".into()))
 }
 
 /// A source over frames already in memory (tests, procedural scenes, small clips).
@@ -146,6 +179,19 @@ impl FrameSource for MemorySource {
                 index,
                 count: self.info.frame_count,
             })
+    }
+    fn frame_rows(&mut self, index: u64, y0: u32, rows: u32) -> Result<Frame, CoreError> {
+        let frame = self
+            .frames
+            .get(index as usize)
+            .ok_or(CoreError::FrameOutOfRange {
+                index,
+                count: self.info.frame_count,
+            })?;
+        crop_rows(frame, y0, rows)
+    }
+    fn cheap_row_reads(&self) -> bool {
+        true
     }
 }
 
