@@ -1,0 +1,83 @@
+//! `vsynth bench <suite> --json`: the measured goals of the issues.
+//!
+//! Timings are medians of repeated runs; baselines are measured in the same run.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+type BenchResult = Result<BTreeMap<String, f64>, Box<dyn std::error::Error + Send + Sync>>;
+
+pub async fn run(suite: &str, quick: bool) -> BenchResult {
+    match suite {
+        "media" => tokio::task::spawn_blocking(move || media(quick)).await?,
+        "service" => service::run(quick).await,
+        other => Err(format!("unknown bench suite `{other}`; suites: media, service").into()),
+    }
+}
+
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[v.len() / 2]
+}
+
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let idx = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[idx.min(sorted.len() - 1)]
+}
+
+/// Temporal median of 200 frames of 1920×1080 RGB.
+fn media(quick: bool) -> BenchResult {
+    use vsynth_core::background::{temporal_median, MedianParams};
+    use vsynth_core::video::MemorySource;
+    let (w, h, n) = if quick { (640, 360, 50) } else { (1920, 1080, 200) };
+    let mut seed = 0x9e3779b97f4a7c15u64;
+    let frames: Vec<vsynth_core::Frame> = (0..n)
+        .map(|_| {
+            let mut f = vsynth_core::Frame::new(w, h);
+            for p in f.iter_mut() {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                *p = (seed >> 56) as u8;
+            }
+            f
+        })
+        .collect();
+    let mut src = MemorySource::new(frames, 25.0)?;
+    let mut times = Vec::new();
+    for _ in 0..3 {
+        let t = Instant::now();
+        let bg = temporal_median(&mut src, &MedianParams::default(), &vsynth_core::NoProgress)?;
+        times.push(t.elapsed().as_secs_f64());
+        std::hint::black_box(bg);
+    }
+    let key = if quick { "median_bg_s_50x360p" } else { "median_bg_s_200x1080p" };
+    let mut m = BTreeMap::from([(key.to_string(), median(times))]);
+    if !quick {
+        if let Some(np) = numpy_median_seconds(w, h, n) {
+            m.insert("numpy_median_s_200x1080p".into(), np);
+            m.insert("speedup_vs_numpy".into(), np / m[key]);
+        }
+    }
+    Ok(m)
+}
+
+/// The same median with numpy, when python3 with numpy is installed (the baseline).
+fn numpy_median_seconds(w: u32, h: u32, n: u32) -> Option<f64> {
+    let script = format!(
+        "import numpy as np, time\na = np.random.randint(0, 256, size=({n}, {h}, {w}, 3), dtype=np.uint8)\nt = time.perf_counter()\nnp.median(a, axis=0)\nprint(time.perf_counter() - t)"
+    );
+    let out = std::process::Command::new("python3").arg("-c").arg(script).output().ok()?;
+    if !out.status.success() {
+        return None;
+    }
+    String::from_utf8_lossy(&out.stdout).trim().parse().ok()
+}
+
+pub mod service;

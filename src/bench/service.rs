@@ -1,0 +1,160 @@
+//! Suite `service`: job acceptance rate, status latency under 64 concurrent
+//! pollers while every worker thread is busy with CPU jobs, upload throughput.
+//! The server is a real child process on loopback.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+use vsynth_core::video::MediaLimits;
+use vsynth_scenes::shapes::{ShapesParams, ShapesScene};
+
+use super::{percentile, BenchResult};
+use crate::spawn::ServerProcess;
+
+async fn running_here(client: &reqwest::Client, server: &ServerProcess) -> f64 {
+    let Ok(r) = client.get(server.url("/metrics")).send().await else {
+        return 0.0;
+    };
+    let text = r.text().await.unwrap_or_default();
+    text.lines()
+        .find_map(|l| l.strip_prefix("vsynth_jobs_running_local "))
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .unwrap_or(0.0)
+}
+
+pub async fn run(quick: bool) -> BenchResult {
+    let dir = tempfile::tempdir()?;
+    let exe = std::env::current_exe()?;
+    let workers = crate::config::default_workers();
+    let server = ServerProcess::start(&exe, &dir.path().join("data"), &["--workers", &workers.to_string()])?;
+    let client = reqwest::Client::builder().pool_max_idle_per_host(128).build()?;
+    let auth = format!("Bearer {}", server.key);
+    let mut m = BTreeMap::new();
+
+    // A video big enough that median jobs keep the CPU busy.
+    let (w, h, n) = if quick { (640, 360, 60) } else { (1280, 720, 150) };
+    let video = dir.path().join("load.y4m");
+    let mut scene = ShapesScene::new(&ShapesParams {
+        width: w,
+        height: h,
+        frames: n,
+        ..ShapesParams::default()
+    });
+    crate::demo::write_y4m(&mut scene, &video, &MediaLimits::default())?;
+    let bytes = tokio::fs::read(&video).await?;
+    let mb = bytes.len() as f64 / 1e6;
+
+    // Upload throughput: median of 3 uploads (each streamed to disk, hashed and probed).
+    let mut rates = Vec::new();
+    let mut asset_id = String::new();
+    for _ in 0..3 {
+        let t = Instant::now();
+        let r: Value = client
+            .post(server.url("/v1/assets"))
+            .header("authorization", &auth)
+            .header("content-type", "video/x-yuv4mpeg")
+            .body(bytes.clone())
+            .send()
+            .await?
+            .error_for_status()?
+            .json()
+            .await?;
+        rates.push(mb / t.elapsed().as_secs_f64());
+        asset_id = r["id"].as_str().unwrap_or_default().to_string();
+    }
+    m.insert("upload_mb_per_s".into(), super::median(rates));
+
+    // Acceptance rate: cheap probe jobs submitted by 16 concurrent clients.
+    let total = if quick { 100 } else { 400 };
+    let t = Instant::now();
+    let mut tasks = tokio::task::JoinSet::new();
+    for c in 0..16 {
+        let (client, auth, url, asset) = (client.clone(), auth.clone(), server.url("/v1/jobs"), asset_id.clone());
+        tasks.spawn(async move {
+            for _ in (c..total).step_by(16) {
+                let _ = client
+                    .post(&url)
+                    .header("authorization", &auth)
+                    .json(&json!({"kind": "media.probe", "inputs": {"video": asset}}))
+                    .send()
+                    .await;
+            }
+        });
+    }
+    while tasks.join_next().await.is_some() {}
+    m.insert("jobs_accepted_per_s".into(), total as f64 / t.elapsed().as_secs_f64());
+
+    // Saturate the workers with CPU jobs, then poll one job from 64 clients.
+    let mut job_ids = Vec::new();
+    for _ in 0..(workers * 30) {
+        let r: Value = client
+            .post(server.url("/v1/jobs"))
+            .header("authorization", &auth)
+            .json(&json!({"kind": "background.median", "inputs": {"video": asset_id}}))
+            .send()
+            .await?
+            .json()
+            .await?;
+        job_ids.push(r["id"].as_str().unwrap_or_default().to_string());
+    }
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let mut busy = 0.0;
+    while Instant::now() < deadline {
+        busy = running_here(&client, &server).await;
+        if busy >= workers as f64 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    m.insert("busy_workers_before_poll".into(), busy);
+    let target = job_ids.first().cloned().unwrap_or_default();
+    let per_client = if quick { 50 } else { 200 };
+    let latencies = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let mut tasks = tokio::task::JoinSet::new();
+    for _ in 0..64 {
+        let (client, auth, url, lat) = (
+            client.clone(),
+            auth.clone(),
+            server.url(&format!("/v1/jobs/{target}")),
+            latencies.clone(),
+        );
+        tasks.spawn(async move {
+            for _ in 0..per_client {
+                let t = Instant::now();
+                let ok = client
+                    .get(&url)
+                    .header("authorization", &auth)
+                    .send()
+                    .await
+                    .map(|r| r.status().is_success());
+                if let Ok(true) = ok {
+                    if let Ok(mut l) = lat.lock() {
+                        l.push(t.elapsed().as_secs_f64() * 1000.0);
+                    }
+                }
+            }
+        });
+    }
+    let t = Instant::now();
+    while tasks.join_next().await.is_some() {}
+    let poll_s = t.elapsed().as_secs_f64();
+    let mut lat = latencies.lock().map(|l| l.clone()).unwrap_or_default();
+    lat.sort_by(|a, b| a.total_cmp(b));
+    m.insert("status_requests".into(), lat.len() as f64);
+    m.insert("status_requests_per_s".into(), lat.len() as f64 / poll_s);
+    m.insert("status_p50_ms".into(), percentile(&lat, 0.50));
+    m.insert("status_p99_ms".into(), percentile(&lat, 0.99));
+    m.insert("status_p999_ms".into(), percentile(&lat, 0.999));
+    // The measurement only counts if the workers were still saturated at its end.
+    m.insert("busy_workers_after_poll".into(), running_here(&client, &server).await);
+    for id in &job_ids {
+        let _ = client
+            .post(server.url(&format!("/v1/jobs/{id}/cancel")))
+            .header("authorization", &auth)
+            .send()
+            .await;
+    }
+    Ok(m)
+}

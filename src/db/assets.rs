@@ -1,0 +1,166 @@
+//! Assets: uploaded files owned by a tenant, pointing at content-addressed blobs.
+
+use serde::Serialize;
+use utoipa::ToSchema;
+use vsynth_core::video::VideoInfo;
+
+use super::{now_ms, rfc3339, Db};
+
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct AssetRow {
+    pub id: String,
+    pub tenant_id: String,
+    pub sha256: String,
+    pub bytes: i64,
+    pub media_type: String,
+    pub filename: Option<String>,
+    pub kind: String,
+    pub video: Option<String>,
+    pub created_at: i64,
+}
+
+/// Probed video metadata.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct VideoMeta {
+    pub width: u32,
+    pub height: u32,
+    pub frame_count: u64,
+    pub fps: f64,
+    pub container: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub codec: Option<String>,
+}
+
+impl From<VideoInfo> for VideoMeta {
+    fn from(v: VideoInfo) -> Self {
+        Self {
+            width: v.width,
+            height: v.height,
+            frame_count: v.frame_count,
+            fps: v.fps,
+            container: v.container,
+            codec: v.codec,
+        }
+    }
+}
+
+/// An asset as the API shows it.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Asset {
+    pub id: String,
+    pub sha256: String,
+    pub bytes: i64,
+    pub media_type: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub filename: Option<String>,
+    /// `video` (any frame source, including single images) or `document` (JSON, motion capture, ...).
+    pub kind: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub video: Option<VideoMeta>,
+    pub created_at: String,
+}
+
+impl AssetRow {
+    pub fn video_info(&self) -> Option<VideoInfo> {
+        self.video.as_deref().and_then(|v| serde_json::from_str(v).ok())
+    }
+
+    pub fn view(&self) -> Asset {
+        Asset {
+            id: self.id.clone(),
+            sha256: self.sha256.clone(),
+            bytes: self.bytes,
+            media_type: self.media_type.clone(),
+            filename: self.filename.clone(),
+            kind: self.kind.clone(),
+            video: self.video_info().map(VideoMeta::from),
+            created_at: rfc3339(self.created_at),
+        }
+    }
+}
+
+pub struct NewAsset<'a> {
+    pub tenant_id: &'a str,
+    pub sha256: &'a str,
+    pub bytes: u64,
+    pub media_type: &'a str,
+    pub filename: Option<&'a str>,
+    pub kind: &'a str,
+    pub video: Option<&'a VideoInfo>,
+}
+
+pub async fn insert(db: &Db, a: NewAsset<'_>) -> Result<AssetRow, sqlx::Error> {
+    let row = AssetRow {
+        id: uuid::Uuid::now_v7().to_string(),
+        tenant_id: a.tenant_id.into(),
+        sha256: a.sha256.into(),
+        bytes: a.bytes as i64,
+        media_type: a.media_type.into(),
+        filename: a.filename.map(Into::into),
+        kind: a.kind.into(),
+        video: a.video.and_then(|v| serde_json::to_string(v).ok()),
+        created_at: now_ms(),
+    };
+    sqlx::query(
+        "INSERT INTO assets (id, tenant_id, sha256, bytes, media_type, filename, kind, video, created_at)
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+    )
+    .bind(&row.id)
+    .bind(&row.tenant_id)
+    .bind(&row.sha256)
+    .bind(row.bytes)
+    .bind(&row.media_type)
+    .bind(&row.filename)
+    .bind(&row.kind)
+    .bind(&row.video)
+    .bind(row.created_at)
+    .execute(db)
+    .await?;
+    Ok(row)
+}
+
+/// The tenant's asset, or None (also for another tenant's asset).
+pub async fn get(db: &Db, tenant_id: &str, id: &str) -> Result<Option<AssetRow>, sqlx::Error> {
+    sqlx::query_as("SELECT * FROM assets WHERE id = ? AND tenant_id = ?")
+        .bind(id)
+        .bind(tenant_id)
+        .fetch_optional(db)
+        .await
+}
+
+pub async fn list(
+    db: &Db,
+    tenant_id: &str,
+    cursor: Option<&str>,
+    limit: i64,
+) -> Result<Vec<AssetRow>, sqlx::Error> {
+    sqlx::query_as(
+        "SELECT * FROM assets WHERE tenant_id = ? AND (? IS NULL OR id < ?) ORDER BY id DESC LIMIT ?",
+    )
+    .bind(tenant_id)
+    .bind(cursor)
+    .bind(cursor)
+    .bind(limit)
+    .fetch_all(db)
+    .await
+}
+
+/// Delete the row; returns the blob hash when no asset or output references it any more.
+pub async fn delete(db: &Db, row: &AssetRow) -> Result<Option<String>, sqlx::Error> {
+    let mut tx = db.begin().await?;
+    sqlx::query("DELETE FROM assets WHERE id = ?")
+        .bind(&row.id)
+        .execute(&mut *tx)
+        .await?;
+    let refs: i64 = sqlx::query_scalar(
+        // Unfinished jobs keep their inputs' blobs alive: their inputs name the hash.
+        "SELECT (SELECT COUNT(*) FROM assets WHERE sha256 = ?1)
+              + (SELECT COUNT(*) FROM job_outputs WHERE sha256 = ?1)
+              + (SELECT COUNT(*) FROM jobs WHERE status IN ('queued', 'running') AND instr(inputs, ?1) > 0)",
+    )
+    .bind(&row.sha256)
+    .fetch_one(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    Ok((refs == 0).then(|| row.sha256.clone()))
+}

@@ -1,0 +1,119 @@
+//! API keys and tenants. Keys are random 256-bit secrets stored only as SHA-256 hashes.
+
+use rand::RngCore;
+use sha2::{Digest, Sha256};
+
+use super::{now_ms, Db};
+use crate::extract::Tenant;
+
+/// A newly created key: the secret is shown once and never stored.
+pub struct NewKey {
+    pub id: String,
+    pub tenant_id: String,
+    pub secret: String,
+}
+
+pub fn hash_key(secret: &str) -> String {
+    hex::encode(Sha256::digest(secret.as_bytes()))
+}
+
+pub fn generate_secret() -> String {
+    let mut b = [0u8; 32];
+    rand::thread_rng().fill_bytes(&mut b);
+    format!("vsk_{}", hex::encode(b))
+}
+
+/// Create a key; a new tenant named after the key unless `tenant_id` names an existing one.
+pub async fn create(
+    db: &Db,
+    name: &str,
+    tenant_id: Option<&str>,
+    secret: Option<String>,
+) -> Result<NewKey, sqlx::Error> {
+    let secret = secret.unwrap_or_else(generate_secret);
+    let now = now_ms();
+    let mut tx = db.begin().await?;
+    let tenant_id = match tenant_id {
+        Some(t) => {
+            sqlx::query("INSERT OR IGNORE INTO tenants (id, name, created_at) VALUES (?, ?, ?)")
+                .bind(t)
+                .bind(t)
+                .bind(now)
+                .execute(&mut *tx)
+                .await?;
+            t.to_string()
+        }
+        None => {
+            let t = uuid::Uuid::now_v7().to_string();
+            sqlx::query("INSERT INTO tenants (id, name, created_at) VALUES (?, ?, ?)")
+                .bind(&t)
+                .bind(name)
+                .bind(now)
+                .execute(&mut *tx)
+                .await?;
+            t
+        }
+    };
+    let id = uuid::Uuid::now_v7().to_string();
+    sqlx::query(
+        "INSERT INTO api_keys (id, tenant_id, name, key_hash, prefix, created_at) VALUES (?, ?, ?, ?, ?, ?)",
+    )
+    .bind(&id)
+    .bind(&tenant_id)
+    .bind(name)
+    .bind(hash_key(&secret))
+    .bind(secret.chars().take(12).collect::<String>())
+    .bind(now)
+    .execute(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    Ok(NewKey {
+        id,
+        tenant_id,
+        secret,
+    })
+}
+
+/// The tenant of a valid, unrevoked key. The lookup is by hash, so the secret
+/// itself is never compared byte by byte.
+pub async fn authenticate(db: &Db, secret: &str) -> Result<Option<Tenant>, sqlx::Error> {
+    if secret.is_empty() || secret.len() > 256 {
+        return Ok(None);
+    }
+    let row: Option<(String, String)> =
+        sqlx::query_as("SELECT id, tenant_id FROM api_keys WHERE key_hash = ? AND revoked_at IS NULL")
+            .bind(hash_key(secret))
+            .fetch_optional(db)
+            .await?;
+    Ok(row.map(|(key_id, tenant_id)| Tenant { tenant_id, key_id }))
+}
+
+pub async fn count(db: &Db) -> Result<i64, sqlx::Error> {
+    sqlx::query_scalar("SELECT COUNT(*) FROM api_keys").fetch_one(db).await
+}
+
+/// Revoke a key by id or by its printed prefix; returns whether one was revoked.
+pub async fn revoke(db: &Db, id_or_prefix: &str) -> Result<bool, sqlx::Error> {
+    let r = sqlx::query(
+        "UPDATE api_keys SET revoked_at = ? WHERE (id = ? OR prefix = ?) AND revoked_at IS NULL",
+    )
+    .bind(now_ms())
+    .bind(id_or_prefix)
+    .bind(id_or_prefix)
+    .execute(db)
+    .await?;
+    Ok(r.rows_affected() > 0)
+}
+
+/// (id, tenant, name, prefix, revoked) for `vsynth keys list`.
+pub async fn list(db: &Db) -> Result<Vec<(String, String, String, String, bool)>, sqlx::Error> {
+    let rows: Vec<(String, String, String, String, Option<i64>)> = sqlx::query_as(
+        "SELECT id, tenant_id, name, prefix, revoked_at FROM api_keys ORDER BY created_at",
+    )
+    .fetch_all(db)
+    .await?;
+    Ok(rows
+        .into_iter()
+        .map(|(a, b, c, d, e)| (a, b, c, d, e.is_some()))
+        .collect())
+}

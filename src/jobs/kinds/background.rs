@@ -1,0 +1,75 @@
+//! `background.median`: per-pixel temporal median background of a static camera.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use vsynth_core::background::{temporal_median, MedianParams};
+
+use super::parse_params;
+use crate::error::ApiError;
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
+
+/// Params of `background.median`.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MedianJobParams {
+    /// Use every `step`-th frame (default 1).
+    #[serde(default = "one")]
+    pub step: u64,
+    /// Use at most this many frames after subsampling.
+    #[serde(default)]
+    pub max_frames: Option<u64>,
+}
+
+fn one() -> u64 {
+    1
+}
+
+pub struct Median;
+
+impl JobKind for Median {
+    fn name(&self) -> &'static str {
+        "background.median"
+    }
+    fn summary(&self) -> &'static str {
+        "Static background of a fixed-camera video as the exact per-pixel temporal median (thesis §2.3.1.1)."
+    }
+    fn inputs(&self) -> &'static [InputSpec] {
+        &[InputSpec {
+            name: "video",
+            kind: InputKind::Video,
+            required: true,
+        }]
+    }
+    fn validate(&self, params: &Value, inputs: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
+        let p: MedianJobParams = parse_params(params)?;
+        if p.step == 0 || p.step > 100_000 {
+            return Err(ApiError::validation("params.step", format!("step must be in 1..=100000, got {}", p.step)));
+        }
+        if p.max_frames == Some(0) {
+            return Err(ApiError::validation("params.max_frames", "max_frames must be at least 1"));
+        }
+        if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
+            if p.step >= v.frame_count.max(1) && v.frame_count > 1 {
+                return Err(ApiError::validation(
+                    "params.step",
+                    format!("step {} leaves only one of the video's {} frames", p.step, v.frame_count),
+                ));
+            }
+        }
+        Ok(serde_json::to_value(p).unwrap_or_default())
+    }
+    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
+        let p: MedianJobParams = ctx.params()?;
+        let mut src = ctx.open_video("video")?;
+        let params = MedianParams {
+            step: p.step,
+            max_frames: p.max_frames,
+            ..MedianParams::default()
+        };
+        let bg = temporal_median(src.as_mut(), &params, ctx.progress)?;
+        ctx.add_png_output("background", &bg)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,28 @@
+//! The built-in job kinds.
+
+mod background;
+mod media;
+
+use std::sync::Arc;
+
+use super::JobKind;
+
+pub fn all() -> Vec<Arc<dyn JobKind>> {
+    vec![
+        Arc::new(media::Probe),
+        Arc::new(media::Transcode),
+        Arc::new(background::Median),
+    ]
+}
+
+/// Parse params into `T` (unknown fields rejected), reporting `params.<field>` on error.
+pub(crate) fn parse_params<T: serde::de::DeserializeOwned + serde::Serialize>(
+    params: &serde_json::Value,
+) -> Result<T, crate::error::ApiError> {
+    let v = if params.is_null() {
+        serde_json::json!({})
+    } else {
+        params.clone()
+    };
+    crate::extract::from_value(&v, "params")
+}

@@ -1,0 +1,145 @@
+//! Job kinds and the machinery that runs them.
+//!
+//! A job kind is a thin adapter: it validates its params at submission, and at
+//! run time reads its inputs through a [`JobContext`], calls an algorithm crate
+//! with the context's progress handle, and stages its outputs. The runner
+//! publishes staged outputs atomically with the job's success.
+
+pub mod context;
+pub mod kinds;
+pub mod progress;
+pub mod runner;
+pub mod webhooks;
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use serde_json::Value;
+use vsynth_core::CoreError;
+
+pub use context::{InputFile, JobContext};
+
+/// What kind of asset an input must be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputKind {
+    /// Anything with frames: a video, an image sequence or a single image.
+    Video,
+    /// A JSON or text document (annotations, motion capture).
+    Document,
+}
+
+/// One named input of a job kind.
+#[derive(Debug, Clone, Copy)]
+pub struct InputSpec {
+    pub name: &'static str,
+    pub kind: InputKind,
+    pub required: bool,
+}
+
+/// Why a job attempt did not succeed.
+#[derive(Debug, thiserror::Error)]
+pub enum JobFailure {
+    #[error("canceled")]
+    Canceled,
+    /// The inputs or params are unusable; retrying will not help.
+    #[error("{detail}")]
+    Invalid { detail: String, field: Option<String> },
+    /// A required tool (ffmpeg) is missing.
+    #[error("{0}")]
+    Dependency(String),
+    /// An unexpected failure (I/O, bug); logged in full, shown briefly.
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl JobFailure {
+    pub fn invalid(field: impl Into<String>, detail: impl Into<String>) -> Self {
+        JobFailure::Invalid {
+            detail: detail.into(),
+            field: Some(field.into()),
+        }
+    }
+
+    /// The error document stored with a failed job.
+    pub fn to_json(&self) -> Value {
+        let (kind, field) = match self {
+            JobFailure::Canceled => ("canceled", None),
+            JobFailure::Invalid { field, .. } => ("invalid-input", field.clone()),
+            JobFailure::Dependency(_) => ("dependency-missing", None),
+            JobFailure::Internal(_) => ("internal", None),
+        };
+        let mut v = serde_json::json!({
+            "type": crate::error::problem_type(kind),
+            "detail": self.to_string(),
+        });
+        if let Some(f) = field {
+            v["field"] = Value::String(f);
+        }
+        v
+    }
+}
+
+impl From<CoreError> for JobFailure {
+    fn from(e: CoreError) -> Self {
+        match e {
+            CoreError::Canceled => JobFailure::Canceled,
+            CoreError::FfmpegMissing => JobFailure::Dependency(e.to_string()),
+            CoreError::Io(io) => JobFailure::Internal(format!("i/o error: {io}")),
+            CoreError::InvalidInput { ref field, .. } => JobFailure::Invalid {
+                field: Some(field.clone()),
+                detail: e.to_string(),
+            },
+            other => JobFailure::Invalid {
+                detail: other.to_string(),
+                field: None,
+            },
+        }
+    }
+}
+
+impl From<std::io::Error> for JobFailure {
+    fn from(e: std::io::Error) -> Self {
+        JobFailure::Internal(format!("i/o error: {e}"))
+    }
+}
+
+/// A job kind: validation at submission, execution on the CPU pool.
+pub trait JobKind: Send + Sync + 'static {
+    /// The kind's name, e.g. `background.median`.
+    fn name(&self) -> &'static str;
+    /// One line for the docs.
+    fn summary(&self) -> &'static str;
+    fn inputs(&self) -> &'static [InputSpec];
+    /// Check `params` (and the probed inputs) at submission and return them
+    /// normalised with defaults filled in. Errors name the field as `params.x`.
+    fn validate(
+        &self,
+        params: &Value,
+        inputs: &BTreeMap<String, InputFile>,
+    ) -> Result<Value, crate::error::ApiError>;
+    /// Run the job. Long work must call `ctx.progress` often (≤ ~100 ms apart).
+    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure>;
+}
+
+/// All job kinds this build knows, by name.
+pub struct Registry {
+    kinds: BTreeMap<&'static str, Arc<dyn JobKind>>,
+}
+
+impl Registry {
+    pub fn builtin() -> Self {
+        let mut kinds: BTreeMap<&'static str, Arc<dyn JobKind>> = BTreeMap::new();
+        for k in kinds::all() {
+            kinds.insert(k.name(), k);
+        }
+        Self { kinds }
+    }
+
+    pub fn get(&self, name: &str) -> Option<Arc<dyn JobKind>> {
+        self.kinds.get(name).cloned()
+    }
+
+    pub fn names(&self) -> Vec<&'static str> {
+        self.kinds.keys().copied().collect()
+    }
+}

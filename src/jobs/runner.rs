@@ -1,0 +1,255 @@
+//! The in-process worker: claims jobs from the database queue with a lease,
+//! runs them on a dedicated rayon pool (never on tokio's threads), heartbeats,
+//! persists progress, honours cancellation and publishes outputs atomically.
+
+use std::collections::BTreeMap;
+use std::panic::AssertUnwindSafe;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tokio::sync::{oneshot, Semaphore};
+use vsynth_core::video::VideoInfo;
+
+use super::context::{InputFile, StagedOutput};
+use super::progress::RunProgress;
+use super::{JobContext, JobFailure};
+use crate::db::jobs::{self as jobdb, JobRow, PublishedOutput};
+use crate::state::AppState;
+
+/// Build the CPU pool for jobs. Its threads run at a lower scheduling priority
+/// so the API stays responsive while every core is busy with jobs.
+pub fn build_pool(threads: usize) -> std::io::Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("vsynth-job-{i}"))
+        .start_handler(|_| lower_thread_priority())
+        .build()
+        .map_err(std::io::Error::other)
+}
+
+fn lower_thread_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: plain syscalls on the calling thread; on Linux the nice value is per thread.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
+}
+
+/// Claim and run jobs until the process exits.
+pub async fn run(state: AppState, pool: Arc<rayon::ThreadPool>) {
+    let slots = Arc::new(Semaphore::new(state.settings.workers));
+    let lease_ms = state.settings.lease.as_millis() as i64;
+    loop {
+        let Ok(permit) = slots.clone().acquire_owned().await else {
+            return;
+        };
+        match jobdb::claim(&state.db, &state.worker_id, lease_ms).await {
+            Ok(Some(job)) => {
+                state.job_changed(&job.id);
+                let (state, pool) = (state.clone(), pool.clone());
+                tokio::spawn(async move {
+                    execute(state, pool, job).await;
+                    drop(permit);
+                });
+            }
+            Ok(None) => {
+                drop(permit);
+                tokio::select! {
+                    _ = state.queue_wake.notified() => {}
+                    _ = tokio::time::sleep(Duration::from_secs(1)) => {}
+                }
+            }
+            Err(e) => {
+                drop(permit);
+                tracing::warn!(error = %e, "claiming a job failed; retrying");
+                tokio::time::sleep(Duration::from_millis(500)).await;
+            }
+        }
+    }
+}
+
+/// Periodically re-queue jobs whose worker stopped heartbeating.
+pub async fn reaper(state: AppState) {
+    let every = (state.settings.lease / 3).max(Duration::from_millis(500));
+    loop {
+        tokio::time::sleep(every).await;
+        match jobdb::recover(&state.db, false).await {
+            Ok(ids) if !ids.is_empty() => {
+                tracing::warn!(?ids, "recovered jobs with expired leases");
+                for id in &ids {
+                    state.job_changed(id);
+                }
+                state.queue_wake.notify_one();
+            }
+            Ok(_) => {}
+            Err(e) => tracing::warn!(error = %e, "lease recovery failed"),
+        }
+    }
+}
+
+type RunResult = (Result<(), JobFailure>, Vec<StagedOutput>);
+
+async fn execute(state: AppState, pool: Arc<rayon::ThreadPool>, job: JobRow) {
+    let started = Instant::now();
+    let progress = Arc::new(RunProgress::default());
+    if let Ok(mut m) = state.running.lock() {
+        m.insert(job.id.clone(), progress.clone());
+    }
+    let staging = state.blobs.temp_path(&format!("job-{}-{}", job.id, job.attempts));
+    let outcome = run_attempt(&state, &pool, &job, progress.clone(), &staging).await;
+    if let Ok(mut m) = state.running.lock() {
+        m.remove(&job.id);
+    }
+    let status = finish(&state, &job, &progress, outcome).await;
+    let _ = tokio::fs::remove_dir_all(&staging).await;
+    state
+        .metrics
+        .observe_job(&job.kind, status, started.elapsed().as_secs_f64());
+    state.job_changed(&job.id);
+}
+
+/// Run one attempt, heartbeating and persisting progress until it ends.
+async fn run_attempt(
+    state: &AppState,
+    pool: &rayon::ThreadPool,
+    job: &JobRow,
+    progress: Arc<RunProgress>,
+    staging: &std::path::Path,
+) -> Result<RunResult, JobFailure> {
+    let kind = state
+        .kinds
+        .get(&job.kind)
+        .ok_or_else(|| JobFailure::Invalid {
+            detail: format!("unknown job kind `{}`", job.kind),
+            field: Some("kind".into()),
+        })?;
+    let mut inputs: BTreeMap<String, InputFile> = serde_json::from_str(&job.inputs)
+        .map_err(|e| JobFailure::Internal(format!("stored inputs unreadable: {e}")))?;
+    for input in inputs.values_mut() {
+        input.path = state.blobs.path(&input.sha256);
+        input.cache_dir = state.blobs.cache_dir(&input.sha256);
+        if !input.path.is_file() {
+            return Err(JobFailure::Invalid {
+                detail: format!("input asset {:?} is no longer stored", input.asset_id),
+                field: Some("inputs".into()),
+            });
+        }
+    }
+    let params = job.params_json();
+    let media = state.settings.media.clone();
+    let staging = staging.to_path_buf();
+    let (tx, mut rx) = oneshot::channel::<RunResult>();
+    let p = progress.clone();
+    pool.spawn(move || {
+        let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
+            let mut ctx = JobContext::new(inputs, params, media, p.as_ref(), staging)?;
+            let r = kind.run(&mut ctx);
+            Ok::<_, JobFailure>((r, ctx.into_outputs()))
+        }));
+        let out = match result {
+            Ok(Ok(v)) => v,
+            Ok(Err(e)) => (Err(e), vec![]),
+            Err(panic) => {
+                let msg = panic
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "panic".into());
+                tracing::error!(panic = %msg, "job panicked");
+                (Err(JobFailure::Internal("the job crashed; this is a bug and has been logged".into())), vec![])
+            }
+        };
+        let _ = tx.send(out);
+    });
+
+    let lease_ms = state.settings.lease.as_millis() as i64;
+    let mut progress_tick = tokio::time::interval(Duration::from_millis(200));
+    let mut heartbeat = tokio::time::interval((state.settings.lease / 3).max(Duration::from_millis(200)));
+    loop {
+        tokio::select! {
+            r = &mut rx => return r.map_err(|_| JobFailure::Internal("the job's worker thread vanished".into())),
+            _ = progress_tick.tick() => {
+                if let Some((stage, fraction, message)) = progress.take_update() {
+                    if let Ok(true) = jobdb::set_progress(&state.db, &job.id, &state.worker_id, &stage, fraction, &message).await {
+                        state.job_changed(&job.id);
+                    }
+                }
+            }
+            _ = heartbeat.tick() => {
+                match jobdb::heartbeat(&state.db, &job.id, &state.worker_id, lease_ms).await {
+                    Ok(Some(true)) => progress.cancel(),
+                    Ok(Some(false)) => {}
+                    Ok(None) => {
+                        // Someone else owns the job now (our lease expired): stop and publish nothing.
+                        tracing::warn!(job = %job.id, "lease lost; abandoning attempt");
+                        progress.cancel();
+                    }
+                    Err(e) => tracing::warn!(error = %e, "heartbeat failed"),
+                }
+            }
+        }
+    }
+}
+
+/// Record the attempt's outcome; returns the final status.
+async fn finish(
+    state: &AppState,
+    job: &JobRow,
+    progress: &RunProgress,
+    outcome: Result<RunResult, JobFailure>,
+) -> &'static str {
+    let warnings = progress.warnings();
+    let result = match outcome {
+        Ok((Ok(()), outputs)) => publish(state, job, outputs, &warnings).await,
+        Ok((Err(e), _)) | Err(e) => Err(e),
+    };
+    let (status, written) = match result {
+        Ok(true) => ("succeeded", true),
+        Ok(false) => ("lost", false),
+        Err(e) => {
+            let status = if matches!(e, JobFailure::Canceled) { "canceled" } else { "failed" };
+            if let JobFailure::Internal(msg) = &e {
+                tracing::error!(job = %job.id, kind = %job.kind, error = %msg, "job failed");
+            }
+            let written = jobdb::finish_unsuccessfully(&state.db, &job.id, &state.worker_id, status, &e.to_json(), &warnings)
+                .await
+                .unwrap_or(false);
+            (status, written)
+        }
+    };
+    if written && job.webhook.is_some() {
+        super::webhooks::enqueue(state, &job.id).await;
+    }
+    status
+}
+
+/// Move staged outputs into the blob store, then publish them with the job's success.
+async fn publish(
+    state: &AppState,
+    job: &JobRow,
+    outputs: Vec<StagedOutput>,
+    warnings: &[String],
+) -> Result<bool, JobFailure> {
+    let blobs = state.blobs.clone();
+    let published = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<PublishedOutput>> {
+        outputs
+            .into_iter()
+            .map(|o| {
+                let (sha, bytes) = blobs.ingest_file(&o.path)?;
+                Ok(PublishedOutput {
+                    name: o.name,
+                    media_type: o.media_type,
+                    sha256: sha,
+                    bytes,
+                    video: o.video.as_ref().and_then(|v: &VideoInfo| serde_json::to_string(v).ok()),
+                })
+            })
+            .collect()
+    })
+    .await
+    .map_err(|e| JobFailure::Internal(e.to_string()))??;
+    jobdb::succeed(&state.db, &job.id, &state.worker_id, &published, warnings)
+        .await
+        .map_err(|e| JobFailure::Internal(format!("publishing outputs: {e}")))
+}

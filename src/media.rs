@@ -1,0 +1,154 @@
+//! Glue between uploads and the core media readers: classify a media type,
+//! probe a finished upload, and turn it into an asset without losing anything.
+
+use std::path::{Path, PathBuf};
+
+use vsynth_core::video::{self, MediaLimits, VideoInfo};
+use vsynth_core::CoreError;
+
+use crate::db::assets::{self, AssetRow, NewAsset};
+use crate::error::ApiError;
+use crate::state::AppState;
+
+/// How an upload with a given Content-Type is treated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UploadClass {
+    /// Something with frames; probed at upload.
+    Media,
+    /// A JSON document; must parse.
+    Json,
+    /// A text document (BVH, ASF/AMC motion capture, CSV).
+    Text,
+}
+
+/// Media types accepted for upload.
+pub const ACCEPTED: &str = "video/*, image/png, image/jpeg, application/zip, application/x-tar, application/octet-stream, application/json, text/plain";
+
+pub fn classify(content_type: &str) -> Result<(UploadClass, String), ApiError> {
+    let essence = content_type.split(';').next().unwrap_or("").trim().to_ascii_lowercase();
+    let class = match essence.as_str() {
+        e if e.starts_with("video/") => UploadClass::Media,
+        "image/png" | "image/jpeg" | "application/zip" | "application/x-zip-compressed"
+        | "application/x-tar" | "application/octet-stream" | "application/x-yuv4mpeg" => UploadClass::Media,
+        "application/json" => UploadClass::Json,
+        "text/plain" | "application/x-bvh" | "text/x-bvh" | "text/csv" => UploadClass::Text,
+        "" => {
+            return Err(ApiError::UnsupportedMediaType(format!(
+                "a Content-Type header is required; accepted: {ACCEPTED}"
+            )))
+        }
+        other => {
+            return Err(ApiError::UnsupportedMediaType(format!(
+                "Content-Type `{other}` is not accepted; accepted: {ACCEPTED}"
+            )))
+        }
+    };
+    Ok((class, essence))
+}
+
+/// Map a core media error to the problem a client sees.
+pub fn media_problem(e: CoreError) -> ApiError {
+    match e {
+        CoreError::FfmpegMissing => ApiError::DependencyMissing(e.to_string()),
+        CoreError::Io(io) => ApiError::from(io),
+        CoreError::LimitExceeded { .. } => ApiError::UnprocessableMedia(e.to_string()),
+        CoreError::FrameOutOfRange { .. } => ApiError::NotFound(e.to_string()),
+        CoreError::InvalidInput { field, .. } => ApiError::validation(field, "invalid media"),
+        other => ApiError::UnprocessableMedia(other.to_string()),
+    }
+}
+
+fn probe_blocking(path: &Path, class: UploadClass, limits: &MediaLimits) -> Result<Option<VideoInfo>, ApiError> {
+    match class {
+        UploadClass::Media => video::probe(path, limits).map(Some).map_err(media_problem),
+        UploadClass::Json => {
+            let f = std::fs::File::open(path)?;
+            // Parse without building a value, with serde_json's recursion limit guarding depth.
+            let mut de = serde_json::Deserializer::from_reader(std::io::BufReader::new(f));
+            <serde::de::IgnoredAny as serde::Deserialize>::deserialize(&mut de)
+                .and_then(|_| de.end())
+                .map_err(|e| ApiError::validation("body", format!("the body is not valid JSON: {e}")))?;
+            Ok(None)
+        }
+        UploadClass::Text => {
+            let bytes = std::fs::read(path)?;
+            std::str::from_utf8(&bytes)
+                .map_err(|_| ApiError::validation("body", "a text/plain upload must be UTF-8"))?;
+            Ok(None)
+        }
+    }
+}
+
+/// Probe a finished temporary file and store it as an asset. On any failure the
+/// temporary file is removed and nothing else changes.
+pub async fn ingest_asset(
+    state: &AppState,
+    tenant_id: &str,
+    tmp: PathBuf,
+    sha: Option<String>,
+    class: UploadClass,
+    media_type: &str,
+    filename: Option<&str>,
+) -> Result<AssetRow, ApiError> {
+    let limits = state.settings.media.clone();
+    let blobs = state.blobs.clone();
+    let tmp2 = tmp.clone();
+    let result = tokio::task::spawn_blocking(move || -> Result<(String, u64, Option<VideoInfo>), ApiError> {
+        let video = probe_blocking(&tmp2, class, &limits)?;
+        let (sha, bytes) = match sha {
+            Some(s) => {
+                let bytes = std::fs::metadata(&tmp2)?.len();
+                blobs.ingest(&tmp2, &s)?;
+                (s, bytes)
+            }
+            None => blobs.ingest_file(&tmp2)?,
+        };
+        Ok((sha, bytes, video))
+    })
+    .await
+    .map_err(ApiError::internal)?;
+    let (sha, bytes, video) = match result {
+        Ok(v) => v,
+        Err(e) => {
+            let _ = tokio::fs::remove_file(&tmp).await;
+            return Err(e);
+        }
+    };
+    let kind = if video.is_some() { "video" } else { "document" };
+    let row = assets::insert(
+        &state.db,
+        NewAsset {
+            tenant_id,
+            sha256: &sha,
+            bytes,
+            media_type,
+            filename,
+            kind,
+            video: video.as_ref(),
+        },
+    )
+    .await?;
+    Ok(row)
+}
+
+/// Decode frame `n` of a stored blob and encode it as PNG.
+pub async fn frame_png(state: &AppState, sha: &str, n: u64) -> Result<Vec<u8>, ApiError> {
+    let path = state.blobs.path(sha);
+    let cache = state.blobs.cache_dir(sha);
+    let limits = state.settings.media.clone();
+    tokio::task::spawn_blocking(move || -> Result<Vec<u8>, ApiError> {
+        let mut src = video::open(&path, &limits, &cache).map_err(media_problem)?;
+        let count = src.info().frame_count;
+        if n >= count {
+            return Err(ApiError::NotFound(format!("frame {n} (the video has {count} frames)")));
+        }
+        let frame = src.frame(n).map_err(media_problem)?;
+        let mut out = Vec::new();
+        frame
+            .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
+            .map_err(ApiError::internal)?;
+        Ok(out)
+    })
+    .await
+    .map_err(ApiError::internal)?
+}

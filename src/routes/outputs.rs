@@ -1,0 +1,112 @@
+//! `/v1/jobs/{id}/outputs/...`: job outputs with Range and ETag support;
+//! video outputs also as single PNG frames and converted to MP4, Y4M or a ZIP of PNGs.
+
+use axum::extract::State;
+use axum::http::HeaderMap;
+use axum::response::Response;
+use serde::Deserialize;
+use utoipa::IntoParams;
+use utoipa_axum::{router::OpenApiRouter, routes};
+use vsynth_core::video::{self, OutputFormat, TranscodeParams};
+use vsynth_core::NoProgress;
+
+use crate::db::jobs::{self as jobdb, OutputRow};
+use crate::error::{ApiError, ApiResult, Problem};
+use crate::extract::{ApiPath, ApiQuery, Tenant};
+use crate::media::media_problem;
+use crate::state::AppState;
+
+pub fn router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(get_output))
+        .routes(routes!(get_output_frame))
+}
+
+async fn load(state: &AppState, tenant: &Tenant, id: &str, name: &str) -> ApiResult<OutputRow> {
+    jobdb::get(&state.db, &tenant.tenant_id, id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
+    jobdb::output(&state.db, id, name)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("output `{name}` of job {id}")))
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+pub struct OutputQuery {
+    /// For video outputs: `mp4` (H.264), `y4m` or `zip` (PNG frames). Default: as stored.
+    #[param(value_type = Option<String>)]
+    pub format: Option<OutputFormat>,
+}
+
+/// Download an output. Supports `Range` (206) and `ETag`/`If-None-Match` (304).
+#[utoipa::path(get, path = "/v1/jobs/{id}/outputs/{name}", tag = "outputs",
+    params(("id" = String, Path), ("name" = String, Path), OutputQuery, ("Range" = Option<String>, Header)),
+    responses((status = 200, description = "The output bytes"), (status = 206, description = "Partial content"),
+        (status = 304, description = "Unchanged"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 416, body = Problem, content_type = "application/problem+json")),
+    security(("bearer" = [])))]
+async fn get_output(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    ApiPath((id, name)): ApiPath<(String, String)>,
+    ApiQuery(q): ApiQuery<OutputQuery>,
+    headers: HeaderMap,
+) -> ApiResult<Response> {
+    let out = load(&state, &tenant, &id, &name).await?;
+    let Some(format) = q.format else {
+        let path = state.blobs.path(&out.sha256);
+        return crate::serve_file::serve(&path, &out.media_type, &format!("\"{}\"", out.sha256), &headers, None).await;
+    };
+    if out.video.is_none() {
+        return Err(ApiError::validation("format", format!("output `{name}` is not a video")));
+    }
+    let ext = match format {
+        OutputFormat::Mp4 => "mp4",
+        OutputFormat::Y4m => "y4m",
+        OutputFormat::Zip => "zip",
+    };
+    let derived = state.blobs.cache_dir(&out.sha256).join(format!("as.{ext}"));
+    if !derived.is_file() {
+        let src_path = state.blobs.path(&out.sha256);
+        let cache = state.blobs.cache_dir(&out.sha256);
+        let tmp = state.blobs.temp_path(&format!("derived.{ext}"));
+        let limits = state.settings.media.clone();
+        let dst = derived.clone();
+        tokio::task::spawn_blocking(move || -> ApiResult<()> {
+            let mut src = video::open(&src_path, &limits, &cache).map_err(media_problem)?;
+            let r = video::transcode(src.as_mut(), &tmp, format, &TranscodeParams::default(), &limits, &NoProgress);
+            if let Err(e) = r {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(media_problem(e));
+            }
+            std::fs::create_dir_all(dst.parent().unwrap_or(std::path::Path::new(".")))?;
+            std::fs::rename(&tmp, &dst)?;
+            Ok(())
+        })
+        .await
+        .map_err(ApiError::internal)??;
+    }
+    let etag = format!("\"{}.{ext}\"", out.sha256);
+    let file_name = format!("{name}.{ext}");
+    crate::serve_file::serve(&derived, format.media_type(), &etag, &headers, Some(&file_name)).await
+}
+
+/// Frame `n` (0-based) of a video or image output as PNG.
+#[utoipa::path(get, path = "/v1/jobs/{id}/outputs/{name}/frames/{n}", tag = "outputs",
+    params(("id" = String, Path), ("name" = String, Path), ("n" = u64, Path)),
+    responses((status = 200, content_type = "image/png", description = "The frame"),
+        (status = 404, body = Problem, content_type = "application/problem+json")),
+    security(("bearer" = [])))]
+async fn get_output_frame(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    ApiPath((id, name, n)): ApiPath<(String, String, u64)>,
+) -> ApiResult<Response> {
+    let out = load(&state, &tenant, &id, &name).await?;
+    if out.video.is_none() {
+        return Err(ApiError::NotFound(format!("frames of output `{name}` (it is not a video)")));
+    }
+    let png = crate::media::frame_png(&state, &out.sha256, n).await?;
+    super::assets::png_response(png, &format!("\"{}.{n}\"", out.sha256))
+}

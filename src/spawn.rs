@@ -1,0 +1,96 @@
+//! Start a real `vsynth serve` as a child process on an ephemeral port with its
+//! own data dir: used by the integration tests and by `vsynth bench service`.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub struct ServerProcess {
+    pub child: Child,
+    pub port: u16,
+    pub base_url: String,
+    pub key: String,
+    pub data_dir: PathBuf,
+}
+
+/// The API key every spawned server is bootstrapped with.
+pub const TEST_KEY: &str = "vsk_test_bootstrap_key_0123456789abcdef";
+
+impl ServerProcess {
+    /// Start `exe serve` on 127.0.0.1:0 with `data_dir`; waits until it listens.
+    pub fn start(exe: &Path, data_dir: &Path, extra_args: &[&str]) -> std::io::Result<Self> {
+        let mut child = Command::new(exe)
+            .arg("serve")
+            .arg("--bind")
+            .arg("127.0.0.1:0")
+            .arg("--data-dir")
+            .arg(data_dir)
+            .args(extra_args)
+            .env("VSYNTH_BOOTSTRAP_KEY", TEST_KEY)
+            .env("VSYNTH_LOG", std::env::var("VSYNTH_LOG").unwrap_or_else(|_| "warn".into()))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .stdin(Stdio::null())
+            .spawn()?;
+        let stdout = child.stdout.take().ok_or_else(|| std::io::Error::other("no stdout"))?;
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut sent = false;
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if !sent {
+                    if let Some(rest) = line.strip_prefix("vsynth listening on http://") {
+                        let port = rest.rsplit(':').next().and_then(|p| p.trim().parse::<u16>().ok());
+                        let _ = tx.send(port);
+                        sent = true;
+                    }
+                }
+            }
+            if !sent {
+                let _ = tx.send(None);
+            }
+        });
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let port = loop {
+            match rx.recv_timeout(Duration::from_millis(100)) {
+                Ok(Some(p)) => break p,
+                Ok(None) => {
+                    let _ = child.kill();
+                    return Err(std::io::Error::other("server exited before listening"));
+                }
+                Err(_) if Instant::now() > deadline => {
+                    let _ = child.kill();
+                    return Err(std::io::Error::other("server did not start within 60 s"));
+                }
+                Err(_) => {
+                    if let Ok(Some(status)) = child.try_wait() {
+                        return Err(std::io::Error::other(format!("server exited: {status}")));
+                    }
+                }
+            }
+        };
+        Ok(Self {
+            child,
+            port,
+            base_url: format!("http://127.0.0.1:{port}"),
+            key: TEST_KEY.to_string(),
+            data_dir: data_dir.to_path_buf(),
+        })
+    }
+
+    pub fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base_url)
+    }
+
+    /// SIGKILL the server (no graceful shutdown) and reap it.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for ServerProcess {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}

@@ -1,0 +1,153 @@
+//! Shared helpers for the integration tests: a real server child process on an
+//! ephemeral port with a fresh data dir, and small procedural media files.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+use vsynth::spawn::ServerProcess;
+use vsynth_core::video::{self, FrameSource, MediaLimits, OutputFormat};
+use vsynth_scenes::shapes::{ShapesParams, ShapesScene};
+
+pub struct TestServer {
+    pub server: ServerProcess,
+    pub dir: tempfile::TempDir,
+    pub client: reqwest::Client,
+}
+
+pub fn exe() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_vsynth"))
+}
+
+impl TestServer {
+    pub fn start() -> Self {
+        Self::start_with(&[])
+    }
+
+    pub fn start_with(args: &[&str]) -> Self {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let server = ServerProcess::start(&exe(), &dir.path().join("data"), args).expect("server starts");
+        Self {
+            server,
+            dir,
+            client: reqwest::Client::new(),
+        }
+    }
+
+    /// Restart on the same data dir (after a kill).
+    pub fn restart(&mut self, args: &[&str]) {
+        self.server.kill();
+        self.server = ServerProcess::start(&exe(), &self.server.data_dir.clone(), args).expect("server restarts");
+    }
+
+    pub fn url(&self, path: &str) -> String {
+        self.server.url(path)
+    }
+
+    pub fn auth(&self) -> String {
+        format!("Bearer {}", self.server.key)
+    }
+
+    pub fn get(&self, path: &str) -> reqwest::RequestBuilder {
+        self.client.get(self.url(path)).header("authorization", self.auth())
+    }
+
+    pub fn post(&self, path: &str) -> reqwest::RequestBuilder {
+        self.client.post(self.url(path)).header("authorization", self.auth())
+    }
+
+    pub async fn upload(&self, path: &Path, content_type: &str) -> reqwest::Response {
+        let bytes = std::fs::read(path).expect("read fixture");
+        self.post("/v1/assets")
+            .header("content-type", content_type)
+            .body(bytes)
+            .send()
+            .await
+            .expect("upload request")
+    }
+
+    pub async fn upload_ok(&self, path: &Path, content_type: &str) -> Value {
+        let r = self.upload(path, content_type).await;
+        let status = r.status();
+        let body: Value = r.json().await.expect("json");
+        assert_eq!(status, 201, "upload failed: {body}");
+        body
+    }
+
+    pub async fn submit(&self, body: Value) -> (u16, Value) {
+        let r = self.post("/v1/jobs").json(&body).send().await.expect("submit");
+        let s = r.status().as_u16();
+        (s, r.json().await.expect("json"))
+    }
+
+    /// Poll until the job is terminal (long-polling), or panic after `timeout`.
+    pub async fn wait_done(&self, id: &str, timeout: Duration) -> Value {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let job: Value = self
+                .get(&format!("/v1/jobs/{id}?wait=5"))
+                .send()
+                .await
+                .expect("get job")
+                .json()
+                .await
+                .expect("json");
+            let status = job["status"].as_str().unwrap_or("");
+            if ["succeeded", "failed", "canceled"].contains(&status) {
+                return job;
+            }
+            assert!(Instant::now() < deadline, "job {id} did not finish: {job}");
+        }
+    }
+
+    /// Poll until the job is running.
+    pub async fn wait_running(&self, id: &str, timeout: Duration) -> Value {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let job: Value = self.get(&format!("/v1/jobs/{id}")).send().await.unwrap().json().await.unwrap();
+            if job["status"] == "running" && job["progress"]["fraction"].as_f64().unwrap_or(0.0) > 0.0 {
+                return job;
+            }
+            assert!(Instant::now() < deadline, "job {id} never ran: {job}");
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+}
+
+/// A small static-camera clip with an exactly known background.
+pub fn shapes_scene(width: u32, height: u32, frames: u64) -> ShapesScene {
+    ShapesScene::new(&ShapesParams {
+        width,
+        height,
+        frames,
+        noise_sigma: 0.0,
+        ..ShapesParams::default()
+    })
+}
+
+pub fn write_video(src: &mut dyn FrameSource, path: &Path, format: OutputFormat) {
+    let info = src.info().clone();
+    let limits = MediaLimits::default();
+    let mut w = video::create_writer(path, format, info.width, info.height, info.fps, &limits).expect("writer");
+    for i in 0..info.frame_count {
+        w.push(&src.frame(i).expect("frame")).expect("push");
+    }
+    w.finish().expect("finish");
+}
+
+pub fn ffmpeg_available() -> bool {
+    let ok = video::ffmpeg_available(&MediaLimits::default());
+    if !ok {
+        eprintln!("notice: ffmpeg is not installed; skipping the MP4 parts of this test");
+    }
+    ok
+}
+
+pub fn problem_type(body: &Value) -> &str {
+    body["type"].as_str().unwrap_or("").rsplit('/').next().unwrap_or("")
+}
+
+pub fn median_job(asset: &str) -> Value {
+    json!({"kind": "background.median", "inputs": {"video": asset}})
+}
