@@ -40,7 +40,6 @@ pub(crate) fn check_frames(count: u64, limits: &MediaLimits) -> Result<(), CoreE
 }
 
 /// Bytes of one RGB8 frame, with overflow reported as a limit error.
-#[allow(dead_code)] // used by the ffmpeg cache
 pub(crate) fn rgb_frame_bytes(width: u32, height: u32) -> Result<u64, CoreError> {
     u64::from(width)
         .checked_mul(u64::from(height))

@@ -20,7 +20,7 @@ mod image_check;
 mod limits;
 mod mp4_write;
 mod natural;
-pub mod resize;
+mod resize;
 mod sniff;
 mod still;
 mod transcode;
@@ -31,6 +31,8 @@ mod zip_write;
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_ffmpeg;
 
 pub use y4m_write::Y4mChroma;
 
@@ -73,6 +75,9 @@ pub struct MediaLimits {
     pub ffmpeg: PathBuf,
     /// The ffprobe executable.
     pub ffprobe: PathBuf,
+    /// Largest decoded-frame cache one ffmpeg-decoded input may write
+    /// (frames × width × height × 3 bytes), checked before and during decoding.
+    pub max_cache_bytes: u64,
 }
 
 impl Default for MediaLimits {
@@ -84,6 +89,7 @@ impl Default for MediaLimits {
             ffmpeg_timeout: Duration::from_secs(600),
             ffmpeg: PathBuf::from("ffmpeg"),
             ffprobe: PathBuf::from("ffprobe"),
+            max_cache_bytes: 64 << 30,
         }
     }
 }

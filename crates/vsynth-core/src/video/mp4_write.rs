@@ -1,29 +1,121 @@
-//! H.264 MP4 writer through ffmpeg (placeholder).
+//! H.264 MP4 writer: raw RGB frames piped into ffmpeg/libx264.
+//!
+//! Odd sizes are padded to even (yuv420p needs it) with
+//! `pad=ceil(iw/2)*2:ceil(ih/2)*2`; `-movflags +faststart` puts the index
+//! first so the file streams. Quality is `-crf 18` (visually lossless for
+//! our procedural and camera content). ffmpeg writes a temporary file that
+//! [`FrameSink::finish`] renames into place once ffmpeg exits cleanly; the
+//! whole encode is bounded by [`MediaLimits::ffmpeg_timeout`].
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
+use super::ffmpeg::{ffmpeg_message, spawn, Running};
+use super::y4m_write::fps_ratio;
 use super::{FrameSink, MediaLimits};
 use crate::{CoreError, Frame};
 
-pub(crate) struct Mp4Writer;
+pub(crate) struct Mp4Writer {
+    run: Option<Running>,
+    tmp: Option<tempfile::TempPath>,
+    path: PathBuf,
+    width: u32,
+    height: u32,
+}
 
 impl Mp4Writer {
     pub(crate) fn create(
-        _path: &Path,
-        _w: u32,
-        _h: u32,
-        _fps: f64,
-        _limits: &MediaLimits,
+        path: &Path,
+        width: u32,
+        height: u32,
+        fps: f64,
+        limits: &MediaLimits,
     ) -> Result<Self, CoreError> {
-        Err(CoreError::FfmpegMissing)
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        let tmp = tempfile::Builder::new()
+            .prefix(".vsynth-write-")
+            .suffix(".mp4")
+            .tempfile_in(dir)?
+            .into_temp_path();
+        let (n, d) = fps_ratio(fps);
+        let mut cmd = Command::new(&limits.ffmpeg);
+        cmd.args(["-nostdin", "-v", "error", "-y"])
+            .args(["-f", "rawvideo", "-pix_fmt", "rgb24"])
+            .args([
+                "-s",
+                &format!("{width}x{height}"),
+                "-r",
+                &format!("{n}/{d}"),
+            ])
+            .args(["-i", "pipe:0"])
+            .args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
+            .args([
+                "-c:v", "libx264", "-preset", "veryfast", "-crf", "18", "-pix_fmt", "yuv420p",
+            ])
+            .args(["-movflags", "+faststart", "-f", "mp4"])
+            .arg(tmp.as_os_str());
+        let run = spawn(cmd, limits.ffmpeg_timeout, true)?;
+        Ok(Self {
+            run: Some(run),
+            tmp: Some(tmp),
+            path: path.to_path_buf(),
+            width,
+            height,
+        })
+    }
+
+    /// ffmpeg's own account of a failure (it closed the pipe, or exited non-zero).
+    fn failure(&mut self, fallback: &str) -> CoreError {
+        match self.run.take().map(Running::wait) {
+            Some(Ok(done)) => CoreError::Io(std::io::Error::other(format!(
+                "ffmpeg encode failed: {}",
+                ffmpeg_message(&done.stderr, fallback)
+            ))),
+            Some(Err(e)) => e,
+            None => CoreError::Io(std::io::Error::other(fallback.to_string())),
+        }
     }
 }
 
 impl FrameSink for Mp4Writer {
-    fn push(&mut self, _frame: &Frame) -> Result<(), CoreError> {
-        Err(CoreError::FfmpegMissing)
+    fn push(&mut self, frame: &Frame) -> Result<(), CoreError> {
+        if frame.dimensions() != (self.width, self.height) {
+            return Err(CoreError::invalid(
+                "frame",
+                format!("{}x{}", self.width, self.height),
+                format!("{}x{}", frame.width(), frame.height()),
+            ));
+        }
+        let res = match self.run.as_mut() {
+            Some(run) => run.write_stdin(frame.as_raw()),
+            None => {
+                return Err(CoreError::Io(std::io::Error::other(
+                    "the encoder already failed",
+                )))
+            }
+        };
+        res.map_err(|e| self.failure(&e.to_string()))
     }
-    fn finish(self: Box<Self>) -> Result<(), CoreError> {
-        Err(CoreError::FfmpegMissing)
+
+    fn finish(mut self: Box<Self>) -> Result<(), CoreError> {
+        let run = self
+            .run
+            .take()
+            .ok_or_else(|| CoreError::Io(std::io::Error::other("the encoder already failed")))?;
+        let done = run.wait()?;
+        if !done.status.success() {
+            return Err(CoreError::Io(std::io::Error::other(format!(
+                "ffmpeg encode failed: {}",
+                ffmpeg_message(&done.stderr, "no message")
+            ))));
+        }
+        if let Some(tmp) = self.tmp.take() {
+            tmp.persist(&self.path)
+                .map_err(|e| CoreError::Io(e.error))?;
+        }
+        Ok(())
     }
 }

@@ -35,7 +35,6 @@ pub(crate) fn sniff_bytes(head: &[u8]) -> MediaFormat {
 
 /// True when the head looks like text (a playlist, a concat list, HTML...):
 /// such files go to no demuxer, so ffmpeg never follows paths they name.
-#[allow(dead_code)] // used by the ffmpeg probe
 pub(crate) fn looks_like_text(head: &[u8]) -> bool {
     if head.is_empty() {
         return false;

@@ -1,0 +1,317 @@
+//! Tests of the ffmpeg paths (probe, cached decode, MP4 writer, transcode).
+//! Each test prints a notice and passes when ffmpeg is not installed.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use super::tests::clip;
+use super::*;
+use crate::NoProgress;
+
+fn have_ffmpeg() -> bool {
+    let ok = ffmpeg_available(&MediaLimits::default());
+    if !ok {
+        eprintln!("NOTICE: ffmpeg/ffprobe not found; skipping ffmpeg test");
+    }
+    ok
+}
+
+/// Smooth moving content that H.264 keeps close to the original.
+fn smooth_clip(n: usize, w: u32, h: u32) -> Vec<Frame> {
+    (0..n)
+        .map(|i| {
+            Frame::from_fn(w, h, |x, y| {
+                let t = i as f32 * 0.2;
+                let fx = x as f32 / w as f32;
+                let fy = y as f32 / h as f32;
+                image::Rgb([
+                    (128.0 + 100.0 * (6.0 * fx + t).sin()) as u8,
+                    (128.0 + 100.0 * (4.0 * fy - t).cos()) as u8,
+                    (60.0 + 150.0 * fx * fy) as u8,
+                ])
+            })
+        })
+        .collect()
+}
+
+fn write_mp4(path: &Path, frames: &[Frame], fps: f64) {
+    let (w, h) = frames[0].dimensions();
+    let mut sink =
+        create_writer(path, OutputFormat::Mp4, w, h, fps, &MediaLimits::default()).unwrap();
+    for f in frames {
+        sink.push(f).unwrap();
+    }
+    sink.finish().unwrap();
+}
+
+fn psnr(a: &Frame, b: &Frame) -> f64 {
+    let mse: f64 = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2))
+        .sum::<f64>()
+        / a.as_raw().len() as f64;
+    10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10()
+}
+
+fn dir() -> (tempfile::TempDir, PathBuf) {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().to_path_buf();
+    (d, p)
+}
+
+#[test]
+fn mp4_round_trip_probes_exactly_and_decodes_close_to_the_originals() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let (_d, dir) = dir();
+    let frames = smooth_clip(24, 64, 48);
+    let path = dir.join("clip.mp4");
+    write_mp4(&path, &frames, 12.0);
+    assert_eq!(sniff(&path).unwrap(), MediaFormat::Ffmpeg);
+    let info = probe(&path, &MediaLimits::default()).unwrap();
+    assert_eq!((info.width, info.height, info.frame_count), (64, 48, 24));
+    assert!((info.fps - 12.0).abs() < 1e-9, "{}", info.fps);
+    assert_eq!(info.codec.as_deref(), Some("h264"));
+    assert!(info.container.contains("mp4"), "{}", info.container);
+    let cache = dir.join("cache");
+    let mut src = open(&path, &MediaLimits::default(), &cache).unwrap();
+    assert_eq!(src.info(), &info);
+    let seq: Vec<Frame> = (0..24).map(|i| src.frame(i).unwrap()).collect();
+    for (i, (a, b)) in frames.iter().zip(&seq).enumerate() {
+        let q = psnr(a, b);
+        assert!(q > 32.0, "frame {i}: PSNR {q:.1}");
+    }
+    for i in [23, 0, 11, 11, 5] {
+        assert_eq!(src.frame(i).unwrap(), seq[i as usize]);
+    }
+    assert_eq!(
+        src.frame_rows(7, 10, 5).unwrap(),
+        crop_rows(&seq[7], 10, 5).unwrap()
+    );
+    assert!(matches!(
+        src.frame(24),
+        Err(CoreError::FrameOutOfRange { .. })
+    ));
+    drop(src);
+    // A complete cache is reused: no ffmpeg is needed the second time.
+    let no_ffmpeg = MediaLimits {
+        ffmpeg: "/nonexistent/ffmpeg".into(),
+        ffprobe: "/nonexistent/ffprobe".into(),
+        ..MediaLimits::default()
+    };
+    let mut again = open(&path, &no_ffmpeg, &cache).unwrap();
+    assert_eq!(again.frame(11).unwrap(), seq[11]);
+    // A half-written cache (no index) is not trusted.
+    std::fs::remove_file(cache.join("index.json")).unwrap();
+    assert!(matches!(
+        open(&path, &no_ffmpeg, &cache),
+        Err(CoreError::FfmpegMissing)
+    ));
+    assert!(matches!(
+        probe(&path, &no_ffmpeg),
+        Err(CoreError::FfmpegMissing)
+    ));
+}
+
+#[test]
+fn odd_sizes_are_padded_to_even_in_mp4() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let (_d, dir) = dir();
+    let path = dir.join("odd.mp4");
+    write_mp4(&path, &smooth_clip(3, 33, 17), 25.0);
+    let info = probe(&path, &MediaLimits::default()).unwrap();
+    assert_eq!((info.width, info.height, info.frame_count), (34, 18, 3));
+}
+
+#[test]
+fn truncated_mp4_is_corrupt_with_ffmpegs_message() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let (_d, dir) = dir();
+    let path = dir.join("clip.mp4");
+    write_mp4(&path, &smooth_clip(30, 64, 48), 25.0);
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.join("cut.mp4");
+    // faststart puts the index first, so this keeps the index and loses frames.
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let err = probe(&cut, &MediaLimits::default()).unwrap_err();
+    assert!(
+        matches!(&err, CoreError::Corrupt(m) if m.contains("truncated")),
+        "{err}"
+    );
+    assert!(matches!(
+        open(&cut, &MediaLimits::default(), &dir.join("c")),
+        Err(CoreError::Corrupt(_))
+    ));
+    // Cut before the index: ffmpeg cannot parse it at all.
+    std::fs::write(&cut, &bytes[..40]).unwrap();
+    let err = probe(&cut, &MediaLimits::default()).unwrap_err();
+    assert!(
+        matches!(&err, CoreError::Corrupt(m) if !m.is_empty()),
+        "{err}"
+    );
+}
+
+#[test]
+fn playlists_and_concat_lists_are_refused_without_opening_what_they_name() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let (_d, dir) = dir();
+    let target = dir.join("secret.mp4");
+    write_mp4(&target, &smooth_clip(3, 16, 16), 25.0);
+    let m3u = dir.join("list.m3u8");
+    std::fs::write(
+        &m3u,
+        format!(
+            "#EXTM3U\n#EXT-X-TARGETDURATION:1\n#EXTINF:1,\n{}\n#EXT-X-ENDLIST\n",
+            target.display()
+        ),
+    )
+    .unwrap();
+    assert!(matches!(
+        probe(&m3u, &MediaLimits::default()),
+        Err(CoreError::Unsupported(_))
+    ));
+    assert!(open(&m3u, &MediaLimits::default(), &dir.join("c")).is_err());
+    // A NUL byte slips past the text check; the demuxer whitelist still refuses it.
+    let concat = dir.join("list.bin");
+    std::fs::write(
+        &concat,
+        format!("ffconcat version 1.0\nfile '{}'\n\0", target.display()),
+    )
+    .unwrap();
+    let err = probe(&concat, &MediaLimits::default()).unwrap_err();
+    assert!(matches!(err, CoreError::Corrupt(_)), "{err}");
+    std::fs::write(&concat, b"").unwrap();
+    assert!(matches!(
+        probe(&concat, &MediaLimits::default()),
+        Err(CoreError::Corrupt(_))
+    ));
+}
+
+#[test]
+fn frame_size_and_count_limits_and_timeouts_apply_before_decoding() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let (_d, dir) = dir();
+    let path = dir.join("clip.mp4");
+    write_mp4(&path, &smooth_clip(12, 64, 48), 25.0);
+    let few = MediaLimits {
+        max_frames: 10,
+        ..MediaLimits::default()
+    };
+    assert!(matches!(
+        probe(&path, &few),
+        Err(CoreError::LimitExceeded { got: 12, .. })
+    ));
+    let narrow = MediaLimits {
+        max_width: 32,
+        ..MediaLimits::default()
+    };
+    assert!(matches!(
+        open(&path, &narrow, &dir.join("c")),
+        Err(CoreError::LimitExceeded { .. })
+    ));
+    let small_cache = MediaLimits {
+        max_cache_bytes: 64 * 48 * 3 * 5,
+        ..MediaLimits::default()
+    };
+    assert!(matches!(
+        open(&path, &small_cache, &dir.join("c")),
+        Err(CoreError::LimitExceeded { .. })
+    ));
+    let hasty = MediaLimits {
+        ffmpeg_timeout: std::time::Duration::from_millis(1),
+        ..MediaLimits::default()
+    };
+    assert!(matches!(probe(&path, &hasty), Err(CoreError::Timeout(_))));
+}
+
+struct Counting {
+    reports: AtomicUsize,
+    cancel_after: usize,
+}
+
+impl Progress for Counting {
+    fn report(&self, _: &str, _: f64, _: &str) {
+        self.reports.fetch_add(1, Ordering::Relaxed);
+    }
+    fn is_canceled(&self) -> bool {
+        self.reports.load(Ordering::Relaxed) >= self.cancel_after
+    }
+}
+
+#[test]
+fn transcode_changes_rate_and_size_and_can_be_canceled() {
+    let (_d, dir) = dir();
+    let src_path = dir.join("in.y4m");
+    let frames = clip(10, 40, 20);
+    let lim = MediaLimits::default();
+    let mut sink = create_writer(&src_path, OutputFormat::Y4m, 40, 20, 20.0, &lim).unwrap();
+    for f in &frames {
+        sink.push(f).unwrap();
+    }
+    sink.finish().unwrap();
+    let mut src = open(&src_path, &lim, &dir).unwrap();
+    let params = TranscodeParams {
+        fps: Some(10.0),
+        width: Some(20),
+        height: None,
+    };
+    let out = dir.join("out.zip");
+    let info = transcode(
+        src.as_mut(),
+        &out,
+        OutputFormat::Zip,
+        &params,
+        &lim,
+        &NoProgress,
+    )
+    .unwrap();
+    assert_eq!(
+        (info.width, info.height, info.frame_count, info.fps),
+        (20, 10, 5, 10.0)
+    );
+    let back = probe(&out, &lim).unwrap();
+    assert_eq!((back.width, back.height, back.frame_count), (20, 10, 5));
+    let cancel = Counting {
+        reports: AtomicUsize::new(0),
+        cancel_after: 2,
+    };
+    let out2 = dir.join("out2.zip");
+    let r = transcode(
+        src.as_mut(),
+        &out2,
+        OutputFormat::Zip,
+        &params,
+        &lim,
+        &cancel,
+    );
+    assert!(matches!(r, Err(CoreError::Canceled)));
+    assert!(!out2.exists());
+    if !have_ffmpeg() {
+        return;
+    }
+    let mp4 = dir.join("out.mp4");
+    let p = TranscodeParams {
+        fps: Some(40.0),
+        width: None,
+        height: Some(15),
+    };
+    let info = transcode(src.as_mut(), &mp4, OutputFormat::Mp4, &p, &lim, &NoProgress).unwrap();
+    let probed = probe(&mp4, &lim).unwrap();
+    assert_eq!((probed.width, probed.height), (info.width, info.height));
+    assert_eq!(
+        (probed.width, probed.height, probed.frame_count),
+        (30, 16, 20)
+    );
+    assert!((probed.fps - 40.0).abs() < 1e-9);
+}
