@@ -13,18 +13,27 @@
 pub mod analyze;
 pub mod annotation;
 pub mod ar;
+pub mod bench;
 mod error;
 pub mod extract;
+pub mod follow;
 pub mod masks;
 pub mod model;
 pub mod occlusion;
 pub mod pca;
 pub mod procedural;
+pub mod render;
+pub mod scenario;
 pub mod scene;
 pub mod trajectory;
+pub mod truth;
 
 pub use error::{checkpoint, TrafficError};
 
 pub use analyze::{analyze, analyze_with_background, AnalyzeParams};
 pub use annotation::{Keyframe, Rect, VehicleAnnotation};
+pub use bench::bench_metrics;
+pub use render::{synthesize, SynthParams, SynthSummary};
+pub use scenario::{preset, PresetParams, Scenario, SpeedProfile, VehicleInstance};
 pub use scene::Scene;
+pub use truth::{export_coco, export_mot, FrameTruth, ObjectTruth};

@@ -1,0 +1,295 @@
+//! Benchmark metrics on the procedural traffic scene (for `vsynth bench traffic`):
+//! reconstruction and extrapolation quality, resynthesis against directly
+//! rendered truth, ground-truth box accuracy, analysis and rendering speed and
+//! model compression.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use vsynth_core::NoProgress;
+use vsynth_scenes::traffic::{PlacedVehicle, ScriptTrack};
+
+use crate::analyze::{analyze_with_background, composite_se, psnr, sample_window, AnalyzeParams};
+use crate::extract::WindowMap;
+use crate::procedural::{procedural_clip, ProceduralClip};
+use crate::render::{synthesize, SynthParams};
+use crate::scenario::{preset, PresetParams, Scenario, SpeedProfile, VehicleInstance};
+use crate::scene::Scene;
+use crate::truth::FrameTruth;
+use crate::TrafficError;
+
+fn z_at(track: &ScriptTrack, tau: f64) -> Option<f64> {
+    let n = track.z_per_frame.len();
+    if n == 0 {
+        return None;
+    }
+    let t = tau.clamp(0.0, (n - 1) as f64);
+    let i0 = t.floor() as usize;
+    let i1 = (i0 + 1).min(n - 1);
+    let f = t - i0 as f64;
+    // Constant speed: extrapolate linearly from neighbouring known frames.
+    let (a, b) = (
+        track.z_per_frame[i0]?,
+        track.z_per_frame[i1].unwrap_or(track.z_per_frame[i0]?),
+    );
+    Some(a + (b - a) * f)
+}
+
+/// Direct render of the vehicles of a synthesised frame; returns the image and truth boxes by track id.
+fn direct_truth(
+    clip: &ProceduralClip,
+    scene: &Scene,
+    truth: &FrameTruth,
+) -> (vsynth_core::Frame, BTreeMap<u64, Option<[u32; 4]>>) {
+    let placed: Vec<PlacedVehicle> = truth
+        .objects
+        .iter()
+        .filter_map(|o| {
+            let vi = scene.vehicle_index(&o.vehicle)?;
+            let id: u64 = scene.vehicles[vi]
+                .id
+                .trim_start_matches("car")
+                .parse()
+                .ok()?;
+            let track = clip.tracks.iter().find(|t| t.id == id)?;
+            Some(PlacedVehicle {
+                id: o.track_id,
+                kind: track.kind.clone(),
+                lane: track.lane,
+                z_m: z_at(track, o.model_time)?,
+            })
+        })
+        .collect();
+    let (img, vt) = clip.scene.render(&placed, truth.frame, false);
+    (img, vt.into_iter().map(|t| (t.id, t.visible_box)).collect())
+}
+
+fn iou(a: [f64; 4], b: [u32; 4]) -> f64 {
+    // a: x, y, w, h; b: inclusive x0, y0, x1, y1.
+    let (ax0, ay0, ax1, ay1) = (a[0], a[1], a[0] + a[2], a[1] + a[3]);
+    let (bx0, by0, bx1, by1) = (
+        b[0] as f64,
+        b[1] as f64,
+        b[2] as f64 + 1.0,
+        b[3] as f64 + 1.0,
+    );
+    let ix = (ax1.min(bx1) - ax0.max(bx0)).max(0.0);
+    let iy = (ay1.min(by1) - ay0.max(by0)).max(0.0);
+    let inter = ix * iy;
+    let uni = (ax1 - ax0) * (ay1 - ay0) + (bx1 - bx0) * (by1 - by0) - inter;
+    if uni > 0.0 {
+        inter / uni
+    } else {
+        0.0
+    }
+}
+
+/// Hold out the last 20 % of each vehicle's observed frames, extrapolate their PCA
+/// coefficients by AR from the rest and compare the composited appearance with the
+/// PCA reconstruction from the true coefficients. Returns the PSNR in dB.
+pub fn extrapolation_psnr(scene: &Scene, params: &AnalyzeParams) -> Result<f64, TrafficError> {
+    let bg = scene.background()?;
+    let (mut se, mut n) = (0.0, 0usize);
+    for m in &scene.vehicles {
+        let k = m.k();
+        let obs: Vec<usize> = (0..m.frames()).filter(|i| m.observed[*i]).collect();
+        let cut = obs.len() * 4 / 5;
+        if cut < 8 || k == 0 {
+            continue;
+        }
+        let held: Vec<usize> = obs[cut..].to_vec();
+        let mut model = m.clone();
+        for comp in 0..k {
+            let series: Vec<Option<f64>> = (0..m.frames())
+                .map(|i| {
+                    (m.observed[i] && !held.contains(&i)).then(|| m.coeffs[i * k + comp] as f64)
+                })
+                .collect();
+            let filled = crate::ar::fill_gaps(&series, params.ar_max_order, params.ar_slack);
+            for &i in &held {
+                model.coeffs[i * k + comp] = filled[i] as f32;
+            }
+        }
+        let dt = m.decode();
+        let de = model.decode();
+        for &i in &held {
+            let t = (m.first_frame + i as i64) as f64;
+            let a = dt.appearance_at(t);
+            let b = de.appearance_at(t);
+            let map = WindowMap {
+                window: a.window,
+                w: m.sprite_width,
+                h: m.sprite_height,
+            };
+            se += composite_se(&a, &b, &sample_window(&bg, &map));
+            n += 3 * m.sprite_width * m.sprite_height;
+        }
+    }
+    Ok(psnr(se / n.max(1) as f64))
+}
+
+/// Render `frames` frames with `vehicles` instances spread along every lane; returns frames per second.
+pub fn render_speed(
+    scene: &Scene,
+    vehicles: usize,
+    frames: u64,
+) -> Result<(f64, usize), TrafficError> {
+    let lanes = scene.road.lanes.max(1);
+    let per_lane = vehicles.div_ceil(lanes);
+    let mut instances = Vec::new();
+    for i in 0..vehicles {
+        let lane = i % lanes;
+        let models: Vec<&crate::model::VehicleModel> =
+            scene.vehicles.iter().filter(|m| m.lane == lane).collect();
+        let m = match models.get(i / lanes % models.len().max(1)) {
+            Some(m) => m,
+            None => &scene.vehicles[i % scene.vehicles.len()],
+        };
+        instances.push(VehicleInstance {
+            vehicle: m.id.clone(),
+            entry_s: 0.0,
+            profile: SpeedProfile::constant(0.3),
+            start_fraction: ((i / lanes) as f64 + 0.5) / (per_lane as f64 + 0.5) * 0.9,
+        });
+    }
+    let fps = scene.fps;
+    let sc = Scenario {
+        duration_s: frames as f64 / fps,
+        fps,
+        instances,
+        seed: 1,
+        allow_overlap: true,
+    };
+    let mut visible = 0usize;
+    let t0 = Instant::now();
+    let s = synthesize(
+        scene,
+        &sc,
+        &SynthParams::default(),
+        &NoProgress,
+        |f, _, t| {
+            if f == frames / 2 {
+                visible = t.objects.iter().filter(|o| o.bbox.is_some()).count();
+            }
+            Ok(())
+        },
+    )?;
+    Ok((s.frames as f64 / t0.elapsed().as_secs_f64(), visible))
+}
+
+/// All traffic metrics; `quick` uses small sizes for CI.
+pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError> {
+    let mut out = BTreeMap::new();
+    let (w, h, n, frames) = if quick {
+        (240, 180, 3, 110)
+    } else {
+        (320, 240, 5, 200)
+    };
+    let clip = procedural_clip(w, h, n, frames, 7);
+    let params = AnalyzeParams::default();
+    let mut src = clip.source(25.0)?;
+    let t0 = Instant::now();
+    let scene = analyze_with_background(
+        &mut src,
+        clip.scene.background(),
+        None,
+        &clip.annotations,
+        &params,
+        &NoProgress,
+    )?;
+    out.insert(
+        "analyze_s_per_vehicle".into(),
+        t0.elapsed().as_secs_f64() / scene.vehicles.len().max(1) as f64,
+    );
+    out.insert("recon_psnr_db".into(), scene.stats.mean_recon_psnr_db);
+    out.insert("compression_ratio".into(), scene.stats.compression_ratio);
+    out.insert("vehicles_analysed".into(), scene.vehicles.len() as f64);
+    out.insert(
+        "extrapolation_psnr_db".into(),
+        extrapolation_psnr(&scene, &params)?,
+    );
+
+    // Resynthesis of `sudden_stop` against the directly rendered truth.
+    let pp = PresetParams {
+        duration_s: if quick { 4.0 } else { 8.0 },
+        fps: Some(25.0),
+        seed: 3,
+        density: 1.0,
+    };
+    let sc = preset(&scene, "sudden_stop", &pp)?;
+    let (mut se, mut cnt) = (0.0f64, 0usize);
+    let (mut iou_sum, mut iou_n) = (0.0, 0usize);
+    let (mut stopped_frames, mut max_queue) = (0usize, 0usize);
+    synthesize(
+        &scene,
+        &sc,
+        &SynthParams::default(),
+        &NoProgress,
+        |_, frame, truth| {
+            let (direct, boxes) = direct_truth(&clip, &scene, truth);
+            for o in &truth.objects {
+                if o.stopped {
+                    stopped_frames += 1;
+                }
+                let Some(Some(tb)) = boxes.get(&o.track_id) else {
+                    continue;
+                };
+                if let Some(b) = o.bbox {
+                    iou_sum += iou(b, *tb);
+                    iou_n += 1;
+                }
+                // Vehicle region: the true visible box grown by 2 pixels.
+                let (x0, y0) = (tb[0].saturating_sub(2), tb[1].saturating_sub(2));
+                let (x1, y1) = ((tb[2] + 2).min(w - 1), (tb[3] + 2).min(h - 1));
+                for y in y0..=y1 {
+                    for x in x0..=x1 {
+                        let (a, b) = (frame.get_pixel(x, y), direct.get_pixel(x, y));
+                        for c in 0..3 {
+                            let d = (a[c] as f64 - b[c] as f64) / 255.0;
+                            se += d * d;
+                        }
+                        cnt += 3;
+                    }
+                }
+            }
+            max_queue = max_queue.max(truth.queue_length.iter().copied().max().unwrap_or(0));
+            Ok(())
+        },
+    )?;
+    out.insert("resynth_psnr_db".into(), psnr(se / cnt.max(1) as f64));
+    out.insert("gt_box_iou".into(), iou_sum / iou_n.max(1) as f64);
+    out.insert(
+        "sudden_stop_stopped_vehicle_frames".into(),
+        stopped_frames as f64,
+    );
+    out.insert("sudden_stop_max_queue".into(), max_queue as f64);
+
+    // Rendering speed.
+    let (rw, rh, rv, rf) = if quick {
+        (640, 360, 10, 30)
+    } else {
+        (1280, 720, 20, 120)
+    };
+    let big = procedural_clip(rw, rh, 4, if quick { 90 } else { 120 }, 11);
+    let mut bsrc = big.source(25.0)?;
+    let bscene = analyze_with_background(
+        &mut bsrc,
+        big.scene.background(),
+        None,
+        &big.annotations,
+        &params,
+        &NoProgress,
+    )?;
+    let (fps, visible) = render_speed(&bscene, rv, rf)?;
+    out.insert(
+        if quick {
+            "render_fps_360p_10_vehicles".into()
+        } else {
+            "render_fps_720p_20_vehicles".into()
+        },
+        fps,
+    );
+    out.insert("render_vehicles_visible".into(), visible as f64);
+    out.insert("render_threads".into(), rayon::current_num_threads() as f64);
+    Ok(out)
+}

@@ -1,0 +1,503 @@
+//! Scenarios for the synthesis stage (thesis §2.4: normal traffic, a jam, a
+//! sudden stop, a vehicle driving backwards): vehicle instances with entry
+//! times and speed profiles over model time, and presets that build such
+//! scenarios from a scene by themselves.
+
+use serde::{Deserialize, Serialize};
+
+use crate::scene::Scene;
+use crate::TrafficError;
+
+/// When a speed-profile phase ends.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PhaseEnd {
+    /// When the vehicle reaches this fraction (0..1) of its model span
+    /// (from below when driving forward, from above when reversing).
+    Fraction(f64),
+    /// After this many seconds in the phase (including its ramp).
+    Seconds(f64),
+    /// Never: the last phase.
+    Forever,
+}
+
+/// One phase: ramp the speed factor linearly to `target` over `ramp_s` seconds, then hold it.
+/// Factor 1 = the vehicle's original speed; 0 = stopped; negative = backwards.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Phase {
+    pub target: f64,
+    #[serde(default)]
+    pub ramp_s: f64,
+    pub until: PhaseEnd,
+}
+
+/// A piecewise speed profile over model time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SpeedProfile {
+    /// Speed factor at entry.
+    pub initial: f64,
+    /// Phases in order; after the last one the final factor is kept.
+    #[serde(default)]
+    pub phases: Vec<Phase>,
+}
+
+impl Default for SpeedProfile {
+    fn default() -> Self {
+        Self::constant(1.0)
+    }
+}
+
+impl SpeedProfile {
+    /// Drive at a constant factor.
+    pub fn constant(factor: f64) -> Self {
+        Self {
+            initial: factor,
+            phases: vec![],
+        }
+    }
+    /// Drive at `factor`, decelerate over `decel_s` to a stop at fraction `at`, wait `hold_s`, resume over `resume_s`.
+    pub fn stop_and_go(factor: f64, at: f64, decel_s: f64, hold_s: f64, resume_s: f64) -> Self {
+        Self {
+            initial: factor,
+            phases: vec![
+                Phase {
+                    target: factor,
+                    ramp_s: 0.0,
+                    until: PhaseEnd::Fraction(at),
+                },
+                Phase {
+                    target: 0.0,
+                    ramp_s: decel_s,
+                    until: PhaseEnd::Seconds(decel_s + hold_s),
+                },
+                Phase {
+                    target: factor,
+                    ramp_s: resume_s,
+                    until: PhaseEnd::Forever,
+                },
+            ],
+        }
+    }
+}
+
+/// The runtime state of a profile.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProfileState {
+    phase: usize,
+    t_in_phase: f64,
+    start: f64,
+    factor: f64,
+}
+
+impl ProfileState {
+    pub fn new(p: &SpeedProfile) -> Self {
+        Self {
+            phase: 0,
+            t_in_phase: 0.0,
+            start: p.initial,
+            factor: p.initial,
+        }
+    }
+
+    /// Advance by `dt` seconds at span fraction `frac`; returns the desired factor.
+    pub fn step(&mut self, p: &SpeedProfile, frac: f64, dt: f64) -> f64 {
+        while let Some(ph) = p.phases.get(self.phase) {
+            let done = match ph.until {
+                PhaseEnd::Fraction(f) => {
+                    if ph.target >= 0.0 {
+                        frac >= f
+                    } else {
+                        frac <= f
+                    }
+                }
+                PhaseEnd::Seconds(s) => self.t_in_phase >= s,
+                PhaseEnd::Forever => false,
+            };
+            if !done {
+                break;
+            }
+            self.phase += 1;
+            self.t_in_phase = 0.0;
+            self.start = self.factor;
+        }
+        if let Some(ph) = p.phases.get(self.phase) {
+            let r = if ph.ramp_s > 0.0 {
+                (self.t_in_phase / ph.ramp_s).min(1.0)
+            } else {
+                1.0
+            };
+            self.factor = self.start + (ph.target - self.start) * r;
+            self.t_in_phase += dt;
+        }
+        self.factor
+    }
+}
+
+/// One vehicle of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleInstance {
+    /// The vehicle model: its id in the scene, or `#index`.
+    pub vehicle: String,
+    /// Seconds after the start when the vehicle enters (it waits while its lane entry is blocked).
+    pub entry_s: f64,
+    #[serde(default)]
+    pub profile: SpeedProfile,
+    /// Fraction (0..1) of its model span where the vehicle enters.
+    #[serde(default)]
+    pub start_fraction: f64,
+}
+
+/// A traffic scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scenario {
+    pub duration_s: f64,
+    pub fps: f64,
+    pub instances: Vec<VehicleInstance>,
+    /// Seeds everything random in synthesis (sensor noise).
+    #[serde(default)]
+    pub seed: u64,
+    /// Let vehicles overlap instead of braking for each other.
+    #[serde(default)]
+    pub allow_overlap: bool,
+}
+
+impl Scenario {
+    /// Number of output frames.
+    pub fn frame_count(&self) -> u64 {
+        (self.duration_s * self.fps).round().max(0.0) as u64
+    }
+
+    /// Check the scenario against `scene`; returns the model index of every instance.
+    pub fn validate(&self, scene: &Scene) -> Result<Vec<usize>, TrafficError> {
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+            return Err(TrafficError::invalid(
+                "duration_s",
+                "a positive number of seconds",
+                self.duration_s,
+            ));
+        }
+        if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 240.0) {
+            return Err(TrafficError::invalid(
+                "fps",
+                "a frame rate in (0, 240]",
+                self.fps,
+            ));
+        }
+        if self.frame_count() > 1_000_000 {
+            return Err(TrafficError::invalid(
+                "duration_s",
+                "at most 1e6 frames",
+                self.frame_count(),
+            ));
+        }
+        let mut out = Vec::with_capacity(self.instances.len());
+        for (i, inst) in self.instances.iter().enumerate() {
+            let who = format!("instance {i}");
+            let Some(v) = scene.vehicle_index(&inst.vehicle) else {
+                let known: Vec<&str> = scene.vehicles.iter().map(|v| v.id.as_str()).collect();
+                return Err(TrafficError::invalid_vehicle(
+                    who,
+                    format!("instances[{i}].vehicle"),
+                    format!("one of {known:?} or #index"),
+                    format!("{:?}", inst.vehicle),
+                ));
+            };
+            if !(inst.entry_s.is_finite() && inst.entry_s >= 0.0) {
+                return Err(TrafficError::invalid_vehicle(
+                    who,
+                    format!("instances[{i}].entry_s"),
+                    "a non-negative number",
+                    inst.entry_s,
+                ));
+            }
+            if !(0.0..1.0).contains(&inst.start_fraction) {
+                return Err(TrafficError::invalid_vehicle(
+                    who,
+                    format!("instances[{i}].start_fraction"),
+                    "a fraction in [0, 1)",
+                    inst.start_fraction,
+                ));
+            }
+            if !inst.profile.initial.is_finite() || inst.profile.initial.abs() > 20.0 {
+                return Err(TrafficError::invalid_vehicle(
+                    who,
+                    format!("instances[{i}].profile.initial"),
+                    "a factor in -20..20",
+                    inst.profile.initial,
+                ));
+            }
+            for (j, ph) in inst.profile.phases.iter().enumerate() {
+                let f = |s: &str| format!("instances[{i}].profile.phases[{j}].{s}");
+                if !ph.target.is_finite() || ph.target.abs() > 20.0 {
+                    return Err(TrafficError::invalid_vehicle(
+                        &who,
+                        f("target"),
+                        "a factor in -20..20",
+                        ph.target,
+                    ));
+                }
+                if !(ph.ramp_s.is_finite() && ph.ramp_s >= 0.0) {
+                    return Err(TrafficError::invalid_vehicle(
+                        &who,
+                        f("ramp_s"),
+                        "a non-negative number",
+                        ph.ramp_s,
+                    ));
+                }
+                match ph.until {
+                    PhaseEnd::Fraction(x) if !(0.0..=1.0).contains(&x) => {
+                        return Err(TrafficError::invalid_vehicle(
+                            &who,
+                            f("until"),
+                            "a fraction in [0, 1]",
+                            x,
+                        ));
+                    }
+                    PhaseEnd::Seconds(s) if !(s.is_finite() && s >= 0.0) => {
+                        return Err(TrafficError::invalid_vehicle(
+                            &who,
+                            f("until"),
+                            "a non-negative number of seconds",
+                            s,
+                        ));
+                    }
+                    _ => {}
+                }
+            }
+            out.push(v);
+        }
+        Ok(out)
+    }
+}
+
+/// A small deterministic random generator (splitmix64).
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Self(seed ^ 0x5DEE_CE66_D1CE_4E5B)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    /// Gaussian (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.unit().max(1e-300);
+        let u2 = self.unit();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// Settings of [`preset`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PresetParams {
+    pub duration_s: f64,
+    /// Output frame rate; None = the scene's.
+    pub fps: Option<f64>,
+    pub seed: u64,
+    /// Scales the number of vehicles (1 = the preset's usual density).
+    pub density: f64,
+}
+
+impl Default for PresetParams {
+    fn default() -> Self {
+        Self {
+            duration_s: 10.0,
+            fps: None,
+            seed: 1,
+            density: 1.0,
+        }
+    }
+}
+
+/// Names accepted by [`preset`].
+pub const PRESETS: [&str; 4] = ["normal", "jam", "sudden_stop", "reverse"];
+
+/// Build one of the thesis' scenarios (`normal`, `jam`, `sudden_stop`, `reverse`) from a scene.
+pub fn preset(scene: &Scene, name: &str, p: &PresetParams) -> Result<Scenario, TrafficError> {
+    if !PRESETS.contains(&name) {
+        return Err(TrafficError::invalid(
+            "preset",
+            format!("one of {PRESETS:?}"),
+            format!("{name:?}"),
+        ));
+    }
+    if !(p.duration_s.is_finite() && p.duration_s > 0.0) {
+        return Err(TrafficError::invalid(
+            "duration_s",
+            "a positive number of seconds",
+            p.duration_s,
+        ));
+    }
+    if !(p.density.is_finite() && p.density > 0.0) {
+        return Err(TrafficError::invalid(
+            "density",
+            "a positive number",
+            p.density,
+        ));
+    }
+    if scene.vehicles.is_empty() {
+        return Err(TrafficError::invalid(
+            "scene.vehicles",
+            "at least one analysed vehicle",
+            0,
+        ));
+    }
+    let fps = p.fps.unwrap_or(scene.fps);
+    let mut rng = Rng::new(
+        p.seed
+            ^ name
+                .bytes()
+                .fold(0u64, |h, b| h.wrapping_mul(31).wrapping_add(b as u64)),
+    );
+    let lanes = scene.road.lanes.max(1);
+    let by_lane: Vec<Vec<&str>> = (0..lanes)
+        .map(|l| {
+            scene
+                .vehicles
+                .iter()
+                .filter(|v| v.lane == l)
+                .map(|v| v.id.as_str())
+                .collect()
+        })
+        .collect();
+    let used: Vec<usize> = (0..lanes).filter(|l| !by_lane[*l].is_empty()).collect();
+    // The lane with the most models hosts the special vehicle.
+    let special_lane = used
+        .iter()
+        .copied()
+        .max_by_key(|l| (by_lane[*l].len(), usize::MAX - l))
+        .unwrap_or(0);
+    let mut instances = Vec::new();
+    let headway = |name: &str| match name {
+        "jam" => (1.0, 1.6),
+        _ => (2.0, 4.0),
+    };
+    let (h0, h1) = headway(name);
+    for &lane in &used {
+        let models = &by_lane[lane];
+        let mut t = rng.range(0.0, 1.0);
+        let mut k = 0usize;
+        if name == "reverse" && lane == special_lane {
+            let mut profile = SpeedProfile::constant(1.0);
+            profile.phases = vec![
+                Phase {
+                    target: 1.0,
+                    ramp_s: 0.0,
+                    until: PhaseEnd::Fraction(0.6),
+                },
+                Phase {
+                    target: 0.0,
+                    ramp_s: 0.8,
+                    until: PhaseEnd::Seconds(1.5),
+                },
+                Phase {
+                    target: -0.6,
+                    ramp_s: 0.8,
+                    until: PhaseEnd::Seconds(2.5),
+                },
+                Phase {
+                    target: 0.0,
+                    ramp_s: 0.8,
+                    until: PhaseEnd::Seconds(1.5),
+                },
+                Phase {
+                    target: 1.0,
+                    ramp_s: 1.5,
+                    until: PhaseEnd::Forever,
+                },
+            ];
+            instances.push(VehicleInstance {
+                vehicle: models[rng.next_u64() as usize % models.len()].to_string(),
+                entry_s: t,
+                profile,
+                start_fraction: 0.0,
+            });
+            continue;
+        }
+        while t < p.duration_s - 0.5 {
+            let vehicle = models[rng.next_u64() as usize % models.len()].to_string();
+            let profile = match name {
+                "jam" if k == 0 => {
+                    SpeedProfile::stop_and_go(0.9, 0.7, 1.5, p.duration_s * 0.5, 3.0)
+                }
+                "jam" => SpeedProfile::constant(rng.range(0.8, 1.0)),
+                "sudden_stop" if lane == special_lane && k == 0 => {
+                    SpeedProfile::stop_and_go(1.0, 0.45, 0.6, 3.0, 2.0)
+                }
+                _ => SpeedProfile::constant(rng.range(0.9, 1.1)),
+            };
+            instances.push(VehicleInstance {
+                vehicle,
+                entry_s: t,
+                profile,
+                start_fraction: 0.0,
+            });
+            t += rng.range(h0, h1) / p.density;
+            k += 1;
+        }
+    }
+    Ok(Scenario {
+        duration_s: p.duration_s,
+        fps,
+        instances,
+        seed: p.seed,
+        allow_overlap: false,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stop_and_go_profile_decelerates_holds_and_resumes() {
+        let p = SpeedProfile::stop_and_go(1.0, 0.5, 1.0, 2.0, 1.0);
+        let mut s = ProfileState::new(&p);
+        let dt = 0.1;
+        assert_eq!(s.step(&p, 0.2, dt), 1.0);
+        let mut f = 0.0;
+        for _ in 0..5 {
+            f = s.step(&p, 0.5, dt);
+        }
+        assert!(f > 0.4 && f < 0.7, "{f}");
+        for _ in 0..10 {
+            f = s.step(&p, 0.5, dt);
+        }
+        assert_eq!(f, 0.0);
+        for _ in 0..30 {
+            f = s.step(&p, 0.5, dt);
+        }
+        assert!((f - 1.0).abs() < 1e-9, "{f}");
+    }
+
+    #[test]
+    fn the_rng_is_reproducible_from_its_seed() {
+        let a: Vec<u64> = (0..4)
+            .map({
+                let mut r = Rng::new(5);
+                move |_| r.next_u64()
+            })
+            .collect();
+        let b: Vec<u64> = (0..4)
+            .map({
+                let mut r = Rng::new(5);
+                move |_| r.next_u64()
+            })
+            .collect();
+        assert_eq!(a, b);
+    }
+}
