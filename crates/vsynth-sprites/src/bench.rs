@@ -1,0 +1,151 @@
+//! The `vsynth bench sprites` entry point: tracking accuracy on a puppet
+//! video, matching quality with and without the penalties of Table 3.1, and
+//! DP timing (exact and pruned) at T = 1000 × S = 5000.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use vsynth_core::video::MemorySource;
+use vsynth_core::NoProgress;
+use vsynth_scenes::puppet;
+
+use crate::matching::{
+    self, cost_matrix, dp, freeze_and_fluctuations, CostParams, DpMode, DpParams, MatchParams,
+};
+use crate::skeleton::{human21, SkeletonFrame, SkeletonSequence};
+use crate::track::{mean_end_point_error, track, TrackParams};
+use crate::SpritesError;
+
+/// A long source performance: the four procedural motions at varying speeds.
+pub fn puppet_performance(frames: usize, seed: u32) -> SkeletonSequence {
+    let motions = [
+        puppet::Motion::Ymca,
+        puppet::Motion::Wave,
+        puppet::Motion::JumpingJacks,
+        puppet::Motion::Walk,
+    ];
+    let mut out = Vec::with_capacity(frames);
+    let seg = 150usize;
+    let mut t = 0.0f32;
+    for f in 0..frames {
+        let k = (f / seg + seed as usize) % motions.len();
+        let speed = 0.7 + 0.25 * (((f / seg) as f32 * 1.7 + seed as f32).sin() + 1.0);
+        t += speed / 25.0;
+        let pose = puppet::motion_pose(motions[k], t, [320.0, 260.0], 300.0);
+        out.push(SkeletonFrame::from_points(&pose));
+    }
+    SkeletonSequence::new(human21(), 25.0, out)
+}
+
+/// Metrics for `vsynth bench sprites`. `quick` shrinks every size for CI.
+pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, SpritesError> {
+    let mut m = BTreeMap::new();
+    // Tracking on a puppet clip.
+    let n_track = if quick { 60 } else { 300 };
+    let (frames, poses) = puppet::clip(puppet::Motion::Ymca, n_track, 320, 240, 25.0);
+    let truth: Vec<Vec<[f32; 2]>> = poses.iter().map(|p| p.to_vec()).collect();
+    let mut src = MemorySource::new(frames, 25.0)?;
+    let t0 = Instant::now();
+    let r = track(
+        &mut src,
+        &human21(),
+        &SkeletonFrame::from_points(&truth[0]),
+        &TrackParams::default(),
+        &NoProgress,
+    )?;
+    let dt = t0.elapsed().as_secs_f64();
+    m.insert(
+        "track_epe_px".into(),
+        mean_end_point_error(&r.sequence, &truth) as f64,
+    );
+    m.insert("track_fps".into(), n_track as f64 / dt.max(1e-9));
+    m.insert("track_failures".into(), r.failures as f64);
+
+    // Matching quality: a target performance against another source performance.
+    let (ns, nt) = if quick { (600, 200) } else { (1500, 500) };
+    let source = puppet_performance(ns, 0);
+    let target = puppet_performance(nt, 2);
+    for (suffix, dpp) in [
+        ("", DpParams::default()),
+        (
+            "_nopenalty",
+            DpParams {
+                repeat_weight: 0.0,
+                fluctuation_weight: 0.0,
+                mode: DpMode::Exact,
+            },
+        ),
+    ] {
+        let params = MatchParams {
+            dp: dpp,
+            refine: matching::RefineParams {
+                enabled: false,
+                ..Default::default()
+            },
+            ..MatchParams::default()
+        };
+        let r = matching::match_skeletons(&source, &target, &params, &NoProgress)?;
+        let excess: f64 = r
+            .cost
+            .iter()
+            .zip(&r.best_cost)
+            .map(|(a, b)| (a - b) as f64)
+            .sum::<f64>()
+            / r.cost.len() as f64;
+        m.insert(format!("match_pose_err{suffix}"), excess);
+        m.insert(
+            format!("max_freeze_frames{suffix}"),
+            r.max_freeze_frames as f64,
+        );
+        m.insert(format!("fluctuations{suffix}"), r.fluctuations as f64);
+    }
+    let refined =
+        matching::match_skeletons(&source, &target, &MatchParams::default(), &NoProgress)?;
+    let (fr, fl) = freeze_and_fluctuations(&refined.chosen);
+    m.insert("max_freeze_frames_refined".into(), fr as f64);
+    m.insert("fluctuations_refined".into(), fl as f64);
+    m.insert(
+        "match_blocks_target".into(),
+        refined.target_blocks.len() as f64,
+    );
+
+    // DP timing.
+    let (s, t) = if quick { (1000, 200) } else { (5000, 1000) };
+    let cp = CostParams::default();
+    let sf = matching::sequence_features(&puppet_performance(s, 1), &cp);
+    let tf = matching::sequence_features(&puppet_performance(t, 3), &cp);
+    let mc = cost_matrix(&tf, &sf, &cp, 1.0);
+    let sc = cost_matrix(&sf, &sf, &cp, 1.0);
+    let problem = dp::DpProblem {
+        match_cost: &mc,
+        source_cost: &sc,
+        locks: &[],
+        rules: None,
+    };
+    let t0 = Instant::now();
+    let exact = dp::solve(&problem, &DpParams::default(), &NoProgress)?;
+    let te = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let pruned = dp::solve(
+        &problem,
+        &DpParams {
+            mode: DpMode::Pruned { candidates: 48 },
+            ..DpParams::default()
+        },
+        &NoProgress,
+    )?;
+    let tp = t0.elapsed().as_secs_f64();
+    let key = if quick {
+        format!("T{t}_S{s}")
+    } else {
+        "T1000_S5000".to_string()
+    };
+    m.insert(format!("dp_s_{key}"), te);
+    m.insert(format!("dp_pruned_s_{key}"), tp);
+    m.insert(
+        "dp_pruned_cost_ratio".into(),
+        pruned.total_cost / exact.total_cost.max(1e-12),
+    );
+    m.insert("dp_pruned_speedup".into(), te / tp.max(1e-9));
+    Ok(m)
+}

@@ -1,0 +1,620 @@
+//! Dynamic programming over source frames for each target frame (thesis
+//! Table 3.1) with the repeat and fluctuation penalties of §3.3.2.
+//!
+//! For target `i` and source `j` we choose the predecessor `k` minimising
+//! `Prev[k] + C(T_i,S_j) + C(S_j,S_k) + α·repeat(i,j,k) + β·fluctuation(i,j,k)`:
+//!
+//! * `repeat` is non-zero only for `k == j`: the length of the run of `j` on
+//!   the best path into `(i−1, k)`, so freezes cost more the longer they last;
+//! * `fluctuation` is 1 when the step `k → j` reverses the direction of the
+//!   last non-zero step on the path into `(i−1, k)` (back-and-forth stutter).
+//!
+//! Both penalties depend on `k` only through `k == j`, `k < j` or `k > j` and
+//! per-`k` state, so the minimum over `k` splits into the `k == j` case plus
+//! two contiguous row scans of `Prev'[k] + C(S_j,S_k)` over a precomputed
+//! `S×S` matrix ([`super::scan::row_min`]). Rows are processed in parallel.
+//! Exact cost O(T·S²) vectorised; the pruned mode scans only the top-K
+//! predecessors by `Prev` plus `j±2`, O(T·S·K).
+
+use rayon::prelude::*;
+
+use super::cost::CostMatrix;
+use super::scan::{row_min, row_min_with_jump};
+use crate::SpritesError;
+use vsynth_core::Progress;
+
+/// How the minimum over predecessors is searched.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum DpMode {
+    /// Every predecessor (exact).
+    Exact,
+    /// Only the `candidates` predecessors with the lowest `Prev`, plus `j−2..=j+2`.
+    Pruned { candidates: usize },
+}
+
+/// Penalty weights of Table 3.1.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct DpParams {
+    /// α: cost per step of an ongoing repetition (times the run length).
+    pub repeat_weight: f32,
+    /// β: cost of a step that reverses the direction of the previous jump.
+    pub fluctuation_weight: f32,
+    pub mode: DpMode,
+}
+
+impl Default for DpParams {
+    fn default() -> Self {
+        Self {
+            repeat_weight: 0.05,
+            fluctuation_weight: 0.5,
+            mode: DpMode::Exact,
+        }
+    }
+}
+
+/// Per-target adjustments used by the refinement pass (§3.3.2.1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRule {
+    /// Allowed source range `[lo, hi)` for this target frame.
+    pub lo: usize,
+    pub hi: usize,
+    /// Multiplier on the repeat penalty (< 1 softens it).
+    pub repeat_scale: f32,
+    /// Jumps up to this many frames are free of the jump penalty.
+    pub free_jump: f32,
+    /// Cost per frame of a jump beyond `free_jump` (0 = none).
+    pub jump_weight: f32,
+}
+
+/// One DP problem: `match_cost` is `T×S` (`C(T_i,S_j)`), `source_cost` is `S×S`
+/// (`C(S_j,S_k)`, already weighted).
+pub struct DpProblem<'a> {
+    pub match_cost: &'a CostMatrix,
+    pub source_cost: &'a CostMatrix,
+    /// Target frame → source frame pins.
+    pub locks: &'a [(usize, usize)],
+    /// Optional per-target rules (length T).
+    pub rules: Option<&'a [StepRule]>,
+}
+
+/// The chosen frame order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DpResult {
+    /// Source frame per target frame.
+    pub chosen: Vec<usize>,
+    /// Total DP cost of the path (including penalties).
+    pub total_cost: f64,
+}
+
+/// Solve the DP of Table 3.1.
+pub fn solve(
+    problem: &DpProblem<'_>,
+    params: &DpParams,
+    progress: &dyn Progress,
+) -> Result<DpResult, SpritesError> {
+    let mc = problem.match_cost;
+    let sc = problem.source_cost;
+    let (t, s) = (mc.rows, mc.cols);
+    if t == 0 {
+        return Err(SpritesError::EmptyTarget);
+    }
+    if s == 0 {
+        return Err(SpritesError::EmptySource);
+    }
+    if sc.rows != s || sc.cols != s {
+        return Err(SpritesError::invalid(
+            "source_cost size",
+            format!("{s}x{s}"),
+            format!("{}x{}", sc.rows, sc.cols),
+        ));
+    }
+    for (n, v) in [
+        ("repeat_weight", params.repeat_weight),
+        ("fluctuation_weight", params.fluctuation_weight),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(SpritesError::invalid(
+                format!("dp.{n}"),
+                "a finite non-negative number",
+                v,
+            ));
+        }
+    }
+    if let DpMode::Pruned { candidates } = params.mode {
+        if candidates == 0 {
+            return Err(SpritesError::invalid("dp.mode.candidates", "at least 1", 0));
+        }
+    }
+    let mut lock_of = vec![None; t];
+    for &(ti, si) in problem.locks {
+        if ti >= t || si >= s {
+            return Err(SpritesError::invalid(
+                "locks",
+                format!("target < {t} and source < {s}"),
+                format!("({ti}, {si})"),
+            ));
+        }
+        if lock_of[ti].is_some_and(|x| x != si) {
+            return Err(SpritesError::invalid(
+                "locks",
+                "at most one source frame per target frame",
+                format!("target {ti} locked twice"),
+            ));
+        }
+        lock_of[ti] = Some(si);
+    }
+    if let Some(r) = problem.rules {
+        if r.len() != t {
+            return Err(SpritesError::invalid("rules.len()", t.to_string(), r.len()));
+        }
+        if let Some((i, _)) = r.iter().enumerate().find(|(_, q)| q.lo >= q.hi || q.hi > s) {
+            return Err(SpritesError::invalid(
+                format!("rules[{i}]"),
+                format!("lo < hi <= {s}"),
+                format!("{}..{}", r[i].lo, r[i].hi),
+            ));
+        }
+    }
+    let alpha = params.repeat_weight;
+    let beta = params.fluctuation_weight;
+    let row_for = |i: usize| -> Vec<f32> {
+        let mut row = mc.row(i).to_vec();
+        if let Some(r) = problem.rules {
+            let q = r[i];
+            row[..q.lo].iter_mut().for_each(|v| *v = f32::INFINITY);
+            row[q.hi..].iter_mut().for_each(|v| *v = f32::INFINITY);
+        }
+        if let Some(si) = lock_of[i] {
+            let keep = mc.get(i, si);
+            row.iter_mut().for_each(|v| *v = f32::INFINITY);
+            row[si] = keep;
+        }
+        row
+    };
+    let mut prev = row_for(0);
+    let mut run = vec![1u32; s];
+    let mut dir = vec![0i8; s];
+    let mut linkback = vec![0u32; (t - 1) * s];
+    let mut next = vec![0f32; s];
+    let mut next_run = vec![0u32; s];
+    let mut next_dir = vec![0i8; s];
+    let mut prev_up = vec![0f32; s];
+    let mut prev_dn = vec![0f32; s];
+    let mut cand: Vec<usize> = Vec::new();
+    for i in 1..t {
+        if i % 16 == 0 {
+            crate::checkpoint(progress)?;
+            progress.report("matching", i as f64 / t as f64, "dynamic programming");
+        }
+        let cost_i = row_for(i);
+        for k in 0..s {
+            prev_up[k] = prev[k] + if dir[k] < 0 { beta } else { 0.0 };
+            prev_dn[k] = prev[k] + if dir[k] > 0 { beta } else { 0.0 };
+        }
+        // Finite range of Prev: predecessors outside it cannot win.
+        let plo = prev.iter().position(|v| v.is_finite()).unwrap_or(0);
+        let phi = prev
+            .iter()
+            .rposition(|v| v.is_finite())
+            .map_or(0, |x| x + 1);
+        if plo >= phi {
+            return Err(SpritesError::invalid(
+                "locks/rules",
+                "a feasible frame order",
+                format!("no reachable source frame at target {}", i - 1),
+            ));
+        }
+        let rule = problem.rules.map(|r| r[i]);
+        let same_block = problem
+            .rules
+            .is_some_and(|r| r[i - 1].lo == r[i].lo && r[i - 1].hi == r[i].hi);
+        let (rep_scale, jump) = match rule {
+            Some(q) => (
+                q.repeat_scale,
+                if same_block && q.jump_weight > 0.0 {
+                    Some((q.free_jump, q.jump_weight))
+                } else {
+                    None
+                },
+            ),
+            None => (1.0, None),
+        };
+        if let DpMode::Pruned { candidates } = params.mode {
+            cand.clear();
+            cand.extend(plo..phi);
+            let kk = candidates.min(cand.len());
+            if kk < cand.len() {
+                cand.select_nth_unstable_by(kk, |&a, &b| prev[a].total_cmp(&prev[b]));
+                cand.truncate(kk);
+            }
+            cand.sort_unstable();
+        }
+        let link = &mut linkback[(i - 1) * s..i * s];
+        {
+            let (prev, run, dir, prev_up, prev_dn, cand) =
+                (&prev, &run, &dir, &prev_up, &prev_dn, &cand);
+            let chunk = 64;
+            next.par_chunks_mut(chunk)
+                .zip(next_run.par_chunks_mut(chunk))
+                .zip(next_dir.par_chunks_mut(chunk))
+                .zip(link.par_chunks_mut(chunk))
+                .enumerate()
+                .for_each(|(c, (((nv, nr), nd), lk))| {
+                    for o in 0..nv.len() {
+                        let j = c * chunk + o;
+                        let w = cost_i[j];
+                        if !w.is_finite() {
+                            nv[o] = f32::INFINITY;
+                            nr[o] = 1;
+                            nd[o] = 0;
+                            lk[o] = j as u32;
+                            continue;
+                        }
+                        let mrow = sc.row(j);
+                        // k == j: repetition.
+                        let mut best = prev[j] + mrow[j] + alpha * rep_scale * run[j] as f32;
+                        let mut bk = j;
+                        let mut consider = |k: usize, v: f32| {
+                            if v < best {
+                                best = v;
+                                bk = k;
+                            }
+                        };
+                        match params.mode {
+                            DpMode::Exact => {
+                                let (lo_up, hi_up) = (plo, j.min(phi));
+                                let (lo_dn, hi_dn) = ((j + 1).max(plo), phi);
+                                if let Some((free, jw)) = jump {
+                                    if lo_up < hi_up {
+                                        let (v, k) = row_min_with_jump(
+                                            &prev_up[lo_up..hi_up],
+                                            &mrow[lo_up..hi_up],
+                                            lo_up,
+                                            j,
+                                            free,
+                                            jw,
+                                        );
+                                        consider(lo_up + k, v);
+                                    }
+                                    if lo_dn < hi_dn {
+                                        let (v, k) = row_min_with_jump(
+                                            &prev_dn[lo_dn..hi_dn],
+                                            &mrow[lo_dn..hi_dn],
+                                            lo_dn,
+                                            j,
+                                            free,
+                                            jw,
+                                        );
+                                        consider(lo_dn + k, v);
+                                    }
+                                } else {
+                                    if lo_up < hi_up {
+                                        let (v, k) =
+                                            row_min(&prev_up[lo_up..hi_up], &mrow[lo_up..hi_up]);
+                                        consider(lo_up + k, v);
+                                    }
+                                    if lo_dn < hi_dn {
+                                        let (v, k) =
+                                            row_min(&prev_dn[lo_dn..hi_dn], &mrow[lo_dn..hi_dn]);
+                                        consider(lo_dn + k, v);
+                                    }
+                                }
+                            }
+                            DpMode::Pruned { .. } => {
+                                let jp = |k: usize| match jump {
+                                    Some((free, jw)) => {
+                                        jw * ((k as f32 - j as f32).abs() - free).max(0.0)
+                                    }
+                                    None => 0.0,
+                                };
+                                let near = j.saturating_sub(2)..(j + 3).min(s);
+                                for k in cand.iter().copied().chain(near) {
+                                    if k == j {
+                                        continue;
+                                    }
+                                    let p = if k < j { prev_up[k] } else { prev_dn[k] };
+                                    consider(k, p + mrow[k] + jp(k));
+                                }
+                            }
+                        }
+                        nv[o] = best + w;
+                        lk[o] = bk as u32;
+                        if bk == j {
+                            nr[o] = run[j].saturating_add(1);
+                            nd[o] = dir[j];
+                        } else {
+                            nr[o] = 1;
+                            nd[o] = if bk < j { 1 } else { -1 };
+                        }
+                    }
+                });
+        }
+        std::mem::swap(&mut prev, &mut next);
+        std::mem::swap(&mut run, &mut next_run);
+        std::mem::swap(&mut dir, &mut next_dir);
+    }
+    let (mut bj, mut bv) = (0usize, f32::INFINITY);
+    for (j, &v) in prev.iter().enumerate() {
+        if v < bv {
+            bv = v;
+            bj = j;
+        }
+    }
+    if !bv.is_finite() {
+        return Err(SpritesError::invalid(
+            "locks/rules",
+            "a feasible frame order",
+            "no reachable source frame at the last target frame",
+        ));
+    }
+    let mut chosen = vec![0usize; t];
+    chosen[t - 1] = bj;
+    for i in (1..t).rev() {
+        chosen[i - 1] = linkback[(i - 1) * s + chosen[i]] as usize;
+    }
+    progress.report("matching", 1.0, "dynamic programming done");
+    Ok(DpResult {
+        chosen,
+        total_cost: bv as f64,
+    })
+}
+
+/// Evaluate the DP objective of a given path (same penalties, no rules).
+pub fn path_cost(problem: &DpProblem<'_>, params: &DpParams, chosen: &[usize]) -> f64 {
+    let mut total = 0.0f64;
+    let mut run = 1u32;
+    let mut dir = 0i8;
+    for (i, &j) in chosen.iter().enumerate() {
+        total += problem.match_cost.get(i, j) as f64;
+        if i == 0 {
+            continue;
+        }
+        let k = chosen[i - 1];
+        total += problem.source_cost.get(j, k) as f64;
+        if k == j {
+            total += (params.repeat_weight * run as f32) as f64;
+            run += 1;
+        } else {
+            let d = if k < j { 1 } else { -1 };
+            if dir != 0 && d != dir {
+                total += params.fluctuation_weight as f64;
+            }
+            dir = d;
+            run = 1;
+        }
+    }
+    total
+}
+
+/// Longest run of one source frame and the number of direction reversals.
+pub fn freeze_and_fluctuations(chosen: &[usize]) -> (usize, usize) {
+    let mut max_run = if chosen.is_empty() { 0 } else { 1 };
+    let mut run = 1;
+    let mut flips = 0;
+    let mut dir = 0i64;
+    for w in chosen.windows(2) {
+        if w[0] == w[1] {
+            run += 1;
+            max_run = max_run.max(run);
+        } else {
+            run = 1;
+            let d = if w[1] > w[0] { 1 } else { -1 };
+            if dir != 0 && d != dir {
+                flips += 1;
+            }
+            dir = d;
+        }
+    }
+    (max_run, flips)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vsynth_core::NoProgress;
+
+    /// A 1-D "pose" world: source frame j has pose src[j], target pose tgt[i].
+    fn problem(src: &[f32], tgt: &[f32]) -> (CostMatrix, CostMatrix) {
+        let mc = CostMatrix {
+            rows: tgt.len(),
+            cols: src.len(),
+            data: tgt
+                .iter()
+                .flat_map(|t| src.iter().map(move |s| (t - s).powi(2)))
+                .collect(),
+        };
+        let sc = CostMatrix {
+            rows: src.len(),
+            cols: src.len(),
+            data: src
+                .iter()
+                .flat_map(|a| src.iter().map(move |b| 0.1 * (a - b).powi(2)))
+                .collect(),
+        };
+        (mc, sc)
+    }
+
+    /// Brute force over all paths for tiny sizes, same objective.
+    fn brute(p: &DpProblem<'_>, params: &DpParams) -> f64 {
+        let (t, s) = (p.match_cost.rows, p.match_cost.cols);
+        let mut best = f64::INFINITY;
+        let mut path = vec![0usize; t];
+        loop {
+            best = best.min(path_cost(p, params, &path));
+            let mut d = 0;
+            loop {
+                if d == t {
+                    return best;
+                }
+                path[d] += 1;
+                if path[d] < s {
+                    break;
+                }
+                path[d] = 0;
+                d += 1;
+            }
+        }
+    }
+
+    #[test]
+    fn dp_recovers_a_known_reordering_of_the_source() {
+        // Source plays a ramp up then down; the target asks for a ramp at half speed.
+        let src: Vec<f32> = (0..40)
+            .map(|j| {
+                if j < 20 {
+                    j as f32
+                } else {
+                    (39 - j) as f32 + 0.5
+                }
+            })
+            .collect();
+        let tgt: Vec<f32> = (0..30).map(|i| i as f32 * 0.6).collect();
+        let (mc, sc) = problem(&src, &tgt);
+        let p = DpProblem {
+            match_cost: &mc,
+            source_cost: &sc,
+            locks: &[],
+            rules: None,
+        };
+        let r = solve(&p, &DpParams::default(), &NoProgress).unwrap();
+        for (i, &j) in r.chosen.iter().enumerate() {
+            assert!(
+                (src[j] - tgt[i]).abs() <= 1.0,
+                "target {i}: source {j} ({})",
+                src[j]
+            );
+        }
+        let (_, flips) = freeze_and_fluctuations(&r.chosen);
+        assert!(flips <= 1, "{:?}", r.chosen);
+        assert!((r.total_cost - path_cost(&p, &DpParams::default(), &r.chosen)).abs() < 1e-3);
+    }
+
+    #[test]
+    fn exact_dp_matches_brute_force_without_penalties_and_its_own_path_cost_with_them() {
+        let src = [0.0, 2.0, 1.0, 3.0, 1.5];
+        let tgt = [0.5, 1.0, 1.0, 1.0, 2.5];
+        let (mc, sc) = problem(&src, &tgt);
+        let p = DpProblem {
+            match_cost: &mc,
+            source_cost: &sc,
+            locks: &[],
+            rules: None,
+        };
+        for params in [
+            DpParams::default(),
+            DpParams {
+                repeat_weight: 0.4,
+                fluctuation_weight: 0.3,
+                mode: DpMode::Exact,
+            },
+            DpParams {
+                repeat_weight: 0.0,
+                fluctuation_weight: 0.0,
+                mode: DpMode::Exact,
+            },
+        ] {
+            let r = solve(&p, &params, &NoProgress).unwrap();
+            let b = brute(&p, &params);
+            // The DP keeps one (run, direction) state per source frame, so with
+            // penalties it is exact for its own recursion, not over all paths.
+            assert!(r.total_cost >= b - 1e-4);
+            assert!((r.total_cost - path_cost(&p, &params, &r.chosen)).abs() < 1e-4);
+            if params.repeat_weight == 0.0 && params.fluctuation_weight == 0.0 {
+                assert!(
+                    (r.total_cost - b).abs() < 1e-4,
+                    "dp {} vs brute {b}",
+                    r.total_cost
+                );
+            } else {
+                assert!(
+                    r.total_cost <= b * 1.2 + 1e-3,
+                    "dp {} vs brute {b}",
+                    r.total_cost
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn penalties_remove_freezes_and_stutter() {
+        // A target that holds still while the source offers near-identical frames.
+        let src: Vec<f32> = (0..30).map(|j| (j % 10) as f32 * 0.05).collect();
+        let tgt = vec![0.2f32; 25];
+        let (mc, sc) = problem(&src, &tgt);
+        let p = DpProblem {
+            match_cost: &mc,
+            source_cost: &sc,
+            locks: &[],
+            rules: None,
+        };
+        let none = solve(
+            &p,
+            &DpParams {
+                repeat_weight: 0.0,
+                fluctuation_weight: 0.0,
+                mode: DpMode::Exact,
+            },
+            &NoProgress,
+        )
+        .unwrap();
+        let with = solve(
+            &p,
+            &DpParams {
+                repeat_weight: 0.5,
+                fluctuation_weight: 0.5,
+                mode: DpMode::Exact,
+            },
+            &NoProgress,
+        )
+        .unwrap();
+        let (f0, _) = freeze_and_fluctuations(&none.chosen);
+        let (f1, _) = freeze_and_fluctuations(&with.chosen);
+        assert!(f0 >= 20, "{:?}", none.chosen);
+        assert!(f1 <= 3, "{:?}", with.chosen);
+    }
+
+    #[test]
+    fn locks_pin_target_frames_and_pruned_mode_stays_close() {
+        let src: Vec<f32> = (0..60).map(|j| (j as f32 * 0.3).sin() * 5.0).collect();
+        let tgt: Vec<f32> = (0..40).map(|i| (i as f32 * 0.2).sin() * 5.0).collect();
+        let (mc, sc) = problem(&src, &tgt);
+        let locks = [(10usize, 33usize), (11, 7)];
+        let p = DpProblem {
+            match_cost: &mc,
+            source_cost: &sc,
+            locks: &locks,
+            rules: None,
+        };
+        let r = solve(&p, &DpParams::default(), &NoProgress).unwrap();
+        assert_eq!((r.chosen[10], r.chosen[11]), (33, 7));
+        let free = DpProblem { locks: &[], ..p };
+        let e = solve(&free, &DpParams::default(), &NoProgress).unwrap();
+        let pr = solve(
+            &free,
+            &DpParams {
+                mode: DpMode::Pruned { candidates: 8 },
+                ..DpParams::default()
+            },
+            &NoProgress,
+        )
+        .unwrap();
+        assert!(pr.total_cost >= e.total_cost - 1e-4);
+        assert!(
+            pr.total_cost <= e.total_cost * 1.05 + 1e-3,
+            "{} vs {}",
+            pr.total_cost,
+            e.total_cost
+        );
+        assert!(solve(
+            &DpProblem {
+                locks: &[(99, 0)],
+                ..free
+            },
+            &DpParams::default(),
+            &NoProgress
+        )
+        .is_err());
+    }
+}

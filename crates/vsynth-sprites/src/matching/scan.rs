@@ -1,0 +1,102 @@
+//! The DP's inner loop: `min_k (prev[k] + row[k])` with its argmin, written as
+//! fixed-width lane arrays so the compiler emits packed min/blend
+//! instructions; an AVX2 build of the same code is picked at run time.
+
+const LANES: usize = 16;
+
+#[inline(always)]
+fn row_min_generic(prev: &[f32], row: &[f32]) -> (f32, usize) {
+    let n = prev.len().min(row.len());
+    let (prev, row) = (&prev[..n], &row[..n]);
+    let mut best = [f32::INFINITY; LANES];
+    let mut arg = [0u32; LANES];
+    let chunks = n / LANES;
+    for c in 0..chunks {
+        let base = c * LANES;
+        let p = &prev[base..base + LANES];
+        let r = &row[base..base + LANES];
+        for l in 0..LANES {
+            let v = p[l] + r[l];
+            let take = v < best[l];
+            best[l] = if take { v } else { best[l] };
+            arg[l] = if take { (base + l) as u32 } else { arg[l] };
+        }
+    }
+    let mut b = f32::INFINITY;
+    let mut a = 0usize;
+    for l in 0..LANES {
+        if best[l] < b || (best[l] == b && (arg[l] as usize) < a) {
+            b = best[l];
+            a = arg[l] as usize;
+        }
+    }
+    for k in chunks * LANES..n {
+        let v = prev[k] + row[k];
+        if v < b {
+            b = v;
+            a = k;
+        }
+    }
+    (b, a)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn row_min_avx2(prev: &[f32], row: &[f32]) -> (f32, usize) {
+    row_min_generic(prev, row)
+}
+
+/// `(min, argmin)` of `prev[k] + row[k]` (the first index on ties; `(inf, 0)` when empty).
+#[inline]
+pub fn row_min(prev: &[f32], row: &[f32]) -> (f32, usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { row_min_avx2(prev, row) };
+        }
+    }
+    row_min_generic(prev, row)
+}
+
+/// Like [`row_min`] with a jump penalty `weight · max(0, |j − (offset + k)| − free)`.
+pub fn row_min_with_jump(
+    prev: &[f32],
+    row: &[f32],
+    offset: usize,
+    j: usize,
+    free: f32,
+    weight: f32,
+) -> (f32, usize) {
+    let mut b = f32::INFINITY;
+    let mut a = 0;
+    for (k, (p, r)) in prev.iter().zip(row).enumerate() {
+        let d = ((offset + k) as f32 - j as f32).abs();
+        let v = p + r + weight * (d - free).max(0.0);
+        if v < b {
+            b = v;
+            a = k;
+        }
+    }
+    (b, a)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn row_min_finds_the_minimum_and_its_first_index() {
+        let prev: Vec<f32> = (0..103).map(|i| ((i * 37) % 101) as f32).collect();
+        let row: Vec<f32> = (0..103).map(|i| ((i * 13) % 7) as f32 * 0.5).collect();
+        let (b, a) = row_min(&prev, &row);
+        let (eb, ea) = prev.iter().zip(&row).map(|(p, r)| p + r).enumerate().fold(
+            (f32::INFINITY, 0),
+            |acc, (i, v)| if v < acc.0 { (v, i) } else { acc },
+        );
+        assert_eq!((b, a), (eb, ea));
+        assert_eq!(row_min(&[], &[]).0, f32::INFINITY);
+        let (jb, ja) = row_min_with_jump(&[0.0, 0.0, 0.0], &[0.0, 0.0, 0.0], 10, 10, 0.0, 1.0);
+        assert_eq!((jb, ja), (0.0, 0));
+    }
+}

@@ -1,0 +1,568 @@
+//! Semi-automatic joint tracking, thesis §3.3.1.
+//!
+//! The user marks the joints in the first frame; every joint is tracked into
+//! each next frame with the pyramidal Lucas–Kanade tracker of
+//! [`vsynth_core::track`]. A track that fails (forward–backward error,
+//! residual, texture) is *lost*: the joint is re-acquired by tracking from the
+//! last good frame's image, and user corrections restart it. Frames the user
+//! marks as occluded, and lost frames, are filled by linear interpolation
+//! between the good frames before and after (held at the ends). Each joint
+//! gets a confidence: tracked ≈ 1 (lowered by the forward–backward error),
+//! corrected 1, interpolated 0.3, held without a later good frame 0.
+
+use std::sync::Arc;
+
+use image::Rgb;
+use vsynth_core::track::{track_points, LkParams, LkPyramid};
+use vsynth_core::video::FrameSource;
+use vsynth_core::{Frame, Progress};
+
+use crate::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
+use crate::SpritesError;
+
+/// A user correction: joint `joint` is at `position` in frame `frame`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct JointCorrection {
+    pub frame: usize,
+    pub joint: usize,
+    pub position: [f32; 2],
+}
+
+/// A user mark: joints (all when `joints` is empty) are occluded in frames `start..=end`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct OcclusionMark {
+    pub start: usize,
+    pub end: usize,
+    #[serde(default)]
+    pub joints: Vec<usize>,
+}
+
+/// Parameters of [`track`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackParams {
+    /// The Lucas–Kanade settings (window, levels, failure thresholds).
+    pub lk: LkParams,
+    /// Corrections (restart points), any order.
+    pub corrections: Vec<JointCorrection>,
+    pub occlusions: Vec<OcclusionMark>,
+    /// Track only frames `0..max_frames` (None = all).
+    pub max_frames: Option<usize>,
+    /// Predict each joint's next position from its last velocity (helps fast limbs).
+    pub predict_velocity: bool,
+}
+
+impl Default for TrackParams {
+    fn default() -> Self {
+        Self {
+            lk: LkParams {
+                window_radius: 4,
+                levels: 4,
+                max_fb_error: 1.0,
+                max_residual: 0.15,
+                ..LkParams::default()
+            },
+            corrections: Vec::new(),
+            occlusions: Vec::new(),
+            max_frames: None,
+            predict_velocity: true,
+        }
+    }
+}
+
+/// How a joint position of one frame was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointSource {
+    Initial,
+    Tracked,
+    Corrected,
+    Interpolated,
+    Held,
+}
+
+/// Output of [`track`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackResult {
+    /// One skeleton per frame with per-joint confidence.
+    pub sequence: SkeletonSequence,
+    /// `sources[frame][joint]`.
+    pub sources: Vec<Vec<JointSource>>,
+    /// Number of joint-frames where tracking failed.
+    pub failures: usize,
+}
+
+const CONF_INTERPOLATED: f32 = 0.3;
+
+/// Track the joints of `initial` (frame 0) through `source`.
+pub fn track(
+    source: &mut dyn FrameSource,
+    topology: &Topology,
+    initial: &SkeletonFrame,
+    params: &TrackParams,
+    progress: &dyn Progress,
+) -> Result<TrackResult, SpritesError> {
+    topology.validate()?;
+    let info = source.info().clone();
+    let n_frames = params.max_frames.map_or(info.frame_count as usize, |m| {
+        m.min(info.frame_count as usize)
+    });
+    if n_frames == 0 {
+        return Err(SpritesError::Core(vsynth_core::CoreError::NoFrames));
+    }
+    let nj = topology.len();
+    if initial.joints.len() != nj {
+        return Err(SpritesError::JointCount {
+            frame: 0,
+            expected: nj,
+            got: initial.joints.len(),
+        });
+    }
+    let mut first: Vec<Option<[f32; 2]>> = initial.joints.clone();
+    for c in params.corrections.iter().filter(|c| c.frame == 0) {
+        if c.joint < nj {
+            first[c.joint] = Some(c.position);
+        }
+    }
+    let missing: Vec<String> = (0..nj)
+        .filter(|&j| first[j].is_none())
+        .map(|j| topology.name(j).to_string())
+        .collect();
+    if !missing.is_empty() {
+        return Err(SpritesError::MissingFirstFrameJoints { joints: missing });
+    }
+    let check_in = |frame: usize, joint: usize, p: [f32; 2]| -> Result<(), SpritesError> {
+        let ok = p[0].is_finite()
+            && p[1].is_finite()
+            && p[0] >= 0.0
+            && p[1] >= 0.0
+            && p[0] <= info.width as f32
+            && p[1] <= info.height as f32;
+        if ok {
+            Ok(())
+        } else {
+            Err(SpritesError::BadJoint {
+                frame,
+                joint,
+                name: topology.name(joint).to_string(),
+                expected: format!("a point inside the {}x{} frame", info.width, info.height),
+                got: format!("[{}, {}]", p[0], p[1]),
+            })
+        }
+    };
+    for (j, p) in first.iter().enumerate() {
+        check_in(0, j, p.unwrap_or([f32::NAN, f32::NAN]))?;
+    }
+    let mut corrections: Vec<Vec<(usize, [f32; 2])>> = vec![Vec::new(); n_frames];
+    for c in &params.corrections {
+        if c.joint >= nj {
+            return Err(SpritesError::invalid(
+                "corrections[].joint",
+                format!("< {nj}"),
+                c.joint,
+            ));
+        }
+        if c.frame < n_frames {
+            check_in(c.frame, c.joint, c.position)?;
+            corrections[c.frame].push((c.joint, c.position));
+        }
+    }
+    let mut occluded = vec![vec![false; nj]; n_frames];
+    for o in &params.occlusions {
+        if o.start > o.end {
+            return Err(SpritesError::invalid(
+                "occlusions[]",
+                "start <= end",
+                format!("{}..={}", o.start, o.end),
+            ));
+        }
+        if let Some(&j) = o.joints.iter().find(|&&j| j >= nj) {
+            return Err(SpritesError::invalid(
+                "occlusions[].joints",
+                format!("< {nj}"),
+                j,
+            ));
+        }
+        for row in occluded
+            .iter_mut()
+            .take(o.end.min(n_frames.saturating_sub(1)) + 1)
+            .skip(o.start)
+        {
+            if o.joints.is_empty() {
+                row.iter_mut().for_each(|v| *v = true);
+            } else {
+                for &j in &o.joints {
+                    row[j] = true;
+                }
+            }
+        }
+    }
+
+    let levels = params.lk.levels;
+    let pyr0 = Arc::new(LkPyramid::from_frame(&source.frame(0)?, levels));
+    let mut pos: Vec<Vec<Option<[f32; 2]>>> = vec![vec![None; nj]; n_frames];
+    let mut conf = vec![vec![0.0f32; nj]; n_frames];
+    let mut src = vec![vec![JointSource::Held; nj]; n_frames];
+    for j in 0..nj {
+        pos[0][j] = first[j];
+        conf[0][j] = 1.0;
+        src[0][j] = if params
+            .corrections
+            .iter()
+            .any(|c| c.frame == 0 && c.joint == j)
+        {
+            JointSource::Corrected
+        } else {
+            JointSource::Initial
+        };
+    }
+    // Per joint: anchor (pyramid, frame, position) of the last good observation and velocity.
+    let mut anchor: Vec<(Arc<LkPyramid>, usize, [f32; 2])> = (0..nj)
+        .map(|j| (pyr0.clone(), 0, first[j].unwrap_or([0.0, 0.0])))
+        .collect();
+    let mut velocity = vec![[0.0f32; 2]; nj];
+    let order = parent_first_order(topology);
+    let mut failures = 0;
+    for f in 1..n_frames {
+        crate::checkpoint(progress)?;
+        if f % 8 == 0 {
+            progress.report(
+                "tracking",
+                f as f64 / n_frames as f64,
+                &format!("frame {f} of {n_frames}"),
+            );
+        }
+        let pyr = Arc::new(LkPyramid::from_frame(&source.frame(f as u64)?, levels));
+        // Joints in parent-first order so a child can use its parent's new position.
+        for &j in &order {
+            if occluded[f][j] {
+                continue;
+            }
+            let (a, af, ap) = (anchor[j].0.clone(), anchor[j].1, anchor[j].2);
+            let gap = (f - af) as f32;
+            let mut guesses = vec![ap];
+            if params.predict_velocity {
+                let v = velocity[j];
+                guesses.push([ap[0] + v[0] * gap, ap[1] + v[1] * gap]);
+            }
+            // Rigid limb: the parent's displacement since the anchor frame.
+            if let Some(par) = topology.parent(j) {
+                if let (Some(pn), Some(pa)) = (pos[f][par], pos[af][par]) {
+                    guesses.push([ap[0] + pn[0] - pa[0], ap[1] + pn[1] - pa[1]]);
+                }
+            }
+            let mut best: Option<vsynth_core::track::TrackedPoint> = None;
+            for g in &guesses {
+                let r = track_points(&a, &pyr, &[ap], Some(&[*g]), &params.lk)?[0];
+                if r.is_ok()
+                    && best.is_none_or(|b| {
+                        r.residual + 0.02 * r.fb_error < b.residual + 0.02 * b.fb_error
+                    })
+                {
+                    best = Some(r);
+                }
+            }
+            match best {
+                Some(r) => {
+                    pos[f][j] = Some(r.position);
+                    conf[f][j] =
+                        (1.0 - r.fb_error / params.lk.max_fb_error.max(1e-6) * 0.5).clamp(0.5, 1.0);
+                    src[f][j] = JointSource::Tracked;
+                }
+                None => failures += 1,
+            }
+        }
+        for &(j, p) in &corrections[f] {
+            pos[f][j] = Some(p);
+            conf[f][j] = 1.0;
+            src[f][j] = JointSource::Corrected;
+        }
+        for j in 0..nj {
+            if let Some(p) = pos[f][j] {
+                let (_, af, ap) = &anchor[j];
+                let gap = (f - af) as f32;
+                velocity[j] = [(p[0] - ap[0]) / gap, (p[1] - ap[1]) / gap];
+                anchor[j] = (pyr.clone(), f, p);
+            }
+        }
+    }
+    // Fill gaps by interpolation between good frames.
+    for j in 0..nj {
+        let good: Vec<usize> = (0..n_frames).filter(|&f| pos[f][j].is_some()).collect();
+        for f in 0..n_frames {
+            if pos[f][j].is_some() {
+                continue;
+            }
+            let k = good.partition_point(|&g| g < f);
+            let before = k.checked_sub(1).map(|i| good[i]);
+            let after = good.get(k).copied();
+            match (before, after) {
+                (Some(a), Some(b)) => {
+                    let (pa, pb) = (pos[a][j].unwrap_or_default(), pos[b][j].unwrap_or_default());
+                    let t = (f - a) as f32 / (b - a) as f32;
+                    pos[f][j] = Some([pa[0] + t * (pb[0] - pa[0]), pa[1] + t * (pb[1] - pa[1])]);
+                    conf[f][j] = CONF_INTERPOLATED;
+                    src[f][j] = JointSource::Interpolated;
+                }
+                (Some(a), None) => {
+                    pos[f][j] = pos[a][j];
+                    conf[f][j] = 0.0;
+                    src[f][j] = JointSource::Held;
+                }
+                _ => {}
+            }
+        }
+    }
+    progress.report("tracking", 1.0, "done");
+    let frames = pos
+        .into_iter()
+        .zip(conf)
+        .map(|(joints, c)| SkeletonFrame {
+            joints,
+            confidence: Some(c),
+        })
+        .collect();
+    Ok(TrackResult {
+        sequence: SkeletonSequence::new(topology.clone(), info.fps, frames),
+        sources: src,
+        failures,
+    })
+}
+
+/// Joint indices with every parent before its children (iterative).
+fn parent_first_order(topology: &Topology) -> Vec<usize> {
+    let children = topology.children();
+    let mut order: Vec<usize> = (0..topology.len())
+        .filter(|&j| topology.parent(j).is_none())
+        .collect();
+    let mut k = 0;
+    while k < order.len() {
+        order.extend(children[order[k]].iter().copied());
+        k += 1;
+    }
+    order
+}
+
+/// Draw a skeleton over a frame: limbs as lines, joints as dots coloured by
+/// confidence (green = 1 … red = 0; yellow when no confidence is known).
+pub fn draw_skeleton(frame: &mut Frame, topology: &Topology, skeleton: &SkeletonFrame) {
+    let (w, h) = (frame.width() as i64, frame.height() as i64);
+    let put = |img: &mut Frame, x: i64, y: i64, c: Rgb<u8>| {
+        if x >= 0 && y >= 0 && x < w && y < h {
+            img.put_pixel(x as u32, y as u32, c);
+        }
+    };
+    for (j, jd) in topology.joints.iter().enumerate() {
+        let (Some(p), Some(par)) = (skeleton.joints.get(j).copied().flatten(), jd.parent) else {
+            continue;
+        };
+        let Some(q) = skeleton.joints.get(par).copied().flatten() else {
+            continue;
+        };
+        let n = ((p[0] - q[0]).abs().max((p[1] - q[1]).abs()).ceil() as i64).clamp(1, 10_000);
+        for s in 0..=n {
+            let t = s as f32 / n as f32;
+            let (x, y) = (q[0] + t * (p[0] - q[0]), q[1] + t * (p[1] - q[1]));
+            put(
+                frame,
+                x.round() as i64,
+                y.round() as i64,
+                Rgb([255, 255, 255]),
+            );
+            put(
+                frame,
+                x.round() as i64 + 1,
+                y.round() as i64,
+                Rgb([40, 40, 40]),
+            );
+        }
+    }
+    for (j, p) in skeleton.joints.iter().enumerate() {
+        let Some(p) = p else { continue };
+        let c = match skeleton.confidence.as_ref().and_then(|c| c.get(j)) {
+            Some(&c) => {
+                let c = c.clamp(0.0, 1.0);
+                Rgb([(255.0 * (1.0 - c)) as u8, (255.0 * c) as u8, 0])
+            }
+            None => Rgb([255, 220, 0]),
+        };
+        let (cx, cy) = (p[0].round() as i64, p[1].round() as i64);
+        for dy in -2..=2i64 {
+            for dx in -2..=2i64 {
+                if dx * dx + dy * dy <= 5 {
+                    put(frame, cx + dx, cy + dy, c);
+                }
+            }
+        }
+    }
+}
+
+/// Render the tracking preview: every frame of `source` with its skeleton drawn, sent to `sink`.
+pub fn render_preview(
+    source: &mut dyn FrameSource,
+    skeletons: &SkeletonSequence,
+    sink: &mut dyn FnMut(&Frame) -> Result<(), SpritesError>,
+    progress: &dyn Progress,
+) -> Result<(), SpritesError> {
+    let n = skeletons.len().min(source.info().frame_count as usize);
+    for f in 0..n {
+        crate::checkpoint(progress)?;
+        let mut img = source.frame(f as u64)?;
+        draw_skeleton(&mut img, &skeletons.topology, &skeletons.frames[f]);
+        sink(&img)?;
+        if f % 16 == 0 {
+            progress.report("preview", f as f64 / n as f64, "");
+        }
+    }
+    Ok(())
+}
+
+/// Mean end-point error (pixels) of tracked joints against ground truth.
+pub fn mean_end_point_error(tracked: &SkeletonSequence, truth: &[Vec<[f32; 2]>]) -> f32 {
+    let mut s = 0.0f64;
+    let mut n = 0usize;
+    for (f, t) in tracked.frames.iter().zip(truth) {
+        for (p, q) in f.joints.iter().zip(t) {
+            if let Some(p) = p {
+                s += (((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)) as f64).sqrt();
+                n += 1;
+            }
+        }
+    }
+    if n == 0 {
+        f32::INFINITY
+    } else {
+        (s / n as f64) as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::skeleton::human21;
+    use vsynth_core::video::MemorySource;
+    use vsynth_core::NoProgress;
+    use vsynth_scenes::puppet;
+
+    fn puppet_source(motion: puppet::Motion, n: usize) -> (MemorySource, Vec<Vec<[f32; 2]>>) {
+        let (frames, poses) = puppet::clip(motion, n, 192, 160, 25.0);
+        (
+            MemorySource::new(frames, 25.0).unwrap(),
+            poses.iter().map(|p| p.to_vec()).collect(),
+        )
+    }
+
+    #[test]
+    fn puppet_joints_are_tracked_with_small_end_point_error() {
+        let (mut src, truth) = puppet_source(puppet::Motion::Wave, 40);
+        let init = SkeletonFrame::from_points(&truth[0]);
+        let r = track(
+            &mut src,
+            &human21(),
+            &init,
+            &TrackParams::default(),
+            &NoProgress,
+        )
+        .unwrap();
+        assert_eq!(r.sequence.len(), 40);
+        let epe = mean_end_point_error(&r.sequence, &truth);
+        println!(
+            "puppet jumping-jacks EPE over 40 frames: {epe:.3} px, failures {}",
+            r.failures
+        );
+        assert!(epe < 2.0, "EPE {epe}");
+        assert!(r
+            .sequence
+            .frames
+            .iter()
+            .all(|f| f.confidence.as_ref().is_some_and(|c| c.len() == 21)));
+    }
+
+    #[test]
+    fn occluded_frames_are_interpolated_and_corrections_restart_tracks() {
+        let (mut src, truth) = puppet_source(puppet::Motion::Wave, 20);
+        let init = SkeletonFrame::from_points(&truth[0]);
+        let params = TrackParams {
+            occlusions: vec![OcclusionMark {
+                start: 5,
+                end: 8,
+                joints: vec![11],
+            }],
+            corrections: vec![
+                JointCorrection {
+                    frame: 12,
+                    joint: 3,
+                    position: truth[12][3],
+                },
+                // The user re-marks the wrist once it is visible again.
+                JointCorrection {
+                    frame: 9,
+                    joint: 11,
+                    position: truth[9][11],
+                },
+            ],
+            ..TrackParams::default()
+        };
+        let r = track(&mut src, &human21(), &init, &params, &NoProgress).unwrap();
+        for (f, t) in truth.iter().enumerate().take(9).skip(5) {
+            assert_eq!(r.sources[f][11], JointSource::Interpolated, "frame {f}");
+            let p = r.sequence.frames[f].joints[11].unwrap();
+            assert!((p[0] - t[11][0]).abs() < 6.0 && (p[1] - t[11][1]).abs() < 6.0);
+        }
+        assert_eq!(r.sources[12][3], JointSource::Corrected);
+        assert_eq!(r.sources[9][11], JointSource::Corrected);
+        assert_eq!(r.sources[9][11], JointSource::Corrected);
+        assert_eq!(r.sources[10][11], JointSource::Tracked);
+        assert_eq!(r.sequence.frames[12].joints[3], Some(truth[12][3]));
+    }
+
+    #[test]
+    fn missing_or_outside_first_frame_joints_are_rejected_by_name() {
+        let (mut src, truth) = puppet_source(puppet::Motion::Wave, 2);
+        let mut init = SkeletonFrame::from_points(&truth[0]);
+        init.joints[4] = None;
+        match track(
+            &mut src,
+            &human21(),
+            &init,
+            &TrackParams::default(),
+            &NoProgress,
+        )
+        .unwrap_err()
+        {
+            SpritesError::MissingFirstFrameJoints { joints } => {
+                assert_eq!(joints, vec!["head_top"])
+            }
+            e => panic!("{e}"),
+        }
+        init.joints[4] = Some([500.0, 3.0]);
+        let e = track(
+            &mut src,
+            &human21(),
+            &init,
+            &TrackParams::default(),
+            &NoProgress,
+        )
+        .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                SpritesError::BadJoint {
+                    frame: 0,
+                    joint: 4,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn drawing_a_skeleton_marks_its_joints() {
+        let mut f = Frame::new(50, 50);
+        let mut s = SkeletonFrame::from_points(&[[10.0, 10.0]; 21]);
+        s.joints[0] = Some([30.0, 30.0]);
+        draw_skeleton(&mut f, &human21(), &s);
+        assert_eq!(*f.get_pixel(30, 30), Rgb([255, 220, 0]));
+        assert_eq!(*f.get_pixel(20, 20), Rgb([255, 255, 255]));
+    }
+}
