@@ -2,11 +2,13 @@
 //! `MemorySource`, default parameters, median of 3 runs.
 //!
 //! `cargo run --release -p vsynth-core --example median_bench [frames] [width] [height]`
+//! (`MEDIAN_SOURCE=y4m` reads the frames back from a Y4M file instead;
+//! `MEDIAN_BUDGET=bytes` sets the memory budget).
 
 use std::time::Instant;
 
 use vsynth_core::background::{temporal_median, MedianParams};
-use vsynth_core::video::MemorySource;
+use vsynth_core::video::{self, FrameSource, MediaLimits, MemorySource, OutputFormat};
 use vsynth_core::{Frame, NoProgress};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -33,7 +35,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Frame::from_raw(w, h, raw).ok_or("frame size")
         })
         .collect::<Result<_, _>>()?;
-    let mut src = MemorySource::new(frames, 25.0)?;
+    // MEDIAN_SOURCE=y4m times the same frames read back from a 4:2:0 Y4M file.
+    let from_y4m = std::env::var("MEDIAN_SOURCE").is_ok_and(|s| s == "y4m");
+    let dir = tempfile::tempdir()?;
+    let mut src: Box<dyn FrameSource> = if from_y4m {
+        let path = dir.path().join("bench.y4m");
+        let limits = MediaLimits::default();
+        let mut sink = video::create_writer(&path, OutputFormat::Y4m, w, h, 25.0, &limits)?;
+        for f in &frames {
+            sink.push(f)?;
+        }
+        sink.finish()?;
+        drop(frames);
+        video::open(&path, &limits, dir.path())?
+    } else {
+        Box::new(MemorySource::new(frames, 25.0)?)
+    };
     let params = MedianParams {
         memory_budget_bytes: std::env::var("MEDIAN_BUDGET")
             .ok()
@@ -44,14 +61,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut times = Vec::new();
     for _ in 0..3 {
         let t = Instant::now();
-        let m = temporal_median(&mut src, &params, &NoProgress)?;
+        let m = temporal_median(src.as_mut(), &params, &NoProgress)?;
         times.push(t.elapsed().as_secs_f64());
         std::hint::black_box(m);
     }
     times.sort_by(f64::total_cmp);
     println!(
-        "temporal_median {n} x {w}x{h}: median of 3 = {:.3} s (runs {:?})",
-        times[1], times
+        "temporal_median {n} x {w}x{h} from {}: median of 3 = {:.3} s (runs {:?})",
+        if from_y4m { "y4m" } else { "memory" },
+        times[1],
+        times
     );
     Ok(())
 }

@@ -20,7 +20,9 @@ use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
 use super::limits::{check_frames, check_size, to_usize};
-use super::yuv::yuv_to_rgb;
+use rayon::prelude::*;
+
+use super::yuv::decode_row;
 use super::{FrameSource, MediaLimits, VideoInfo};
 use crate::{CoreError, Frame};
 
@@ -179,28 +181,77 @@ impl FrameSource for Y4mSource {
     }
 
     fn frame(&mut self, index: u64) -> Result<Frame, CoreError> {
+        self.frame_rows(index, 0, self.info.height)
+    }
+
+    /// Reads only the luma and chroma rows the band needs.
+    fn frame_rows(&mut self, index: u64, y0: u32, rows: u32) -> Result<Frame, CoreError> {
         if index >= self.info.frame_count {
             return Err(CoreError::FrameOutOfRange {
                 index,
                 count: self.info.frame_count,
             });
         }
-        let off = self.payload_offset(index)?;
-        self.buf.resize(to_usize(self.payload, "frame bytes")?, 0);
-        self.file.seek(SeekFrom::Start(off))?;
-        self.file.read_exact(&mut self.buf).map_err(|e| {
-            if e.kind() == std::io::ErrorKind::UnexpectedEof {
-                CoreError::Corrupt(format!("truncated: frame {index} is incomplete"))
-            } else {
-                CoreError::Io(e)
+        let (w, h) = (u64::from(self.info.width), u64::from(self.info.height));
+        let y1 = match y0.checked_add(rows) {
+            Some(e) if rows > 0 && u64::from(e) <= h => u64::from(e),
+            _ => {
+                return Err(CoreError::invalid(
+                    "rows",
+                    format!("a non-empty range within 0..{h}"),
+                    format!("{y0}+{rows}"),
+                ))
             }
-        })?;
-        Ok(convert(
-            &self.buf,
-            self.info.width,
-            self.info.height,
-            self.chroma,
-        ))
+        };
+        let y0 = u64::from(y0);
+        let off = self.payload_offset(index)?;
+        let (cw, ch) = chroma_dims(w, h, self.chroma);
+        let (cy0, cy1) = match self.chroma {
+            Chroma::C420 => (y0 / 2, y1.div_ceil(2)),
+            Chroma::Mono => (0, 0),
+            _ => (y0, y1),
+        };
+        let luma = (y1 - y0) * w;
+        let chroma = (cy1 - cy0) * cw;
+        self.buf
+            .resize(to_usize(luma + 2 * chroma, "frame bytes")?, 0);
+        let (lbuf, cbuf) = self.buf.split_at_mut(luma as usize);
+        let (ubuf, vbuf) = cbuf.split_at_mut(chroma as usize);
+        let reads = [
+            (off + y0 * w, lbuf),
+            (off + w * h + cy0 * cw, ubuf),
+            (off + w * h + cw * ch + cy0 * cw, vbuf),
+        ];
+        for (pos, dst) in reads {
+            if dst.is_empty() {
+                continue;
+            }
+            self.file.seek(SeekFrom::Start(pos))?;
+            self.file.read_exact(dst).map_err(|e| {
+                if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                    CoreError::Corrupt(format!("truncated: frame {index} is incomplete"))
+                } else {
+                    CoreError::Io(e)
+                }
+            })?;
+        }
+        let (lbuf, cbuf) = self.buf.split_at(luma as usize);
+        let (ubuf, vbuf) = cbuf.split_at(chroma as usize);
+        let band = Band {
+            luma: lbuf,
+            u: ubuf,
+            v: vbuf,
+            width: w as usize,
+            chroma_width: cw as usize,
+            y0: y0 as usize,
+            chroma_y0: cy0 as usize,
+            rows: (y1 - y0) as usize,
+        };
+        Ok(convert(&band, self.chroma))
+    }
+
+    fn cheap_row_reads(&self) -> bool {
+        true
     }
 }
 
@@ -314,29 +365,41 @@ fn chroma_dims(w: u64, h: u64, chroma: Chroma) -> (u64, u64) {
     }
 }
 
-/// Planar Y'CbCr payload to interleaved RGB.
-fn convert(buf: &[u8], width: u32, height: u32, chroma: Chroma) -> Frame {
-    let (w, h) = (width as usize, height as usize);
-    let (cw, ch) = chroma_dims(w as u64, h as u64, chroma);
-    let (cw, ch) = (cw as usize, ch as usize);
-    let (yp, rest) = buf.split_at(w * h);
-    let (up, vp) = rest.split_at(cw * ch);
-    let mut out = vec![0u8; w * h * 3];
-    for (y, row) in out.chunks_exact_mut(w * 3).enumerate() {
-        let yrow = &yp[y * w..(y + 1) * w];
+/// Rows of the three planes covering one band of a frame.
+struct Band<'a> {
+    luma: &'a [u8],
+    u: &'a [u8],
+    v: &'a [u8],
+    width: usize,
+    chroma_width: usize,
+    /// First image row of the band, and the first chroma row read for it.
+    y0: usize,
+    chroma_y0: usize,
+    rows: usize,
+}
+
+/// Planar Y'CbCr rows to interleaved RGB, rows in parallel.
+fn convert(b: &Band<'_>, chroma: Chroma) -> Frame {
+    let (w, cw) = (b.width, b.chroma_width);
+    let mut out = vec![0u8; w * b.rows * 3];
+    let step = match chroma {
+        Chroma::C420 | Chroma::C422 => 2,
+        _ => 1,
+    };
+    out.par_chunks_mut(w * 3).enumerate().for_each(|(r, row)| {
+        let yrow = &b.luma[r * w..(r + 1) * w];
+        let y = b.y0 + r;
         let crow = match chroma {
-            Chroma::C420 => y / 2,
-            _ => y,
+            Chroma::C420 => y / 2 - b.chroma_y0,
+            _ => y - b.chroma_y0,
         };
-        for (x, px) in row.chunks_exact_mut(3).enumerate() {
-            let (u, v) = match chroma {
-                Chroma::Mono => (128, 128),
-                Chroma::C444 => (up[crow * cw + x], vp[crow * cw + x]),
-                Chroma::C420 | Chroma::C422 => (up[crow * cw + x / 2], vp[crow * cw + x / 2]),
-            };
-            px.copy_from_slice(&yuv_to_rgb(yrow[x], u, v));
-        }
-    }
-    // The buffer has exactly w*h*3 bytes, so this cannot fail.
-    Frame::from_raw(width, height, out).unwrap_or_else(|| Frame::new(width, height))
+        let (us, vs): (&[u8], &[u8]) = match chroma {
+            Chroma::Mono => (&[], &[]),
+            _ => (&b.u[crow * cw..][..cw], &b.v[crow * cw..][..cw]),
+        };
+        decode_row(yrow, us, vs, step, row);
+    });
+    // The buffer has exactly width * rows * 3 bytes, so this cannot fail.
+    let (w32, r32) = (w as u32, b.rows as u32);
+    Frame::from_raw(w32, r32, out).unwrap_or_else(|| Frame::new(w32, r32))
 }

@@ -12,7 +12,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::yuv::{rgb_to_uv, rgb_to_y};
+use rayon::prelude::*;
+
+use super::yuv::{rgb_sum_to_uv, rgb_to_y};
 use super::FrameSink;
 use crate::{CoreError, Frame};
 
@@ -124,48 +126,44 @@ fn gcd(a: u64, b: u64) -> u64 {
     }
 }
 
-/// RGB frame to planar Y'CbCr in `out` (resized to fit).
+/// RGB frame to planar Y'CbCr in `out` (resized to fit), rows in parallel.
 fn encode_planes(frame: &Frame, chroma: Y4mChroma, out: &mut Vec<u8>) {
     let (w, h) = (frame.width() as usize, frame.height() as usize);
     let px = frame.as_raw();
-    out.clear();
-    out.extend(
-        px.chunks_exact(3)
-            .map(|p| rgb_to_y(p[0].into(), p[1].into(), p[2].into())),
-    );
-    match chroma {
-        Y4mChroma::C444 => {
-            let (us, vs): (Vec<u8>, Vec<u8>) = px
-                .chunks_exact(3)
-                .map(|p| rgb_to_uv(p[0].into(), p[1].into(), p[2].into()))
-                .unzip();
-            out.extend_from_slice(&us);
-            out.extend_from_slice(&vs);
-        }
-        Y4mChroma::C420jpeg => {
-            let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
-            let mut vs = Vec::with_capacity(cw * ch);
-            for cy in 0..ch {
-                for cx in 0..cw {
-                    let mut sum = [0u32; 3];
-                    let mut n = 0u32;
-                    for y in (2 * cy)..(2 * cy + 2).min(h) {
-                        for x in (2 * cx)..(2 * cx + 2).min(w) {
-                            let i = (y * w + x) * 3;
-                            for (s, v) in sum.iter_mut().zip(&px[i..i + 3]) {
-                                *s += u32::from(*v);
-                            }
-                            n += 1;
-                        }
-                    }
-                    let nf = n as f32;
-                    let (u, v) =
-                        rgb_to_uv(sum[0] as f32 / nf, sum[1] as f32 / nf, sum[2] as f32 / nf);
-                    out.push(u);
-                    vs.push(v);
-                }
+    let (cw, ch) = match chroma {
+        Y4mChroma::C444 => (w, h),
+        Y4mChroma::C420jpeg => (w.div_ceil(2), h.div_ceil(2)),
+    };
+    out.resize(w * h + 2 * cw * ch, 0);
+    let (yp, cp) = out.split_at_mut(w * h);
+    let (up, vp) = cp.split_at_mut(cw * ch);
+    yp.par_chunks_mut(w)
+        .zip(px.par_chunks(w * 3))
+        .for_each(|(yrow, src)| {
+            for (y, p) in yrow.iter_mut().zip(src.chunks_exact(3)) {
+                *y = rgb_to_y(p[0], p[1], p[2]);
             }
-            out.extend_from_slice(&vs);
-        }
-    }
+        });
+    let step = if chroma == Y4mChroma::C444 { 1 } else { 2 };
+    up.par_chunks_mut(cw)
+        .zip(vp.par_chunks_mut(cw))
+        .enumerate()
+        .for_each(|(cy, (urow, vrow))| {
+            let rows = (cy * step)..(cy * step + step).min(h);
+            for (cx, (u, v)) in urow.iter_mut().zip(vrow.iter_mut()).enumerate() {
+                let cols = (cx * step)..(cx * step + step).min(w);
+                let mut sum = [0u32; 3];
+                let mut n = 0u32;
+                for y in rows.clone() {
+                    for x in cols.clone() {
+                        let i = (y * w + x) * 3;
+                        sum[0] += u32::from(px[i]);
+                        sum[1] += u32::from(px[i + 1]);
+                        sum[2] += u32::from(px[i + 2]);
+                        n += 1;
+                    }
+                }
+                (*u, *v) = rgb_sum_to_uv(sum[0], sum[1], sum[2], n);
+            }
+        });
 }
