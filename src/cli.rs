@@ -84,12 +84,16 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("VSYNTH_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,sqlx=warn,tower_http=warn")),
+            tracing_subscriber::EnvFilter::try_from_env("VSYNTH_LOG").unwrap_or_else(|_| {
+                tracing_subscriber::EnvFilter::new("info,sqlx=warn,tower_http=warn")
+            }),
         )
         .with_writer(std::io::stderr)
         .init();
-    let rt = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
         Ok(rt) => rt,
         Err(e) => {
             eprintln!("error: cannot start the async runtime: {e}");
@@ -113,24 +117,37 @@ async fn run(cli: Cli) -> CliResult {
             let settings = Settings::from_serve_args(&args);
             let app = crate::startup::Application::build(settings).await?;
             // Tests and scripts read this line to learn the port.
-            println!("vsynth listening on http://{}:{}", args.bind.ip(), app.port());
+            println!(
+                "vsynth listening on http://{}:{}",
+                args.bind.ip(),
+                app.port()
+            );
             app.run_until_stopped().await?;
         }
         Command::Keys { command } => match command {
             KeysCommand::Create { name, tenant, data } => {
-                let (db, _) = crate::startup::open_data(&data.data_dir, &data.database_url()).await?;
+                let (db, _) =
+                    crate::startup::open_data(&data.data_dir, &data.database_url()).await?;
                 let k = crate::db::keys::create(&db, &name, tenant.as_deref(), None).await?;
                 println!("{}", k.secret);
-                eprintln!("key {} for tenant {} (store it now: it is not shown again)", k.id, k.tenant_id);
+                eprintln!(
+                    "key {} for tenant {} (store it now: it is not shown again)",
+                    k.id, k.tenant_id
+                );
             }
             KeysCommand::List { data } => {
-                let (db, _) = crate::startup::open_data(&data.data_dir, &data.database_url()).await?;
+                let (db, _) =
+                    crate::startup::open_data(&data.data_dir, &data.database_url()).await?;
                 for (id, tenant, name, prefix, revoked) in crate::db::keys::list(&db).await? {
-                    println!("{id}\t{tenant}\t{name}\t{prefix}…\t{}", if revoked { "revoked" } else { "active" });
+                    println!(
+                        "{id}\t{tenant}\t{name}\t{prefix}…\t{}",
+                        if revoked { "revoked" } else { "active" }
+                    );
                 }
             }
             KeysCommand::Revoke { id, data } => {
-                let (db, _) = crate::startup::open_data(&data.data_dir, &data.database_url()).await?;
+                let (db, _) =
+                    crate::startup::open_data(&data.data_dir, &data.database_url()).await?;
                 if !crate::db::keys::revoke(&db, &id).await? {
                     return Err(format!("no active key `{id}`").into());
                 }
@@ -143,7 +160,10 @@ async fn run(cli: Cli) -> CliResult {
         }
         Command::Run { job, out, workers } => {
             let workers = workers.unwrap_or_else(crate::config::default_workers);
-            tokio::task::spawn_blocking(move || crate::local::run_job_file(&job, &out, workers, true)).await??;
+            tokio::task::spawn_blocking(move || {
+                crate::local::run_job_file(&job, &out, workers, true)
+            })
+            .await??;
         }
         Command::Demo { out } => {
             tokio::task::spawn_blocking(move || crate::demo::run(&out)).await??;

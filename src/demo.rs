@@ -24,10 +24,28 @@ pub fn run(out: &Path) -> DemoResult {
 
     let inputs = BTreeMap::from([("video".to_string(), input.clone())]);
     println!("-- media.probe");
-    crate::local::run_job("media.probe", inputs.clone(), &serde_json::json!({}), &out.join("probe"), workers, false)?;
+    crate::local::run_job(
+        "media.probe",
+        inputs.clone(),
+        &serde_json::json!({}),
+        &out.join("probe"),
+        workers,
+        false,
+    )?;
     println!("-- background.median");
-    crate::local::run_job("background.median", inputs.clone(), &serde_json::json!({}), &out.join("median"), workers, false)?;
-    let format = if video::ffmpeg_available(&limits) { "mp4" } else { "zip" };
+    crate::local::run_job(
+        "background.median",
+        inputs.clone(),
+        &serde_json::json!({}),
+        &out.join("median"),
+        workers,
+        false,
+    )?;
+    let format = if video::ffmpeg_available(&limits) {
+        "mp4"
+    } else {
+        "zip"
+    };
     println!("-- media.transcode to {format}");
     crate::local::run_job(
         "media.transcode",
@@ -44,7 +62,14 @@ pub fn run(out: &Path) -> DemoResult {
 /// Write every frame of a source to a Y4M file.
 pub fn write_y4m(src: &mut dyn FrameSource, path: &Path, limits: &MediaLimits) -> DemoResult {
     let info = src.info().clone();
-    let mut w = video::create_writer(path, OutputFormat::Y4m, info.width, info.height, info.fps, limits)?;
+    let mut w = video::create_writer(
+        path,
+        OutputFormat::Y4m,
+        info.width,
+        info.height,
+        info.fps,
+        limits,
+    )?;
     for i in 0..info.frame_count {
         w.push(&src.frame(i)?)?;
     }

@@ -25,14 +25,30 @@ pub struct JobFile {
 }
 
 /// Run the job described by `job_file`; outputs are copied into `out`.
-pub fn run_job_file(job_file: &Path, out: &Path, workers: usize, show_progress: bool) -> LocalResult<Vec<PathBuf>> {
-    let text = std::fs::read_to_string(job_file).map_err(|e| format!("{}: {e}", job_file.display()))?;
-    let job: JobFile = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", job_file.display()))?;
+pub fn run_job_file(
+    job_file: &Path,
+    out: &Path,
+    workers: usize,
+    show_progress: bool,
+) -> LocalResult<Vec<PathBuf>> {
+    let text =
+        std::fs::read_to_string(job_file).map_err(|e| format!("{}: {e}", job_file.display()))?;
+    let job: JobFile =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", job_file.display()))?;
     let base = job_file.parent().unwrap_or(Path::new("."));
     let inputs = job
         .inputs
         .iter()
-        .map(|(k, p)| (k.clone(), if p.is_absolute() { p.clone() } else { base.join(p) }))
+        .map(|(k, p)| {
+            (
+                k.clone(),
+                if p.is_absolute() {
+                    p.clone()
+                } else {
+                    base.join(p)
+                },
+            )
+        })
         .collect();
     run_job(&job.kind, inputs, &job.params, out, workers, show_progress)
 }
@@ -47,9 +63,12 @@ pub fn run_job(
     show_progress: bool,
 ) -> LocalResult<Vec<PathBuf>> {
     let registry = Registry::builtin();
-    let kind = registry
-        .get(kind_name)
-        .ok_or_else(|| format!("unknown job kind `{kind_name}`; known: {}", registry.names().join(", ")))?;
+    let kind = registry.get(kind_name).ok_or_else(|| {
+        format!(
+            "unknown job kind `{kind_name}`; known: {}",
+            registry.names().join(", ")
+        )
+    })?;
     let media = vsynth_core::video::MediaLimits::default();
     std::fs::create_dir_all(out)?;
     let cache_root = out.join(".cache");
@@ -61,7 +80,9 @@ pub fn run_job(
             .find(|s| s.name == name)
             .ok_or_else(|| format!("`{kind_name}` takes no input `{name}`"))?;
         let info = match spec.kind {
-            InputKind::Video => Some(video::probe(&path, &media).map_err(|e| format!("{}: {e}", path.display()))?),
+            InputKind::Video => {
+                Some(video::probe(&path, &media).map_err(|e| format!("{}: {e}", path.display()))?)
+            }
             InputKind::Document => None,
         };
         let (sha, _) = crate::storage::sha256_file(&path)?;
@@ -77,7 +98,9 @@ pub fn run_job(
             },
         );
     }
-    let params = kind.validate(params, &inputs).map_err(|e| e.problem().detail)?;
+    let params = kind
+        .validate(params, &inputs)
+        .map_err(|e| e.problem().detail)?;
     let progress = Arc::new(RunProgress::default());
     let staging = out.join(".staging");
     let pool = crate::jobs::runner::build_pool(workers)?;
@@ -110,12 +133,17 @@ pub fn run_job(
     Ok(written)
 }
 
-fn spawn_bar(progress: Arc<RunProgress>, done: Arc<std::sync::atomic::AtomicBool>) -> std::thread::JoinHandle<()> {
+fn spawn_bar(
+    progress: Arc<RunProgress>,
+    done: Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         let bar = indicatif::ProgressBar::new(1000);
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {percent:>3}% {msg}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {percent:>3}% {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         while !done.load(std::sync::atomic::Ordering::SeqCst) {
             if let Some((stage, f, msg)) = progress.take_update() {

@@ -25,11 +25,21 @@ pub enum UploadClass {
 pub const ACCEPTED: &str = "video/*, image/png, image/jpeg, application/zip, application/x-tar, application/octet-stream, application/json, text/plain";
 
 pub fn classify(content_type: &str) -> Result<(UploadClass, String), ApiError> {
-    let essence = content_type.split(';').next().unwrap_or("").trim().to_ascii_lowercase();
+    let essence = content_type
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .to_ascii_lowercase();
     let class = match essence.as_str() {
         e if e.starts_with("video/") => UploadClass::Media,
-        "image/png" | "image/jpeg" | "application/zip" | "application/x-zip-compressed"
-        | "application/x-tar" | "application/octet-stream" | "application/x-yuv4mpeg" => UploadClass::Media,
+        "image/png"
+        | "image/jpeg"
+        | "application/zip"
+        | "application/x-zip-compressed"
+        | "application/x-tar"
+        | "application/octet-stream"
+        | "application/x-yuv4mpeg" => UploadClass::Media,
         "application/json" => UploadClass::Json,
         "text/plain" | "application/x-bvh" | "text/x-bvh" | "text/csv" => UploadClass::Text,
         "" => {
@@ -58,7 +68,11 @@ pub fn media_problem(e: CoreError) -> ApiError {
     }
 }
 
-fn probe_blocking(path: &Path, class: UploadClass, limits: &MediaLimits) -> Result<Option<VideoInfo>, ApiError> {
+fn probe_blocking(
+    path: &Path,
+    class: UploadClass,
+    limits: &MediaLimits,
+) -> Result<Option<VideoInfo>, ApiError> {
     match class {
         UploadClass::Media => video::probe(path, limits).map(Some).map_err(media_problem),
         UploadClass::Json => {
@@ -67,7 +81,9 @@ fn probe_blocking(path: &Path, class: UploadClass, limits: &MediaLimits) -> Resu
             let mut de = serde_json::Deserializer::from_reader(std::io::BufReader::new(f));
             <serde::de::IgnoredAny as serde::Deserialize>::deserialize(&mut de)
                 .and_then(|_| de.end())
-                .map_err(|e| ApiError::validation("body", format!("the body is not valid JSON: {e}")))?;
+                .map_err(|e| {
+                    ApiError::validation("body", format!("the body is not valid JSON: {e}"))
+                })?;
             Ok(None)
         }
         UploadClass::Text => {
@@ -93,18 +109,20 @@ pub async fn ingest_asset(
     let limits = state.settings.media.clone();
     let blobs = state.blobs.clone();
     let tmp2 = tmp.clone();
-    let result = tokio::task::spawn_blocking(move || -> Result<(String, u64, Option<VideoInfo>), ApiError> {
-        let video = probe_blocking(&tmp2, class, &limits)?;
-        let (sha, bytes) = match sha {
-            Some(s) => {
-                let bytes = std::fs::metadata(&tmp2)?.len();
-                blobs.ingest(&tmp2, &s)?;
-                (s, bytes)
-            }
-            None => blobs.ingest_file(&tmp2)?,
-        };
-        Ok((sha, bytes, video))
-    })
+    let result = tokio::task::spawn_blocking(
+        move || -> Result<(String, u64, Option<VideoInfo>), ApiError> {
+            let video = probe_blocking(&tmp2, class, &limits)?;
+            let (sha, bytes) = match sha {
+                Some(s) => {
+                    let bytes = std::fs::metadata(&tmp2)?.len();
+                    blobs.ingest(&tmp2, &s)?;
+                    (s, bytes)
+                }
+                None => blobs.ingest_file(&tmp2)?,
+            };
+            Ok((sha, bytes, video))
+        },
+    )
     .await
     .map_err(ApiError::internal)?;
     let (sha, bytes, video) = match result {
@@ -140,7 +158,9 @@ pub async fn frame_png(state: &AppState, sha: &str, n: u64) -> Result<Vec<u8>, A
         let mut src = video::open(&path, &limits, &cache).map_err(media_problem)?;
         let count = src.info().frame_count;
         if n >= count {
-            return Err(ApiError::NotFound(format!("frame {n} (the video has {count} frames)")));
+            return Err(ApiError::NotFound(format!(
+                "frame {n} (the video has {count} frames)"
+            )));
         }
         let frame = src.frame(n).map_err(media_problem)?;
         let mut out = Vec::new();

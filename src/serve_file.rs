@@ -67,11 +67,18 @@ pub async fn serve(
     let len = file.metadata().await?.len();
     let range = match headers.get(header::RANGE).and_then(|v| v.to_str().ok()) {
         // If-Range with a different validator means "send it all".
-        Some(r) if headers.get(header::IF_RANGE).is_none_or(|v| v.to_str().ok() == Some(etag)) => {
+        Some(r)
+            if headers
+                .get(header::IF_RANGE)
+                .is_none_or(|v| v.to_str().ok() == Some(etag)) =>
+        {
             match parse_range(r, len) {
                 Ok(r) => r,
                 Err(()) => {
-                    let mut resp = ApiError::RangeNotSatisfiable(format!("range `{r}` is outside the {len} bytes")).into_response();
+                    let mut resp = ApiError::RangeNotSatisfiable(format!(
+                        "range `{r}` is outside the {len} bytes"
+                    ))
+                    .into_response();
                     if let Ok(v) = HeaderValue::from_str(&format!("bytes */{len}")) {
                         resp.headers_mut().insert(header::CONTENT_RANGE, v);
                     }
@@ -91,11 +98,18 @@ pub async fn serve(
     let body = Body::from_stream(ReaderStream::with_capacity(file.take(count), 256 * 1024));
     let mut resp = (status, body).into_response();
     let h = resp.headers_mut();
-    h.insert(header::CONTENT_TYPE, HeaderValue::from_str(media_type).unwrap_or(HeaderValue::from_static("application/octet-stream")));
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_str(media_type)
+            .unwrap_or(HeaderValue::from_static("application/octet-stream")),
+    );
     h.insert(header::CONTENT_LENGTH, HeaderValue::from(count));
     h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
     h.insert(header::ETAG, etag_value);
-    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("private, max-age=31536000, immutable"));
+    h.insert(
+        header::CACHE_CONTROL,
+        HeaderValue::from_static("private, max-age=31536000, immutable"),
+    );
     if let Some((s, e)) = range {
         if let Ok(v) = HeaderValue::from_str(&format!("bytes {s}-{e}/{len}")) {
             h.insert(header::CONTENT_RANGE, v);

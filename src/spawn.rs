@@ -28,19 +28,28 @@ impl ServerProcess {
             .arg(data_dir)
             .args(extra_args)
             .env("VSYNTH_BOOTSTRAP_KEY", TEST_KEY)
-            .env("VSYNTH_LOG", std::env::var("VSYNTH_LOG").unwrap_or_else(|_| "warn".into()))
+            .env(
+                "VSYNTH_LOG",
+                std::env::var("VSYNTH_LOG").unwrap_or_else(|_| "warn".into()),
+            )
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .stdin(Stdio::null())
             .spawn()?;
-        let stdout = child.stdout.take().ok_or_else(|| std::io::Error::other("no stdout"))?;
+        let stdout = child
+            .stdout
+            .take()
+            .ok_or_else(|| std::io::Error::other("no stdout"))?;
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
             let mut sent = false;
             for line in BufReader::new(stdout).lines().map_while(Result::ok) {
                 if !sent {
                     if let Some(rest) = line.strip_prefix("vsynth listening on http://") {
-                        let port = rest.rsplit(':').next().and_then(|p| p.trim().parse::<u16>().ok());
+                        let port = rest
+                            .rsplit(':')
+                            .next()
+                            .and_then(|p| p.trim().parse::<u16>().ok());
                         let _ = tx.send(port);
                         sent = true;
                     }

@@ -19,7 +19,10 @@ use crate::storage::BlobStore;
 #[derive(Debug, thiserror::Error)]
 pub enum StartupError {
     #[error("data directory {path}: {source}")]
-    DataDir { path: String, source: std::io::Error },
+    DataDir {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("another vsynth server is using the data directory {0}")]
     Locked(String),
     #[error("database: {0}")]
@@ -27,7 +30,10 @@ pub enum StartupError {
     #[error("database migration: {0}")]
     Migrate(#[from] sqlx::migrate::MigrateError),
     #[error("binding {addr}: {source}")]
-    Bind { addr: String, source: std::io::Error },
+    Bind {
+        addr: String,
+        source: std::io::Error,
+    },
     #[error("{0}")]
     Io(#[from] std::io::Error),
 }
@@ -89,7 +95,9 @@ async fn bootstrap_key(db: &db::Db, dir: &Path) -> Result<(), StartupError> {
     if db::keys::count(db).await? > 0 {
         return Ok(());
     }
-    let preset = std::env::var("VSYNTH_BOOTSTRAP_KEY").ok().filter(|k| !k.is_empty());
+    let preset = std::env::var("VSYNTH_BOOTSTRAP_KEY")
+        .ok()
+        .filter(|k| !k.is_empty());
     let key = db::keys::create(db, "bootstrap", Some("default"), preset).await?;
     write_secret_file(&dir.join("bootstrap-key"), &key.secret)?;
     println!(
@@ -101,7 +109,10 @@ async fn bootstrap_key(db: &db::Db, dir: &Path) -> Result<(), StartupError> {
 }
 
 /// Open the data dir and database, ready for either a server or a CLI command.
-pub async fn open_data(data_dir: &Path, database_url: &str) -> Result<(db::Db, BlobStore), StartupError> {
+pub async fn open_data(
+    data_dir: &Path,
+    database_url: &str,
+) -> Result<(db::Db, BlobStore), StartupError> {
     std::fs::create_dir_all(data_dir).map_err(|source| StartupError::DataDir {
         path: data_dir.display().to_string(),
         source,
@@ -122,14 +133,18 @@ impl Application {
         bootstrap_key(&pool, &settings.data_dir).await?;
         let recovered = db::jobs::recover(&pool, true).await?;
         if !recovered.is_empty() {
-            tracing::warn!(count = recovered.len(), "re-queued jobs left running by a previous process");
+            tracing::warn!(
+                count = recovered.len(),
+                "re-queued jobs left running by a previous process"
+            );
         }
-        let listener = TcpListener::bind(settings.bind)
-            .await
-            .map_err(|source| StartupError::Bind {
-                addr: settings.bind.to_string(),
-                source,
-            })?;
+        let listener =
+            TcpListener::bind(settings.bind)
+                .await
+                .map_err(|source| StartupError::Bind {
+                    addr: settings.bind.to_string(),
+                    source,
+                })?;
         let port = listener.local_addr()?.port();
         let (job_changes, _) = broadcast::channel(4096);
         let state = AppState {
@@ -143,7 +158,11 @@ impl Application {
             queue_wake: Arc::new(Notify::new()),
             webhook_wake: Arc::new(Notify::new()),
             running: Arc::new(Mutex::new(HashMap::new())),
-            worker_id: Arc::new(format!("{}-{}", std::process::id(), uuid::Uuid::new_v4().simple())),
+            worker_id: Arc::new(format!(
+                "{}-{}",
+                std::process::id(),
+                uuid::Uuid::new_v4().simple()
+            )),
         };
         if state.settings.run_worker {
             let pool = Arc::new(runner::build_pool(state.settings.workers)?);
@@ -182,7 +201,8 @@ async fn shutdown_signal() {
     };
     #[cfg(unix)]
     let term = async {
-        if let Ok(mut s) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+        if let Ok(mut s) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        {
             s.recv().await;
         }
     };

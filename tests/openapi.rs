@@ -62,6 +62,14 @@ async fn every_documented_path_is_routed() {
     }
     assert!(checked >= 15, "only {checked} operations documented");
     // And the server serves the same document.
-    let served: serde_json::Value = t.client.get(t.url("/openapi.json")).send().await.unwrap().json().await.unwrap();
+    let served: serde_json::Value = t
+        .client
+        .get(t.url("/openapi.json"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     assert_eq!(served, serde_json::to_value(&spec).unwrap());
 }

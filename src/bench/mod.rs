@@ -35,7 +35,11 @@ pub fn percentile(sorted: &[f64], p: f64) -> f64 {
 fn media(quick: bool) -> BenchResult {
     use vsynth_core::background::{temporal_median, MedianParams};
     use vsynth_core::video::MemorySource;
-    let (w, h, n) = if quick { (640, 360, 50) } else { (1920, 1080, 200) };
+    let (w, h, n) = if quick {
+        (640, 360, 50)
+    } else {
+        (1920, 1080, 200)
+    };
     let mut seed = 0x9e3779b97f4a7c15u64;
     let frames: Vec<vsynth_core::Frame> = (0..n)
         .map(|_| {
@@ -57,7 +61,11 @@ fn media(quick: bool) -> BenchResult {
         times.push(t.elapsed().as_secs_f64());
         std::hint::black_box(bg);
     }
-    let key = if quick { "median_bg_s_50x360p" } else { "median_bg_s_200x1080p" };
+    let key = if quick {
+        "median_bg_s_50x360p"
+    } else {
+        "median_bg_s_200x1080p"
+    };
     let mut m = BTreeMap::from([(key.to_string(), median(times))]);
     if !quick {
         if let Some(np) = numpy_median_seconds(w, h, n) {
@@ -73,7 +81,11 @@ fn numpy_median_seconds(w: u32, h: u32, n: u32) -> Option<f64> {
     let script = format!(
         "import numpy as np, time\na = np.random.randint(0, 256, size=({n}, {h}, {w}, 3), dtype=np.uint8)\nt = time.perf_counter()\nnp.median(a, axis=0)\nprint(time.perf_counter() - t)"
     );
-    let out = std::process::Command::new("python3").arg("-c").arg(script).output().ok()?;
+    let out = std::process::Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .output()
+        .ok()?;
     if !out.status.success() {
         return None;
     }

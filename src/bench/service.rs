@@ -28,13 +28,23 @@ pub async fn run(quick: bool) -> BenchResult {
     let dir = tempfile::tempdir()?;
     let exe = std::env::current_exe()?;
     let workers = crate::config::default_workers();
-    let server = ServerProcess::start(&exe, &dir.path().join("data"), &["--workers", &workers.to_string()])?;
-    let client = reqwest::Client::builder().pool_max_idle_per_host(128).build()?;
+    let server = ServerProcess::start(
+        &exe,
+        &dir.path().join("data"),
+        &["--workers", &workers.to_string()],
+    )?;
+    let client = reqwest::Client::builder()
+        .pool_max_idle_per_host(128)
+        .build()?;
     let auth = format!("Bearer {}", server.key);
     let mut m = BTreeMap::new();
 
     // A video big enough that median jobs keep the CPU busy.
-    let (w, h, n) = if quick { (640, 360, 60) } else { (1280, 720, 150) };
+    let (w, h, n) = if quick {
+        (640, 360, 60)
+    } else {
+        (1280, 720, 150)
+    };
     let video = dir.path().join("load.y4m");
     let mut scene = ShapesScene::new(&ShapesParams {
         width: w,
@@ -71,7 +81,12 @@ pub async fn run(quick: bool) -> BenchResult {
     let t = Instant::now();
     let mut tasks = tokio::task::JoinSet::new();
     for c in 0..16 {
-        let (client, auth, url, asset) = (client.clone(), auth.clone(), server.url("/v1/jobs"), asset_id.clone());
+        let (client, auth, url, asset) = (
+            client.clone(),
+            auth.clone(),
+            server.url("/v1/jobs"),
+            asset_id.clone(),
+        );
         tasks.spawn(async move {
             for _ in (c..total).step_by(16) {
                 let _ = client
@@ -84,7 +99,10 @@ pub async fn run(quick: bool) -> BenchResult {
         });
     }
     while tasks.join_next().await.is_some() {}
-    m.insert("jobs_accepted_per_s".into(), total as f64 / t.elapsed().as_secs_f64());
+    m.insert(
+        "jobs_accepted_per_s".into(),
+        total as f64 / t.elapsed().as_secs_f64(),
+    );
 
     // Saturate the workers with CPU jobs, then poll one job from 64 clients.
     let mut job_ids = Vec::new();
@@ -148,7 +166,46 @@ pub async fn run(quick: bool) -> BenchResult {
     m.insert("status_p99_ms".into(), percentile(&lat, 0.99));
     m.insert("status_p999_ms".into(), percentile(&lat, 0.999));
     // The measurement only counts if the workers were still saturated at its end.
-    m.insert("busy_workers_after_poll".into(), running_here(&client, &server).await);
+    m.insert(
+        "busy_workers_after_poll".into(),
+        running_here(&client, &server).await,
+    );
+    // Cancel latency: from the cancel request to the job being reported canceled.
+    let mut cancel_ms = Vec::new();
+    for id in &job_ids {
+        let job: Value = client
+            .get(server.url(&format!("/v1/jobs/{id}")))
+            .header("authorization", &auth)
+            .send()
+            .await?
+            .json()
+            .await?;
+        if job["status"] != "running" || cancel_ms.len() >= 3 {
+            continue;
+        }
+        let t = Instant::now();
+        client
+            .post(server.url(&format!("/v1/jobs/{id}/cancel")))
+            .header("authorization", &auth)
+            .send()
+            .await?;
+        loop {
+            let job: Value = client
+                .get(server.url(&format!("/v1/jobs/{id}?wait=10")))
+                .header("authorization", &auth)
+                .send()
+                .await?
+                .json()
+                .await?;
+            if job["status"] != "running" {
+                break;
+            }
+        }
+        cancel_ms.push(t.elapsed().as_secs_f64() * 1000.0);
+    }
+    if !cancel_ms.is_empty() {
+        m.insert("cancel_latency_ms".into(), super::median(cancel_ms));
+    }
     for id in &job_ids {
         let _ = client
             .post(server.url(&format!("/v1/jobs/{id}/cancel")))

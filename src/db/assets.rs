@@ -62,7 +62,9 @@ pub struct Asset {
 
 impl AssetRow {
     pub fn video_info(&self) -> Option<VideoInfo> {
-        self.video.as_deref().and_then(|v| serde_json::from_str(v).ok())
+        self.video
+            .as_deref()
+            .and_then(|v| serde_json::from_str(v).ok())
     }
 
     pub fn view(&self) -> Asset {

@@ -15,7 +15,12 @@ pub enum Claim {
     InFlight,
 }
 
-pub async fn claim(db: &Db, tenant_id: &str, key: &str, request_hash: &str) -> Result<Claim, sqlx::Error> {
+pub async fn claim(
+    db: &Db,
+    tenant_id: &str,
+    key: &str,
+    request_hash: &str,
+) -> Result<Claim, sqlx::Error> {
     let inserted = sqlx::query(
         "INSERT INTO idempotency_keys (tenant_id, key, request_hash, created_at) VALUES (?, ?, ?, ?)
          ON CONFLICT (tenant_id, key) DO NOTHING",
@@ -29,12 +34,13 @@ pub async fn claim(db: &Db, tenant_id: &str, key: &str, request_hash: &str) -> R
     if inserted.rows_affected() == 1 {
         return Ok(Claim::Reserved);
     }
-    let (hash, job_id): (String, Option<String>) =
-        sqlx::query_as("SELECT request_hash, job_id FROM idempotency_keys WHERE tenant_id = ? AND key = ?")
-            .bind(tenant_id)
-            .bind(key)
-            .fetch_one(db)
-            .await?;
+    let (hash, job_id): (String, Option<String>) = sqlx::query_as(
+        "SELECT request_hash, job_id FROM idempotency_keys WHERE tenant_id = ? AND key = ?",
+    )
+    .bind(tenant_id)
+    .bind(key)
+    .fetch_one(db)
+    .await?;
     Ok(match (hash == request_hash, job_id) {
         (false, _) => Claim::Mismatch,
         (true, Some(j)) => Claim::Existing(j),
@@ -42,7 +48,12 @@ pub async fn claim(db: &Db, tenant_id: &str, key: &str, request_hash: &str) -> R
     })
 }
 
-pub async fn complete(db: &Db, tenant_id: &str, key: &str, job_id: &str) -> Result<(), sqlx::Error> {
+pub async fn complete(
+    db: &Db,
+    tenant_id: &str,
+    key: &str,
+    job_id: &str,
+) -> Result<(), sqlx::Error> {
     sqlx::query("UPDATE idempotency_keys SET job_id = ? WHERE tenant_id = ? AND key = ?")
         .bind(job_id)
         .bind(tenant_id)

@@ -149,10 +149,16 @@ impl JobRow {
             priority: self.priority,
             inputs,
             params: self.params_json(),
-            metadata: self.metadata.as_deref().and_then(|m| serde_json::from_str(m).ok()),
+            metadata: self
+                .metadata
+                .as_deref()
+                .and_then(|m| serde_json::from_str(m).ok()),
             webhook: self.webhook.clone(),
             progress: JobProgress {
-                stage: self.progress_stage.clone().unwrap_or_else(|| self.status.clone()),
+                stage: self
+                    .progress_stage
+                    .clone()
+                    .unwrap_or_else(|| self.status.clone()),
                 fraction: self.progress_fraction,
                 message: self.progress_message.clone().unwrap_or_default(),
             },
@@ -267,7 +273,11 @@ pub struct ListFilter<'a> {
     pub limit: i64,
 }
 
-pub async fn list(db: &Db, tenant_id: &str, f: &ListFilter<'_>) -> Result<Vec<JobRow>, sqlx::Error> {
+pub async fn list(
+    db: &Db,
+    tenant_id: &str,
+    f: &ListFilter<'_>,
+) -> Result<Vec<JobRow>, sqlx::Error> {
     sqlx::query_as(
         "SELECT * FROM jobs WHERE tenant_id = ?
            AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR kind = ?3) AND (?4 IS NULL OR id < ?4)
@@ -301,7 +311,12 @@ pub async fn claim(db: &Db, owner: &str, lease_ms: i64) -> Result<Option<JobRow>
 }
 
 /// Renew the lease; returns whether cancellation was requested, or None when the lease was lost.
-pub async fn heartbeat(db: &Db, id: &str, owner: &str, lease_ms: i64) -> Result<Option<bool>, sqlx::Error> {
+pub async fn heartbeat(
+    db: &Db,
+    id: &str,
+    owner: &str,
+    lease_ms: i64,
+) -> Result<Option<bool>, sqlx::Error> {
     let row: Option<(i64,)> = sqlx::query_as(
         "UPDATE jobs SET lease_expires_at = ? WHERE id = ? AND lease_owner = ? AND status = 'running'
          RETURNING cancel_requested",
@@ -425,7 +440,11 @@ pub async fn finish_unsuccessfully(
 
 /// Ask a job to stop. Queued jobs are canceled at once; running ones are flagged
 /// and stop at their next checkpoint. Returns the updated row.
-pub async fn request_cancel(db: &Db, tenant_id: &str, id: &str) -> Result<Option<JobRow>, sqlx::Error> {
+pub async fn request_cancel(
+    db: &Db,
+    tenant_id: &str,
+    id: &str,
+) -> Result<Option<JobRow>, sqlx::Error> {
     let now = now_ms();
     let error = serde_json::json!({"type": crate::error::problem_type("canceled"), "detail": "canceled by the client"});
     sqlx::query(

@@ -80,16 +80,19 @@ pub async fn authenticate(db: &Db, secret: &str) -> Result<Option<Tenant>, sqlx:
     if secret.is_empty() || secret.len() > 256 {
         return Ok(None);
     }
-    let row: Option<(String, String)> =
-        sqlx::query_as("SELECT id, tenant_id FROM api_keys WHERE key_hash = ? AND revoked_at IS NULL")
-            .bind(hash_key(secret))
-            .fetch_optional(db)
-            .await?;
+    let row: Option<(String, String)> = sqlx::query_as(
+        "SELECT id, tenant_id FROM api_keys WHERE key_hash = ? AND revoked_at IS NULL",
+    )
+    .bind(hash_key(secret))
+    .fetch_optional(db)
+    .await?;
     Ok(row.map(|(key_id, tenant_id)| Tenant { tenant_id, key_id }))
 }
 
 pub async fn count(db: &Db) -> Result<i64, sqlx::Error> {
-    sqlx::query_scalar("SELECT COUNT(*) FROM api_keys").fetch_one(db).await
+    sqlx::query_scalar("SELECT COUNT(*) FROM api_keys")
+        .fetch_one(db)
+        .await
 }
 
 /// Revoke a key by id or by its printed prefix; returns whether one was revoked.

@@ -1,9 +1,9 @@
 //! Database access: connection set-up, migrations, and one module per table family.
 
 pub mod assets;
+pub mod idempotency;
 pub mod jobs;
 pub mod keys;
-pub mod idempotency;
 pub mod uploads;
 
 use std::str::FromStr;

@@ -53,13 +53,15 @@ pub async fn get(db: &Db, tenant_id: &str, id: &str) -> Result<Option<UploadRow>
 
 /// Advance the offset only from the value the client based its PATCH on.
 pub async fn advance(db: &Db, id: &str, from: i64, to: i64) -> Result<bool, sqlx::Error> {
-    let r = sqlx::query("UPDATE uploads SET upload_offset = ?, updated_at = ? WHERE id = ? AND upload_offset = ?")
-        .bind(to)
-        .bind(now_ms())
-        .bind(id)
-        .bind(from)
-        .execute(db)
-        .await?;
+    let r = sqlx::query(
+        "UPDATE uploads SET upload_offset = ?, updated_at = ? WHERE id = ? AND upload_offset = ?",
+    )
+    .bind(to)
+    .bind(now_ms())
+    .bind(id)
+    .bind(from)
+    .execute(db)
+    .await?;
     Ok(r.rows_affected() > 0)
 }
 

@@ -66,9 +66,12 @@ impl<'a> JobContext<'a> {
     }
 
     pub fn input(&self, name: &str) -> Result<&InputFile, JobFailure> {
-        self.inputs
-            .get(name)
-            .ok_or_else(|| JobFailure::invalid(format!("inputs.{name}"), format!("input `{name}` is missing")))
+        self.inputs.get(name).ok_or_else(|| {
+            JobFailure::invalid(
+                format!("inputs.{name}"),
+                format!("input `{name}` is missing"),
+            )
+        })
     }
 
     /// Open a video input for random frame access.
@@ -89,7 +92,13 @@ impl<'a> JobContext<'a> {
     }
 
     /// Register a staged file as the output `name`.
-    pub fn add_output(&mut self, name: &str, media_type: &str, path: &Path, video: Option<VideoInfo>) {
+    pub fn add_output(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        path: &Path,
+        video: Option<VideoInfo>,
+    ) {
         self.outputs.push(StagedOutput {
             name: name.to_string(),
             media_type: media_type.to_string(),
@@ -101,14 +110,19 @@ impl<'a> JobContext<'a> {
     /// Write a JSON document as the output `name`.
     pub fn add_json_output(&mut self, name: &str, value: &Value) -> Result<(), JobFailure> {
         let path = self.output_path(&format!("{name}.json"));
-        let bytes = serde_json::to_vec_pretty(value).map_err(|e| JobFailure::Internal(e.to_string()))?;
+        let bytes =
+            serde_json::to_vec_pretty(value).map_err(|e| JobFailure::Internal(e.to_string()))?;
         std::fs::write(&path, bytes)?;
         self.add_output(name, "application/json", &path, None);
         Ok(())
     }
 
     /// Write an image as a PNG output `name`.
-    pub fn add_png_output(&mut self, name: &str, image: &vsynth_core::Frame) -> Result<(), JobFailure> {
+    pub fn add_png_output(
+        &mut self,
+        name: &str,
+        image: &vsynth_core::Frame,
+    ) -> Result<(), JobFailure> {
         let path = self.output_path(&format!("{name}.png"));
         image
             .save_with_format(&path, image::ImageFormat::Png)

@@ -43,7 +43,10 @@ pub enum JobFailure {
     Canceled,
     /// The inputs or params are unusable; retrying will not help.
     #[error("{detail}")]
-    Invalid { detail: String, field: Option<String> },
+    Invalid {
+        detail: String,
+        field: Option<String>,
+    },
     /// A required tool (ffmpeg) is missing.
     #[error("{0}")]
     Dependency(String),

@@ -36,7 +36,11 @@ impl RunProgress {
 impl Progress for RunProgress {
     fn report(&self, stage: &str, fraction: f64, message: &str) {
         if let Ok(mut l) = self.latest.lock() {
-            *l = Some((stage.to_string(), fraction.clamp(0.0, 1.0), message.to_string()));
+            *l = Some((
+                stage.to_string(),
+                fraction.clamp(0.0, 1.0),
+                message.to_string(),
+            ));
             self.dirty.store(true, Ordering::Release);
         }
     }

@@ -96,7 +96,9 @@ async fn execute(state: AppState, pool: Arc<rayon::ThreadPool>, job: JobRow) {
     if let Ok(mut m) = state.running.lock() {
         m.insert(job.id.clone(), progress.clone());
     }
-    let staging = state.blobs.temp_path(&format!("job-{}-{}", job.id, job.attempts));
+    let staging = state
+        .blobs
+        .temp_path(&format!("job-{}-{}", job.id, job.attempts));
     let outcome = run_attempt(&state, &pool, &job, progress.clone(), &staging).await;
     if let Ok(mut m) = state.running.lock() {
         m.remove(&job.id);
@@ -157,7 +159,12 @@ async fn run_attempt(
                     .or_else(|| panic.downcast_ref::<String>().cloned())
                     .unwrap_or_else(|| "panic".into());
                 tracing::error!(panic = %msg, "job panicked");
-                (Err(JobFailure::Internal("the job crashed; this is a bug and has been logged".into())), vec![])
+                (
+                    Err(JobFailure::Internal(
+                        "the job crashed; this is a bug and has been logged".into(),
+                    )),
+                    vec![],
+                )
             }
         };
         let _ = tx.send(out);
@@ -165,7 +172,8 @@ async fn run_attempt(
 
     let lease_ms = state.settings.lease.as_millis() as i64;
     let mut progress_tick = tokio::time::interval(Duration::from_millis(200));
-    let mut heartbeat = tokio::time::interval((state.settings.lease / 3).max(Duration::from_millis(200)));
+    let mut heartbeat =
+        tokio::time::interval((state.settings.lease / 3).max(Duration::from_millis(200)));
     loop {
         tokio::select! {
             r = &mut rx => return r.map_err(|_| JobFailure::Internal("the job's worker thread vanished".into())),
@@ -208,13 +216,24 @@ async fn finish(
         Ok(true) => ("succeeded", true),
         Ok(false) => ("lost", false),
         Err(e) => {
-            let status = if matches!(e, JobFailure::Canceled) { "canceled" } else { "failed" };
+            let status = if matches!(e, JobFailure::Canceled) {
+                "canceled"
+            } else {
+                "failed"
+            };
             if let JobFailure::Internal(msg) = &e {
                 tracing::error!(job = %job.id, kind = %job.kind, error = %msg, "job failed");
             }
-            let written = jobdb::finish_unsuccessfully(&state.db, &job.id, &state.worker_id, status, &e.to_json(), &warnings)
-                .await
-                .unwrap_or(false);
+            let written = jobdb::finish_unsuccessfully(
+                &state.db,
+                &job.id,
+                &state.worker_id,
+                status,
+                &e.to_json(),
+                &warnings,
+            )
+            .await
+            .unwrap_or(false);
             (status, written)
         }
     };
@@ -232,23 +251,27 @@ async fn publish(
     warnings: &[String],
 ) -> Result<bool, JobFailure> {
     let blobs = state.blobs.clone();
-    let published = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<PublishedOutput>> {
-        outputs
-            .into_iter()
-            .map(|o| {
-                let (sha, bytes) = blobs.ingest_file(&o.path)?;
-                Ok(PublishedOutput {
-                    name: o.name,
-                    media_type: o.media_type,
-                    sha256: sha,
-                    bytes,
-                    video: o.video.as_ref().and_then(|v: &VideoInfo| serde_json::to_string(v).ok()),
+    let published =
+        tokio::task::spawn_blocking(move || -> std::io::Result<Vec<PublishedOutput>> {
+            outputs
+                .into_iter()
+                .map(|o| {
+                    let (sha, bytes) = blobs.ingest_file(&o.path)?;
+                    Ok(PublishedOutput {
+                        name: o.name,
+                        media_type: o.media_type,
+                        sha256: sha,
+                        bytes,
+                        video: o
+                            .video
+                            .as_ref()
+                            .and_then(|v: &VideoInfo| serde_json::to_string(v).ok()),
+                    })
                 })
-            })
-            .collect()
-    })
-    .await
-    .map_err(|e| JobFailure::Internal(e.to_string()))??;
+                .collect()
+        })
+        .await
+        .map_err(|e| JobFailure::Internal(e.to_string()))??;
     jobdb::succeed(&state.db, &job.id, &state.worker_id, &published, warnings)
         .await
         .map_err(|e| JobFailure::Internal(format!("publishing outputs: {e}")))

@@ -15,11 +15,15 @@ use crate::state::AppState;
 const MAX_ATTEMPTS: i64 = 8;
 
 pub fn sign(secret: &str, timestamp: i64, body: &[u8]) -> String {
-    let mut mac = Hmac::<Sha256>::new_from_slice(secret.as_bytes()).expect("HMAC takes keys of any length");
+    let mut mac =
+        Hmac::<Sha256>::new_from_slice(secret.as_bytes()).expect("HMAC takes keys of any length");
     mac.update(timestamp.to_string().as_bytes());
     mac.update(b".");
     mac.update(body);
-    format!("t={timestamp},v1={}", hex::encode(mac.finalize().into_bytes()))
+    format!(
+        "t={timestamp},v1={}",
+        hex::encode(mac.finalize().into_bytes())
+    )
 }
 
 /// Queue a delivery of the job's current resource.
@@ -30,7 +34,9 @@ pub async fn enqueue(state: &AppState, job_id: &str) {
     let Some(url) = job.webhook.clone() else {
         return;
     };
-    let outputs = db::jobs::outputs(&state.db, job_id).await.unwrap_or_default();
+    let outputs = db::jobs::outputs(&state.db, job_id)
+        .await
+        .unwrap_or_default();
     let payload = serde_json::to_string(&job.view(&outputs)).unwrap_or_default();
     let r = sqlx::query(
         "INSERT INTO webhook_deliveries (job_id, url, payload, next_attempt_at, created_at) VALUES (?, ?, ?, ?, ?)",
@@ -70,7 +76,9 @@ pub async fn deliver_forever(state: AppState) {
         .unwrap_or_default();
         for (id, url, payload, attempts) in due {
             let (state, client) = (state.clone(), client.clone());
-            tokio::spawn(async move { deliver_one(&state, &client, id, &url, payload, attempts).await });
+            tokio::spawn(
+                async move { deliver_one(&state, &client, id, &url, payload, attempts).await },
+            );
         }
         tokio::select! {
             _ = state.webhook_wake.notified() => {}
@@ -79,7 +87,14 @@ pub async fn deliver_forever(state: AppState) {
     }
 }
 
-async fn deliver_one(state: &AppState, client: &reqwest::Client, id: i64, url: &str, payload: String, attempts: i64) {
+async fn deliver_one(
+    state: &AppState,
+    client: &reqwest::Client,
+    id: i64,
+    url: &str,
+    payload: String,
+    attempts: i64,
+) {
     let t = now_ms() / 1000;
     let sig = sign(&state.webhook_secret, t, payload.as_bytes());
     let result = client
@@ -99,7 +114,10 @@ async fn deliver_one(state: &AppState, client: &reqwest::Client, id: i64, url: &
         None => ("delivered", now_ms()),
         Some(_) if attempts >= MAX_ATTEMPTS => ("failed", now_ms()),
         // 1 s, 2 s, 4 s, ... capped at 10 minutes.
-        Some(_) => ("pending", now_ms() + (1000i64 << (attempts - 1).min(20)).min(600_000)),
+        Some(_) => (
+            "pending",
+            now_ms() + (1000i64 << (attempts - 1).min(20)).min(600_000),
+        ),
     };
     let _ = sqlx::query(
         "UPDATE webhook_deliveries SET status = ?, attempts = ?, next_attempt_at = ?, last_error = ? WHERE id = ?",

@@ -62,6 +62,7 @@ async fn create_asset(
         .and_then(|v| v.parse::<u64>().ok())
     {
         if len > limit {
+            drain_small_excess(body, len.saturating_sub(limit)).await;
             return Err(ApiError::PayloadTooLarge { limit });
         }
     }
@@ -74,7 +75,16 @@ async fn create_asset(
         }
     };
     let filename = q.filename.as_deref().map(sanitize_filename);
-    let row = media::ingest_asset(&state, &tenant.tenant_id, tmp, Some(sha), class, &media_type, filename.as_deref()).await?;
+    let row = media::ingest_asset(
+        &state,
+        &tenant.tenant_id,
+        tmp,
+        Some(sha),
+        class,
+        &media_type,
+        filename.as_deref(),
+    )
+    .await?;
     let mut resp = (StatusCode::CREATED, Json(row.view())).into_response();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/assets/{}", row.id)) {
         resp.headers_mut().insert(header::LOCATION, v);
@@ -89,16 +99,41 @@ fn sanitize_filename(name: &str) -> String {
         .collect()
 }
 
+/// Bodies at most this far over the limit are read and discarded before the
+/// 413, so ordinary clients see the problem instead of a reset connection.
+const DRAIN_LIMIT: u64 = 8 << 20;
+
+async fn drain_small_excess(body: Body, excess: u64) {
+    if excess > DRAIN_LIMIT {
+        return;
+    }
+    let mut stream = body.into_data_stream();
+    let mut seen = 0u64;
+    while let Some(Ok(c)) = stream.next().await {
+        seen += c.len() as u64;
+        if seen > DRAIN_LIMIT {
+            return;
+        }
+    }
+}
+
 /// Stream a request body into `path`, hashing as it goes; 413 past `limit`.
-pub async fn stream_to_file(body: Body, path: &std::path::Path, limit: u64) -> ApiResult<(String, u64)> {
+pub async fn stream_to_file(
+    body: Body,
+    path: &std::path::Path,
+    limit: u64,
+) -> ApiResult<(String, u64)> {
     let mut file = tokio::fs::File::create(path).await?;
     let mut hasher = Sha256::new();
     let mut total = 0u64;
     let mut stream = body.into_data_stream();
     while let Some(chunk) = stream.next().await {
-        let chunk = chunk.map_err(|e| ApiError::BadRequest(format!("the upload was interrupted: {e}")))?;
+        let chunk =
+            chunk.map_err(|e| ApiError::BadRequest(format!("the upload was interrupted: {e}")))?;
         total += chunk.len() as u64;
         if total > limit {
+            let rest = Body::from_stream(stream);
+            drain_small_excess(rest, 0).await;
             return Err(ApiError::PayloadTooLarge { limit });
         }
         hasher.update(&chunk);
@@ -133,7 +168,9 @@ async fn list_assets(
 ) -> ApiResult<Json<AssetPage>> {
     let limit = page_limit(q.limit)?;
     let rows = assets::list(&state.db, &tenant.tenant_id, q.cursor.as_deref(), limit).await?;
-    let next_cursor = (rows.len() as i64 == limit).then(|| rows.last().map(|r| r.id.clone())).flatten();
+    let next_cursor = (rows.len() as i64 == limit)
+        .then(|| rows.last().map(|r| r.id.clone()))
+        .flatten();
     Ok(Json(AssetPage {
         assets: rows.iter().map(|r| r.view()).collect(),
         next_cursor,
@@ -144,7 +181,10 @@ pub fn page_limit(limit: Option<i64>) -> ApiResult<i64> {
     match limit {
         None => Ok(50),
         Some(l) if (1..=200).contains(&l) => Ok(l),
-        Some(l) => Err(ApiError::validation("limit", format!("limit must be in 1..=200, got {l}"))),
+        Some(l) => Err(ApiError::validation(
+            "limit",
+            format!("limit must be in 1..=200, got {l}"),
+        )),
     }
 }
 
@@ -197,7 +237,9 @@ async fn get_asset_frame(
 ) -> ApiResult<Response> {
     let row = load(&state, &tenant, &id).await?;
     if row.kind != "video" {
-        return Err(ApiError::NotFound(format!("frames of asset {id} (it is a document)")));
+        return Err(ApiError::NotFound(format!(
+            "frames of asset {id} (it is a document)"
+        )));
     }
     let png = media::frame_png(&state, &row.sha256, n).await?;
     png_response(png, &format!("\"{}.{n}\"", row.sha256))
@@ -205,8 +247,10 @@ async fn get_asset_frame(
 
 pub fn png_response(png: Vec<u8>, etag: &str) -> ApiResult<Response> {
     let mut resp = ([(header::CONTENT_TYPE, "image/png")], png).into_response();
-    resp.headers_mut()
-        .insert(header::ETAG, HeaderValue::from_str(etag).map_err(ApiError::internal)?);
+    resp.headers_mut().insert(
+        header::ETAG,
+        HeaderValue::from_str(etag).map_err(ApiError::internal)?,
+    );
     resp.headers_mut().insert(
         header::CACHE_CONTROL,
         HeaderValue::from_static("private, max-age=31536000, immutable"),

@@ -17,9 +17,9 @@ use sha2::{Digest, Sha256};
 use utoipa::{IntoParams, ToSchema};
 use utoipa_axum::{router::OpenApiRouter, routes};
 
+use crate::db::assets;
 use crate::db::idempotency::{self, Claim};
 use crate::db::jobs::{self as jobdb, Job, JobRow, ListFilter, NewJob};
-use crate::db::assets;
 use crate::error::{ApiError, ApiResult, Problem};
 use crate::extract::{ApiJson, ApiPath, ApiQuery, Tenant};
 use crate::jobs::{InputFile, InputKind};
@@ -65,7 +65,11 @@ fn prefer_wait(headers: &HeaderMap) -> Option<u64> {
         .iter()
         .filter_map(|v| v.to_str().ok())
         .flat_map(|v| v.split(','))
-        .find_map(|p| p.trim().strip_prefix("wait=").and_then(|n| n.trim().parse().ok()))
+        .find_map(|p| {
+            p.trim()
+                .strip_prefix("wait=")
+                .and_then(|n| n.trim().parse().ok())
+        })
 }
 
 async fn resolve_inputs(
@@ -75,11 +79,17 @@ async fn resolve_inputs(
     given: &BTreeMap<String, String>,
 ) -> ApiResult<BTreeMap<String, InputFile>> {
     let specs = kind.inputs();
-    if let Some(extra) = given.keys().find(|k| !specs.iter().any(|s| s.name == k.as_str())) {
+    if let Some(extra) = given
+        .keys()
+        .find(|k| !specs.iter().any(|s| s.name == k.as_str()))
+    {
         let known: Vec<_> = specs.iter().map(|s| s.name).collect();
         return Err(ApiError::validation(
             format!("inputs.{extra}"),
-            format!("`{}` takes no input `{extra}`; its inputs are {known:?}", kind.name()),
+            format!(
+                "`{}` takes no input `{extra}`; its inputs are {known:?}",
+                kind.name()
+            ),
         ));
     }
     let mut out = BTreeMap::new();
@@ -87,7 +97,10 @@ async fn resolve_inputs(
         let field = format!("inputs.{}", spec.name);
         let Some(id) = given.get(spec.name) else {
             if spec.required {
-                return Err(ApiError::validation(field, format!("input `{}` is required", spec.name)));
+                return Err(ApiError::validation(
+                    field,
+                    format!("input `{}` is required", spec.name),
+                ));
             }
             continue;
         };
@@ -101,7 +114,11 @@ async fn resolve_inputs(
         if !ok {
             return Err(ApiError::validation(
                 &field,
-                format!("asset `{id}` is a {}, but `{}` needs a {:?}", row.kind, spec.name, spec.kind).to_lowercase(),
+                format!(
+                    "asset `{id}` is a {}, but `{}` needs a {:?}",
+                    row.kind, spec.name, spec.kind
+                )
+                .to_lowercase(),
             ));
         }
         out.insert(
@@ -122,18 +139,29 @@ async fn resolve_inputs(
 fn validate_envelope(req: &CreateJob) -> ApiResult<()> {
     if let Some(p) = req.priority {
         if !(-100..=100).contains(&p) {
-            return Err(ApiError::validation("priority", format!("priority must be in -100..=100, got {p}")));
+            return Err(ApiError::validation(
+                "priority",
+                format!("priority must be in -100..=100, got {p}"),
+            ));
         }
     }
     if let Some(m) = &req.metadata {
         if m.to_string().len() > 64 * 1024 {
-            return Err(ApiError::validation("metadata", "metadata must be at most 64 KiB of JSON"));
+            return Err(ApiError::validation(
+                "metadata",
+                "metadata must be at most 64 KiB of JSON",
+            ));
         }
     }
     if let Some(w) = &req.webhook {
-        let ok = (w.starts_with("http://") || w.starts_with("https://")) && w.len() <= 2048 && reqwest::Url::parse(w).is_ok();
+        let ok = (w.starts_with("http://") || w.starts_with("https://"))
+            && w.len() <= 2048
+            && reqwest::Url::parse(w).is_ok();
         if !ok {
-            return Err(ApiError::validation("webhook", "webhook must be an http(s) URL"));
+            return Err(ApiError::validation(
+                "webhook",
+                "webhook must be an http(s) URL",
+            ));
         }
     }
     Ok(())
@@ -143,7 +171,10 @@ async fn job_response(state: &AppState, row: &JobRow, status: StatusCode) -> Api
     let outputs = jobdb::outputs(&state.db, &row.id).await?;
     let mut resp = (status, Json(row.view(&outputs))).into_response();
     let h = resp.headers_mut();
-    h.insert(header::ETAG, HeaderValue::from_str(&row.etag()).map_err(ApiError::internal)?);
+    h.insert(
+        header::ETAG,
+        HeaderValue::from_str(&row.etag()).map_err(ApiError::internal)?,
+    );
     h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
     h.insert(
         header::LOCATION,
@@ -174,11 +205,18 @@ async fn create_job(
 ) -> ApiResult<Response> {
     let idem_key = match headers.get("idempotency-key").map(|v| v.to_str()) {
         Some(Ok(k)) if !k.is_empty() && k.len() <= 255 => Some(k.to_string()),
-        Some(_) => return Err(ApiError::validation("Idempotency-Key", "must be 1..=255 visible ASCII characters")),
+        Some(_) => {
+            return Err(ApiError::validation(
+                "Idempotency-Key",
+                "must be 1..=255 visible ASCII characters",
+            ))
+        }
         None => None,
     };
     if let Some(key) = &idem_key {
-        let hash = hex::encode(Sha256::digest(serde_json::to_vec(&req).map_err(ApiError::internal)?));
+        let hash = hex::encode(Sha256::digest(
+            serde_json::to_vec(&req).map_err(ApiError::internal)?,
+        ));
         match idempotency::claim(&state.db, &tenant.tenant_id, key, &hash).await? {
             Claim::Reserved => {}
             Claim::Existing(job_id) => {
@@ -186,7 +224,8 @@ async fn create_job(
                     .await?
                     .ok_or_else(|| ApiError::NotFound(format!("job {job_id}")))?;
                 let mut resp = job_response(&state, &row, StatusCode::OK).await?;
-                resp.headers_mut().insert("idempotent-replayed", HeaderValue::from_static("true"));
+                resp.headers_mut()
+                    .insert("idempotent-replayed", HeaderValue::from_static("true"));
                 return Ok(resp);
             }
             Claim::Mismatch => {
@@ -220,7 +259,11 @@ async fn create_job(
     if let Some(wait) = prefer_wait(&headers) {
         let wait = wait.min(300);
         let row = wait_for(&state, &tenant, &row.id, None, Duration::from_secs(wait)).await?;
-        let status = if row.is_terminal() { StatusCode::OK } else { StatusCode::ACCEPTED };
+        let status = if row.is_terminal() {
+            StatusCode::OK
+        } else {
+            StatusCode::ACCEPTED
+        };
         let mut resp = job_response(&state, &row, status).await?;
         resp.headers_mut().insert(
             "preference-applied",
@@ -236,7 +279,11 @@ async fn submit(state: &AppState, tenant: &Tenant, req: &CreateJob) -> ApiResult
     let kind = state.kinds.get(&req.kind).ok_or_else(|| {
         ApiError::validation(
             "kind",
-            format!("unknown job kind `{}`; known kinds: {}", req.kind, state.kinds.names().join(", ")),
+            format!(
+                "unknown job kind `{}`; known kinds: {}",
+                req.kind,
+                state.kinds.names().join(", ")
+            ),
         )
     })?;
     let inputs = resolve_inputs(state, tenant, kind.as_ref(), &req.inputs).await?;
@@ -316,11 +363,18 @@ pub struct JobPage {
 #[utoipa::path(get, path = "/v1/jobs", tag = "jobs", params(JobListQuery),
     responses((status = 200, body = JobPage), (status = 422, body = Problem, content_type = "application/problem+json")),
     security(("bearer" = [])))]
-async fn list_jobs(State(state): State<AppState>, tenant: Tenant, ApiQuery(q): ApiQuery<JobListQuery>) -> ApiResult<Json<JobPage>> {
+async fn list_jobs(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    ApiQuery(q): ApiQuery<JobListQuery>,
+) -> ApiResult<Json<JobPage>> {
     let limit = super::assets::page_limit(q.limit)?;
     if let Some(s) = &q.status {
         if !["queued", "running", "succeeded", "failed", "canceled"].contains(&s.as_str()) {
-            return Err(ApiError::validation("status", format!("unknown status `{s}`")));
+            return Err(ApiError::validation(
+                "status",
+                format!("unknown status `{s}`"),
+            ));
         }
     }
     let rows = jobdb::list(
@@ -339,7 +393,9 @@ async fn list_jobs(State(state): State<AppState>, tenant: Tenant, ApiQuery(q): A
         let outputs = jobdb::outputs(&state.db, &r.id).await?;
         jobs.push(r.view(&outputs));
     }
-    let next_cursor = (rows.len() as i64 == limit).then(|| rows.last().map(|r| r.id.clone())).flatten();
+    let next_cursor = (rows.len() as i64 == limit)
+        .then(|| rows.last().map(|r| r.id.clone()))
+        .flatten();
     Ok(Json(JobPage { jobs, next_cursor }))
 }
 
@@ -368,15 +424,26 @@ async fn get_job(
         .and_then(|v| v.to_str().ok())
         .map(|s| s.trim().to_string());
     let row = match q.wait {
-        Some(w) if w > 0 => wait_for(&state, &tenant, &id, inm.as_deref(), Duration::from_secs(w.min(60))).await?,
+        Some(w) if w > 0 => {
+            wait_for(
+                &state,
+                &tenant,
+                &id,
+                inm.as_deref(),
+                Duration::from_secs(w.min(60)),
+            )
+            .await?
+        }
         _ => jobdb::get(&state.db, &tenant.tenant_id, &id)
             .await?
             .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?,
     };
     if inm.as_deref() == Some(row.etag().as_str()) {
         let mut resp = StatusCode::NOT_MODIFIED.into_response();
-        resp.headers_mut()
-            .insert(header::ETAG, HeaderValue::from_str(&row.etag()).map_err(ApiError::internal)?);
+        resp.headers_mut().insert(
+            header::ETAG,
+            HeaderValue::from_str(&row.etag()).map_err(ApiError::internal)?,
+        );
         return Ok(resp);
     }
     job_response(&state, &row, StatusCode::OK).await
@@ -409,7 +476,10 @@ async fn job_events(
                     if r.version != last_version {
                         let outputs = jobdb::outputs(&state.db, &r.id).await.unwrap_or_default();
                         let data = serde_json::to_string(&r.view(&outputs)).unwrap_or_default();
-                        let event = Event::default().event("job").id(r.version.to_string()).data(data);
+                        let event = Event::default()
+                            .event("job")
+                            .id(r.version.to_string())
+                            .data(data);
                         let done = r.is_terminal();
                         let v = r.version;
                         return Some((Ok(event), (state, rx, id, None, done, v)));
@@ -438,12 +508,19 @@ async fn job_events(
         (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json", description = "Already finished")),
     security(("bearer" = [])))]
-async fn cancel_job(State(state): State<AppState>, tenant: Tenant, ApiPath(id): ApiPath<String>) -> ApiResult<Response> {
+async fn cancel_job(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    ApiPath(id): ApiPath<String>,
+) -> ApiResult<Response> {
     let row = jobdb::get(&state.db, &tenant.tenant_id, &id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
     if row.status == "succeeded" || row.status == "failed" {
-        return Err(ApiError::Conflict(format!("job {id} already {}", row.status)));
+        return Err(ApiError::Conflict(format!(
+            "job {id} already {}",
+            row.status
+        )));
     }
     let row = jobdb::request_cancel(&state.db, &tenant.tenant_id, &id)
         .await?

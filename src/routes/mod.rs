@@ -74,12 +74,17 @@ pub fn app(state: AppState) -> Router {
         .route(
             "/openapi.json",
             axum::routing::get(move || async move {
-                ([(header::CONTENT_TYPE, "application/json")], spec_json.clone())
+                (
+                    [(header::CONTENT_TYPE, "application/json")],
+                    spec_json.clone(),
+                )
             }),
         )
         .fallback(|| async { ApiError::RouteNotFound })
         .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
-        .layer(axum::extract::DefaultBodyLimit::max(state.settings.max_json_bytes))
+        .layer(axum::extract::DefaultBodyLimit::max(
+            state.settings.max_json_bytes,
+        ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
 }
@@ -94,17 +99,23 @@ async fn observe(State(state): State<AppState>, req: Request, next: Next) -> Res
     let method = req.method().clone();
     let start = Instant::now();
     let mut resp = next.run(req).await;
-    if resp.status() == StatusCode::METHOD_NOT_ALLOWED && resp.headers().get(header::CONTENT_TYPE).is_none() {
+    if resp.status() == StatusCode::METHOD_NOT_ALLOWED
+        && resp.headers().get(header::CONTENT_TYPE).is_none()
+    {
         let allow = resp.headers().get(header::ALLOW).cloned();
         resp = ApiError::MethodNotAllowed(format!("{method} is not allowed here")).into_response();
         if let Some(a) = allow {
             resp.headers_mut().insert(header::ALLOW, a);
         }
     }
-    resp.headers_mut()
-        .insert("x-content-type-options", HeaderValue::from_static("nosniff"));
-    state
-        .metrics
-        .observe_http(&route, resp.status().as_u16(), start.elapsed().as_secs_f64());
+    resp.headers_mut().insert(
+        "x-content-type-options",
+        HeaderValue::from_static("nosniff"),
+    );
+    state.metrics.observe_http(
+        &route,
+        resp.status().as_u16(),
+        start.elapsed().as_secs_f64(),
+    );
     resp
 }

@@ -56,10 +56,20 @@ async fn get_output(
     let out = load(&state, &tenant, &id, &name).await?;
     let Some(format) = q.format else {
         let path = state.blobs.path(&out.sha256);
-        return crate::serve_file::serve(&path, &out.media_type, &format!("\"{}\"", out.sha256), &headers, None).await;
+        return crate::serve_file::serve(
+            &path,
+            &out.media_type,
+            &format!("\"{}\"", out.sha256),
+            &headers,
+            None,
+        )
+        .await;
     };
     if out.video.is_none() {
-        return Err(ApiError::validation("format", format!("output `{name}` is not a video")));
+        return Err(ApiError::validation(
+            "format",
+            format!("output `{name}` is not a video"),
+        ));
     }
     let ext = match format {
         OutputFormat::Mp4 => "mp4",
@@ -75,7 +85,14 @@ async fn get_output(
         let dst = derived.clone();
         tokio::task::spawn_blocking(move || -> ApiResult<()> {
             let mut src = video::open(&src_path, &limits, &cache).map_err(media_problem)?;
-            let r = video::transcode(src.as_mut(), &tmp, format, &TranscodeParams::default(), &limits, &NoProgress);
+            let r = video::transcode(
+                src.as_mut(),
+                &tmp,
+                format,
+                &TranscodeParams::default(),
+                &limits,
+                &NoProgress,
+            );
             if let Err(e) = r {
                 let _ = std::fs::remove_file(&tmp);
                 return Err(media_problem(e));
@@ -89,7 +106,14 @@ async fn get_output(
     }
     let etag = format!("\"{}.{ext}\"", out.sha256);
     let file_name = format!("{name}.{ext}");
-    crate::serve_file::serve(&derived, format.media_type(), &etag, &headers, Some(&file_name)).await
+    crate::serve_file::serve(
+        &derived,
+        format.media_type(),
+        &etag,
+        &headers,
+        Some(&file_name),
+    )
+    .await
 }
 
 /// Frame `n` (0-based) of a video or image output as PNG.
@@ -105,7 +129,9 @@ async fn get_output_frame(
 ) -> ApiResult<Response> {
     let out = load(&state, &tenant, &id, &name).await?;
     if out.video.is_none() {
-        return Err(ApiError::NotFound(format!("frames of output `{name}` (it is not a video)")));
+        return Err(ApiError::NotFound(format!(
+            "frames of output `{name}` (it is not a video)"
+        )));
     }
     let png = crate::media::frame_png(&state, &out.sha256, n).await?;
     super::assets::png_response(png, &format!("\"{}.{n}\"", out.sha256))

@@ -25,7 +25,12 @@ const TUS_VERSION: &str = "1.0.0";
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(create_upload, upload_options))
-        .routes(routes!(upload_head, upload_patch, upload_delete, upload_get))
+        .routes(routes!(
+            upload_head,
+            upload_patch,
+            upload_delete,
+            upload_get
+        ))
 }
 
 fn tus_headers(resp: &mut Response) {
@@ -45,7 +50,9 @@ fn require_tus(h: &HeaderMap) -> ApiResult<()> {
         Some(v) => Err(ApiError::PreconditionFailed(format!(
             "Tus-Resumable `{v}` is not supported; this server speaks {TUS_VERSION}"
         ))),
-        None => Err(ApiError::PreconditionFailed("the Tus-Resumable: 1.0.0 header is required".into())),
+        None => Err(ApiError::PreconditionFailed(
+            "the Tus-Resumable: 1.0.0 header is required".into(),
+        )),
     }
 }
 
@@ -59,9 +66,18 @@ fn parse_metadata(v: &str) -> ApiResult<Vec<(String, String)>> {
             Some(b64) => {
                 let bytes = base64::engine::general_purpose::STANDARD
                     .decode(b64.trim())
-                    .map_err(|_| ApiError::validation("Upload-Metadata", format!("value of `{key}` is not base64")))?;
-                String::from_utf8(bytes)
-                    .map_err(|_| ApiError::validation("Upload-Metadata", format!("value of `{key}` is not UTF-8")))?
+                    .map_err(|_| {
+                        ApiError::validation(
+                            "Upload-Metadata",
+                            format!("value of `{key}` is not base64"),
+                        )
+                    })?;
+                String::from_utf8(bytes).map_err(|_| {
+                    ApiError::validation(
+                        "Upload-Metadata",
+                        format!("value of `{key}` is not UTF-8"),
+                    )
+                })?
             }
             None => String::new(),
         };
@@ -78,8 +94,14 @@ async fn upload_options(State(state): State<AppState>) -> Response {
     tus_headers(&mut resp);
     let h = resp.headers_mut();
     h.insert("tus-version", HeaderValue::from_static(TUS_VERSION));
-    h.insert("tus-extension", HeaderValue::from_static("creation,termination"));
-    h.insert("tus-max-size", HeaderValue::from(state.settings.max_upload_bytes));
+    h.insert(
+        "tus-extension",
+        HeaderValue::from_static("creation,termination"),
+    );
+    h.insert(
+        "tus-max-size",
+        HeaderValue::from(state.settings.max_upload_bytes),
+    );
     resp
 }
 
@@ -93,15 +115,32 @@ async fn upload_options(State(state): State<AppState>) -> Response {
         (status = 413, body = Problem, content_type = "application/problem+json"),
         (status = 415, body = Problem, content_type = "application/problem+json")),
     security(("bearer" = [])))]
-async fn create_upload(State(state): State<AppState>, tenant: Tenant, headers: HeaderMap) -> ApiResult<Response> {
+async fn create_upload(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    headers: HeaderMap,
+) -> ApiResult<Response> {
     require_tus(&headers)?;
     let length: i64 = header_str(&headers, "upload-length")
-        .ok_or_else(|| ApiError::validation("Upload-Length", "the Upload-Length header is required (deferred length is not supported)"))?
+        .ok_or_else(|| {
+            ApiError::validation(
+                "Upload-Length",
+                "the Upload-Length header is required (deferred length is not supported)",
+            )
+        })?
         .trim()
         .parse()
-        .map_err(|_| ApiError::validation("Upload-Length", "Upload-Length must be a non-negative integer"))?;
+        .map_err(|_| {
+            ApiError::validation(
+                "Upload-Length",
+                "Upload-Length must be a non-negative integer",
+            )
+        })?;
     if length < 0 {
-        return Err(ApiError::validation("Upload-Length", "Upload-Length must be a non-negative integer"));
+        return Err(ApiError::validation(
+            "Upload-Length",
+            "Upload-Length must be a non-negative integer",
+        ));
     }
     if length as u64 > state.settings.max_upload_bytes {
         return Err(ApiError::PayloadTooLarge {
@@ -109,7 +148,11 @@ async fn create_upload(State(state): State<AppState>, tenant: Tenant, headers: H
         });
     }
     let meta = parse_metadata(header_str(&headers, "upload-metadata").unwrap_or(""))?;
-    let get = |k: &str| meta.iter().find(|(key, _)| key == k).map(|(_, v)| v.clone());
+    let get = |k: &str| {
+        meta.iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.clone())
+    };
     let media_type = get("filetype")
         .or_else(|| get("content-type"))
         .unwrap_or_else(|| "application/octet-stream".into());
@@ -131,7 +174,8 @@ async fn create_upload(State(state): State<AppState>, tenant: Tenant, headers: H
         header::LOCATION,
         HeaderValue::from_str(&format!("/v1/uploads/{}", row.id)).map_err(ApiError::internal)?,
     );
-    resp.headers_mut().insert("upload-offset", HeaderValue::from(0));
+    resp.headers_mut()
+        .insert("upload-offset", HeaderValue::from(0));
     Ok(resp)
 }
 
@@ -146,7 +190,11 @@ fn offset_headers(resp: &mut Response, row: &UploadRow, offset: i64) {
     let h = resp.headers_mut();
     h.insert("upload-offset", HeaderValue::from(offset));
     h.insert("upload-length", HeaderValue::from(row.length));
-    if let Some(a) = row.asset_id.as_deref().and_then(|a| HeaderValue::from_str(a).ok()) {
+    if let Some(a) = row
+        .asset_id
+        .as_deref()
+        .and_then(|a| HeaderValue::from_str(a).ok())
+    {
         h.insert(HeaderName::from_static("vsynth-asset-id"), a);
     }
 }
@@ -155,7 +203,11 @@ fn offset_headers(resp: &mut Response, row: &UploadRow, offset: i64) {
 #[utoipa::path(head, path = "/v1/uploads/{id}", tag = "uploads", params(("id" = String, Path)),
     responses((status = 200, description = "Upload-Offset and Upload-Length headers"), (status = 404, description = "Unknown upload")),
     security(("bearer" = [])))]
-async fn upload_head(State(state): State<AppState>, tenant: Tenant, ApiPath(id): ApiPath<String>) -> ApiResult<Response> {
+async fn upload_head(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    ApiPath(id): ApiPath<String>,
+) -> ApiResult<Response> {
     let row = load(&state, &tenant, &id).await?;
     let mut resp = StatusCode::OK.into_response();
     offset_headers(&mut resp, &row, row.upload_offset);
@@ -177,7 +229,11 @@ pub struct UploadStatus {
 #[utoipa::path(get, path = "/v1/uploads/{id}", tag = "uploads", params(("id" = String, Path)),
     responses((status = 200, body = UploadStatus), (status = 404, body = Problem, content_type = "application/problem+json")),
     security(("bearer" = [])))]
-async fn upload_get(State(state): State<AppState>, tenant: Tenant, ApiPath(id): ApiPath<String>) -> ApiResult<Json<UploadStatus>> {
+async fn upload_get(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    ApiPath(id): ApiPath<String>,
+) -> ApiResult<Json<UploadStatus>> {
     let r = load(&state, &tenant, &id).await?;
     Ok(Json(UploadStatus {
         id: r.id,
@@ -208,7 +264,9 @@ async fn upload_patch(
     body: Body,
 ) -> ApiResult<Response> {
     require_tus(&headers)?;
-    if header_str(&headers, "content-type").map(|c| c.split(';').next().unwrap_or("").trim()) != Some("application/offset+octet-stream") {
+    if header_str(&headers, "content-type").map(|c| c.split(';').next().unwrap_or("").trim())
+        != Some("application/offset+octet-stream")
+    {
         return Err(ApiError::UnsupportedMediaType(
             "PATCH bodies must have Content-Type application/offset+octet-stream".into(),
         ));
@@ -216,7 +274,9 @@ async fn upload_patch(
     let row = load(&state, &tenant, &id).await?;
     let offset: i64 = header_str(&headers, "upload-offset")
         .and_then(|v| v.trim().parse().ok())
-        .ok_or_else(|| ApiError::validation("Upload-Offset", "the Upload-Offset header is required"))?;
+        .ok_or_else(|| {
+            ApiError::validation("Upload-Offset", "the Upload-Offset header is required")
+        })?;
     if offset != row.upload_offset {
         return Err(ApiError::Conflict(format!(
             "Upload-Offset {offset} does not match the stored offset {}",
@@ -227,7 +287,10 @@ async fn upload_patch(
         return Err(ApiError::Conflict("the upload is already complete".into()));
     }
     let path = state.blobs.upload_path(&id);
-    let mut file = tokio::fs::OpenOptions::new().append(true).open(&path).await?;
+    let mut file = tokio::fs::OpenOptions::new()
+        .append(true)
+        .open(&path)
+        .await?;
     // Never trust the file past the stored offset: a previous PATCH may have died mid-write.
     file.set_len(offset as u64).await?;
     let mut written = offset;
@@ -237,14 +300,19 @@ async fn upload_patch(
         match chunk {
             Ok(c) => {
                 if written + c.len() as i64 > row.length {
-                    interrupted = Some(ApiError::validation("body", "the body goes past Upload-Length"));
+                    interrupted = Some(ApiError::validation(
+                        "body",
+                        "the body goes past Upload-Length",
+                    ));
                     break;
                 }
                 file.write_all(&c).await?;
                 written += c.len() as i64;
             }
             Err(e) => {
-                interrupted = Some(ApiError::BadRequest(format!("the upload was interrupted: {e}")));
+                interrupted = Some(ApiError::BadRequest(format!(
+                    "the upload was interrupted: {e}"
+                )));
                 break;
             }
         }
@@ -253,18 +321,38 @@ async fn upload_patch(
     file.sync_data().await?;
     drop(file);
     if !uploads::advance(&state.db, &id, offset, written).await? {
-        return Err(ApiError::Conflict("a concurrent PATCH moved the offset".into()));
+        return Err(ApiError::Conflict(
+            "a concurrent PATCH moved the offset".into(),
+        ));
     }
     if let Some(e) = interrupted {
         return Err(e);
     }
     let mut row = row;
     if written == row.length {
-        let class = media::classify(row.media_type.as_deref().unwrap_or("application/octet-stream"))?.0;
+        let class = media::classify(
+            row.media_type
+                .as_deref()
+                .unwrap_or("application/octet-stream"),
+        )?
+        .0;
         let tmp = state.blobs.temp_path("tus");
         tokio::fs::rename(&path, &tmp).await?;
-        let media_type = row.media_type.clone().unwrap_or_else(|| "application/octet-stream".into());
-        match media::ingest_asset(&state, &tenant.tenant_id, tmp, None, class, &media_type, row.filename.as_deref()).await {
+        let media_type = row
+            .media_type
+            .clone()
+            .unwrap_or_else(|| "application/octet-stream".into());
+        match media::ingest_asset(
+            &state,
+            &tenant.tenant_id,
+            tmp,
+            None,
+            class,
+            &media_type,
+            row.filename.as_deref(),
+        )
+        .await
+        {
             Ok(asset) => {
                 uploads::set_asset(&state.db, &id, &asset.id).await?;
                 row.asset_id = Some(asset.id);
@@ -285,7 +373,11 @@ async fn upload_patch(
 #[utoipa::path(delete, path = "/v1/uploads/{id}", tag = "uploads", params(("id" = String, Path)),
     responses((status = 204, description = "Terminated"), (status = 404, body = Problem, content_type = "application/problem+json")),
     security(("bearer" = [])))]
-async fn upload_delete(State(state): State<AppState>, tenant: Tenant, ApiPath(id): ApiPath<String>) -> ApiResult<Response> {
+async fn upload_delete(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    ApiPath(id): ApiPath<String>,
+) -> ApiResult<Response> {
     let _row = load(&state, &tenant, &id).await?;
     uploads::delete(&state.db, &id).await?;
     let _ = tokio::fs::remove_file(state.blobs.upload_path(&id)).await;

@@ -27,7 +27,8 @@ impl TestServer {
 
     pub fn start_with(args: &[&str]) -> Self {
         let dir = tempfile::tempdir().expect("tempdir");
-        let server = ServerProcess::start(&exe(), &dir.path().join("data"), args).expect("server starts");
+        let server =
+            ServerProcess::start(&exe(), &dir.path().join("data"), args).expect("server starts");
         Self {
             server,
             dir,
@@ -38,7 +39,8 @@ impl TestServer {
     /// Restart on the same data dir (after a kill).
     pub fn restart(&mut self, args: &[&str]) {
         self.server.kill();
-        self.server = ServerProcess::start(&exe(), &self.server.data_dir.clone(), args).expect("server restarts");
+        self.server = ServerProcess::start(&exe(), &self.server.data_dir.clone(), args)
+            .expect("server restarts");
     }
 
     pub fn url(&self, path: &str) -> String {
@@ -50,11 +52,15 @@ impl TestServer {
     }
 
     pub fn get(&self, path: &str) -> reqwest::RequestBuilder {
-        self.client.get(self.url(path)).header("authorization", self.auth())
+        self.client
+            .get(self.url(path))
+            .header("authorization", self.auth())
     }
 
     pub fn post(&self, path: &str) -> reqwest::RequestBuilder {
-        self.client.post(self.url(path)).header("authorization", self.auth())
+        self.client
+            .post(self.url(path))
+            .header("authorization", self.auth())
     }
 
     pub async fn upload(&self, path: &Path, content_type: &str) -> reqwest::Response {
@@ -76,7 +82,12 @@ impl TestServer {
     }
 
     pub async fn submit(&self, body: Value) -> (u16, Value) {
-        let r = self.post("/v1/jobs").json(&body).send().await.expect("submit");
+        let r = self
+            .post("/v1/jobs")
+            .json(&body)
+            .send()
+            .await
+            .expect("submit");
         let s = r.status().as_u16();
         (s, r.json().await.expect("json"))
     }
@@ -105,8 +116,17 @@ impl TestServer {
     pub async fn wait_running(&self, id: &str, timeout: Duration) -> Value {
         let deadline = Instant::now() + timeout;
         loop {
-            let job: Value = self.get(&format!("/v1/jobs/{id}")).send().await.unwrap().json().await.unwrap();
-            if job["status"] == "running" && job["progress"]["fraction"].as_f64().unwrap_or(0.0) > 0.0 {
+            let job: Value = self
+                .get(&format!("/v1/jobs/{id}"))
+                .send()
+                .await
+                .unwrap()
+                .json()
+                .await
+                .unwrap();
+            if job["status"] == "running"
+                && job["progress"]["fraction"].as_f64().unwrap_or(0.0) > 0.0
+            {
                 return job;
             }
             assert!(Instant::now() < deadline, "job {id} never ran: {job}");
@@ -129,7 +149,8 @@ pub fn shapes_scene(width: u32, height: u32, frames: u64) -> ShapesScene {
 pub fn write_video(src: &mut dyn FrameSource, path: &Path, format: OutputFormat) {
     let info = src.info().clone();
     let limits = MediaLimits::default();
-    let mut w = video::create_writer(path, format, info.width, info.height, info.fps, &limits).expect("writer");
+    let mut w = video::create_writer(path, format, info.width, info.height, info.fps, &limits)
+        .expect("writer");
     for i in 0..info.frame_count {
         w.push(&src.frame(i).expect("frame")).expect("push");
     }
@@ -145,7 +166,12 @@ pub fn ffmpeg_available() -> bool {
 }
 
 pub fn problem_type(body: &Value) -> &str {
-    body["type"].as_str().unwrap_or("").rsplit('/').next().unwrap_or("")
+    body["type"]
+        .as_str()
+        .unwrap_or("")
+        .rsplit('/')
+        .next()
+        .unwrap_or("")
 }
 
 pub fn median_job(asset: &str) -> Value {

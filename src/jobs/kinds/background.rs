@@ -42,19 +42,32 @@ impl JobKind for Median {
             required: true,
         }]
     }
-    fn validate(&self, params: &Value, inputs: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
+    fn validate(
+        &self,
+        params: &Value,
+        inputs: &BTreeMap<String, InputFile>,
+    ) -> Result<Value, ApiError> {
         let p: MedianJobParams = parse_params(params)?;
         if p.step == 0 || p.step > 100_000 {
-            return Err(ApiError::validation("params.step", format!("step must be in 1..=100000, got {}", p.step)));
+            return Err(ApiError::validation(
+                "params.step",
+                format!("step must be in 1..=100000, got {}", p.step),
+            ));
         }
         if p.max_frames == Some(0) {
-            return Err(ApiError::validation("params.max_frames", "max_frames must be at least 1"));
+            return Err(ApiError::validation(
+                "params.max_frames",
+                "max_frames must be at least 1",
+            ));
         }
         if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
             if p.step >= v.frame_count.max(1) && v.frame_count > 1 {
                 return Err(ApiError::validation(
                     "params.step",
-                    format!("step {} leaves only one of the video's {} frames", p.step, v.frame_count),
+                    format!(
+                        "step {} leaves only one of the video's {} frames",
+                        p.step, v.frame_count
+                    ),
                 ));
             }
         }

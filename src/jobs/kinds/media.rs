@@ -73,11 +73,18 @@ impl JobKind for Transcode {
     fn inputs(&self) -> &'static [InputSpec] {
         VIDEO_INPUT
     }
-    fn validate(&self, params: &Value, inputs: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
+    fn validate(
+        &self,
+        params: &Value,
+        inputs: &BTreeMap<String, InputFile>,
+    ) -> Result<Value, ApiError> {
         let p: TranscodeJobParams = parse_params(params)?;
         if let Some(fps) = p.fps {
             if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
-                return Err(ApiError::validation("params.fps", format!("fps must be in (0, 1000], got {fps}")));
+                return Err(ApiError::validation(
+                    "params.fps",
+                    format!("fps must be in (0, 1000], got {fps}"),
+                ));
             }
         }
         for (name, v) in [("width", p.width), ("height", p.height)] {
