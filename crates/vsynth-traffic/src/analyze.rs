@@ -68,7 +68,7 @@ impl Default for AnalyzeParams {
             occlusion: OcclusionParams::default(),
             components: 20,
             energy: None,
-            max_sprite_side: 160,
+            max_sprite_side: 128,
             mask_softness: 0.7,
             vertex_scale: 0.05,
             max_vertices: 96,
@@ -542,8 +542,8 @@ fn build_model(
 pub fn composite_se(a: &crate::model::Appearance, b: &crate::model::Appearance, bg: &Rgb3) -> f64 {
     let mut se = 0.0;
     for i in 0..a.mask.data.len() {
-        for c in 0..3 {
-            let g = bg[c].data[i];
+        for (c, bgc) in bg.iter().enumerate() {
+            let g = bgc.data[i];
             let va = a.mask.data[i] * a.sprite[c].data[i]
                 + (1.0 - a.mask.data[i]) * g * a.shadow[c].data[i];
             let vb = b.mask.data[i] * b.sprite[c].data[i]

@@ -4,7 +4,9 @@
 //! and the multiplicative shadow map (window content divided by the
 //! background, clamped; not blurred).
 
-use vsynth_core::imgproc::{filter::gaussian_blur, Plane};
+use vsynth_core::imgproc::Plane;
+
+use crate::blur::box_blur3;
 
 use crate::annotation::Rect;
 
@@ -60,7 +62,7 @@ pub fn resample_window(planes: &Rgb3, map: &WindowMap) -> Rgb3 {
 /// smooth fill, the mask-weighted Gaussian average of the content (σ = `sigma`),
 /// so no background detail around the vehicle survives.
 pub fn make_sprite(content: &Rgb3, mask: &Plane, sigma: f32) -> Rgb3 {
-    let den = gaussian_blur(mask, sigma);
+    let den = box_blur3(mask, sigma);
     let msum: f32 = mask.data.iter().sum();
     let mk = |c: usize| {
         let weighted = Plane {
@@ -78,7 +80,7 @@ pub fn make_sprite(content: &Rgb3, mask: &Plane, sigma: f32) -> Rgb3 {
         } else {
             0.5
         };
-        let num = gaussian_blur(&weighted, sigma);
+        let num = box_blur3(&weighted, sigma);
         let data = (0..mask.data.len())
             .map(|i| {
                 let m = mask.data[i];

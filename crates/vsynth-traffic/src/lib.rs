@@ -14,6 +14,7 @@ pub mod analyze;
 pub mod annotation;
 pub mod ar;
 pub mod bench;
+pub mod blur;
 mod error;
 pub mod extract;
 pub mod follow;

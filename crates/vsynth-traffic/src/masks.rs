@@ -13,7 +13,7 @@
 use vsynth_core::geometry::{
     centroid, point_at_arclength, rasterize_coverage, signed_area, vertex_arclengths, Point,
 };
-use vsynth_core::imgproc::{filter::gaussian_blur, Plane};
+use vsynth_core::imgproc::Plane;
 
 use crate::annotation::Rect;
 
@@ -107,19 +107,16 @@ pub fn interpolate_polygon(times: &[f64], polys: &[Vec<Point>], t: f64) -> Vec<P
 }
 
 /// Rasterise a polygon given in pixel coordinates of a `w`×`h` grid and soften it with a
-/// Gaussian of `sigma` pixels (0 = hard anti-aliased edge).
+/// Gaussian of `sigma` pixels, approximated by binomial passes (0 = hard anti-aliased edge).
 pub fn soft_mask(poly: &[Point], w: usize, h: usize, sigma: f32) -> Plane {
     let cov = rasterize_coverage(poly, w, h, 4);
-    let p = Plane {
+    let mut p = Plane {
         width: w,
         height: h,
         data: cov,
     };
-    if sigma > 0.0 {
-        gaussian_blur(&p, sigma)
-    } else {
-        p
-    }
+    crate::blur::soften(&mut p, sigma);
+    p
 }
 
 #[cfg(test)]

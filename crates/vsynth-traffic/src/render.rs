@@ -14,7 +14,7 @@ use vsynth_core::{Frame, Progress};
 
 use crate::extract::WindowMap;
 use crate::follow::{AgentState, FollowParams, Simulation};
-use crate::model::Appearance;
+use crate::model::{split_vector, Appearance};
 use crate::scenario::{Rng, Scenario};
 use crate::scene::Scene;
 use crate::truth::{FrameTruth, ObjectTruth};
@@ -53,45 +53,6 @@ pub struct SynthSummary {
     pub seconds: f64,
 }
 
-#[derive(Clone, Copy)]
-struct Bil {
-    i00: usize,
-    i10: usize,
-    i01: usize,
-    i11: usize,
-    w00: f32,
-    w10: f32,
-    w01: f32,
-    w11: f32,
-}
-
-#[inline]
-fn bil(w: usize, h: usize, x: f64, y: f64) -> Bil {
-    let xc = x.clamp(0.0, (w - 1) as f64);
-    let yc = y.clamp(0.0, (h - 1) as f64);
-    let x0 = xc.floor() as usize;
-    let y0 = yc.floor() as usize;
-    let x1 = (x0 + 1).min(w - 1);
-    let y1 = (y0 + 1).min(h - 1);
-    let fx = (xc - x0 as f64) as f32;
-    let fy = (yc - y0 as f64) as f32;
-    Bil {
-        i00: y0 * w + x0,
-        i10: y0 * w + x1,
-        i01: y1 * w + x0,
-        i11: y1 * w + x1,
-        w00: (1.0 - fx) * (1.0 - fy),
-        w10: fx * (1.0 - fy),
-        w01: (1.0 - fx) * fy,
-        w11: fx * fy,
-    }
-}
-
-#[inline]
-fn at(d: &[f32], b: &Bil) -> f32 {
-    d[b.i00] * b.w00 + d[b.i10] * b.w10 + d[b.i01] * b.w01 + d[b.i11] * b.w11
-}
-
 /// Pixel rectangle `[x0, y0, x1, y1)` clipped to the image.
 type PixRect = [usize; 4];
 
@@ -104,34 +65,102 @@ fn window_pixels(app: &Appearance, w: usize, h: usize) -> Option<PixRect> {
     (x1 > x0 && y1 > y0).then_some([x0, y0, x1, y1])
 }
 
-/// Composite one vehicle into the float frame buffer and label its mask pixels.
-fn paste(buf: &mut [f32], label: &mut [u32], w: usize, app: &Appearance, rect: PixRect, id: u32) {
+/// Composite one vehicle into the float frame buffer and label its mask pixels
+/// (rows in parallel; bilinear weights precomputed per column and row).
+fn paste(
+    buf: &mut [f32],
+    label: &mut [u32],
+    w: usize,
+    app: &Appearance,
+    rect: PixRect,
+    id: u32,
+    fl: &[bool],
+) {
     let (sw, sh) = (app.mask.width, app.mask.height);
     let map = WindowMap {
         window: app.window,
         w: sw,
         h: sh,
     };
-    for y in rect[1]..rect[3] {
-        for x in rect[0]..rect[2] {
-            let (sx, sy) = map.to_sprite(x as f64, y as f64);
-            if sx < -0.5 || sy < -0.5 || sx > sw as f64 - 0.5 || sy > sh as f64 - 0.5 {
-                continue;
+    let axis = |n: usize, s: f64| -> Option<(usize, usize, f32)> {
+        if s < -0.5 || s > n as f64 - 0.5 {
+            return None;
+        }
+        let c = s.clamp(0.0, (n - 1) as f64);
+        let i0 = c.floor() as usize;
+        Some((i0, (i0 + 1).min(n - 1), (c - i0 as f64) as f32))
+    };
+    let cols: Vec<Option<(usize, usize, f32)>> = (rect[0]..rect[2])
+        .map(|x| axis(sw, map.to_sprite(x as f64, 0.0).0))
+        .collect();
+    let planes = [
+        &app.sprite[0].data,
+        &app.sprite[1].data,
+        &app.sprite[2].data,
+        &app.shadow[0].data,
+        &app.shadow[1].data,
+        &app.shadow[2].data,
+    ];
+    let mask = &app.mask.data;
+    buf.par_chunks_mut(3 * w)
+        .zip(label.par_chunks_mut(w))
+        .enumerate()
+        .skip(rect[1])
+        .take(rect[3] - rect[1])
+        .for_each(|(y, (brow, lrow))| {
+            let Some((j0, j1, fy)) = axis(sh, map.to_sprite(0.0, y as f64).1) else {
+                return;
+            };
+            let (r0, r1) = (j0 * sw, j1 * sw);
+            for (ci, col) in cols.iter().enumerate() {
+                let Some((i0, i1, fx)) = *col else { continue };
+                let x = rect[0] + ci;
+                if !fl[y * w + x] {
+                    continue;
+                }
+                let (w00, w10, w01, w11) = (
+                    (1.0 - fx) * (1.0 - fy),
+                    fx * (1.0 - fy),
+                    (1.0 - fx) * fy,
+                    fx * fy,
+                );
+                let g = |d: &[f32]| {
+                    d[r0 + i0] * w00 + d[r0 + i1] * w10 + d[r1 + i0] * w01 + d[r1 + i1] * w11
+                };
+                let m = g(mask).clamp(0.0, 1.0);
+                let px = &mut brow[3 * x..3 * x + 3];
+                for c in 0..3 {
+                    px[c] = m * g(planes[c]) + (1.0 - m) * px[c] * g(planes[3 + c]);
+                }
+                if m >= 0.5 {
+                    lrow[x] = id;
+                }
             }
-            let b = bil(sw, sh, sx, sy);
-            let m = at(&app.mask.data, &b).clamp(0.0, 1.0);
-            let i = y * w + x;
-            for c in 0..3 {
-                let s = at(&app.sprite[c].data, &b);
-                let sh_ = at(&app.shadow[c].data, &b);
-                let p = &mut buf[3 * i + c];
-                *p = m * s + (1.0 - m) * *p * sh_;
-            }
-            if m >= 0.5 {
-                label[i] = id;
-            }
+        });
+}
+
+/// Per image row, the merged column intervals covered by `rects`.
+fn row_spans(rects: &[PixRect], h: usize) -> Vec<Vec<(usize, usize)>> {
+    let mut rows: Vec<Vec<(usize, usize)>> = vec![Vec::new(); h];
+    for r in rects {
+        for row in rows.iter_mut().take(r[3]).skip(r[1]) {
+            row.push((r[0], r[2]));
         }
     }
+    for row in &mut rows {
+        if row.len() > 1 {
+            row.sort_unstable();
+            let mut merged: Vec<(usize, usize)> = Vec::with_capacity(row.len());
+            for &(a, b) in row.iter() {
+                match merged.last_mut() {
+                    Some(l) if a <= l.1 => l.1 = l.1.max(b),
+                    _ => merged.push((a, b)),
+                }
+            }
+            *row = merged;
+        }
+    }
+    rows
 }
 
 /// Render `scenario` over `scene`, calling `sink(frame_index, frame, truth)` for every frame in order.
@@ -200,66 +229,123 @@ where
     let mut dirty: Vec<PixRect> = Vec::new();
     let mut rng = Rng::new(scenario.seed);
     let mut shown = vec![false; scenario.instances.len()];
+    let mut cache: std::collections::HashMap<(usize, i64), Vec<f32>> =
+        std::collections::HashMap::new();
     let n = scenario.frame_count();
+    let prof = std::env::var_os("VSYNTH_TRAFFIC_PROFILE").is_some();
+    let mut acc = [0f64; 4];
     for f in 0..n {
         checkpoint(progress)?;
+        let t_a = std::time::Instant::now();
         let states = sim.step();
+        let t_b = std::time::Instant::now();
+        // Reconstructions at integer model frames are cached (eq. 2.4: the appearance at a
+        // fractional time interpolates its neighbours), so slow or stopped vehicles cost little.
+        let mut need: Vec<(usize, i64)> = Vec::new();
+        for st in &states {
+            let m = &scene.vehicles[st.vehicle];
+            let t0 = st
+                .tau
+                .floor()
+                .clamp(m.first_frame as f64, m.last_frame as f64) as i64;
+            need.push((st.vehicle, t0));
+            need.push((st.vehicle, (t0 + 1).min(m.last_frame)));
+        }
+        need.sort_unstable();
+        need.dedup();
+        cache.retain(|k, _| need.binary_search(k).is_ok());
+        let missing: Vec<(usize, i64)> = need
+            .iter()
+            .copied()
+            .filter(|k| !cache.contains_key(k))
+            .collect();
+        let fresh: Vec<((usize, i64), Vec<f32>)> = missing
+            .into_par_iter()
+            .map(|(v, t)| ((v, t), decoded[v].vector_at(t as f64)))
+            .collect();
+        cache.extend(fresh);
         let mut apps: Vec<(AgentState, Appearance)> = states
             .into_par_iter()
-            .map(|s| {
-                let a = decoded[s.vehicle].appearance_at(s.tau);
-                (s, a)
+            .map(|st| {
+                let m = &scene.vehicles[st.vehicle];
+                let tau = st.tau.clamp(m.first_frame as f64, m.last_frame as f64);
+                let t0 = tau.floor() as i64;
+                let t1 = (t0 + 1).min(m.last_frame);
+                let f = (tau - t0 as f64) as f32;
+                let (a, b) = (&cache[&(st.vehicle, t0)], &cache[&(st.vehicle, t1)]);
+                let y: Vec<f32> = a
+                    .iter()
+                    .zip(b.iter())
+                    .map(|(p, q)| p + (q - p) * f)
+                    .collect();
+                let app = split_vector(m, &y, m.trajectory.at(st.tau));
+                (st, app)
             })
             .collect();
+        let t_c = std::time::Instant::now();
         // Far to near.
         apps.sort_by(|a, b| b.0.distance_m.total_cmp(&a.0.distance_m));
         // Undo the previous frame's vehicles.
-        for r in dirty.drain(..) {
-            for y in r[1]..r[3] {
-                let (a, b) = (y * w + r[0], y * w + r[2]);
-                buf[3 * a..3 * b].copy_from_slice(&bgf[3 * a..3 * b]);
-                label[a..b].fill(0);
-                frame.as_mut()[3 * a..3 * b].copy_from_slice(&bg.as_raw()[3 * a..3 * b]);
-            }
+        {
+            let spans = row_spans(&dirty, h);
+            let bg_raw = bg.as_raw();
+            buf.par_chunks_mut(3 * w)
+                .zip(label.par_chunks_mut(w))
+                .zip(frame.as_mut().par_chunks_mut(3 * w))
+                .zip(spans.par_iter())
+                .enumerate()
+                .for_each(|(y, (((brow, lrow), orow), sp))| {
+                    for &(a, b) in sp {
+                        let o = 3 * y * w;
+                        brow[3 * a..3 * b].copy_from_slice(&bgf[o + 3 * a..o + 3 * b]);
+                        orow[3 * a..3 * b].copy_from_slice(&bg_raw[o + 3 * a..o + 3 * b]);
+                        lrow[a..b].fill(0);
+                    }
+                });
+            dirty.clear();
         }
         let mut rects: Vec<Option<PixRect>> = Vec::with_capacity(apps.len());
         for (s, app) in &apps {
             let r = window_pixels(app, w, h);
             if let Some(r) = r {
-                paste(&mut buf, &mut label, w, app, r, s.instance as u32 + 1);
+                paste(
+                    &mut buf,
+                    &mut label,
+                    w,
+                    app,
+                    r,
+                    s.instance as u32 + 1,
+                    &occ.fluctuating,
+                );
                 dirty.push(r);
             }
             rects.push(r);
         }
-        // Occluders and static pixels are restored from the background.
-        for r in &dirty {
-            for y in r[1]..r[3] {
-                for x in r[0]..r[2] {
-                    let i = y * w + x;
-                    if !occ.fluctuating[i] {
-                        buf[3 * i..3 * i + 3].copy_from_slice(&bgf[3 * i..3 * i + 3]);
-                        label[i] = 0;
+        // Static pixels (occluders) were never composited; touched pixels are quantised once
+        // per row over the union of this frame's windows.
+        let noisy = params.noise_sigma > 0.0;
+        if !noisy {
+            let spans = row_spans(&dirty, h);
+            buf.par_chunks(3 * w)
+                .zip(frame.as_mut().par_chunks_mut(3 * w))
+                .zip(spans.par_iter())
+                .for_each(|((brow, orow), sp)| {
+                    for &(a, b) in sp {
+                        for i in 3 * a..3 * b {
+                            orow[i] = (brow[i] * 255.0).round().clamp(0.0, 255.0) as u8;
+                        }
                     }
-                }
-            }
+                });
         }
-        if params.noise_sigma > 0.0 {
+        if noisy {
             let sigma = params.noise_sigma as f32;
             for (o, v) in frame.as_mut().iter_mut().zip(&buf) {
                 *o = (*v * 255.0 + sigma * rng.normal() as f32)
                     .round()
                     .clamp(0.0, 255.0) as u8;
             }
-        } else {
-            let out = frame.as_mut();
-            for r in &dirty {
-                for y in r[1]..r[3] {
-                    for i in 3 * (y * w + r[0])..3 * (y * w + r[2]) {
-                        out[i] = (buf[i] * 255.0).round().clamp(0.0, 255.0) as u8;
-                    }
-                }
-            }
         }
+        let t_d = std::time::Instant::now();
         // Ground truth.
         let mut objects = Vec::with_capacity(apps.len());
         let mut queue = vec![0usize; scene.road.lanes.max(1)];
@@ -329,8 +415,21 @@ where
             height: scene.height,
             instance_mask: label.clone(),
         };
+        if prof {
+            let t_e = std::time::Instant::now();
+            acc[0] += (t_b - t_a).as_secs_f64();
+            acc[1] += (t_c - t_b).as_secs_f64();
+            acc[2] += (t_d - t_c).as_secs_f64();
+            acc[3] += (t_e - t_d).as_secs_f64();
+        }
         sink(f, &frame, &truth)?;
         progress.report("synthesis", (f + 1) as f64 / n.max(1) as f64, "");
+    }
+    if prof {
+        eprintln!(
+            "synthesis seconds: sim {:.3} appearance {:.3} composite {:.3} truth {:.3}",
+            acc[0], acc[1], acc[2], acc[3]
+        );
     }
     Ok(SynthSummary {
         frames: n,

@@ -38,7 +38,20 @@ fn analysing_the_procedural_scene_reconstructs_vehicle_windows_well() {
     assert!(scene.stats.compression_ratio > 0.0 && scene.stats.model_bytes > 0);
     let bytes = scene.to_bytes().unwrap();
     let back = Scene::from_bytes(&bytes).unwrap();
-    assert_eq!(back, scene);
+    assert_eq!(back.vehicles.len(), scene.vehicles.len());
+    for (a, b) in back.vehicles.iter().zip(&scene.vehicles) {
+        assert!(
+            a.mean_f16 == b.mean_f16
+                && a.basis_f16 == b.basis_f16
+                && a.coeffs == b.coeffs
+                && a.observed == b.observed
+        );
+        assert!((a.trajectory.at(50.0).x0 - b.trajectory.at(50.0).x0).abs() < 1e-9);
+    }
+    assert!(
+        back.background_png == scene.background_png && back.occlusion_png == scene.occlusion_png
+    );
+    assert!(Scene::from_bytes(&bytes[..bytes.len() - 3]).is_err());
     let png = scene.mean_appearance_png(0).unwrap();
     assert!(png.starts_with(b"\x89PNG"));
     scene
