@@ -6,7 +6,9 @@
 //! squares on `a·t + b − c·x = x·t`. Time is normalised around the keyframes
 //! for conditioning. When the points are (nearly) collinear in (t, x) the
 //! motion is linear (c → ∞) and a linear model is used. Fits whose pole
-//! `t = −c` lies inside the vehicle's time span are rejected.
+//! `t = −c` lies inside the vehicle's time span are rejected and replaced by
+//! the best least-squares fit with its pole outside the span (or a line);
+//! when none comes close to the data the fit fails.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -125,13 +127,61 @@ impl Curve {
         if let Some(p) = hyp.pole() {
             let margin = 0.5;
             if p >= span.0 - margin && p <= span.1 + margin {
-                if lin_res < 0.5 {
-                    return Ok(lin);
+                // Reject the free fit; search the best fit whose pole lies outside the span.
+                let (lo, hi) = (
+                    (span.0 - margin - t0) / scale,
+                    (span.1 + margin - t0) / scale,
+                );
+                let mut best: Option<(f64, Curve)> = None;
+                for i in 0..60 {
+                    let d = 0.01 * 1.25f64.powi(i);
+                    for pole_s in [hi + d, lo - d] {
+                        let c = -pole_s;
+                        // x·(s + c) = a·s + b is linear in (a, b) for a fixed c.
+                        let (mut saa, mut sab, mut sbb, mut sax, mut sbx) =
+                            (0.0, 0.0, 0.0, 0.0, 0.0);
+                        for (si, xi) in s.iter().zip(xs) {
+                            let (fa, fb) = (si / (si + c), 1.0 / (si + c));
+                            saa += fa * fa;
+                            sab += fa * fb;
+                            sbb += fb * fb;
+                            sax += fa * xi;
+                            sbx += fb * xi;
+                        }
+                        let det = saa * sbb - sab * sab;
+                        if det.abs() < 1e-300 {
+                            continue;
+                        }
+                        let a = (sax * sbb - sbx * sab) / det;
+                        let b = (sbx * saa - sax * sab) / det;
+                        let cand = Curve::Hyperbolic { a, b, c, t0, scale };
+                        let sse: f64 = ts
+                            .iter()
+                            .zip(xs)
+                            .map(|(t, x)| (cand.eval(*t) - x).powi(2))
+                            .sum();
+                        if sse.is_finite() && best.as_ref().is_none_or(|(e, _)| sse < *e) {
+                            best = Some((sse, cand));
+                        }
+                    }
                 }
-                return Err(format!(
-                    "the fitted curve has a pole at frame {p:.2}, inside the vehicle's span {:.0}..{:.0}",
-                    span.0, span.1
-                ));
+                let lin_sse: f64 = ts
+                    .iter()
+                    .zip(xs)
+                    .map(|(t, x)| (lin.eval(*t) - x).powi(2))
+                    .sum();
+                let (sse, curve) = match best {
+                    Some((e, c)) if e < lin_sse => (e, c),
+                    _ => (lin_sse, lin),
+                };
+                let rms = (sse / n as f64).sqrt();
+                if rms > 0.1 * xr + 2.0 {
+                    return Err(format!(
+                        "the fitted curve has a pole at frame {p:.2}, inside the vehicle's span {:.0}..{:.0}, and no pole-free fit comes close (rms {rms:.2})",
+                        span.0, span.1
+                    ));
+                }
+                return Ok(curve);
             }
         }
         Ok(hyp)
@@ -224,7 +274,17 @@ mod tests {
         let truth = |t: f64| (2.0 * t + 10.0) / (t - 50.0);
         let ts = [0.0, 20.0, 40.0];
         let xs: Vec<f64> = ts.iter().map(|t| truth(*t)).collect();
-        assert!(Curve::fit(&ts, &xs, (0.0, 100.0)).is_err());
-        assert!(Curve::fit(&ts, &xs, (0.0, 45.0)).is_ok());
+        // The free fit is exact but has its pole at 50: it must not be returned.
+        match Curve::fit(&ts, &xs, (0.0, 100.0)) {
+            Ok(c) => assert!(
+                c.pole().is_none_or(|p| !(-0.5..=100.5).contains(&p)),
+                "{c:?}"
+            ),
+            Err(e) => assert!(e.contains("pole")),
+        }
+        let c = Curve::fit(&ts, &xs, (0.0, 45.0)).unwrap();
+        assert!((c.pole().unwrap() - 50.0).abs() < 1e-6);
+        // Wild data with no pole-free explanation is an error.
+        assert!(Curve::fit(&[0.0, 1.0, 2.0], &[0.0, 1000.0, -1000.0], (0.0, 2.0)).is_err());
     }
 }

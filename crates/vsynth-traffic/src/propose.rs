@@ -1,0 +1,378 @@
+//! Automatic annotation proposals (the "automatic technique" thesis §2.3.1.3
+//! anticipates): background difference → shadow-aware foreground masks,
+//! cleaned by morphology → connected components → tracked across frames by
+//! box overlap → per track five keyframes (early to late) with a window
+//! around vehicle and shadow and a Douglas–Peucker-simplified traced contour
+//! as the mask polygon, ranked by isolation from other vehicles. The output
+//! annotations are valid [`crate::analyze`] input.
+
+use serde::{Deserialize, Serialize};
+use vsynth_core::background::{temporal_median, MedianParams};
+use vsynth_core::geometry::{
+    close, connected_components, convex_hull, douglas_peucker, open, self_intersects,
+    trace_outer_contour, BinaryMask, Point,
+};
+use vsynth_core::progress::SubProgress;
+use vsynth_core::video::FrameSource;
+use vsynth_core::{Frame, Progress};
+
+use crate::annotation::{Keyframe, Rect, VehicleAnnotation};
+use crate::occlusion::ssd;
+use crate::{checkpoint, TrafficError};
+
+/// Parameters of [`propose`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProposeParams {
+    pub background: MedianParams,
+    /// Foreground threshold on the per-pixel sum of squared RGB differences (0..1 scale).
+    pub threshold: f64,
+    /// Examine every `step`-th frame.
+    pub step: u64,
+    /// Shadow pixels: every channel ratio to the background within this range...
+    pub shadow_ratio: [f64; 2],
+    /// ...and channel ratios differing by at most this much (grey darkening).
+    pub shadow_chroma_tol: f64,
+    /// Opening radius (removes noise and interlacing specks).
+    pub open_radius: usize,
+    /// Closing radius (joins vehicle parts).
+    pub close_radius: usize,
+    /// Smallest vehicle blob in pixels.
+    pub min_area: usize,
+    /// Shortest track (observations) that yields a proposal.
+    pub min_track_len: usize,
+    /// Window margin around vehicle and shadow, as a fraction of the box size.
+    pub margin: f64,
+    /// Douglas–Peucker tolerance (pixels) for the mask polygons.
+    pub simplify_eps: f64,
+    /// Most proposals returned.
+    pub max_proposals: usize,
+}
+
+impl Default for ProposeParams {
+    fn default() -> Self {
+        Self {
+            background: MedianParams::default(),
+            threshold: 0.02,
+            step: 1,
+            shadow_ratio: [0.3, 0.92],
+            shadow_chroma_tol: 0.08,
+            open_radius: 1,
+            close_radius: 2,
+            min_area: 80,
+            min_track_len: 8,
+            margin: 0.12,
+            simplify_eps: 1.2,
+            max_proposals: 20,
+        }
+    }
+}
+
+/// One proposed vehicle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Proposal {
+    pub annotation: VehicleAnnotation,
+    /// Fraction of the track's frames with no other blob touching its window (1 = isolated).
+    pub isolation: f64,
+    /// Number of observations in the track.
+    pub track_len: usize,
+    pub first_frame: u64,
+    pub last_frame: u64,
+}
+
+#[derive(Clone)]
+struct Obs {
+    frame: u64,
+    body: (usize, usize, usize, usize),
+    full: (usize, usize, usize, usize),
+    poly: Vec<Point>,
+    border: bool,
+    crowded: bool,
+}
+
+struct Track {
+    obs: Vec<Obs>,
+    last_seen: u64,
+    open: bool,
+}
+
+fn box_iou(a: (usize, usize, usize, usize), b: (usize, usize, usize, usize)) -> f64 {
+    let ix = (a.2.min(b.2) as f64 - a.0.max(b.0) as f64 + 1.0).max(0.0);
+    let iy = (a.3.min(b.3) as f64 - a.1.max(b.1) as f64 + 1.0).max(0.0);
+    let area = |r: (usize, usize, usize, usize)| ((r.2 - r.0 + 1) * (r.3 - r.1 + 1)) as f64;
+    let i = ix * iy;
+    i / (area(a) + area(b) - i)
+}
+
+/// Propose annotations: temporal-median background, then [`propose_with_background`].
+pub fn propose(
+    source: &mut dyn FrameSource,
+    params: &ProposeParams,
+    progress: &dyn Progress,
+) -> Result<Vec<Proposal>, TrafficError> {
+    validate(params)?;
+    let bg = temporal_median(
+        source,
+        &params.background,
+        &SubProgress::new(progress, 0.0, 0.3),
+    )?;
+    propose_with_background(source, &bg, params, &SubProgress::new(progress, 0.3, 1.0))
+}
+
+fn validate(p: &ProposeParams) -> Result<(), TrafficError> {
+    if !(p.threshold.is_finite() && p.threshold > 0.0) {
+        return Err(TrafficError::invalid(
+            "threshold",
+            "a positive number",
+            p.threshold,
+        ));
+    }
+    if p.step == 0 {
+        return Err(TrafficError::invalid("step", "at least 1", 0));
+    }
+    if p.min_track_len < 3 {
+        return Err(TrafficError::invalid(
+            "min_track_len",
+            "at least 3",
+            p.min_track_len,
+        ));
+    }
+    if !(p.margin >= 0.0 && p.margin < 2.0) {
+        return Err(TrafficError::invalid("margin", "0..2", p.margin));
+    }
+    Ok(())
+}
+
+/// Foreground (vehicle) and shadow masks of one frame.
+fn masks(frame: &Frame, bg: &Frame, p: &ProposeParams) -> (BinaryMask, BinaryMask) {
+    let (w, h) = (frame.width() as usize, frame.height() as usize);
+    let mut body = BinaryMask::new(w, h, false);
+    let mut all = BinaryMask::new(w, h, false);
+    for (i, (a, b)) in frame.pixels().zip(bg.pixels()).enumerate() {
+        if ssd(a, b) <= p.threshold {
+            continue;
+        }
+        all.data[i] = true;
+        let r: Vec<f64> = (0..3)
+            .map(|c| (a[c] as f64 + 1.0) / (b[c] as f64 + 1.0))
+            .collect();
+        let m = (r[0] + r[1] + r[2]) / 3.0;
+        let shadow = r
+            .iter()
+            .all(|v| *v >= p.shadow_ratio[0] && *v <= p.shadow_ratio[1])
+            && r.iter().all(|v| (v - m).abs() <= p.shadow_chroma_tol);
+        body.data[i] = !shadow;
+    }
+    let body = close(&open(&body, p.open_radius), p.close_radius);
+    let all = close(&open(&all, p.open_radius), p.close_radius);
+    (body, all)
+}
+
+/// Propose annotations against a known background.
+pub fn propose_with_background(
+    source: &mut dyn FrameSource,
+    bg: &Frame,
+    params: &ProposeParams,
+    progress: &dyn Progress,
+) -> Result<Vec<Proposal>, TrafficError> {
+    validate(params)?;
+    let info = source.info().clone();
+    if bg.dimensions() != (info.width, info.height) {
+        return Err(TrafficError::invalid(
+            "background",
+            format!("{}x{}", info.width, info.height),
+            format!("{}x{}", bg.width(), bg.height()),
+        ));
+    }
+    let (w, h) = (info.width as usize, info.height as usize);
+    let mut tracks: Vec<Track> = Vec::new();
+    let mut f = 0u64;
+    while f < info.frame_count {
+        checkpoint(progress)?;
+        let frame = source.frame(f)?;
+        let (body, all) = masks(&frame, bg, params);
+        let (_, comps) = connected_components(&body, true);
+        let (all_labels, all_comps) = connected_components(&all, true);
+        let blobs: Vec<_> = comps.iter().filter(|c| c.area >= params.min_area).collect();
+        let mut obs: Vec<Obs> = Vec::with_capacity(blobs.len());
+        for c in &blobs {
+            let lab = all_labels[c.seed.1 * w + c.seed.0];
+            let full = if lab > 0 {
+                all_comps[lab as usize - 1].bbox
+            } else {
+                c.bbox
+            };
+            let full = (
+                full.0.min(c.bbox.0),
+                full.1.min(c.bbox.1),
+                full.2.max(c.bbox.2),
+                full.3.max(c.bbox.3),
+            );
+            let contour = trace_outer_contour(&body, c.seed);
+            let mut poly = douglas_peucker(&contour, params.simplify_eps, true);
+            if poly.len() < 3 || self_intersects(&poly) {
+                poly = convex_hull(&contour);
+            }
+            let border = full.0 == 0 || full.1 == 0 || full.2 + 1 >= w || full.3 + 1 >= h;
+            obs.push(Obs {
+                frame: f,
+                body: c.bbox,
+                full,
+                poly,
+                border,
+                crowded: false,
+            });
+        }
+        // Crowding: another blob touches the margin-expanded full box.
+        for i in 0..obs.len() {
+            let b = obs[i].full;
+            let mx = ((b.2 - b.0) as f64 * params.margin) as usize + 2;
+            let my = ((b.3 - b.1) as f64 * params.margin) as usize + 2;
+            let e = (
+                b.0.saturating_sub(mx),
+                b.1.saturating_sub(my),
+                b.2 + mx,
+                b.3 + my,
+            );
+            obs[i].crowded = obs
+                .iter()
+                .enumerate()
+                .any(|(j, o)| j != i && box_iou(e, o.full) > 0.0);
+        }
+        // Greedy association by box overlap with each open track's last observation.
+        let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+        for (ti, t) in tracks.iter().enumerate().filter(|(_, t)| t.open) {
+            let last = t.obs.last().map(|o| o.full).unwrap_or((0, 0, 0, 0));
+            for (oi, o) in obs.iter().enumerate() {
+                let iou = box_iou(last, o.full);
+                if iou > 0.05 {
+                    pairs.push((iou, ti, oi));
+                }
+            }
+        }
+        pairs.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut used_t = vec![false; tracks.len()];
+        let mut used_o = vec![false; obs.len()];
+        for (_, ti, oi) in pairs {
+            if !used_t[ti] && !used_o[oi] {
+                used_t[ti] = true;
+                used_o[oi] = true;
+                tracks[ti].obs.push(obs[oi].clone());
+                tracks[ti].last_seen = f;
+            }
+        }
+        for (oi, o) in obs.into_iter().enumerate() {
+            if !used_o[oi] {
+                tracks.push(Track {
+                    obs: vec![o],
+                    last_seen: f,
+                    open: true,
+                });
+            }
+        }
+        for t in &mut tracks {
+            if t.open && f.saturating_sub(t.last_seen) > 3 * params.step {
+                t.open = false;
+            }
+        }
+        progress.report(
+            "proposals: tracking",
+            f as f64 / info.frame_count as f64,
+            "",
+        );
+        f += params.step;
+    }
+    let mut out: Vec<Proposal> = tracks
+        .iter()
+        .filter_map(|t| proposal_of(t, params, info.width, info.height))
+        .collect();
+    out.sort_by(|a, b| {
+        b.isolation
+            .total_cmp(&a.isolation)
+            .then(b.track_len.cmp(&a.track_len))
+    });
+    out.truncate(params.max_proposals);
+    for (i, p) in out.iter_mut().enumerate() {
+        p.annotation.id = Some(format!("proposal{i}"));
+    }
+    progress.report("proposals", 1.0, "done");
+    Ok(out)
+}
+
+fn proposal_of(t: &Track, p: &ProposeParams, w: u32, h: u32) -> Option<Proposal> {
+    if t.obs.len() < p.min_track_len {
+        return None;
+    }
+    let cand: Vec<&Obs> = t
+        .obs
+        .iter()
+        .filter(|o| !o.border && o.poly.len() >= 3 && !o.crowded)
+        .collect();
+    // Drop observations whose box size jumps against its neighbours (split or merged blobs,
+    // partial occlusion): keyframes must follow the smooth growth of eq. 2.1.
+    let dims = |o: &Obs| {
+        (
+            (o.full.2 - o.full.0 + 1) as f64,
+            (o.full.3 - o.full.1 + 1) as f64,
+        )
+    };
+    let ok: Vec<&Obs> = (0..cand.len())
+        .filter(|&i| {
+            let lo = i.saturating_sub(2);
+            let hi = (i + 3).min(cand.len());
+            let mut ws: Vec<f64> = (lo..hi).map(|j| dims(cand[j]).0).collect();
+            let mut hs: Vec<f64> = (lo..hi).map(|j| dims(cand[j]).1).collect();
+            ws.sort_by(|a, b| a.total_cmp(b));
+            hs.sort_by(|a, b| a.total_cmp(b));
+            let (mw, mh) = (ws[ws.len() / 2], hs[hs.len() / 2]);
+            let (w0, h0) = dims(cand[i]);
+            (w0 - mw).abs() <= 0.12 * mw + 1.0 && (h0 - mh).abs() <= 0.12 * mh + 1.0
+        })
+        .map(|i| cand[i])
+        .collect();
+    if ok.len() < 3 {
+        return None;
+    }
+    // Five keyframes (early to late): the trajectory is then a least-squares fit,
+    // robust to the pixel noise of automatic boxes.
+    let n = ok.len() - 1;
+    let mut picks: Vec<usize> = [0.1, 0.3, 0.5, 0.7, 0.9]
+        .iter()
+        .map(|f| (f * n as f64).round() as usize)
+        .collect();
+    picks.dedup();
+    if picks.len() < 3 {
+        return None;
+    }
+    let mut keyframes = Vec::new();
+    for &i in &picks {
+        let o = ok[i];
+        let b = o.full;
+        let mx = (b.2 - b.0 + 1) as f64 * p.margin + 1.0;
+        let my = (b.3 - b.1 + 1) as f64 * p.margin + 1.0;
+        let win = Rect::new(
+            (b.0 as f64 - 0.5 - mx).max(-0.5),
+            (b.1 as f64 - 0.5 - my).max(-0.5),
+            (b.2 as f64 + 0.5 + mx).min(w as f64 - 0.5),
+            (b.3 as f64 + 0.5 + my).min(h as f64 - 0.5),
+        );
+        let _ = o.body;
+        keyframes.push(Keyframe {
+            frame: o.frame,
+            window: win,
+            mask: o.poly.clone(),
+        });
+    }
+    let isolation = t.obs.iter().filter(|o| !o.crowded).count() as f64 / t.obs.len() as f64;
+    Some(Proposal {
+        annotation: VehicleAnnotation {
+            id: None,
+            lane: None,
+            keyframes,
+        },
+        isolation,
+        track_len: t.obs.len(),
+        first_frame: t.obs[0].frame,
+        last_frame: t.obs[t.obs.len() - 1].frame,
+    })
+}
