@@ -10,31 +10,35 @@ use tokio_util::io::ReaderStream;
 
 use crate::error::ApiError;
 
+/// The range cannot be served (answered with 416).
+#[derive(Debug, PartialEq, Eq)]
+pub struct Unsatisfiable;
+
 /// Parse a `Range: bytes=...` header against a file of `len` bytes.
 /// Ok(None) = serve the whole file; Err = 416.
-pub fn parse_range(value: &str, len: u64) -> Result<Option<(u64, u64)>, ()> {
-    let spec = value.trim().strip_prefix("bytes=").ok_or(())?;
+pub fn parse_range(value: &str, len: u64) -> Result<Option<(u64, u64)>, Unsatisfiable> {
+    let spec = value.trim().strip_prefix("bytes=").ok_or(Unsatisfiable)?;
     if spec.contains(',') {
         // Multiple ranges are allowed to be answered with the whole representation.
         return Ok(None);
     }
-    let (a, b) = spec.split_once('-').ok_or(())?;
+    let (a, b) = spec.split_once('-').ok_or(Unsatisfiable)?;
     let (a, b) = (a.trim(), b.trim());
     let range = if a.is_empty() {
-        let n: u64 = b.parse().map_err(|_| ())?;
+        let n: u64 = b.parse().map_err(|_| Unsatisfiable)?;
         if n == 0 || len == 0 {
-            return Err(());
+            return Err(Unsatisfiable);
         }
         (len.saturating_sub(n), len - 1)
     } else {
-        let start: u64 = a.parse().map_err(|_| ())?;
+        let start: u64 = a.parse().map_err(|_| Unsatisfiable)?;
         let end: u64 = if b.is_empty() {
             len.saturating_sub(1)
         } else {
-            b.parse::<u64>().map_err(|_| ())?.min(len.saturating_sub(1))
+            b.parse::<u64>().map_err(|_| Unsatisfiable)?.min(len.saturating_sub(1))
         };
         if start >= len || end < start {
-            return Err(());
+            return Err(Unsatisfiable);
         }
         (start, end)
     };
@@ -74,7 +78,7 @@ pub async fn serve(
         {
             match parse_range(r, len) {
                 Ok(r) => r,
-                Err(()) => {
+                Err(Unsatisfiable) => {
                     let mut resp = ApiError::RangeNotSatisfiable(format!(
                         "range `{r}` is outside the {len} bytes"
                     ))
@@ -125,7 +129,7 @@ pub async fn serve(
 
 #[cfg(test)]
 mod tests {
-    use super::parse_range;
+    use super::{parse_range, Unsatisfiable};
 
     #[test]
     fn ranges_are_parsed_clamped_and_rejected_per_rfc_9110() {
@@ -133,9 +137,9 @@ mod tests {
         assert_eq!(parse_range("bytes=90-", 100), Ok(Some((90, 99))));
         assert_eq!(parse_range("bytes=-10", 100), Ok(Some((90, 99))));
         assert_eq!(parse_range("bytes=50-500", 100), Ok(Some((50, 99))));
-        assert_eq!(parse_range("bytes=100-", 100), Err(()));
-        assert_eq!(parse_range("bytes=9-3", 100), Err(()));
-        assert_eq!(parse_range("items=0-1", 100), Err(()));
+        assert_eq!(parse_range("bytes=100-", 100), Err(Unsatisfiable));
+        assert_eq!(parse_range("bytes=9-3", 100), Err(Unsatisfiable));
+        assert_eq!(parse_range("items=0-1", 100), Err(Unsatisfiable));
         assert_eq!(parse_range("bytes=0-1,5-6", 100), Ok(None));
     }
 }

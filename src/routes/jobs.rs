@@ -489,9 +489,7 @@ async fn job_events(
                     Ok(changed) if changed != id => continue,
                     Ok(_) | Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {
                         row = jobdb::get_any(&state.db, &id).await.ok().flatten();
-                        if row.is_none() {
-                            return None;
-                        }
+                        row.as_ref()?;
                     }
                     Err(_) => return None,
                 }
