@@ -31,7 +31,19 @@ pub fn puppet_performance(frames: usize, seed: u32) -> SkeletonSequence {
         let k = (f / seg + seed as usize) % motions.len();
         let speed = 0.7 + 0.25 * (((f / seg) as f32 * 1.7 + seed as f32).sin() + 1.0);
         t += speed / 25.0;
-        let pose = puppet::motion_pose(motions[k], t, [320.0, 260.0], 300.0);
+        let mut pose = puppet::motion_pose(motions[k], t, [320.0, 260.0], 300.0);
+        // ±1 px of deterministic "tracking noise" so no two frames are identical.
+        for (j, p) in pose.iter_mut().enumerate() {
+            for (c, v) in p.iter_mut().enumerate() {
+                let mut h = (f as u32).wrapping_mul(0x9E37_79B9)
+                    ^ ((j * 2 + c) as u32).wrapping_mul(0x85EB_CA6B)
+                    ^ seed.wrapping_mul(0xC2B2_AE35);
+                h ^= h >> 15;
+                h = h.wrapping_mul(0x2C1B_3C6D);
+                h ^= h >> 12;
+                *v += (h % 2001) as f32 / 1000.0 - 1.0;
+            }
+        }
         out.push(SkeletonFrame::from_points(&pose));
     }
     SkeletonSequence::new(human21(), 25.0, out)

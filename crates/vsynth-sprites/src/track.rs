@@ -8,7 +8,8 @@
 //! marks as occluded, and lost frames, are filled by linear interpolation
 //! between the good frames before and after (held at the ends). Each joint
 //! gets a confidence: tracked ≈ 1 (lowered by the forward–backward error),
-//! corrected 1, interpolated 0.3, held without a later good frame 0.
+//! corrected 1, interpolated 0.3, and 0 when no later good frame exists (the
+//! joint then follows its parent rigidly from its last good position).
 
 use std::sync::Arc;
 
@@ -285,8 +286,9 @@ pub fn track(
             }
         }
     }
-    // Fill gaps by interpolation between good frames.
-    for j in 0..nj {
+    // Fill gaps by interpolation between good frames (parents first, so a
+    // joint lost for good can follow its parent rigidly).
+    for &j in &order {
         let good: Vec<usize> = (0..n_frames).filter(|&f| pos[f][j].is_some()).collect();
         for f in 0..n_frames {
             if pos[f][j].is_some() {
@@ -304,7 +306,14 @@ pub fn track(
                     src[f][j] = JointSource::Interpolated;
                 }
                 (Some(a), None) => {
-                    pos[f][j] = pos[a][j];
+                    let last = pos[a][j].unwrap_or_default();
+                    let follow = topology
+                        .parent(j)
+                        .and_then(|par| Some((pos[f][par]?, pos[a][par]?)));
+                    pos[f][j] = Some(match follow {
+                        Some((pn, pa)) => [last[0] + pn[0] - pa[0], last[1] + pn[1] - pa[1]],
+                        None => last,
+                    });
                     conf[f][j] = 0.0;
                     src[f][j] = JointSource::Held;
                 }

@@ -19,7 +19,7 @@
 use rayon::prelude::*;
 
 use super::cost::CostMatrix;
-use super::scan::{row_min, row_min_with_jump};
+use super::scan::{min_sum, position_of_sum, row_min, row_min_with_jump};
 use crate::SpritesError;
 use vsynth_core::Progress;
 
@@ -86,6 +86,8 @@ pub struct DpResult {
     pub chosen: Vec<usize>,
     /// Total DP cost of the path (including penalties).
     pub total_cost: f64,
+    /// Predecessor evaluations performed, as a fraction of the naive `(T−1)·S²`.
+    pub work_fraction: f64,
 }
 
 /// Solve the DP of Table 3.1.
@@ -183,6 +185,19 @@ pub fn solve(
     let mut prev_up = vec![0f32; s];
     let mut prev_dn = vec![0f32; s];
     let mut cand: Vec<usize> = Vec::new();
+    let (block_min, nb) = if params.mode == DpMode::Exact {
+        block_minima(sc)
+    } else {
+        (Vec::new(), 0)
+    };
+    let knn = if let DpMode::Pruned { .. } = params.mode {
+        nearest_sources(sc)
+    } else {
+        Vec::new()
+    };
+    let work = std::sync::atomic::AtomicU64::new(0);
+    let mut pmin_up = vec![f32::INFINITY; nb];
+    let mut pmin_dn = vec![f32::INFINITY; nb];
     for i in 1..t {
         if i % 16 == 0 {
             crate::checkpoint(progress)?;
@@ -192,6 +207,17 @@ pub fn solve(
         for k in 0..s {
             prev_up[k] = prev[k] + if dir[k] < 0 { beta } else { 0.0 };
             prev_dn[k] = prev[k] + if dir[k] > 0 { beta } else { 0.0 };
+        }
+        for b in 0..nb {
+            let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(s));
+            pmin_up[b] = prev_up[lo..hi]
+                .iter()
+                .copied()
+                .fold(f32::INFINITY, f32::min);
+            pmin_dn[b] = prev_dn[lo..hi]
+                .iter()
+                .copied()
+                .fold(f32::INFINITY, f32::min);
         }
         // Finite range of Prev: predecessors outside it cannot win.
         let plo = prev.iter().position(|v| v.is_finite()).unwrap_or(0);
@@ -235,6 +261,7 @@ pub fn solve(
         {
             let (prev, run, dir, prev_up, prev_dn, cand) =
                 (&prev, &run, &dir, &prev_up, &prev_dn, &cand);
+            let (pmin_up, pmin_dn, block_min, knn) = (&pmin_up, &pmin_dn, &block_min, &knn);
             let chunk = 64;
             next.par_chunks_mut(chunk)
                 .zip(next_run.par_chunks_mut(chunk))
@@ -242,6 +269,7 @@ pub fn solve(
                 .zip(link.par_chunks_mut(chunk))
                 .enumerate()
                 .for_each(|(c, (((nv, nr), nd), lk))| {
+                    let mut evals = 0u64;
                     for o in 0..nv.len() {
                         let j = c * chunk + o;
                         let w = cost_i[j];
@@ -256,17 +284,12 @@ pub fn solve(
                         // k == j: repetition.
                         let mut best = prev[j] + mrow[j] + alpha * rep_scale * run[j] as f32;
                         let mut bk = j;
-                        let mut consider = |k: usize, v: f32| {
-                            if v < best {
-                                best = v;
-                                bk = k;
-                            }
-                        };
                         match params.mode {
                             DpMode::Exact => {
                                 let (lo_up, hi_up) = (plo, j.min(phi));
                                 let (lo_dn, hi_dn) = ((j + 1).max(plo), phi);
                                 if let Some((free, jw)) = jump {
+                                    evals += (phi - plo) as u64;
                                     if lo_up < hi_up {
                                         let (v, k) = row_min_with_jump(
                                             &prev_up[lo_up..hi_up],
@@ -276,7 +299,7 @@ pub fn solve(
                                             free,
                                             jw,
                                         );
-                                        consider(lo_up + k, v);
+                                        upd(&mut best, &mut bk, lo_up + k, v);
                                     }
                                     if lo_dn < hi_dn {
                                         let (v, k) = row_min_with_jump(
@@ -287,18 +310,44 @@ pub fn solve(
                                             free,
                                             jw,
                                         );
-                                        consider(lo_dn + k, v);
+                                        upd(&mut best, &mut bk, lo_dn + k, v);
                                     }
                                 } else {
-                                    if lo_up < hi_up {
-                                        let (v, k) =
-                                            row_min(&prev_up[lo_up..hi_up], &mrow[lo_up..hi_up]);
-                                        consider(lo_up + k, v);
+                                    // Exact with block lower bounds: a block of predecessors
+                                    // is scanned only if min(Prev') + min(C(S_j, ·)) over the
+                                    // block can beat the best found so far.
+                                    let bj = j / BLOCK;
+                                    let (bs, be) = (bj * BLOCK, ((bj + 1) * BLOCK).min(s));
+                                    if bs < j {
+                                        let (v, k) = row_min(&prev_up[bs..j], &mrow[bs..j]);
+                                        upd(&mut best, &mut bk, bs + k, v);
                                     }
-                                    if lo_dn < hi_dn {
-                                        let (v, k) =
-                                            row_min(&prev_dn[lo_dn..hi_dn], &mrow[lo_dn..hi_dn]);
-                                        consider(lo_dn + k, v);
+                                    if j + 1 < be {
+                                        let (v, k) = row_min(&prev_dn[j + 1..be], &mrow[j + 1..be]);
+                                        upd(&mut best, &mut bk, j + 1 + k, v);
+                                    }
+                                    evals += (be - bs + nb) as u64;
+                                    let bm = &block_min[j * nb..(j + 1) * nb];
+                                    for b in 0..nb {
+                                        if b == bj {
+                                            continue;
+                                        }
+                                        let up = b < bj;
+                                        let pm = if up { pmin_up[b] } else { pmin_dn[b] };
+                                        if pm + bm[b] < best {
+                                            let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(s));
+                                            let pr = if up {
+                                                &prev_up[lo..hi]
+                                            } else {
+                                                &prev_dn[lo..hi]
+                                            };
+                                            let v = min_sum(pr, &mrow[lo..hi]);
+                                            evals += (hi - lo) as u64;
+                                            if v < best {
+                                                let k = position_of_sum(pr, &mrow[lo..hi], v);
+                                                upd(&mut best, &mut bk, lo + k, v);
+                                            }
+                                        }
                                     }
                                 }
                             }
@@ -309,13 +358,16 @@ pub fn solve(
                                     }
                                     None => 0.0,
                                 };
-                                let near = j.saturating_sub(2)..(j + 3).min(s);
-                                for k in cand.iter().copied().chain(near) {
+                                let near = j.saturating_sub(NEAR)..(j + NEAR + 1).min(s);
+                                let similar =
+                                    knn[j * KNN..(j + 1) * KNN].iter().map(|&k| k as usize);
+                                evals += (cand.len() + 2 * NEAR + 1 + KNN) as u64;
+                                for k in cand.iter().copied().chain(near).chain(similar) {
                                     if k == j {
                                         continue;
                                     }
                                     let p = if k < j { prev_up[k] } else { prev_dn[k] };
-                                    consider(k, p + mrow[k] + jp(k));
+                                    upd(&mut best, &mut bk, k, p + mrow[k] + jp(k));
                                 }
                             }
                         }
@@ -329,6 +381,7 @@ pub fn solve(
                             nd[o] = if bk < j { 1 } else { -1 };
                         }
                     }
+                    work.fetch_add(evals, std::sync::atomic::Ordering::Relaxed);
                 });
         }
         std::mem::swap(&mut prev, &mut next);
@@ -355,10 +408,71 @@ pub fn solve(
         chosen[i - 1] = linkback[(i - 1) * s + chosen[i]] as usize;
     }
     progress.report("matching", 1.0, "dynamic programming done");
+    let naive = ((t - 1) as f64 * s as f64 * s as f64).max(1.0);
     Ok(DpResult {
         chosen,
         total_cost: bv as f64,
+        work_fraction: if t > 1 {
+            work.load(std::sync::atomic::Ordering::Relaxed) as f64 / naive
+        } else {
+            0.0
+        },
     })
+}
+
+#[inline(always)]
+fn upd(best: &mut f32, bk: &mut usize, k: usize, v: f32) {
+    if v < *best {
+        *best = v;
+        *bk = k;
+    }
+}
+
+/// Most similar source frames per source frame offered to the pruned mode.
+const KNN: usize = 8;
+/// Source frames on either side of `j` always offered to the pruned mode.
+const NEAR: usize = 8;
+
+/// `out[j * KNN ..]` = the `KNN` source frames `k != j` with the smallest `M[j][k]`.
+fn nearest_sources(sc: &CostMatrix) -> Vec<u32> {
+    let s = sc.cols;
+    let mut out = vec![0u32; sc.rows * KNN];
+    out.par_chunks_mut(KNN).enumerate().for_each(|(j, o)| {
+        let row = sc.row(j);
+        let mut idx: Vec<u32> = (0..s as u32).filter(|&k| k as usize != j).collect();
+        let kk = KNN.min(idx.len());
+        if kk > 0 && kk < idx.len() {
+            idx.select_nth_unstable_by(kk - 1, |&a, &b| {
+                row[a as usize].total_cmp(&row[b as usize])
+            });
+        }
+        for (n, v) in o.iter_mut().enumerate() {
+            *v = idx.get(n).copied().unwrap_or(j as u32);
+        }
+    });
+    out
+}
+
+/// Predecessor block size of the exact mode's lower-bound pruning.
+const BLOCK: usize = 16;
+
+/// `out[j * nb + b] = min over k in block b of M[j][k]`.
+fn block_minima(sc: &CostMatrix) -> (Vec<f32>, usize) {
+    let s = sc.cols;
+    let nb = s.div_ceil(BLOCK);
+    let mut out = vec![0f32; sc.rows * nb];
+    out.par_chunks_mut(nb.max(1))
+        .enumerate()
+        .for_each(|(j, o)| {
+            let row = sc.row(j);
+            for (b, v) in o.iter_mut().enumerate() {
+                *v = row[b * BLOCK..((b + 1) * BLOCK).min(s)]
+                    .iter()
+                    .copied()
+                    .fold(f32::INFINITY, f32::min);
+            }
+        });
+    (out, nb)
 }
 
 /// Evaluate the DP objective of a given path (same penalties, no rules).

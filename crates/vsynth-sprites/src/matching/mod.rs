@@ -142,8 +142,8 @@ pub fn match_skeletons(
     let first = dp::solve(&problem, &params.dp, &SubProgress::new(progress, 0.1, 0.55))?;
     let (mut chosen, mut total) = (first.chosen.clone(), first.total_cost);
     let (mut tblocks, mut sblocks, mut assignment) = (
-        Vec::from([0..target.len()]),
-        Vec::from([0..source.len()]),
+        std::iter::once(0..target.len()).collect::<Vec<_>>(),
+        std::iter::once(0..source.len()).collect::<Vec<_>>(),
         vec![],
     );
     if params.refine.enabled {

@@ -147,7 +147,7 @@ mod tests {
             total_cost: 0.0,
             first_pass: (0..50).collect(),
             target_blocks: vec![0..25, 25..50],
-            source_blocks: Vec::from([0..100]),
+            source_blocks: std::iter::once(0..100).collect(),
             block_assignment: vec![0, 0],
             max_freeze_frames: 1,
             fluctuations: 0,

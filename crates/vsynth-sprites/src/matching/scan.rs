@@ -59,6 +59,43 @@ pub fn row_min(prev: &[f32], row: &[f32]) -> (f32, usize) {
     row_min_generic(prev, row)
 }
 
+/// `min_k (prev[k] + row[k])` without the argmin: a pure lane-wise minimum
+/// (inlined into the caller's loop; used on short blocks).
+#[inline(always)]
+pub fn min_sum(prev: &[f32], row: &[f32]) -> f32 {
+    const L: usize = 8;
+    let n = prev.len().min(row.len());
+    let (prev, row) = (&prev[..n], &row[..n]);
+    let mut acc = [f32::INFINITY; L];
+    let chunks = n / L;
+    for c in 0..chunks {
+        let p = &prev[c * L..c * L + L];
+        let r = &row[c * L..c * L + L];
+        for l in 0..L {
+            let v = p[l] + r[l];
+            acc[l] = if v < acc[l] { v } else { acc[l] };
+        }
+    }
+    let mut b = f32::INFINITY;
+    for v in acc {
+        b = if v < b { v } else { b };
+    }
+    for k in chunks * L..n {
+        let v = prev[k] + row[k];
+        b = if v < b { v } else { b };
+    }
+    b
+}
+
+/// Index of the first `k` with `prev[k] + row[k] == value` (0 when none).
+#[inline]
+pub fn position_of_sum(prev: &[f32], row: &[f32], value: f32) -> usize {
+    prev.iter()
+        .zip(row)
+        .position(|(p, r)| p + r == value)
+        .unwrap_or(0)
+}
+
 /// Like [`row_min`] with a jump penalty `weight · max(0, |j − (offset + k)| − free)`.
 pub fn row_min_with_jump(
     prev: &[f32],
