@@ -7,6 +7,7 @@ use rayon::prelude::*;
 use super::select::{select_lanes, LANES};
 use super::MedianParams;
 use crate::progress::checkpoint;
+use crate::video::report::Reporter;
 use crate::video::FrameSource;
 use crate::{CoreError, Frame, Progress};
 
@@ -46,6 +47,7 @@ pub(super) fn temporal_median(
     let mut out = vec![0u8; frame_bytes as usize];
     let canceled = AtomicBool::new(false);
     let total = (groups * n) as f64;
+    let mut reporter = Reporter::new(progress, "median");
     for g in 0..groups {
         let y0 = g * rows_per_group;
         let y1 = (y0 + rows_per_group).min(h as usize);
@@ -64,10 +66,7 @@ pub(super) fn temporal_median(
                 )));
             }
             bands.push(part);
-            if j % 8 == 0 {
-                let done = (g * n + j + 1) as f64 / total;
-                progress.report("median", 0.95 * done, "reading frames");
-            }
+            reporter.report((g * n + j + 1) as f64 / total, "reading frames");
         }
         let rows: Vec<&[u8]> = bands.iter().map(|b| b.as_raw().as_slice()).collect();
         let out_band = &mut out[y0 * row_bytes..y1 * row_bytes];
@@ -89,13 +88,8 @@ pub(super) fn temporal_median(
         if canceled.load(Ordering::Relaxed) {
             return Err(CoreError::Canceled);
         }
-        progress.report(
-            "median",
-            0.95 * ((g + 1) * n) as f64 / total,
-            "computing median",
-        );
     }
-    progress.report("median", 1.0, "done");
+    reporter.done("done");
     Frame::from_raw(w, h, out).ok_or_else(|| CoreError::Corrupt("median buffer size".into()))
 }
 

@@ -12,7 +12,9 @@ use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::image_check::{decode_checked, header_dimensions, max_encoded_bytes, read_bounded};
+use super::image_check::{
+    decode_checked, header_dimensions, max_encoded_bytes, prefix, read_bounded,
+};
 use super::limits::check_frames;
 use super::natural::natural_cmp;
 use super::{FrameSource, MediaLimits, VideoInfo};
@@ -63,15 +65,10 @@ impl ArchiveSource {
                 continue;
             }
             check_frames(entries.len() as u64 + 1, limits)?;
+            // Each attempt re-opens the entry and inflates only the prefix asked for.
             let (_, w, h) = header_dimensions(
                 &name,
-                || {
-                    let mut buf = Vec::new();
-                    // Only the prefix is needed; the caller's `take` bounds it.
-                    let mut f = zip.by_index(i).map_err(zip_err)?;
-                    f.by_ref().take(4 << 20).read_to_end(&mut buf)?;
-                    Ok(std::io::Cursor::new(buf))
-                },
+                |n| prefix(zip.by_index(i).map_err(zip_err)?, n),
                 limits,
             )?;
             entries.push(Entry {
@@ -98,9 +95,18 @@ impl ArchiveSource {
             let (offset, size) = (e.raw_file_position(), e.size());
             // The entry streams once: keep its prefix and let every probe read from it.
             let mut head = Vec::new();
-            e.by_ref().take(4 << 20).read_to_end(&mut head)?;
-            let (_, w, h) =
-                header_dimensions(&name, || Ok(std::io::Cursor::new(&head[..])), limits)?;
+            let (_, w, h) = header_dimensions(
+                &name,
+                |n| {
+                    // The entry streams once: grow one buffer as longer prefixes are asked for.
+                    let have = head.len() as u64;
+                    if have < n {
+                        e.by_ref().take(n - have).read_to_end(&mut head)?;
+                    }
+                    Ok(head[..head.len().min(n as usize)].to_vec())
+                },
+                limits,
+            )?;
             entries.push(Entry {
                 name,
                 loc: Locator::Tar { offset, size },

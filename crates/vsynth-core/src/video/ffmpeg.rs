@@ -220,9 +220,13 @@ impl Running {
 
 impl Drop for Running {
     fn drop(&mut self) {
-        // An abandoned child must not outlive us.
-        if self.watchdog.is_some() {
+        // An abandoned child must not outlive us, nor keep writing files
+        // its owner is about to delete: kill it and wait for the exit.
+        if let Some(w) = self.watchdog.take() {
             self.kill();
+            drop(self.stdin.take());
+            drop(self.stdout.take());
+            let _ = w.join();
         }
     }
 }

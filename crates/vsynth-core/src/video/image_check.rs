@@ -15,16 +15,15 @@ use crate::{CoreError, Frame};
 const PREFIXES: [u64; 3] = [4 << 10, 256 << 10, 4 << 20];
 
 /// Declared `(format, width, height)` of an image, reading only a prefix.
-/// `open` must return a fresh reader positioned at the image start.
-pub(crate) fn header_dimensions<R: Read>(
+/// `fetch(n)` returns the image's first `n` bytes (fewer at its end).
+pub(crate) fn header_dimensions(
     name: &str,
-    mut open: impl FnMut() -> Result<R, CoreError>,
+    mut fetch: impl FnMut(u64) -> Result<Vec<u8>, CoreError>,
     limits: &MediaLimits,
 ) -> Result<(ImageFormat, u32, u32), CoreError> {
     let mut last_err = String::new();
     for &n in &PREFIXES {
-        let mut buf = Vec::new();
-        open()?.take(n).read_to_end(&mut buf)?;
+        let buf = fetch(n)?;
         let complete = (buf.len() as u64) < n;
         match dimensions_of(&buf) {
             Ok((fmt, w, h)) => {
@@ -38,6 +37,13 @@ pub(crate) fn header_dimensions<R: Read>(
         }
     }
     Err(CoreError::Corrupt(format!("`{name}`: {last_err}")))
+}
+
+/// The first `n` bytes of a fresh reader.
+pub(crate) fn prefix(r: impl Read, n: u64) -> Result<Vec<u8>, CoreError> {
+    let mut buf = Vec::new();
+    r.take(n).read_to_end(&mut buf)?;
+    Ok(buf)
 }
 
 fn dimensions_of(buf: &[u8]) -> Result<(ImageFormat, u32, u32), String> {

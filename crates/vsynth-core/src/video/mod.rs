@@ -20,6 +20,7 @@ mod image_check;
 mod limits;
 mod mp4_write;
 mod natural;
+pub(crate) mod report;
 mod resize;
 mod sniff;
 mod still;

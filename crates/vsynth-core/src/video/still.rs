@@ -3,7 +3,9 @@
 use std::fs::File;
 use std::path::Path;
 
-use super::image_check::{decode_checked, header_dimensions, max_encoded_bytes, read_bounded};
+use super::image_check::{
+    decode_checked, header_dimensions, max_encoded_bytes, prefix, read_bounded,
+};
 use super::{FrameSource, MediaLimits, VideoInfo};
 use crate::{CoreError, Frame};
 
@@ -23,7 +25,7 @@ impl StillSource {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let (fmt, w, h) = header_dimensions(&name, || Ok(File::open(path)?), limits)?;
+        let (fmt, w, h) = header_dimensions(&name, |n| prefix(File::open(path)?, n), limits)?;
         Ok(Self {
             path: path.to_path_buf(),
             info: VideoInfo {

@@ -235,17 +235,16 @@ fn frame_size_and_count_limits_and_timeouts_apply_before_decoding() {
     assert!(matches!(probe(&path, &hasty), Err(CoreError::Timeout(_))));
 }
 
+/// Cancels once it has been asked `cancel_after` times.
 struct Counting {
-    reports: AtomicUsize,
+    checks: AtomicUsize,
     cancel_after: usize,
 }
 
 impl Progress for Counting {
-    fn report(&self, _: &str, _: f64, _: &str) {
-        self.reports.fetch_add(1, Ordering::Relaxed);
-    }
+    fn report(&self, _: &str, _: f64, _: &str) {}
     fn is_canceled(&self) -> bool {
-        self.reports.load(Ordering::Relaxed) >= self.cancel_after
+        self.checks.fetch_add(1, Ordering::Relaxed) + 1 >= self.cancel_after
     }
 }
 
@@ -283,8 +282,8 @@ fn transcode_changes_rate_and_size_and_can_be_canceled() {
     let back = probe(&out, &lim).unwrap();
     assert_eq!((back.width, back.height, back.frame_count), (20, 10, 5));
     let cancel = Counting {
-        reports: AtomicUsize::new(0),
-        cancel_after: 2,
+        checks: AtomicUsize::new(0),
+        cancel_after: 3,
     };
     let out2 = dir.join("out2.zip");
     let r = transcode(

@@ -8,6 +8,7 @@
 use std::path::Path;
 
 use super::limits::{check_frames, check_size};
+use super::report::Reporter;
 use super::resize::{resize_frame, target_size};
 use super::{create_writer, FrameSource, MediaLimits, OutputFormat, TranscodeParams, VideoInfo};
 use crate::progress::checkpoint;
@@ -39,6 +40,7 @@ pub(crate) fn run(
     check_frames(out_count, limits)?;
     let mut sink = create_writer(dst, format, w, h, fps_out, limits)?;
     let mut cached: Option<(u64, Frame)> = None;
+    let mut reporter = Reporter::new(progress, "transcode");
     for j in 0..out_count {
         checkpoint(progress)?;
         let idx = source_index(j, fps_in, fps_out, info.frame_count);
@@ -50,10 +52,11 @@ pub(crate) fn run(
             }
         };
         sink.push(frame)?;
-        progress.report("transcode", (j + 1) as f64 / out_count as f64, "encoding");
+        reporter.report((j + 1) as f64 / out_count as f64, "encoding");
     }
     checkpoint(progress)?;
     sink.finish()?;
+    reporter.done("done");
     let (w, h) = match format {
         // The MP4 writer pads to even sizes.
         OutputFormat::Mp4 => (w.div_ceil(2) * 2, h.div_ceil(2) * 2),
