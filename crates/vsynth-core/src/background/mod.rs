@@ -1,9 +1,18 @@
 //! Static background estimation (thesis §2.3.1.1): the per-pixel temporal median.
 //!
-//! The median is exact (the lower median for an even count). Selected frames
-//! are gathered band by band into frame-major buffers within the memory
-//! budget, and each run of 64 pixel-channels is solved by a branchless
-//! bitwise radix selection (see [`select`]), which the compiler vectorises.
+//! The median is exact (the lower median for an even count). The image is
+//! processed in horizontal bands: for each band the rows of every selected
+//! frame are gathered (via [`crate::video::FrameSource::frame_rows`]), then
+//! each run of 256 pixel-channels is solved in parallel by a branchless
+//! bitwise radix selection (see [`select`]) that the compiler vectorises.
+//!
+//! Band height: when the source reads partial frames cheaply (memory,
+//! Y4M, the ffmpeg frame cache, procedural scenes) bands are thin (about
+//! 16 MiB for all frames), so memory stays small and hot in cache; other
+//! sources (PNG/JPEG archives, which decode whole frames) use the tallest
+//! band the memory budget allows, which is the whole image, read once,
+//! whenever all selected frames fit. 200 frames of 1080p take about 1 s on
+//! two cores (`examples/median_bench.rs`).
 
 use serde::{Deserialize, Serialize};
 

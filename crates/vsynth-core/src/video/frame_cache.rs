@@ -298,3 +298,45 @@ impl FrameSource for CachedSource {
         true
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decoding_stops_at_the_frame_limit_even_when_the_probe_said_less() {
+        let lim = MediaLimits::default();
+        if !super::super::ffmpeg_available(&lim) {
+            eprintln!("NOTICE: ffmpeg/ffprobe not found; skipping ffmpeg test");
+            return;
+        }
+        let d = tempfile::tempdir().unwrap();
+        let path = d.path().join("a.mp4");
+        let frames = super::super::tests::clip(12, 32, 16);
+        let mut sink =
+            super::super::create_writer(&path, super::super::OutputFormat::Mp4, 32, 16, 25.0, &lim)
+                .unwrap();
+        for f in &frames {
+            sink.push(f).unwrap();
+        }
+        sink.finish().unwrap();
+        // Pretend the container lied: the limit is checked on decoded frames.
+        let info = probe(&path, &lim).unwrap();
+        let strict = MediaLimits {
+            max_frames: 5,
+            ..MediaLimits::default()
+        };
+        let r = decode_into(&path, &info, 32 * 16 * 3, &strict, d.path());
+        assert!(
+            matches!(r, Err(CoreError::LimitExceeded { got: 6, .. })),
+            "{:?}",
+            r.err()
+        );
+        // Nothing half-written is left behind.
+        let names: Vec<_> = std::fs::read_dir(d.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("a.mp4")]);
+    }
+}

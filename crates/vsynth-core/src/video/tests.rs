@@ -432,3 +432,34 @@ fn writers_reject_bad_arguments_and_leave_no_file_when_abandoned() {
     assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0);
     let _ = NoProgress;
 }
+
+#[test]
+fn y4m_422_and_mono_map_chroma_to_the_right_pixels() {
+    let d = tmp();
+    let path = p(&d, "c.y4m");
+    // 4x2, C422: chroma is 2x2; left pair reddish (Cr high), right pair bluish (Cb high).
+    let mut bytes = b"YUV4MPEG2 W4 H2 F25:1 C422\nFRAME\n".to_vec();
+    bytes.extend_from_slice(&[126; 8]);
+    bytes.extend_from_slice(&[128, 230, 128, 230]); // U rows
+    bytes.extend_from_slice(&[230, 128, 230, 128]); // V rows
+    std::fs::write(&path, &bytes).unwrap();
+    let f = read_all(&path).remove(0);
+    for y in 0..2 {
+        for x in 0..4 {
+            let px = f.get_pixel(x, y).0;
+            if x < 2 {
+                assert!(px[0] > 200 && px[2] < 160, "({x},{y}) {px:?}");
+            } else {
+                assert!(px[2] > 200 && px[0] < 160, "({x},{y}) {px:?}");
+            }
+        }
+    }
+    for tag in ["C420paldv", "C420mpeg2", "C420"] {
+        let mut b = format!("YUV4MPEG2 W2 H2 F25:1 {tag}\nFRAME\n").into_bytes();
+        b.extend_from_slice(&[235, 235, 16, 16, 128, 128]);
+        std::fs::write(&path, &b).unwrap();
+        let f = read_all(&path).remove(0);
+        assert_eq!(f.get_pixel(1, 0).0, [255; 3], "{tag}");
+        assert_eq!(f.get_pixel(0, 1).0, [0; 3], "{tag}");
+    }
+}

@@ -314,3 +314,50 @@ fn transcode_changes_rate_and_size_and_can_be_canceled() {
     );
     assert!((probed.fps - 40.0).abs() < 1e-9);
 }
+
+#[test]
+fn our_y4m_decoding_agrees_with_ffmpegs() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let (_d, dir) = dir();
+    let frames = clip(2, 24, 10);
+    let path = dir.join("a.y4m");
+    let lim = MediaLimits::default();
+    let mut sink = create_y4m_writer(&path, 24, 10, 25.0, Y4mChroma::C444, &lim).unwrap();
+    for f in &frames {
+        sink.push(f).unwrap();
+    }
+    sink.finish().unwrap();
+    let out = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-i"])
+        .arg(&path)
+        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let mut src = open(&path, &lim, &dir).unwrap();
+    let ours: Vec<u8> = (0..2)
+        .flat_map(|i| src.frame(i).unwrap().into_raw())
+        .collect();
+    assert_eq!(ours.len(), out.stdout.len());
+    let worst = ours
+        .iter()
+        .zip(&out.stdout)
+        .map(|(a, b)| a.abs_diff(*b))
+        .max()
+        .unwrap();
+    assert!(worst <= 2, "max difference from ffmpeg {worst}");
+}
+
+#[test]
+fn mp4_writer_without_ffmpeg_reports_it_missing() {
+    let (_d, dir) = dir();
+    let lim = MediaLimits {
+        ffmpeg: "/nonexistent/ffmpeg".into(),
+        ..MediaLimits::default()
+    };
+    let r = create_writer(&dir.join("a.mp4"), OutputFormat::Mp4, 8, 8, 25.0, &lim);
+    assert!(matches!(r, Err(CoreError::FfmpegMissing)));
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+}
