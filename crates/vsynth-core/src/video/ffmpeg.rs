@@ -5,6 +5,10 @@
 //! whitelist of video containers, and text files are refused before any
 //! tool runs, so a playlist or concat list can never make ffmpeg open
 //! other files.
+//!
+//! Frames are reported upright: ffmpeg applies the display rotation when
+//! decoding, so a quarter-turned stream is probed with width and height
+//! swapped.
 
 use std::io::{Read, Write};
 use std::path::Path;
@@ -248,6 +252,31 @@ struct ProbeStream {
     r_frame_rate: Option<String>,
     nb_frames: Option<String>,
     nb_read_packets: Option<String>,
+    #[serde(default)]
+    side_data_list: Vec<SideData>,
+    #[serde(default)]
+    tags: std::collections::BTreeMap<String, serde_json::Value>,
+}
+
+#[derive(Debug, Deserialize)]
+struct SideData {
+    rotation: Option<f64>,
+}
+
+impl ProbeStream {
+    /// True when ffmpeg's autorotation turns the picture by a quarter turn,
+    /// so decoded frames have width and height swapped.
+    fn quarter_turn(&self) -> bool {
+        let from_matrix = self.side_data_list.iter().filter_map(|d| d.rotation);
+        let from_tag = self.tags.get("rotate").and_then(|v| match v {
+            serde_json::Value::String(s) => s.parse::<f64>().ok(),
+            other => other.as_f64(),
+        });
+        from_matrix
+            .chain(from_tag)
+            .next()
+            .is_some_and(|r| (r.round() as i64).rem_euclid(180) == 90)
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -293,6 +322,7 @@ pub(crate) fn probe(path: &Path, limits: &MediaLimits) -> Result<VideoInfo, Core
         .find(|s| s.codec_type.as_deref() == Some("video"))
         .ok_or_else(|| CoreError::Unsupported("the file has no video stream".into()))?;
     let (width, height) = match (stream.width, stream.height) {
+        (Some(w), Some(h)) if stream.quarter_turn() => (h, w),
         (Some(w), Some(h)) => (w, h),
         _ => {
             return Err(CoreError::Corrupt(

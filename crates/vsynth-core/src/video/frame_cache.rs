@@ -178,6 +178,9 @@ fn decode_into(
         .args(["-map", "0:v:0", "-an", "-sn", "-dn"])
         // One output frame per decoded frame: no duplication or dropping.
         .args(["-vsync", "passthrough"])
+        // Force the probed (upright) size so every frame has exactly the
+        // bytes we expect, whatever rotation or mid-stream size changes do.
+        .args(["-vf", &format!("scale={}:{}", info.width, info.height)])
         .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"]);
     let mut run = spawn(cmd, limits.ffmpeg_timeout, false)?;
     let tmp = tempfile::Builder::new()
@@ -232,7 +235,6 @@ fn decode_into(
         .into_inner()
         .map_err(|e| CoreError::Io(e.into_error()))?;
     tmp.as_file().sync_all()?;
-    let _ = info;
     Ok((tmp, count))
 }
 

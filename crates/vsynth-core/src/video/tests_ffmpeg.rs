@@ -361,3 +361,37 @@ fn mp4_writer_without_ffmpeg_reports_it_missing() {
     assert!(matches!(r, Err(CoreError::FfmpegMissing)));
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
 }
+
+#[test]
+fn a_quarter_turned_mp4_is_probed_and_decoded_upright() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let (_d, dir) = dir();
+    let path = dir.join("a.mp4");
+    write_mp4(&path, &smooth_clip(3, 64, 48), 25.0);
+    let rot = dir.join("rot.mp4");
+    let ok = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-i"])
+        .arg(&path)
+        .args(["-c", "copy", "-metadata:s:v:0", "rotate=90", "-y"])
+        .arg(&rot)
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        eprintln!("NOTICE: this ffmpeg cannot tag rotation; skipping");
+        return;
+    }
+    let info = probe(&rot, &MediaLimits::default()).unwrap();
+    assert_eq!((info.width, info.height), (48, 64));
+    let mut src = open(&rot, &MediaLimits::default(), &dir.join("c")).unwrap();
+    let f = src.frame(2).unwrap();
+    assert_eq!(f.dimensions(), (48, 64));
+    let reference = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-i"])
+        .arg(&rot)
+        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"])
+        .output()
+        .unwrap();
+    assert_eq!(&reference.stdout[2 * 48 * 64 * 3..], f.as_raw().as_slice());
+}
