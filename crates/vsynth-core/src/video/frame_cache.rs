@@ -16,8 +16,10 @@ use serde::{Deserialize, Serialize};
 
 use super::ffmpeg::{ffmpeg_message, file_url, input_guard_args, probe, spawn};
 use super::limits::{rgb_frame_bytes, to_usize};
+use super::report::Reporter;
 use super::{FrameSource, MediaLimits, VideoInfo};
-use crate::{CoreError, Frame};
+use crate::progress::checkpoint;
+use crate::{CoreError, Frame, Progress};
 
 const FRAMES_FILE: &str = "frames.rgb";
 const INDEX_FILE: &str = "index.json";
@@ -67,6 +69,7 @@ pub(crate) fn open_cached(
     path: &Path,
     limits: &MediaLimits,
     cache_dir: &Path,
+    progress: &dyn Progress,
 ) -> Result<CachedSource, CoreError> {
     std::fs::create_dir_all(cache_dir)?;
     let source = SourceId::of(path)?;
@@ -82,7 +85,7 @@ pub(crate) fn open_cached(
     let probed = probe(path, limits)?;
     let frame_bytes = rgb_frame_bytes(probed.width, probed.height)?;
     check_cache_bytes(probed.frame_count, frame_bytes, limits)?;
-    let (tmp, count) = decode_into(path, &probed, frame_bytes, limits, cache_dir)?;
+    let (tmp, count) = decode_into(path, &probed, frame_bytes, limits, cache_dir, progress)?;
     if count < probed.frame_count {
         return Err(CoreError::Corrupt(format!(
             "only {count} of {} frames decoded",
@@ -169,6 +172,7 @@ fn decode_into(
     frame_bytes: u64,
     limits: &MediaLimits,
     cache_dir: &Path,
+    progress: &dyn Progress,
 ) -> Result<(tempfile::NamedTempFile, u64), CoreError> {
     let mut cmd = Command::new(&limits.ffmpeg);
     cmd.args(["-nostdin", "-v", "error"])
@@ -189,8 +193,10 @@ fn decode_into(
     let mut out = BufWriter::with_capacity(1 << 20, tmp);
     let mut frame = vec![0u8; to_usize(frame_bytes, "frame bytes")?];
     let mut count = 0u64;
-    let mut limit_err = None;
+    let mut stop = None;
     let mut partial = false;
+    let mut reporter = Reporter::new(progress, "decode");
+    let expected = info.frame_count.max(1) as f64;
     if let Some(stdout) = run.stdout.as_mut() {
         loop {
             match read_full(stdout, &mut frame)? {
@@ -203,23 +209,26 @@ fn decode_into(
             }
             count += 1;
             if count > limits.max_frames {
-                limit_err = Some(CoreError::LimitExceeded {
+                stop = Some(CoreError::LimitExceeded {
                     what: "decoded frame count".into(),
                     limit: limits.max_frames,
                     got: count,
                 });
             } else if let Err(e) = check_cache_bytes(count, frame_bytes, limits) {
-                limit_err = Some(e);
+                stop = Some(e);
+            } else if let Err(e) = checkpoint(progress) {
+                stop = Some(e);
             }
-            if limit_err.is_some() {
+            if stop.is_some() {
                 run.kill();
                 break;
             }
             out.write_all(&frame)?;
+            reporter.report((count as f64 / expected).min(1.0), "decoding with ffmpeg");
         }
     }
     let done = run.wait()?;
-    if let Some(e) = limit_err {
+    if let Some(e) = stop {
         return Err(e);
     }
     if !done.status.success() || partial {
@@ -328,7 +337,14 @@ mod tests {
             max_frames: 5,
             ..MediaLimits::default()
         };
-        let r = decode_into(&path, &info, 32 * 16 * 3, &strict, d.path());
+        let r = decode_into(
+            &path,
+            &info,
+            32 * 16 * 3,
+            &strict,
+            d.path(),
+            &crate::NoProgress,
+        );
         assert!(
             matches!(r, Err(CoreError::LimitExceeded { got: 6, .. })),
             "{:?}",

@@ -228,8 +228,21 @@ pub fn open(
     limits: &MediaLimits,
     cache_dir: &Path,
 ) -> Result<Box<dyn FrameSource>, CoreError> {
+    open_with_progress(path, limits, cache_dir, &crate::NoProgress)
+}
+
+/// [`open`], reporting the one-time ffmpeg decode (stage `"decode"`) to
+/// `progress` and stopping it with [`CoreError::Canceled`] on cancel.
+pub fn open_with_progress(
+    path: &Path,
+    limits: &MediaLimits,
+    cache_dir: &Path,
+    progress: &dyn Progress,
+) -> Result<Box<dyn FrameSource>, CoreError> {
     match sniff(path)? {
-        MediaFormat::Ffmpeg => Ok(Box::new(frame_cache::open_cached(path, limits, cache_dir)?)),
+        MediaFormat::Ffmpeg => Ok(Box::new(frame_cache::open_cached(
+            path, limits, cache_dir, progress,
+        )?)),
         _ => open_native(path, limits),
     }
 }

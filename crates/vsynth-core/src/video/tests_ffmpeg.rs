@@ -228,6 +228,12 @@ fn frame_size_and_count_limits_and_timeouts_apply_before_decoding() {
         open(&path, &small_cache, &dir.join("c")),
         Err(CoreError::LimitExceeded { .. })
     ));
+    let cancel = Counting {
+        checks: AtomicUsize::new(0),
+        cancel_after: 4,
+    };
+    let r = open_with_progress(&path, &MediaLimits::default(), &dir.join("c"), &cancel);
+    assert!(matches!(r, Err(CoreError::Canceled)), "{:?}", r.err());
     let hasty = MediaLimits {
         ffmpeg_timeout: std::time::Duration::from_millis(1),
         ..MediaLimits::default()
