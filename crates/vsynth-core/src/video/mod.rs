@@ -1,10 +1,17 @@
 //! Video and image-sequence I/O behind one random-access [`FrameSource`].
 //!
-//! Native readers: Y4M (4:2:0/4:4:4/mono, 8-bit), ZIP or TAR archives of
+//! Native readers: Y4M (4:2:0/4:2:2/4:4:4/mono, 8-bit), ZIP or TAR archives of
 //! numbered PNG/JPEG frames, single PNG/JPEG images. Everything else
 //! (MP4/MOV/MKV/WebM/AVI) is decoded by an `ffmpeg` subprocess over raw pipes,
 //! once, into an on-disk frame cache that then serves random access.
 //! Writers: Y4M, ZIP of PNGs, and H.264 MP4 through ffmpeg.
+//!
+//! Formats are recognised by content ([`sniff`]), never by file name. Every
+//! untrusted size and count is checked against [`MediaLimits`] before the
+//! memory or disk it implies is committed. Files live in small modules:
+//! `y4m_read`/`y4m_write`/`yuv` (Y4M and colour), `archive`/`still`/
+//! `image_check`/`natural` (image frames), `ffmpeg`/`frame_cache`/
+//! `mp4_write` (subprocesses), `zip_write`, `transcode`/`resize`.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;

@@ -463,3 +463,26 @@ fn y4m_422_and_mono_map_chroma_to_the_right_pixels() {
         assert_eq!(f.get_pixel(0, 1).0, [0; 3], "{tag}");
     }
 }
+
+#[test]
+fn tar_with_a_parent_directory_entry_is_rejected() {
+    let d = tmp();
+    let path = p(&d, "a.tar");
+    let png = png_bytes(&clip(1, 4, 4)[0]);
+    let mut b = tar::Builder::new(std::fs::File::create(&path).unwrap());
+    let mut h = tar::Header::new_ustar();
+    // The tar crate refuses to write `..` through set_path, so write the raw name.
+    h.as_ustar_mut().unwrap().name[..8].copy_from_slice(b"../x.png");
+    h.set_size(png.len() as u64);
+    h.set_mode(0o644);
+    h.set_cksum();
+    b.append(&h, &png[..]).unwrap();
+    b.finish().unwrap();
+    drop(b);
+    assert_eq!(sniff(&path).unwrap(), MediaFormat::Tar);
+    let err = probe(&path, &MediaLimits::default()).unwrap_err();
+    assert!(
+        matches!(&err, CoreError::Corrupt(m) if m.contains("../x.png")),
+        "{err}"
+    );
+}
