@@ -337,7 +337,7 @@ pub(crate) fn probe(path: &Path, limits: &MediaLimits) -> Result<VideoInfo, Core
         .and_then(|n| n.parse().ok())
         .unwrap_or(0);
     let declared: Option<u64> = stream.nb_frames.as_deref().and_then(|n| n.parse().ok());
-    if done.stderr.contains("partial file") || declared.is_some_and(|d| read < d) {
+    if says_truncated(&done.stderr) || declared.is_some_and(|d| read < d) {
         return Err(CoreError::Corrupt(format!(
             "truncated: {read} of {} frames readable: {}",
             declared.map_or("?".to_string(), |d| d.to_string()),
@@ -364,6 +364,15 @@ pub(crate) fn probe(path: &Path, limits: &MediaLimits) -> Result<VideoInfo, Core
             .unwrap_or_else(|| "unknown".into()),
         codec: stream.codec_name.clone(),
     })
+}
+
+/// True when ffmpeg's errors say the data ends early (demuxers report it
+/// but still exit 0: mov "partial file", matroska "File ended prematurely").
+fn says_truncated(stderr: &str) -> bool {
+    let s = stderr.to_ascii_lowercase();
+    ["partial file", "ended prematurely", "truncat"]
+        .iter()
+        .any(|m| s.contains(m))
 }
 
 /// `"30000/1001"` → 29.97; zero or invalid rates → None.

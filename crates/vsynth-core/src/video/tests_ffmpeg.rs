@@ -401,3 +401,39 @@ fn a_quarter_turned_mp4_is_probed_and_decoded_upright() {
         .unwrap();
     assert_eq!(&reference.stdout[2 * 48 * 64 * 3..], f.as_raw().as_slice());
 }
+
+#[test]
+fn truncated_matroska_is_corrupt_too() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let (_d, dir) = dir();
+    let path = dir.join("a.mkv");
+    let frames = smooth_clip(30, 64, 48);
+    let raw: Vec<u8> = frames.iter().flat_map(|f| f.as_raw().clone()).collect();
+    let mut child = std::process::Command::new("ffmpeg")
+        .args([
+            "-v", "error", "-nostdin", "-f", "rawvideo", "-pix_fmt", "rgb24",
+        ])
+        .args([
+            "-s", "64x48", "-r", "10", "-i", "pipe:0", "-c:v", "libx264", "-pix_fmt", "yuv420p",
+            "-y",
+        ])
+        .arg(&path)
+        .stdin(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::io::Write::write_all(&mut child.stdin.take().unwrap(), &raw).unwrap();
+    assert!(child.wait().unwrap().success());
+    assert_eq!(
+        probe(&path, &MediaLimits::default()).unwrap().frame_count,
+        30
+    );
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let err = probe(&path, &MediaLimits::default()).unwrap_err();
+    assert!(
+        matches!(&err, CoreError::Corrupt(m) if m.contains("truncated")),
+        "{err}"
+    );
+}
