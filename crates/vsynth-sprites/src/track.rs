@@ -50,6 +50,9 @@ pub struct TrackParams {
     pub max_frames: Option<usize>,
     /// Predict each joint's next position from its last velocity (helps fast limbs).
     pub predict_velocity: bool,
+    /// A tracked joint farther from its parent than this factor times the
+    /// first-frame limb length (+2 px) is treated as a failed track.
+    pub max_limb_stretch: f32,
 }
 
 impl Default for TrackParams {
@@ -58,6 +61,7 @@ impl Default for TrackParams {
             lk: LkParams {
                 window_radius: 4,
                 levels: 4,
+                search_radius: 12,
                 max_fb_error: 1.0,
                 max_residual: 0.15,
                 ..LkParams::default()
@@ -66,6 +70,7 @@ impl Default for TrackParams {
             occlusions: Vec::new(),
             max_frames: None,
             predict_velocity: true,
+            max_limb_stretch: 1.25,
         }
     }
 }
@@ -222,6 +227,14 @@ pub fn track(
         .collect();
     let mut velocity = vec![[0.0f32; 2]; nj];
     let order = parent_first_order(topology);
+    let rest_len: Vec<f32> = (0..nj)
+        .map(
+            |j| match (first[j], topology.parent(j).and_then(|p| first[p])) {
+                (Some(a), Some(b)) => ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt(),
+                _ => f32::INFINITY,
+            },
+        )
+        .collect();
     let mut failures = 0;
     for f in 1..n_frames {
         crate::checkpoint(progress)?;
@@ -251,8 +264,18 @@ pub fn track(
                     guesses.push([ap[0] + pn[0] - pa[0], ap[1] + pn[1] - pa[1]]);
                 }
             }
+            // Guesses closer than 2 px to an earlier one add nothing.
+            let mut distinct: Vec<[f32; 2]> = Vec::new();
+            for g in guesses {
+                if distinct
+                    .iter()
+                    .all(|d| (d[0] - g[0]).abs() + (d[1] - g[1]).abs() > 2.0)
+                {
+                    distinct.push(g);
+                }
+            }
             let mut best: Option<vsynth_core::track::TrackedPoint> = None;
-            for g in &guesses {
+            for g in &distinct {
                 let r = track_points(&a, &pyr, &[ap], Some(&[*g]), &params.lk)?[0];
                 if r.is_ok()
                     && best.is_none_or(|b| {
@@ -262,6 +285,16 @@ pub fn track(
                     best = Some(r);
                 }
             }
+            // Kinematic sanity: a 2D limb may shorten (foreshortening) but not grow
+            // much beyond its first-frame length; a jump that does is a false match.
+            let best = best.filter(|r| {
+                let Some(par) = topology.parent(j) else {
+                    return true;
+                };
+                let Some(pp) = pos[f][par] else { return true };
+                let l = ((r.position[0] - pp[0]).powi(2) + (r.position[1] - pp[1]).powi(2)).sqrt();
+                l <= rest_len[j] * params.max_limb_stretch + 2.0
+            });
             match best {
                 Some(r) => {
                     pos[f][j] = Some(r.position);
@@ -475,7 +508,7 @@ mod tests {
         assert_eq!(r.sequence.len(), 40);
         let epe = mean_end_point_error(&r.sequence, &truth);
         println!(
-            "puppet jumping-jacks EPE over 40 frames: {epe:.3} px, failures {}",
+            "puppet wave EPE over 40 frames: {epe:.3} px, failures {}",
             r.failures
         );
         assert!(epe < 2.0, "EPE {epe}");

@@ -32,6 +32,11 @@ pub struct LkParams {
     pub max_fb_error: f32,
     /// Run the backward pass and check the forward–backward error.
     pub forward_backward: bool,
+    /// When > 0, an exhaustive integer search (sum of squared differences over
+    /// the window, ±`search_radius` pixels around the guess) at full
+    /// resolution replaces the coarse pyramid levels; LK then refines at level
+    /// 0. Robust for small parts that move differently from their surroundings.
+    pub search_radius: usize,
 }
 
 impl Default for LkParams {
@@ -45,6 +50,7 @@ impl Default for LkParams {
             max_residual: 0.12,
             max_fb_error: 1.5,
             forward_backward: true,
+            search_radius: 0,
         }
     }
 }
@@ -60,6 +66,13 @@ impl LkParams {
         }
         if self.levels == 0 || self.levels > 10 {
             return Err(CoreError::invalid("levels", "1..=10", self.levels));
+        }
+        if self.search_radius > 64 {
+            return Err(CoreError::invalid(
+                "search_radius",
+                "0..=64",
+                self.search_radius,
+            ));
         }
         if self.max_iterations == 0 || self.max_iterations > 1000 {
             return Err(CoreError::invalid(
@@ -242,16 +255,28 @@ fn track_one(
     guess: Option<[f32; 2]>,
     params: &LkParams,
 ) -> OneResult {
-    let levels = prev.images.len().min(next.images.len());
+    let mut levels = prev.images.len().min(next.images.len());
     let r = params.window_radius as isize;
     let n = ((2 * r + 1) * (2 * r + 1)) as usize;
+    let mut g0 = match guess {
+        Some(q) => [q[0] - p[0], q[1] - p[1]],
+        None => [0.0, 0.0],
+    };
+    if params.search_radius > 0 {
+        g0 = integer_search(
+            &prev.images[0],
+            &next.images[0],
+            p,
+            g0,
+            r,
+            params.search_radius as isize,
+        );
+        levels = 1;
+    }
     let top = levels - 1;
     let scale_top = (1u32 << top) as f32;
     // Flow guess at the coarsest level.
-    let mut g = match guess {
-        Some(q) => [(q[0] - p[0]) / scale_top, (q[1] - p[1]) / scale_top],
-        None => [0.0, 0.0],
-    };
+    let mut g = [g0[0] / scale_top, g0[1] / scale_top];
     let mut tmpl = vec![0.0f32; n];
     let mut gxs = vec![0.0f32; n];
     let mut gys = vec![0.0f32; n];
@@ -345,6 +370,54 @@ fn track_one(
     }
 }
 
+/// The integer offset (around `g0`) minimising the SSD between the window
+/// around `p` in `a` and the shifted window in `b`.
+fn integer_search(
+    a: &Plane,
+    b: &Plane,
+    p: [f32; 2],
+    g0: [f32; 2],
+    r: isize,
+    radius: isize,
+) -> [f32; 2] {
+    let side = (2 * r + 1) as usize;
+    let mut tmpl = Vec::with_capacity(side * side);
+    for dy in -r..=r {
+        for dx in -r..=r {
+            tmpl.push(a.sample(p[0] + dx as f32, p[1] + dy as f32));
+        }
+    }
+    // Sample b once on the whole search area (same sub-pixel phase as the guess).
+    let (bx, by) = (p[0] + g0[0], p[1] + g0[1]);
+    let span = (2 * (r + radius) + 1) as usize;
+    let mut area = Vec::with_capacity(span * span);
+    for y in -(r + radius)..=(r + radius) {
+        for x in -(r + radius)..=(r + radius) {
+            area.push(b.sample(bx + x as f32, by + y as f32));
+        }
+    }
+    let mut best = (f32::INFINITY, 0isize, 0isize);
+    for oy in -radius..=radius {
+        for ox in -radius..=radius {
+            let mut ssd = 0.0f32;
+            for wy in 0..side {
+                let row = ((oy + radius) as usize + wy) * span + (ox + radius) as usize;
+                let t = &tmpl[wy * side..wy * side + side];
+                for (tv, av) in t.iter().zip(&area[row..row + side]) {
+                    let d = tv - av;
+                    ssd += d * d;
+                }
+            }
+            // Prefer small offsets on ties.
+            let ssd = ssd + 1e-6 * (ox * ox + oy * oy) as f32;
+            if ssd < best.0 {
+                best = (ssd, ox, oy);
+            }
+        }
+    }
+    [g0[0] + best.1 as f32, g0[1] + best.2 as f32]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -403,6 +476,36 @@ mod tests {
         let b = LkPyramid::new(noise, 3);
         let res = track_points(&a, &b, &[[40.0, 40.0]], None, &LkParams::default()).unwrap();
         assert!(!res[0].is_ok(), "{:?}", res[0]);
+    }
+
+    #[test]
+    fn integer_search_mode_finds_a_large_translation_of_a_small_patch() {
+        // A small textured blob moves 11 px over a flat background.
+        let blob = |cx: f32| {
+            let mut p = Plane::new(80, 60, 0.5);
+            for y in 0..60 {
+                for x in 0..80 {
+                    let (dx, dy) = (x as f32 - cx, y as f32 - 30.0);
+                    if dx * dx + dy * dy < 25.0 {
+                        p.data[y * 80 + x] = 0.5 + 0.4 * (dx / 1.5).tanh() * (dy / 1.5).tanh();
+                    }
+                }
+            }
+            p
+        };
+        let a = LkPyramid::new(blob(30.0), 3);
+        let b = LkPyramid::new(blob(41.0), 3);
+        let params = LkParams {
+            window_radius: 4,
+            search_radius: 14,
+            ..LkParams::default()
+        };
+        let t = track_points(&a, &b, &[[30.0, 30.0]], None, &params).unwrap()[0];
+        assert!(t.is_ok(), "{t:?}");
+        assert!(
+            (t.position[0] - 41.0).abs() < 0.1 && (t.position[1] - 30.0).abs() < 0.1,
+            "{t:?}"
+        );
     }
 
     #[test]

@@ -270,6 +270,7 @@ pub fn solve(
                 .enumerate()
                 .for_each(|(c, (((nv, nr), nd), lk))| {
                     let mut evals = 0u64;
+                    let mut lbuf = vec![f32::INFINITY; nb];
                     for o in 0..nv.len() {
                         let j = c * chunk + o;
                         let w = cost_i[j];
@@ -328,25 +329,44 @@ pub fn solve(
                                     }
                                     evals += (be - bs + nb) as u64;
                                     let bm = &block_min[j * nb..(j + 1) * nb];
-                                    for b in 0..nb {
-                                        if b == bj {
-                                            continue;
-                                        }
-                                        let up = b < bj;
-                                        let pm = if up { pmin_up[b] } else { pmin_dn[b] };
-                                        if pm + bm[b] < best {
+                                    // Lower bounds per block; the most promising block is
+                                    // scanned first so `best` drops early.
+                                    for b in 0..bj {
+                                        lbuf[b] = pmin_up[b] + bm[b];
+                                    }
+                                    lbuf[bj] = f32::INFINITY;
+                                    for b in bj + 1..nb {
+                                        lbuf[b] = pmin_dn[b] + bm[b];
+                                    }
+                                    let mut scan_block =
+                                        |b: usize, best: &mut f32, bk: &mut usize| {
                                             let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(s));
-                                            let pr = if up {
+                                            let pr = if b < bj {
                                                 &prev_up[lo..hi]
                                             } else {
                                                 &prev_dn[lo..hi]
                                             };
                                             let v = min_sum(pr, &mrow[lo..hi]);
                                             evals += (hi - lo) as u64;
-                                            if v < best {
+                                            if v < *best {
                                                 let k = position_of_sum(pr, &mrow[lo..hi], v);
-                                                upd(&mut best, &mut bk, lo + k, v);
+                                                upd(best, bk, lo + k, v);
                                             }
+                                        };
+                                    let (mut fb, mut fl) = (usize::MAX, f32::INFINITY);
+                                    for (b, &l) in lbuf[..nb].iter().enumerate() {
+                                        if l < fl {
+                                            fl = l;
+                                            fb = b;
+                                        }
+                                    }
+                                    if fb != usize::MAX && fl < best {
+                                        scan_block(fb, &mut best, &mut bk);
+                                        lbuf[fb] = f32::INFINITY;
+                                    }
+                                    for (b, &l) in lbuf[..nb].iter().enumerate() {
+                                        if l < best {
+                                            scan_block(b, &mut best, &mut bk);
                                         }
                                     }
                                 }
