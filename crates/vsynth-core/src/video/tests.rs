@@ -238,6 +238,13 @@ fn y4m_headers_beyond_limits_or_overflowing_or_exotic_are_rejected() {
     assert!(matches!(probe(&path, &lim), Err(CoreError::Unsupported(_))));
     std::fs::write(&path, b"YUV4MPEG2 W4 H4 F25:0\nFRAME\n").unwrap();
     assert!(matches!(probe(&path, &lim), Err(CoreError::Corrupt(_))));
+    // Multi-byte UTF-8 in a parameter is ignored like any unknown tag.
+    let mut utf = "YUV4MPEG2 W1 H1 \u{e9}x Cmono\nFRAME\n".as_bytes().to_vec();
+    utf.push(0x80);
+    std::fs::write(&path, &utf).unwrap();
+    assert_eq!(probe(&path, &lim).unwrap().frame_count, 1);
+    std::fs::write(&path, b"YUV4MPEG2 W4 H4 F25:0\nFRAME\n").unwrap();
+    assert!(matches!(probe(&path, &lim), Err(CoreError::Corrupt(_))));
     let mut many = b"YUV4MPEG2 W1 H1 F25:1 Cmono\n".to_vec();
     for _ in 0..11 {
         many.extend_from_slice(b"FRAME\n\x80");
@@ -485,4 +492,68 @@ fn tar_with_a_parent_directory_entry_is_rejected() {
         matches!(&err, CoreError::Corrupt(m) if m.contains("../x.png")),
         "{err}"
     );
+}
+
+/// Open and read every frame of `bytes` as a file; errors are fine, panics are not.
+fn read_mangled(dir: &tempfile::TempDir, bytes: &[u8]) {
+    let path = p(dir, "m.bin");
+    std::fs::write(&path, bytes).unwrap();
+    let lim = MediaLimits {
+        max_frames: 1000,
+        ..MediaLimits::default()
+    };
+    if matches!(sniff(&path), Ok(MediaFormat::Ffmpeg)) {
+        return;
+    }
+    let _ = probe(&path, &lim);
+    if let Ok(mut src) = open(&path, &lim, dir.path()) {
+        for i in 0..src.info().frame_count.min(8) {
+            let _ = src.frame(i);
+            let _ = src.frame_rows(i, 0, 1);
+        }
+    }
+}
+
+mod mangled {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn samples() -> Vec<Vec<u8>> {
+        let d = tmp();
+        let mut out = Vec::new();
+        for (name, fmt) in [("a.y4m", OutputFormat::Y4m), ("a.zip", OutputFormat::Zip)] {
+            let path = p(&d, name);
+            write_all(&path, fmt, &clip(3, 6, 4), 25.0);
+            out.push(std::fs::read(&path).unwrap());
+        }
+        out.push(png_bytes(&clip(1, 5, 3)[0]));
+        out
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            cases: 96,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(11),
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
+        #[test]
+        fn mangled_files_give_errors_never_panics(
+            which in 0usize..3,
+            edits in proptest::collection::vec((any::<u16>(), any::<u8>()), 1..8),
+            cut in any::<u16>(),
+        ) {
+            let mut bytes = samples().swap_remove(which);
+            for (pos, val) in edits {
+                // Half the edits land in the first 64 bytes, where the headers are.
+                let span = if pos & 1 == 0 { bytes.len().min(64) } else { bytes.len() };
+                let i = (pos as usize >> 1) % span;
+                bytes[i] = val;
+            }
+            let keep = bytes.len() - (cut as usize % (bytes.len() / 2).max(1));
+            bytes.truncate(keep);
+            let d = tmp();
+            read_mangled(&d, &bytes);
+        }
+    }
 }

@@ -292,12 +292,15 @@ fn parse_header(line: &[u8]) -> Result<Header, CoreError> {
     }
     let (mut width, mut height, mut fps, mut chroma) = (None, None, None, Chroma::C420);
     for p in parts.filter(|p| !p.is_empty()) {
-        let (tag, val) = p.split_at(1);
+        // Split after the first character (not byte: the header may hold UTF-8).
+        let mut chars = p.chars();
+        let tag = chars.next().unwrap_or(' ');
+        let val = chars.as_str();
         match tag {
-            "W" => width = Some(parse_dim(val, "width")?),
-            "H" => height = Some(parse_dim(val, "height")?),
-            "F" => fps = Some(parse_ratio(val)?),
-            "C" => chroma = parse_chroma(val)?,
+            'W' => width = Some(parse_dim(val, "width")?),
+            'H' => height = Some(parse_dim(val, "height")?),
+            'F' => fps = Some(parse_ratio(val)?),
+            'C' => chroma = parse_chroma(val)?,
             // Interlacing, aspect and extensions do not change the decoded pixels.
             _ => {}
         }
