@@ -113,6 +113,9 @@ pub trait FrameSource: Send {
     /// algorithms such as the temporal median use it to re-read less.
     fn frame_rows(&mut self, index: u64, y0: u32, rows: u32) -> Result<Frame, CoreError> {
         let frame = self.frame(index)?;
+        if y0 == 0 && rows == frame.height() {
+            return Ok(frame);
+        }
         crop_rows(&frame, y0, rows)
     }
 
