@@ -328,14 +328,49 @@ pub fn sample_rgb(f: &Frame, x: f64, y: f64) -> [f32; 3] {
     out
 }
 
-/// Resample a window of a frame to the map's sprite size.
+#[inline]
+fn catmull_rom(t: f32) -> [f32; 4] {
+    let (t2, t3) = (t * t, t * t * t);
+    [
+        0.5 * (-t3 + 2.0 * t2 - t),
+        0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
+        0.5 * (-3.0 * t3 + 4.0 * t2 + t),
+        0.5 * (t3 - t2),
+    ]
+}
+
+/// Catmull–Rom bicubic RGB sample (clamped to the border and to 0..1); sharper than
+/// bilinear, so sprites lose less detail when resampled to the common size.
+pub fn sample_rgb_cubic(f: &Frame, x: f64, y: f64) -> [f32; 3] {
+    let (w, h) = (f.width() as i64, f.height() as i64);
+    let (x0, y0) = (x.floor(), y.floor());
+    let wx = catmull_rom((x - x0) as f32);
+    let wy = catmull_rom((y - y0) as f32);
+    let (xi, yi) = (x0 as i64, y0 as i64);
+    let raw = f.as_raw();
+    let mut out = [0f32; 3];
+    for (dj, wyj) in wy.iter().enumerate() {
+        let yy = (yi + dj as i64 - 1).clamp(0, h - 1);
+        for (di, wxi) in wx.iter().enumerate() {
+            let xx = (xi + di as i64 - 1).clamp(0, w - 1);
+            let o = 3 * (yy * w + xx) as usize;
+            let wgt = wyj * wxi;
+            for c in 0..3 {
+                out[c] += wgt * raw[o + c] as f32;
+            }
+        }
+    }
+    out.map(|v| (v / 255.0).clamp(0.0, 1.0))
+}
+
+/// Resample a window of a frame to the map's sprite size (bicubic).
 pub fn sample_window(f: &Frame, map: &WindowMap) -> Rgb3 {
     let mut out: Rgb3 =
         std::array::from_fn(|_| vsynth_core::imgproc::Plane::new(map.w, map.h, 0.0));
     for j in 0..map.h {
         for i in 0..map.w {
             let (x, y) = map.to_image(i as f64, j as f64);
-            let v = sample_rgb(f, x, y);
+            let v = sample_rgb_cubic(f, x, y);
             for c in 0..3 {
                 out[c].data[j * map.w + i] = v[c];
             }

@@ -11,7 +11,7 @@ use vsynth_scenes::traffic::{PlacedVehicle, ScriptTrack};
 
 use crate::analyze::{analyze_with_background, composite_se, psnr, sample_window, AnalyzeParams};
 use crate::extract::WindowMap;
-use crate::procedural::{procedural_clip, ProceduralClip};
+use crate::procedural::{procedural_clip, procedural_clip_with_keyframes, ProceduralClip};
 use crate::render::{synthesize, SynthParams};
 use crate::scenario::{preset, PresetParams, Scenario, SpeedProfile, VehicleInstance};
 use crate::scene::Scene;
@@ -179,13 +179,21 @@ pub fn render_speed(
 
 /// All traffic metrics; `quick` uses small sizes for CI.
 pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError> {
+    bench_metrics_with(quick, 3)
+}
+
+/// [`bench_metrics`] with `keyframes` annotated keyframes per vehicle.
+pub fn bench_metrics_with(
+    quick: bool,
+    keyframes: usize,
+) -> Result<BTreeMap<String, f64>, TrafficError> {
     let mut out = BTreeMap::new();
     let (w, h, n, frames) = if quick {
         (240, 180, 3, 110)
     } else {
         (320, 240, 5, 200)
     };
-    let clip = procedural_clip(w, h, n, frames, 7);
+    let clip = procedural_clip_with_keyframes(w, h, n, frames, 7, keyframes);
     let params = AnalyzeParams::default();
     let mut src = clip.source(25.0)?;
     let t0 = Instant::now();
@@ -218,6 +226,7 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError>
     };
     let sc = preset(&scene, "sudden_stop", &pp)?;
     let (mut se, mut cnt) = (0.0f64, 0usize);
+    let (mut se_o, mut cnt_o) = (0.0f64, 0usize);
     let (mut iou_sum, mut iou_n) = (0.0, 0usize);
     let (mut stopped_frames, mut max_queue) = (0usize, 0usize);
     synthesize(
@@ -234,6 +243,19 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError>
                 let Some(Some(tb)) = boxes.get(&o.track_id) else {
                     continue;
                 };
+                if o.track_id == truth.objects[0].track_id && truth.frame % 10 == 0 {
+                    if let Some(d) = std::env::var_os("VSYNTH_TRAFFIC_DUMP") {
+                        let d = std::path::PathBuf::from(d);
+                        let _ = frame.save(d.join(format!("synth_{:03}.png", truth.frame)));
+                        let _ = direct.save(d.join(format!("direct_{:03}.png", truth.frame)));
+                    }
+                }
+                let observed = scene.vehicle_index(&o.vehicle).is_some_and(|vi| {
+                    let m = &scene.vehicles[vi];
+                    let i = (o.model_time.round() as i64 - m.first_frame)
+                        .clamp(0, m.frames() as i64 - 1) as usize;
+                    m.observed[i]
+                });
                 if let Some(b) = o.bbox {
                     iou_sum += iou(b, *tb);
                     iou_n += 1;
@@ -247,8 +269,14 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError>
                         for c in 0..3 {
                             let d = (a[c] as f64 - b[c] as f64) / 255.0;
                             se += d * d;
+                            if observed {
+                                se_o += d * d;
+                            }
                         }
                         cnt += 3;
+                        if observed {
+                            cnt_o += 3;
+                        }
                     }
                 }
             }
@@ -257,6 +285,10 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError>
         },
     )?;
     out.insert("resynth_psnr_db".into(), psnr(se / cnt.max(1) as f64));
+    out.insert(
+        "resynth_psnr_observed_frames_db".into(),
+        psnr(se_o / cnt_o.max(1) as f64),
+    );
     out.insert("gt_box_iou".into(), iou_sum / iou_n.max(1) as f64);
     out.insert(
         "sudden_stop_stopped_vehicle_frames".into(),

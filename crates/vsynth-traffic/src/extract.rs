@@ -13,8 +13,9 @@ use crate::annotation::Rect;
 /// An RGB float image (three 0..1 planes).
 pub type Rgb3 = [Plane; 3];
 
-/// Largest value a shadow map may take (brightening is allowed up to this factor).
-pub const SHADOW_MAX: f32 = 4.0;
+/// Largest value a shadow map may take: mild brightening (e.g. reflected light) is kept,
+/// vehicle pixels that fall just outside an imprecise mask are not turned into ghosts.
+pub const SHADOW_MAX: f32 = 2.0;
 
 /// Map between image coordinates and sprite pixel coordinates of a window.
 #[derive(Debug, Clone, Copy)]
@@ -112,7 +113,8 @@ pub fn make_sprite(content: &Rgb3, mask: &Plane, sigma: f32) -> Rgb3 {
     [mk(0), mk(1), mk(2)]
 }
 
-/// The shadow map: content / background clamped to `0..SHADOW_MAX`, 1 where the mask is (almost) full.
+/// The shadow map: content / background clamped to `0..SHADOW_MAX`, 1 wherever the soft mask
+/// is non-negligible (there the sprite carries the pixels).
 pub fn make_shadow(content: &Rgb3, background: &Rgb3, mask: &Plane) -> Rgb3 {
     let mk = |c: usize| {
         let data = (0..mask.data.len())
@@ -172,7 +174,7 @@ mod tests {
                 .map(|i| {
                     let m = mask.data[i];
                     let shade = if i % w > 18 { 0.5 } else { 1.0 };
-                    m * (0.8 - 0.2 * c as f32) + (1.0 - m) * bg[c].data[i] * shade
+                    m * (0.5 - 0.1 * c as f32) + (1.0 - m) * bg[c].data[i] * shade
                 })
                 .collect();
             Plane::from_vec(w, h, data).unwrap()
@@ -180,6 +182,7 @@ mod tests {
         let sprite = make_sprite(&content, &mask, 4.0);
         let shadow = make_shadow(&content, &bg, &mask);
         assert!((shadow[0].get(20, 8) - 0.5).abs() < 1e-4);
+        assert_eq!(shadow[0].get(10, 8), 1.0);
         // Outside the mask the sprite holds no background detail.
         let far = sprite[0].get(0, 0);
         assert!((far - sprite[0].get(1, 0)).abs() < 0.05);

@@ -52,9 +52,9 @@ fn bridge_bottom(cfg: &TrafficSceneConfig) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Three keyframes of a track: the first, middle and last frame where its window is
-/// inside the image and entirely below the bridge.
-pub fn annotate(scene: &TrafficScene, t: &ScriptTrack) -> Option<VehicleAnnotation> {
+/// Keyframes of a track (`count` ≥ 3, evenly spread over the frames where its window is
+/// inside the image and entirely below the bridge, first and last included).
+pub fn annotate(scene: &TrafficScene, t: &ScriptTrack, count: usize) -> Option<VehicleAnnotation> {
     let cfg = &scene.config;
     let yb = bridge_bottom(cfg) * cfg.height as f64 + 1.0;
     let ok: Vec<(usize, Rect)> = t
@@ -68,10 +68,13 @@ pub fn annotate(scene: &TrafficScene, t: &ScriptTrack) -> Option<VehicleAnnotati
             (r.inside(cfg.width, cfg.height) && r.y0 > yb && r.width() >= 6.0).then_some((f, r))
         })
         .collect();
-    if ok.len() < 3 {
+    let count = count.max(3);
+    if ok.len() < count {
         return None;
     }
-    let pick = [0, ok.len() / 2, ok.len() - 1];
+    let pick: Vec<usize> = (0..count)
+        .map(|i| i * (ok.len() - 1) / (count - 1))
+        .collect();
     let keyframes = pick
         .iter()
         .map(|&i| {
@@ -91,13 +94,26 @@ pub fn annotate(scene: &TrafficScene, t: &ScriptTrack) -> Option<VehicleAnnotati
     })
 }
 
-/// Render `frames` frames of `n` isolated vehicles on a `width`×`height` road.
+/// Render `frames` frames of `n` isolated vehicles on a `width`×`height` road, annotated
+/// with 3 keyframes each (as in the thesis).
 pub fn procedural_clip(
     width: u32,
     height: u32,
     n: usize,
     frames: usize,
     seed: u64,
+) -> ProceduralClip {
+    procedural_clip_with_keyframes(width, height, n, frames, seed, 3)
+}
+
+/// As [`procedural_clip`] with `keyframes` keyframes per vehicle.
+pub fn procedural_clip_with_keyframes(
+    width: u32,
+    height: u32,
+    n: usize,
+    frames: usize,
+    seed: u64,
+    keyframes: usize,
 ) -> ProceduralClip {
     let mut cfg = TrafficSceneConfig::with_size(width, height);
     cfg.seed = seed;
@@ -111,7 +127,10 @@ pub fn procedural_clip(
             .collect()
     };
     let (frames, truth): (Vec<Frame>, Vec<Vec<VehicleTruth>>) = rendered.into_iter().unzip();
-    let annotations = tracks.iter().filter_map(|t| annotate(&scene, t)).collect();
+    let annotations = tracks
+        .iter()
+        .filter_map(|t| annotate(&scene, t, keyframes))
+        .collect();
     ProceduralClip {
         scene,
         tracks,

@@ -3,7 +3,8 @@
 //! cleaned by morphology → connected components → tracked across frames by
 //! box overlap → per track five keyframes (early to late) with a window
 //! around vehicle and shadow and a Douglas–Peucker-simplified traced contour
-//! as the mask polygon, ranked by isolation from other vehicles. The output
+//! as the mask polygon, ranked by isolation from other vehicles (weighted by
+//! track length). The output
 //! annotations are valid [`crate::analyze`] input.
 
 use serde::{Deserialize, Serialize};
@@ -76,6 +77,8 @@ pub struct Proposal {
     pub isolation: f64,
     /// Number of observations in the track.
     pub track_len: usize,
+    /// Ranking score: isolation times track completeness (`min(track_len, 60) / 60`).
+    pub score: f64,
     pub first_frame: u64,
     pub last_frame: u64,
 }
@@ -371,6 +374,7 @@ fn proposal_of(t: &Track, p: &ProposeParams, w: u32, h: u32) -> Option<Proposal>
             keyframes,
         },
         isolation,
+        score: isolation * (t.obs.len().min(60) as f64 / 60.0),
         track_len: t.obs.len(),
         first_frame: t.obs[0].frame,
         last_frame: t.obs[t.obs.len() - 1].frame,
