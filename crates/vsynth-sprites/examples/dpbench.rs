@@ -3,8 +3,10 @@ use vsynth_sprites::matching::*;
 fn main() {
     let a: Vec<usize> = std::env::args()
         .skip(1)
+        .take(3)
         .map(|x| x.parse().unwrap())
         .collect();
+    let pruned_only = std::env::args().nth(4).is_some();
     let (t, s, k) = (a[0], a[1], a[2]);
     let cp = CostParams::default();
     let sf = sequence_features(&vsynth_sprites::bench::puppet_performance(s, 1), &cp);
@@ -18,7 +20,19 @@ fn main() {
         rules: None,
     };
     let t0 = std::time::Instant::now();
-    let e = dp::solve(&p, &DpParams::default(), &NoProgress).unwrap();
+    let e = if pruned_only {
+        dp::solve(
+            &p,
+            &DpParams {
+                mode: DpMode::Pruned { candidates: k },
+                ..DpParams::default()
+            },
+            &NoProgress,
+        )
+        .unwrap()
+    } else {
+        dp::solve(&p, &DpParams::default(), &NoProgress).unwrap()
+    };
     let te = t0.elapsed().as_secs_f64();
     let t0 = std::time::Instant::now();
     let q = dp::solve(

@@ -16,6 +16,9 @@ use crate::skeleton::{human21, SkeletonFrame, SkeletonSequence};
 use crate::track::{mean_end_point_error, track, TrackParams};
 use crate::SpritesError;
 
+/// Predecessors kept by the pruned DP in the bench (plus j±8 and 8 most similar frames).
+pub const PRUNED_CANDIDATES: usize = 48;
+
 /// A long source performance: the four procedural motions at varying speeds.
 pub fn puppet_performance(frames: usize, seed: u32) -> SkeletonSequence {
     let motions = [
@@ -47,6 +50,16 @@ pub fn puppet_performance(frames: usize, seed: u32) -> SkeletonSequence {
         out.push(SkeletonFrame::from_points(&pose));
     }
     SkeletonSequence::new(human21(), 25.0, out)
+}
+
+/// CPU seconds (user + system, all threads) used by this process so far (Linux; None elsewhere).
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
 
 /// Metrics for `vsynth bench sprites`. `quick` shrinks every size for CI.
@@ -134,9 +147,11 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, SpritesError>
         locks: &[],
         rules: None,
     };
+    let c0 = process_cpu_seconds();
     let t0 = Instant::now();
     let exact = dp::solve(&problem, &DpParams::default(), &NoProgress)?;
     let te = t0.elapsed().as_secs_f64();
+    let c1 = process_cpu_seconds();
     let t0 = Instant::now();
     let pruned = dp::solve(
         &problem,
@@ -147,6 +162,7 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, SpritesError>
         &NoProgress,
     )?;
     let tp = t0.elapsed().as_secs_f64();
+    let c2 = process_cpu_seconds();
     let key = if quick {
         format!("T{t}_S{s}")
     } else {
@@ -159,5 +175,16 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, SpritesError>
         pruned.total_cost / exact.total_cost.max(1e-12),
     );
     m.insert("dp_pruned_speedup".into(), te / tp.max(1e-9));
+    m.insert("dp_exact_work_fraction".into(), exact.work_fraction);
+    // CPU time is robust to other load on the machine (wall ≈ CPU / cores when idle).
+    if let (Some(c0), Some(c1), Some(c2)) = (c0, c1, c2) {
+        m.insert(format!("dp_cpu_s_{key}"), c1 - c0);
+        m.insert(format!("dp_pruned_cpu_s_{key}"), c2 - c1);
+        m.insert(
+            "dp_pruned_cpu_speedup".into(),
+            (c1 - c0) / (c2 - c1).max(0.01),
+        );
+    }
+    m.insert("threads".into(), rayon::current_num_threads() as f64);
     Ok(m)
 }

@@ -11,6 +11,35 @@
 //! 5. [`render`] — the animation by frame reordering, plots and sprite cut-out.
 //!
 //! [`bench_metrics`] measures tracking accuracy, matching quality and DP speed.
+//!
+//! The default skeleton ([`skeleton::human21`], indices in [`skeleton::joints`]):
+//!
+//! ```text
+//!                     4 head_top
+//!                     |
+//!                     3 head
+//!                     |
+//!   9 r_shoulder ---- 2 neck ---- 5 l_shoulder
+//!   |                 |                     |
+//!   10 r_elbow        1 spine               6 l_elbow
+//!   |                 |                     |
+//!   11 r_wrist        |                     7 l_wrist
+//!   |                 |                     |
+//!   12 r_hand         0 pelvis (root)       8 l_hand
+//!                   /   \
+//!         17 r_hip        13 l_hip
+//!           |               |
+//!        18 r_knee       14 l_knee
+//!           |               |
+//!        19 r_ankle      15 l_ankle
+//!           |               |
+//!        20 r_foot       16 l_foot
+//! ```
+//!
+//! Entry points for service adapters: [`import::import`] (`skeleton.import`),
+//! [`track::track`] + [`track::render_preview`] (`sprites.track`), and
+//! [`matching::match_skeletons`] + [`matching::plot::plot_matching`] +
+//! [`render::render_animation`] (`sprites.animate`).
 
 pub mod bench;
 mod error;

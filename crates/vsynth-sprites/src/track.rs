@@ -38,8 +38,9 @@ pub struct OcclusionMark {
     pub joints: Vec<usize>,
 }
 
-/// Parameters of [`track`].
-#[derive(Debug, Clone, PartialEq)]
+/// Parameters of [`track`] (JSON with every field optional).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct TrackParams {
     /// The Lucas–Kanade settings (window, levels, failure thresholds).
     pub lk: LkParams,
@@ -87,7 +88,7 @@ pub enum JointSource {
 }
 
 /// Output of [`track`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct TrackResult {
     /// One skeleton per frame with per-joint confidence.
     pub sequence: SkeletonSequence,

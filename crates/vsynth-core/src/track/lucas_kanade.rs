@@ -10,7 +10,8 @@ use crate::imgproc::Plane;
 use crate::CoreError;
 
 /// Parameters of [`track_points`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct LkParams {
     /// Half-size of the square integration window in pixels (window is `2r+1`).
     pub window_radius: usize,

@@ -39,8 +39,9 @@ pub struct ImportInput<'a> {
     pub asf: Option<&'a str>,
 }
 
-/// Parameters of [`import`].
-#[derive(Debug, Clone)]
+/// Parameters of [`import`] (JSON with every field optional).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct ImportParams {
     /// Projection for 3D mocap (BVH, ASF/AMC).
     pub camera: Camera,

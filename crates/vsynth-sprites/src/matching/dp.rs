@@ -190,6 +190,14 @@ pub fn solve(
     } else {
         (Vec::new(), 0)
     };
+    // A symmetric C(S_j, S_k) (the case for eq. 3.3) lets the pruned mode read
+    // candidate rows contiguously instead of gathering one value per (j, k).
+    let symmetric = matches!(params.mode, DpMode::Pruned { .. })
+        && (0..s)
+            .into_par_iter()
+            .all(|j| (0..j).all(|k| sc.get(j, k) == sc.get(k, j)));
+    let mut gbest = vec![f32::INFINITY; s];
+    let mut gk = vec![0u32; s];
     let knn = if let DpMode::Pruned { .. } = params.mode {
         nearest_sources(sc)
     } else {
@@ -256,12 +264,44 @@ pub fn solve(
                 cand.truncate(kk);
             }
             cand.sort_unstable();
+            if symmetric && jump.is_none() {
+                // best over candidates k for every j: rows M[k][·] are contiguous.
+                let chunk = 256;
+                gbest
+                    .par_chunks_mut(chunk)
+                    .zip(gk.par_chunks_mut(chunk))
+                    .enumerate()
+                    .for_each(|(c, (gb, gkk))| {
+                        let j0 = c * chunk;
+                        gb.iter_mut().for_each(|v| *v = f32::INFINITY);
+                        for &k in cand.iter() {
+                            let row = &sc.row(k)[j0..j0 + gb.len()];
+                            for (o, (g, gi)) in gb.iter_mut().zip(gkk.iter_mut()).enumerate() {
+                                let j = j0 + o;
+                                // k < j is an upward step (prev_up), k > j downward.
+                                let p = if k < j {
+                                    prev_up[k]
+                                } else if k > j {
+                                    prev_dn[k]
+                                } else {
+                                    f32::INFINITY
+                                };
+                                let v = p + row[o];
+                                if v < *g {
+                                    *g = v;
+                                    *gi = k as u32;
+                                }
+                            }
+                        }
+                    });
+            }
         }
         let link = &mut linkback[(i - 1) * s..i * s];
         {
             let (prev, run, dir, prev_up, prev_dn, cand) =
                 (&prev, &run, &dir, &prev_up, &prev_dn, &cand);
             let (pmin_up, pmin_dn, block_min, knn) = (&pmin_up, &pmin_dn, &block_min, &knn);
+            let (gbest, gk) = (&gbest, &gk);
             let chunk = 64;
             next.par_chunks_mut(chunk)
                 .zip(next_run.par_chunks_mut(chunk))
@@ -382,7 +422,13 @@ pub fn solve(
                                 let similar =
                                     knn[j * KNN..(j + 1) * KNN].iter().map(|&k| k as usize);
                                 evals += (cand.len() + 2 * NEAR + 1 + KNN) as u64;
-                                for k in cand.iter().copied().chain(near).chain(similar) {
+                                let listed: &[usize] = if symmetric && jump.is_none() {
+                                    upd(&mut best, &mut bk, gk[j] as usize, gbest[j]);
+                                    &[]
+                                } else {
+                                    cand
+                                };
+                                for k in listed.iter().copied().chain(near).chain(similar) {
                                     if k == j {
                                         continue;
                                     }
