@@ -58,3 +58,37 @@ fn analysing_the_procedural_scene_reconstructs_vehicle_windows_well() {
         .sprite_png_at(1, scene.vehicles[1].first_frame as f64 + 3.5)
         .unwrap();
 }
+
+#[test]
+fn the_full_entry_point_estimates_the_background_and_rejects_bad_annotations_by_vehicle() {
+    use vsynth_traffic::{analyze, TrafficError};
+    let clip = procedural_clip(200, 150, 2, 90, 4);
+    let mut src = clip.source(25.0).unwrap();
+    let scene = analyze(
+        &mut src,
+        &clip.annotations,
+        &AnalyzeParams::default(),
+        &NoProgress,
+    )
+    .unwrap();
+    assert_eq!(scene.vehicles.len(), clip.annotations.len());
+    // The temporal median recovers the clean background up to noise.
+    let bg = scene.background().unwrap();
+    let diff: f64 = bg
+        .as_raw()
+        .iter()
+        .zip(clip.scene.background().as_raw())
+        .map(|(a, b)| (*a as f64 - *b as f64).abs())
+        .sum::<f64>()
+        / bg.as_raw().len() as f64;
+    assert!(diff < 3.0, "mean abs background error {diff}");
+    let mut bad = clip.annotations.clone();
+    bad[1].keyframes[2].frame = bad[1].keyframes[1].frame;
+    match analyze(&mut src, &bad, &AnalyzeParams::default(), &NoProgress) {
+        Err(TrafficError::InvalidInput { vehicle, field, .. }) => {
+            assert!(vehicle.unwrap().contains("#1"));
+            assert_eq!(field, "keyframes[2].frame");
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+}
