@@ -168,7 +168,12 @@ fn validate_envelope(req: &CreateJob) -> ApiResult<()> {
 }
 
 async fn job_response(state: &AppState, row: &JobRow, status: StatusCode) -> ApiResult<Response> {
-    let outputs = jobdb::outputs(&state.db, &row.id).await?;
+    // Only succeeded jobs have outputs: skip the query on the hot polling path.
+    let outputs = if row.status == "succeeded" {
+        jobdb::outputs(&state.db, &row.id).await?
+    } else {
+        Vec::new()
+    };
     let mut resp = (status, Json(row.view(&outputs))).into_response();
     let h = resp.headers_mut();
     h.insert(
