@@ -16,8 +16,8 @@ use crate::skeleton::{human21, SkeletonFrame, SkeletonSequence};
 use crate::track::{mean_end_point_error, track, TrackParams};
 use crate::SpritesError;
 
-/// Predecessors kept by the pruned DP in the bench (plus j±8 and 8 most similar frames).
-pub const PRUNED_CANDIDATES: usize = 48;
+/// Predecessors kept by the pruned DP in the bench (plus j±3 and the 4 most similar frames).
+pub const PRUNED_CANDIDATES: usize = 150;
 
 /// A long source performance: the four procedural motions at varying speeds.
 pub fn puppet_performance(frames: usize, seed: u32) -> SkeletonSequence {

@@ -19,7 +19,7 @@
 use rayon::prelude::*;
 
 use super::cost::CostMatrix;
-use super::scan::{min_sum, position_of_sum, row_min, row_min_with_jump};
+use super::scan::{min_sum, min_update, position_of_sum, row_min, row_min_with_jump};
 use crate::SpritesError;
 use vsynth_core::Progress;
 
@@ -29,7 +29,8 @@ use vsynth_core::Progress;
 pub enum DpMode {
     /// Every predecessor (exact).
     Exact,
-    /// Only the `candidates` predecessors with the lowest `Prev`, plus `j−2..=j+2`.
+    /// Only the `candidates` predecessors with the lowest `Prev`, plus `j±3`
+    /// and the 4 source frames most similar to `j`.
     Pruned { candidates: usize },
 }
 
@@ -192,14 +193,28 @@ pub fn solve(
     };
     // A symmetric C(S_j, S_k) (the case for eq. 3.3) lets the pruned mode read
     // candidate rows contiguously instead of gathering one value per (j, k).
-    let symmetric = matches!(params.mode, DpMode::Pruned { .. })
-        && (0..s)
-            .into_par_iter()
-            .all(|j| (0..j).all(|k| sc.get(j, k) == sc.get(k, j)));
+    let symmetric = matches!(params.mode, DpMode::Pruned { .. }) && looks_symmetric(sc);
+    let diag: Vec<f32> = (0..s).map(|j| sc.get(j, j)).collect();
     let mut gbest = vec![f32::INFINITY; s];
     let mut gk = vec![0u32; s];
     let knn = if let DpMode::Pruned { .. } = params.mode {
         nearest_sources(sc)
+    } else {
+        Vec::new()
+    };
+    // Per j: the neighbours j±NEAR and the KNN most similar frames with their costs.
+    let local: Vec<(u32, f32)> = if symmetric {
+        (0..s)
+            .into_par_iter()
+            .flat_map_iter(|j| {
+                let near = (j.saturating_sub(NEAR)..(j + NEAR + 1).min(s)).filter(move |&k| k != j);
+                let sim = knn[j * KNN..(j + 1) * KNN].iter().map(|&k| k as usize);
+                let mut v: Vec<(u32, f32)> =
+                    near.chain(sim).map(|k| (k as u32, sc.get(j, k))).collect();
+                v.resize(LOCAL, (j as u32, f32::INFINITY));
+                v
+            })
+            .collect()
     } else {
         Vec::new()
     };
@@ -274,22 +289,22 @@ pub fn solve(
                     .for_each(|(c, (gb, gkk))| {
                         let j0 = c * chunk;
                         gb.iter_mut().for_each(|v| *v = f32::INFINITY);
+                        let j1 = j0 + gb.len();
                         for &k in cand.iter() {
-                            let row = &sc.row(k)[j0..j0 + gb.len()];
-                            for (o, (g, gi)) in gb.iter_mut().zip(gkk.iter_mut()).enumerate() {
-                                let j = j0 + o;
-                                // k < j is an upward step (prev_up), k > j downward.
-                                let p = if k < j {
-                                    prev_up[k]
-                                } else if k > j {
-                                    prev_dn[k]
-                                } else {
-                                    f32::INFINITY
-                                };
-                                let v = p + row[o];
-                                if v < *g {
-                                    *g = v;
-                                    *gi = k as u32;
+                            let row = &sc.row(k)[j0..j1];
+                            // j < k: a downward step from k (prev_dn); j > k: upward (prev_up).
+                            let split = k.clamp(j0, j1) - j0;
+                            let after = (k + 1).clamp(j0, j1) - j0;
+                            let segs = [(0, split, prev_dn[k]), (after, gb.len(), prev_up[k])];
+                            for (lo, hi, p) in segs {
+                                if lo < hi {
+                                    min_update(
+                                        &mut gb[lo..hi],
+                                        &mut gkk[lo..hi],
+                                        &row[lo..hi],
+                                        p,
+                                        k as u32,
+                                    );
                                 }
                             }
                         }
@@ -301,7 +316,7 @@ pub fn solve(
             let (prev, run, dir, prev_up, prev_dn, cand) =
                 (&prev, &run, &dir, &prev_up, &prev_dn, &cand);
             let (pmin_up, pmin_dn, block_min, knn) = (&pmin_up, &pmin_dn, &block_min, &knn);
-            let (gbest, gk) = (&gbest, &gk);
+            let (gbest, gk, local, diag) = (&gbest, &gk, &local, &diag);
             let chunk = 64;
             next.par_chunks_mut(chunk)
                 .zip(next_run.par_chunks_mut(chunk))
@@ -323,7 +338,7 @@ pub fn solve(
                         }
                         let mrow = sc.row(j);
                         // k == j: repetition.
-                        let mut best = prev[j] + mrow[j] + alpha * rep_scale * run[j] as f32;
+                        let mut best = prev[j] + diag[j] + alpha * rep_scale * run[j] as f32;
                         let mut bk = j;
                         match params.mode {
                             DpMode::Exact => {
@@ -418,22 +433,30 @@ pub fn solve(
                                     }
                                     None => 0.0,
                                 };
-                                let near = j.saturating_sub(NEAR)..(j + NEAR + 1).min(s);
-                                let similar =
-                                    knn[j * KNN..(j + 1) * KNN].iter().map(|&k| k as usize);
-                                evals += (cand.len() + 2 * NEAR + 1 + KNN) as u64;
-                                let listed: &[usize] = if symmetric && jump.is_none() {
+                                if symmetric && jump.is_none() {
+                                    // Candidate rows were scanned contiguously into gbest; the
+                                    // per-j neighbours come with their costs precomputed.
                                     upd(&mut best, &mut bk, gk[j] as usize, gbest[j]);
-                                    &[]
-                                } else {
-                                    cand
-                                };
-                                for k in listed.iter().copied().chain(near).chain(similar) {
-                                    if k == j {
-                                        continue;
+                                    evals += (cand.len() + LOCAL) as u64;
+                                    for &(k, m) in &local[j * LOCAL..(j + 1) * LOCAL] {
+                                        let k = k as usize;
+                                        if k != j {
+                                            let p = if k < j { prev_up[k] } else { prev_dn[k] };
+                                            upd(&mut best, &mut bk, k, p + m);
+                                        }
                                     }
-                                    let p = if k < j { prev_up[k] } else { prev_dn[k] };
-                                    upd(&mut best, &mut bk, k, p + mrow[k] + jp(k));
+                                } else {
+                                    let near = j.saturating_sub(NEAR)..(j + NEAR + 1).min(s);
+                                    let similar =
+                                        knn[j * KNN..(j + 1) * KNN].iter().map(|&k| k as usize);
+                                    evals += (cand.len() + 2 * NEAR + 1 + KNN) as u64;
+                                    for k in cand.iter().copied().chain(near).chain(similar) {
+                                        if k == j {
+                                            continue;
+                                        }
+                                        let p = if k < j { prev_up[k] } else { prev_dn[k] };
+                                        upd(&mut best, &mut bk, k, p + mrow[k] + jp(k));
+                                    }
                                 }
                             }
                         }
@@ -494,28 +517,43 @@ fn upd(best: &mut f32, bk: &mut usize, k: usize, v: f32) {
     }
 }
 
+/// True when `M[j][k] == M[k][j]` on a grid of ~10⁶ sampled pairs (all pairs for small S).
+fn looks_symmetric(sc: &CostMatrix) -> bool {
+    let s = sc.rows.min(sc.cols);
+    let step = (s / 1000).max(1);
+    (0..s)
+        .into_par_iter()
+        .step_by(step)
+        .all(|j| (0..j).step_by(step).all(|k| sc.get(j, k) == sc.get(k, j)))
+}
+
 /// Most similar source frames per source frame offered to the pruned mode.
-const KNN: usize = 8;
+const KNN: usize = 4;
 /// Source frames on either side of `j` always offered to the pruned mode.
-const NEAR: usize = 8;
+const NEAR: usize = 3;
+/// Per-j precomputed candidates of the pruned mode.
+const LOCAL: usize = 2 * NEAR + KNN;
 
 /// `out[j * KNN ..]` = the `KNN` source frames `k != j` with the smallest `M[j][k]`.
 fn nearest_sources(sc: &CostMatrix) -> Vec<u32> {
     let s = sc.cols;
     let mut out = vec![0u32; sc.rows * KNN];
-    out.par_chunks_mut(KNN).enumerate().for_each(|(j, o)| {
-        let row = sc.row(j);
-        let mut idx: Vec<u32> = (0..s as u32).filter(|&k| k as usize != j).collect();
-        let kk = KNN.min(idx.len());
-        if kk > 0 && kk < idx.len() {
-            idx.select_nth_unstable_by(kk - 1, |&a, &b| {
-                row[a as usize].total_cmp(&row[b as usize])
-            });
-        }
-        for (n, v) in o.iter_mut().enumerate() {
-            *v = idx.get(n).copied().unwrap_or(j as u32);
-        }
-    });
+    out.par_chunks_mut(KNN)
+        .enumerate()
+        .for_each_init(Vec::new, |idx, (j, o)| {
+            let row = sc.row(j);
+            idx.clear();
+            idx.extend((0..s as u32).filter(|&k| k as usize != j));
+            let kk = KNN.min(idx.len());
+            if kk > 0 && kk < idx.len() {
+                idx.select_nth_unstable_by(kk - 1, |&a, &b| {
+                    row[a as usize].total_cmp(&row[b as usize])
+                });
+            }
+            for (n, v) in o.iter_mut().enumerate() {
+                *v = idx.get(n).copied().unwrap_or(j as u32);
+            }
+        });
     out
 }
 

@@ -96,6 +96,38 @@ pub fn position_of_sum(prev: &[f32], row: &[f32], value: f32) -> usize {
         .unwrap_or(0)
 }
 
+#[inline(always)]
+fn min_update_generic(g: &mut [f32], gi: &mut [u32], row: &[f32], p: f32, k: u32) {
+    let n = g.len().min(gi.len()).min(row.len());
+    let (g, gi, row) = (&mut g[..n], &mut gi[..n], &row[..n]);
+    for i in 0..n {
+        let v = p + row[i];
+        let take = v < g[i];
+        g[i] = if take { v } else { g[i] };
+        gi[i] = if take { k } else { gi[i] };
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn min_update_avx2(g: &mut [f32], gi: &mut [u32], row: &[f32], p: f32, k: u32) {
+    min_update_generic(g, gi, row, p, k)
+}
+
+/// `g[i] = min(g[i], p + row[i])`, recording `k` in `gi[i]` where it wins
+/// (one candidate predecessor applied to a run of target states).
+#[inline]
+pub fn min_update(g: &mut [f32], gi: &mut [u32], row: &[f32], p: f32, k: u32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { min_update_avx2(g, gi, row, p, k) };
+        }
+    }
+    min_update_generic(g, gi, row, p, k)
+}
+
 /// Like [`row_min`] with a jump penalty `weight · max(0, |j − (offset + k)| − free)`.
 pub fn row_min_with_jump(
     prev: &[f32],
@@ -133,6 +165,10 @@ mod tests {
         );
         assert_eq!((b, a), (eb, ea));
         assert_eq!(row_min(&[], &[]).0, f32::INFINITY);
+        let mut g = vec![5.0f32, 1.0, 3.0];
+        let mut gi = vec![0u32; 3];
+        min_update(&mut g, &mut gi, &[1.0, 1.0, 1.0], 1.0, 7);
+        assert_eq!((g, gi), (vec![2.0, 1.0, 2.0], vec![7, 0, 7]));
         let (jb, ja) = row_min_with_jump(&[0.0, 0.0, 0.0], &[0.0, 0.0, 0.0], 10, 10, 0.0, 1.0);
         assert_eq!((jb, ja), (0.0, 0));
     }
