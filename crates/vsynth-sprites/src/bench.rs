@@ -156,7 +156,9 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, SpritesError>
     let pruned = dp::solve(
         &problem,
         &DpParams {
-            mode: DpMode::Pruned { candidates: 48 },
+            mode: DpMode::Pruned {
+                candidates: PRUNED_CANDIDATES,
+            },
             ..DpParams::default()
         },
         &NoProgress,
@@ -187,4 +189,37 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, SpritesError>
     }
     m.insert("threads".into(), rayon::current_num_threads() as f64);
     Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn quick_bench_reports_every_metric_and_penalties_reduce_stutter() {
+        let m = super::bench_metrics(true).unwrap();
+        for k in [
+            "track_epe_px",
+            "track_fps",
+            "match_pose_err",
+            "max_freeze_frames",
+            "fluctuations",
+            "match_pose_err_nopenalty",
+            "max_freeze_frames_nopenalty",
+            "fluctuations_nopenalty",
+            "dp_pruned_cost_ratio",
+            "dp_pruned_speedup",
+        ] {
+            assert!(
+                m.get(k).is_some_and(|v| v.is_finite()),
+                "{k}: {:?}",
+                m.get(k)
+            );
+        }
+        assert!(
+            m.keys().any(|k| k.starts_with("dp_s_T"))
+                && m.keys().any(|k| k.starts_with("dp_pruned_s_T"))
+        );
+        assert!(m["fluctuations"] < m["fluctuations_nopenalty"], "{m:?}");
+        assert!(m["dp_pruned_cost_ratio"] >= 0.999, "{m:?}");
+        assert!(m["track_epe_px"] < 10.0, "{m:?}");
+    }
 }
