@@ -84,7 +84,8 @@ impl Default for AnalyzeParams {
 }
 
 impl AnalyzeParams {
-    fn validate(&self) -> Result<(), TrafficError> {
+    /// Check the settings (the server calls this at submission).
+    pub fn validate(&self) -> Result<(), TrafficError> {
         if self.components == 0 {
             return Err(TrafficError::invalid("components", "at least 1", 0));
         }

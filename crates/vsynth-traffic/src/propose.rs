@@ -290,8 +290,8 @@ pub fn propose_with_background(
         .filter_map(|t| proposal_of(t, params, info.width, info.height))
         .collect();
     out.sort_by(|a, b| {
-        b.isolation
-            .total_cmp(&a.isolation)
+        b.score
+            .total_cmp(&a.score)
             .then(b.track_len.cmp(&a.track_len))
     });
     out.truncate(params.max_proposals);
