@@ -50,6 +50,14 @@ pub const LENGTHS: [f32; JOINTS] = [
     0.07, 0.06, 0.22, 0.21, 0.07,
 ];
 
+/// Joint marker radius for a figure of scale 1 (pixels = this × scale).
+pub const MARKER_RADIUS: f32 = 0.04;
+
+/// The scale (pixels per unit) [`clip`] uses for a frame `height` pixels tall.
+pub fn clip_scale(height: u32) -> f32 {
+    height as f32 * 0.55
+}
+
 const UP: f32 = -std::f32::consts::FRAC_PI_2;
 const DOWN: f32 = std::f32::consts::FRAC_PI_2;
 const PI: f32 = std::f32::consts::PI;
@@ -293,7 +301,7 @@ pub fn render(background: &RgbImage, pose: &Pose, scale: f32) -> RgbImage {
     }
     // Joint markers: smooth saddles that translate with the joint, each with
     // its own orientation, sharpness and brightness so neighbours differ.
-    let mr = 0.04 * scale;
+    let mr = MARKER_RADIUS * scale;
     for (j, p) in pose.iter().enumerate() {
         let theta = ((j * 7) % 12) as f32 * PI / 24.0;
         let (ct, st) = (theta.cos(), theta.sin());
@@ -331,7 +339,7 @@ pub fn clip(
     fps: f32,
 ) -> (Vec<RgbImage>, Vec<Pose>) {
     let bg = background(width, height, 1);
-    let scale = height as f32 * 0.55;
+    let scale = clip_scale(height);
     let pelvis = [width as f32 / 2.0, height as f32 * 0.58];
     let mut imgs = Vec::with_capacity(frames);
     let mut poses = Vec::with_capacity(frames);

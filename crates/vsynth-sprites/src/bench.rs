@@ -13,7 +13,7 @@ use crate::matching::{
     self, cost_matrix, dp, freeze_and_fluctuations, CostParams, DpMode, DpParams, MatchParams,
 };
 use crate::skeleton::{human21, SkeletonFrame, SkeletonSequence};
-use crate::track::{mean_end_point_error, track, TrackParams};
+use crate::track::{mean_end_point_error, track, OcclusionMark, TrackParams};
 use crate::SpritesError;
 
 /// Predecessors kept by the pruned DP in the bench (plus j±3 and the 4 most similar frames).
@@ -52,6 +52,29 @@ pub fn puppet_performance(frames: usize, seed: u32) -> SkeletonSequence {
     SkeletonSequence::new(human21(), 25.0, out)
 }
 
+/// One occlusion mark per (frame, joint) whose marker is mostly covered by the
+/// marker of a joint drawn later that is not its parent or child.
+pub fn simulated_occlusion_marks(poses: &[puppet::Pose], marker_radius: f32) -> Vec<OcclusionMark> {
+    let mut out = Vec::new();
+    for (f, p) in poses.iter().enumerate() {
+        for j in 0..puppet::JOINTS {
+            let covered = (j + 1..puppet::JOINTS).any(|i| {
+                let adjacent = puppet::PARENTS[i] == Some(j) || puppet::PARENTS[j] == Some(i);
+                let d = ((p[i][0] - p[j][0]).powi(2) + (p[i][1] - p[j][1]).powi(2)).sqrt();
+                !adjacent && d < 1.5 * marker_radius
+            });
+            if covered {
+                out.push(OcclusionMark {
+                    start: f,
+                    end: f,
+                    joints: vec![j],
+                });
+            }
+        }
+    }
+    out
+}
+
 /// CPU seconds (user + system, all threads) used by this process so far (Linux; None elsewhere).
 fn process_cpu_seconds() -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
@@ -70,20 +93,40 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, SpritesError>
     let (frames, poses) = puppet::clip(puppet::Motion::Ymca, n_track, 320, 240, 25.0);
     let truth: Vec<Vec<[f32; 2]>> = poses.iter().map(|p| p.to_vec()).collect();
     let mut src = MemorySource::new(frames, 25.0)?;
+    let init = SkeletonFrame::from_points(&truth[0]);
+    // Without any user help.
     let t0 = Instant::now();
     let r = track(
         &mut src,
         &human21(),
-        &SkeletonFrame::from_points(&truth[0]),
+        &init,
         &TrackParams::default(),
         &NoProgress,
     )?;
     let dt = t0.elapsed().as_secs_f64();
     m.insert(
-        "track_epe_px".into(),
+        "track_epe_px_unassisted".into(),
         mean_end_point_error(&r.sequence, &truth) as f64,
     );
     m.insert("track_fps".into(), n_track as f64 / dt.max(1e-9));
+    m.insert("track_failures_unassisted".into(), r.failures as f64);
+    // As in §3.3.1 the user marks the frames where a joint is hidden (here: its
+    // marker is covered by a later-drawn, non-adjacent joint's marker).
+    let occlusions =
+        simulated_occlusion_marks(&poses, puppet::MARKER_RADIUS * puppet::clip_scale(240));
+    m.insert(
+        "track_occluded_joint_frames".into(),
+        occlusions.len() as f64,
+    );
+    let params = TrackParams {
+        occlusions,
+        ..TrackParams::default()
+    };
+    let r = track(&mut src, &human21(), &init, &params, &NoProgress)?;
+    m.insert(
+        "track_epe_px".into(),
+        mean_end_point_error(&r.sequence, &truth) as f64,
+    );
     m.insert("track_failures".into(), r.failures as f64);
 
     // Matching quality: a target performance against another source performance.

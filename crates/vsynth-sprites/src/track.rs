@@ -228,6 +228,10 @@ pub fn track(
         .collect();
     let mut velocity = vec![[0.0f32; 2]; nj];
     let order = parent_first_order(topology);
+    let lk_wide = LkParams {
+        search_radius: (params.lk.search_radius * 2).min(64),
+        ..params.lk.clone()
+    };
     let rest_len: Vec<f32> = (0..nj)
         .map(
             |j| match (first[j], topology.parent(j).and_then(|p| first[p])) {
@@ -275,9 +279,15 @@ pub fn track(
                     distinct.push(g);
                 }
             }
+            // A joint lost for a while is searched in a wider area.
+            let lk = if gap > 1.0 && params.lk.search_radius > 0 {
+                &lk_wide
+            } else {
+                &params.lk
+            };
             let mut best: Option<vsynth_core::track::TrackedPoint> = None;
             for g in &distinct {
-                let r = track_points(&a, &pyr, &[ap], Some(&[*g]), &params.lk)?[0];
+                let r = track_points(&a, &pyr, &[ap], Some(&[*g]), lk)?[0];
                 if r.is_ok()
                     && best.is_none_or(|b| {
                         r.residual + 0.02 * r.fb_error < b.residual + 0.02 * b.fb_error
