@@ -83,7 +83,7 @@ pub fn run_job(
             InputKind::Video => {
                 Some(video::probe(&path, &media).map_err(|e| format!("{}: {e}", path.display()))?)
             }
-            InputKind::Document => None,
+            InputKind::Document | InputKind::JobOutput { .. } => None,
         };
         let (sha, _) = crate::storage::sha256_file(&path)?;
         inputs.insert(

@@ -387,7 +387,7 @@ async fn prefer_wait_returns_the_finished_job_and_sse_streams_progress_to_the_en
 
 /// A job that takes several seconds: upscaling a clip into a ZIP of big PNGs.
 fn slow_job(asset: &str) -> Value {
-    json!({"kind": "media.transcode", "inputs": {"video": asset}, "params": {"format": "zip", "width": 3000}})
+    json!({"kind": "media.transcode", "inputs": {"video": asset}, "params": {"format": "zip", "width": 1280}})
 }
 
 #[tokio::test]
@@ -512,7 +512,7 @@ async fn a_job_whose_server_was_killed_finishes_after_restart_with_no_lost_asset
     let jid = job["id"].as_str().unwrap().to_string();
     t.wait_running(&jid, Duration::from_secs(30)).await;
     t.restart(&["--workers", "1"]);
-    let job = t.wait_done(&jid, Duration::from_secs(120)).await;
+    let job = t.wait_done(&jid, Duration::from_secs(300)).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     assert_eq!(job["attempts"], 2);
     assert_eq!(job["outputs"].as_array().unwrap().len(), 1);

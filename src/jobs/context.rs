@@ -77,7 +77,12 @@ impl<'a> JobContext<'a> {
     /// Open a video input for random frame access.
     pub fn open_video(&self, name: &str) -> Result<Box<dyn FrameSource>, JobFailure> {
         let input = self.input(name)?;
-        Ok(video::open_with_progress(&input.path, &self.media, &input.cache_dir, self.progress)?)
+        Ok(video::open_with_progress(
+            &input.path,
+            &self.media,
+            &input.cache_dir,
+            self.progress,
+        )?)
     }
 
     /// Parse the (already validated) params.

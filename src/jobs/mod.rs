@@ -26,6 +26,12 @@ pub enum InputKind {
     Video,
     /// A JSON or text document (annotations, motion capture).
     Document,
+    /// An output of an earlier succeeded job of the tenant: the client passes
+    /// that job's id (e.g. a `traffic.analyze` job's `scene`).
+    JobOutput {
+        kind: &'static str,
+        output: &'static str,
+    },
 }
 
 /// One named input of a job kind.

@@ -104,34 +104,76 @@ async fn resolve_inputs(
             }
             continue;
         };
-        let row = assets::get(&state.db, &tenant.tenant_id, id)
-            .await?
-            .ok_or_else(|| ApiError::validation(&field, format!("asset `{id}` does not exist")))?;
-        let ok = match spec.kind {
-            InputKind::Video => row.kind == "video",
-            InputKind::Document => row.kind == "document",
+        let input = match spec.kind {
+            InputKind::JobOutput {
+                kind: from_kind,
+                output,
+            } => {
+                let job = jobdb::get(&state.db, &tenant.tenant_id, id)
+                    .await?
+                    .filter(|j| j.kind == from_kind)
+                    .ok_or_else(|| {
+                        ApiError::validation(
+                            &field,
+                            format!("there is no `{from_kind}` job `{id}`"),
+                        )
+                    })?;
+                if job.status != "succeeded" {
+                    return Err(ApiError::validation(
+                        &field,
+                        format!(
+                            "job `{id}` is {}; `{}` needs it to have succeeded",
+                            job.status, spec.name
+                        ),
+                    ));
+                }
+                let out = jobdb::output(&state.db, id, output).await?.ok_or_else(|| {
+                    ApiError::validation(&field, format!("job `{id}` has no output `{output}`"))
+                })?;
+                InputFile {
+                    asset_id: Some(id.clone()),
+                    sha256: out.sha256,
+                    media_type: out.media_type,
+                    video: None,
+                    path: Default::default(),
+                    cache_dir: Default::default(),
+                }
+            }
+            InputKind::Video | InputKind::Document => {
+                let row = assets::get(&state.db, &tenant.tenant_id, id)
+                    .await?
+                    .ok_or_else(|| {
+                        ApiError::validation(&field, format!("asset `{id}` does not exist"))
+                    })?;
+                let wanted = if spec.kind == InputKind::Video {
+                    "video"
+                } else {
+                    "document"
+                };
+                if row.kind != wanted {
+                    return Err(ApiError::validation(
+                        &field,
+                        format!(
+                            "asset `{id}` is a {}, but `{}` needs a {wanted}",
+                            row.kind, spec.name
+                        ),
+                    ));
+                }
+                InputFile {
+                    asset_id: Some(row.id.clone()),
+                    sha256: row.sha256.clone(),
+                    media_type: row.media_type.clone(),
+                    video: row.video_info(),
+                    path: Default::default(),
+                    cache_dir: Default::default(),
+                }
+            }
         };
-        if !ok {
-            return Err(ApiError::validation(
-                &field,
-                format!(
-                    "asset `{id}` is a {}, but `{}` needs a {:?}",
-                    row.kind, spec.name, spec.kind
-                )
-                .to_lowercase(),
-            ));
-        }
-        out.insert(
-            spec.name.to_string(),
-            InputFile {
-                asset_id: Some(row.id.clone()),
-                sha256: row.sha256.clone(),
-                media_type: row.media_type.clone(),
-                video: row.video_info(),
-                path: Default::default(),
-                cache_dir: Default::default(),
-            },
-        );
+        let mut input = input;
+        // Validators may read the input (e.g. a scene); the runner sets these again.
+        input.path = state.blobs.path(&input.sha256);
+        input.cache_dir = state.blobs.cache_dir(&input.sha256);
+        out.insert(spec.name.to_string(), input);
     }
     Ok(out)
 }

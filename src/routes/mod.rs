@@ -4,6 +4,7 @@ pub mod assets;
 pub mod health;
 pub mod jobs;
 pub mod outputs;
+pub mod traffic;
 pub mod uploads;
 
 use std::time::Instant;
@@ -34,6 +35,7 @@ use crate::state::AppState;
         (name = "uploads", description = "Resumable uploads (tus 1.0 core + creation + termination)"),
         (name = "jobs", description = "The job queue"),
         (name = "outputs", description = "Job outputs"),
+        (name = "traffic", description = "Traffic scenes from traffic.analyze (thesis ch. 2)"),
         (name = "service", description = "Health and metrics")
     )
 )]
@@ -59,6 +61,7 @@ pub fn api() -> OpenApiRouter<AppState> {
         .merge(uploads::router())
         .merge(jobs::router())
         .merge(outputs::router())
+        .merge(traffic::router())
 }
 
 /// The OpenAPI document generated from the code.

@@ -2,6 +2,7 @@
 
 mod background;
 mod media;
+pub mod traffic;
 
 use std::sync::Arc;
 
@@ -12,6 +13,9 @@ pub fn all() -> Vec<Arc<dyn JobKind>> {
         Arc::new(media::Probe),
         Arc::new(media::Transcode),
         Arc::new(background::Median),
+        Arc::new(traffic::Propose),
+        Arc::new(traffic::Analyze),
+        Arc::new(traffic::Synthesize),
     ]
 }
 

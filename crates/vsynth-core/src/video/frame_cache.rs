@@ -86,11 +86,20 @@ pub(crate) fn open_cached(
     let frame_bytes = rgb_frame_bytes(probed.width, probed.height)?;
     check_cache_bytes(probed.frame_count, frame_bytes, limits)?;
     let (tmp, count) = decode_into(path, &probed, frame_bytes, limits, cache_dir, progress)?;
-    if count < probed.frame_count {
+    // Containers such as AVI count a few packets that carry no picture (dropped or
+    // duplicated frames), so a small shortfall is normal; a large one is truncation.
+    let tolerated = (probed.frame_count / 100).max(3);
+    if count == 0 || count + tolerated < probed.frame_count {
         return Err(CoreError::Corrupt(format!(
             "only {count} of {} frames decoded",
             probed.frame_count
         )));
+    }
+    if count < probed.frame_count {
+        progress.warn(&format!(
+            "the container announced {} frames but {count} decoded; using {count}",
+            probed.frame_count
+        ));
     }
     let info = VideoInfo {
         frame_count: count,

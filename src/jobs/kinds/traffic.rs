@@ -1,0 +1,378 @@
+//! `traffic.propose`, `traffic.analyze`, `traffic.synthesize`: thin adapters
+//! over `vsynth-traffic` (thesis ch. 2).
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use vsynth_core::video::{self, OutputFormat};
+use vsynth_traffic::{
+    analyze, analyze_with_background, export_coco, export_mot, preset, propose, AnalyzeParams,
+    PresetParams, ProposeParams, Scenario, Scene, SynthParams, TrafficError, VehicleAnnotation,
+};
+
+use super::parse_params;
+use crate::error::ApiError;
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
+
+/// Media type of a stored traffic scene (background, occlusion map, vehicle models).
+pub const SCENE_MEDIA_TYPE: &str = "application/x-vsynth-traffic-scene";
+
+/// Map a traffic error to a job failure, keeping the vehicle and field.
+pub fn failure(e: TrafficError) -> JobFailure {
+    match e {
+        TrafficError::Canceled => JobFailure::Canceled,
+        TrafficError::Core(c) => c.into(),
+        TrafficError::InvalidInput {
+            ref vehicle,
+            ref field,
+            ..
+        } => JobFailure::Invalid {
+            field: Some(match vehicle {
+                Some(v) => format!("vehicle {v}: {field}"),
+                None => field.clone(),
+            }),
+            detail: e.to_string(),
+        },
+        other => JobFailure::Invalid {
+            detail: other.to_string(),
+            field: None,
+        },
+    }
+}
+
+/// The same mapping for submission-time validation (a 422 naming the field).
+fn problem(e: TrafficError, prefix: &str) -> ApiError {
+    match &e {
+        TrafficError::InvalidInput { vehicle, field, .. } => {
+            let f = match vehicle {
+                Some(v) => format!("{prefix}[{v}].{field}"),
+                None => format!("params.{field}"),
+            };
+            ApiError::validation(f, e.to_string())
+        }
+        _ => ApiError::validation("params", e.to_string()),
+    }
+}
+
+const VIDEO: InputSpec = InputSpec {
+    name: "video",
+    kind: InputKind::Video,
+    required: true,
+};
+
+pub struct Propose;
+
+impl JobKind for Propose {
+    fn name(&self) -> &'static str {
+        "traffic.propose"
+    }
+    fn summary(&self) -> &'static str {
+        "Propose vehicle annotations (three keyframes with window and mask each) from a static traffic camera."
+    }
+    fn inputs(&self) -> &'static [InputSpec] {
+        &[VIDEO]
+    }
+    fn validate(&self, params: &Value, _: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
+        let p: ProposeParams = parse_params(params)?;
+        Ok(serde_json::to_value(p).unwrap_or_default())
+    }
+    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
+        let p: ProposeParams = ctx.params()?;
+        let mut src = ctx.open_video("video")?;
+        let proposals = propose(src.as_mut(), &p, ctx.progress).map_err(failure)?;
+        let doc =
+            serde_json::to_value(&proposals).map_err(|e| JobFailure::Internal(e.to_string()))?;
+        // `vehicles` can be passed as-is to `traffic.analyze`.
+        let vehicles: Vec<&VehicleAnnotation> = proposals.iter().map(|p| &p.annotation).collect();
+        ctx.add_json_output(
+            "proposals",
+            &serde_json::json!({"proposals": doc, "vehicles": vehicles}),
+        )?;
+        Ok(())
+    }
+}
+
+/// Params of `traffic.analyze`.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnalyzeJobParams {
+    /// Per vehicle: ≥ 3 keyframes {frame, window {x0,y0,x1,y1}, mask [[x,y],...]}.
+    pub vehicles: Vec<VehicleAnnotation>,
+    /// Analysis settings (PCA components, occlusion threshold, ...).
+    #[serde(default)]
+    pub options: AnalyzeParams,
+}
+
+pub struct Analyze;
+
+impl JobKind for Analyze {
+    fn name(&self) -> &'static str {
+        "traffic.analyze"
+    }
+    fn summary(&self) -> &'static str {
+        "Analyse a traffic video into a scene: background, occlusion map, PCA vehicle models (thesis §2.3.1)."
+    }
+    fn inputs(&self) -> &'static [InputSpec] {
+        &[
+            VIDEO,
+            InputSpec {
+                name: "occlusion_map",
+                kind: InputKind::Video,
+                required: false,
+            },
+        ]
+    }
+    fn validate(
+        &self,
+        params: &Value,
+        inputs: &BTreeMap<String, InputFile>,
+    ) -> Result<Value, ApiError> {
+        let p: AnalyzeJobParams = parse_params(params)?;
+        p.options
+            .validate()
+            .map_err(|e| problem(e, "params.options"))?;
+        if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
+            vsynth_traffic::annotation::validate_annotations(
+                &p.vehicles,
+                v.width,
+                v.height,
+                v.frame_count,
+            )
+            .map_err(|e| problem(e, "params.vehicles"))?;
+            if let Some(o) = inputs.get("occlusion_map").and_then(|i| i.video.as_ref()) {
+                if (o.width, o.height) != (v.width, v.height) {
+                    return Err(ApiError::validation(
+                        "inputs.occlusion_map",
+                        format!(
+                            "the occlusion map is {}x{}, the video {}x{}",
+                            o.width, o.height, v.width, v.height
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(serde_json::to_value(p).unwrap_or_default())
+    }
+    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
+        let p: AnalyzeJobParams = ctx.params()?;
+        let mut src = ctx.open_video("video")?;
+        let scene = if ctx.inputs.contains_key("occlusion_map") {
+            let mut occ_src = ctx.open_video("occlusion_map")?;
+            let occ_img = image::DynamicImage::ImageRgb8(occ_src.frame(0)?).to_luma8();
+            let bg = vsynth_core::background::temporal_median(
+                src.as_mut(),
+                &p.options.background,
+                ctx.progress,
+            )?;
+            let mut probe_scene = analyze_with_background(
+                src.as_mut(),
+                &bg,
+                None,
+                &p.vehicles,
+                &p.options,
+                ctx.progress,
+            )
+            .map_err(failure)?;
+            probe_scene.set_occlusion_map(&occ_img).map_err(failure)?;
+            let occ = probe_scene.occlusion_map().map_err(failure)?;
+            analyze_with_background(
+                src.as_mut(),
+                &bg,
+                Some(occ),
+                &p.vehicles,
+                &p.options,
+                ctx.progress,
+            )
+            .map_err(failure)?
+        } else {
+            analyze(src.as_mut(), &p.vehicles, &p.options, ctx.progress).map_err(failure)?
+        };
+        store_scene(ctx, &scene)
+    }
+}
+
+/// Stage a scene and its viewable parts as the outputs of an analysis job.
+fn store_scene(ctx: &mut JobContext, scene: &Scene) -> Result<(), JobFailure> {
+    let bytes = scene.to_bytes().map_err(failure)?;
+    let path = ctx.output_path("scene.bin");
+    std::fs::write(&path, bytes)?;
+    ctx.add_output("scene", SCENE_MEDIA_TYPE, &path, None);
+    let bg = scene.background().map_err(failure)?;
+    ctx.add_png_output("background", &bg)?;
+    let occ_path = ctx.output_path("occlusion_map.png");
+    std::fs::write(&occ_path, &scene.occlusion_png)?;
+    let occ_info = video::VideoInfo {
+        width: scene.width,
+        height: scene.height,
+        frame_count: 1,
+        fps: 25.0,
+        container: "png".into(),
+        codec: None,
+    };
+    ctx.add_output("occlusion_map", "image/png", &occ_path, Some(occ_info));
+    ctx.add_json_output("summary", &scene_summary(scene))?;
+    Ok(())
+}
+
+/// What `/v1/traffic/scenes/{id}` shows.
+pub fn scene_summary(scene: &Scene) -> Value {
+    let vehicles: Vec<Value> = scene
+        .vehicles
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            serde_json::json!({
+                "index": i, "id": v.id, "lane": v.lane,
+                "first_frame": v.first_frame, "last_frame": v.last_frame,
+                "sprite_width": v.sprite_width, "sprite_height": v.sprite_height,
+                "components": v.eigenvalues.len(),
+                "observed_frames": v.observed.iter().filter(|o| **o).count(),
+                "extrapolated_frames": v.observed.iter().filter(|o| !**o).count(),
+                "recon_psnr_db": v.recon_psnr_db,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "width": scene.width, "height": scene.height, "fps": scene.fps, "frame_count": scene.frame_count,
+        "vehicles": vehicles, "stats": scene.stats,
+    })
+}
+
+/// Params of `traffic.synthesize`: a preset or an explicit scenario.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SynthesizeJobParams {
+    /// `normal`, `jam`, `sudden_stop` or `reverse`; builds the scenario from the scene.
+    #[serde(default)]
+    pub preset: Option<String>,
+    #[serde(default)]
+    pub preset_options: PresetParams,
+    /// An explicit scenario (instead of a preset).
+    #[serde(default)]
+    pub scenario: Option<Scenario>,
+    #[serde(default)]
+    pub options: SynthParams,
+}
+
+pub struct Synthesize;
+
+impl JobKind for Synthesize {
+    fn name(&self) -> &'static str {
+        "traffic.synthesize"
+    }
+    fn summary(&self) -> &'static str {
+        "Render a traffic scenario (preset or explicit) from an analysed scene, with exact ground truth (thesis §2.3.2)."
+    }
+    fn inputs(&self) -> &'static [InputSpec] {
+        &[InputSpec {
+            name: "scene",
+            kind: InputKind::JobOutput {
+                kind: "traffic.analyze",
+                output: "scene",
+            },
+            required: true,
+        }]
+    }
+    fn validate(
+        &self,
+        params: &Value,
+        inputs: &BTreeMap<String, InputFile>,
+    ) -> Result<Value, ApiError> {
+        let p: SynthesizeJobParams = parse_params(params)?;
+        if let (Some(s), Some(input)) = (&p.scenario, inputs.get("scene")) {
+            // Check vehicle names and profiles against the scene now, so the client gets a 422.
+            if let Ok(bytes) = std::fs::read(&input.path) {
+                let scene = Scene::from_bytes(&bytes).map_err(ApiError::internal)?;
+                s.validate(&scene)
+                    .map_err(|e| problem(e, "params.scenario.instances"))?;
+            }
+        }
+        match (&p.preset, &p.scenario) {
+            (Some(name), None) => {
+                if !vsynth_traffic::scenario::PRESETS.contains(&name.as_str()) {
+                    return Err(ApiError::validation(
+                        "params.preset",
+                        format!(
+                            "unknown preset `{name}`; presets: {:?}",
+                            vsynth_traffic::scenario::PRESETS
+                        ),
+                    ));
+                }
+            }
+            (None, Some(s)) => {
+                if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= 3600.0) {
+                    return Err(ApiError::validation(
+                        "params.scenario.duration_s",
+                        format!("duration_s must be in (0, 3600], got {}", s.duration_s),
+                    ));
+                }
+            }
+            _ => {
+                return Err(ApiError::validation(
+                    "params",
+                    "give exactly one of `preset` or `scenario`",
+                ))
+            }
+        }
+        Ok(serde_json::to_value(p).unwrap_or_default())
+    }
+    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
+        let p: SynthesizeJobParams = ctx.params()?;
+        let bytes = std::fs::read(&ctx.input("scene")?.path)?;
+        let scene = Scene::from_bytes(&bytes).map_err(failure)?;
+        let scenario = match (&p.preset, p.scenario) {
+            (Some(name), _) => preset(&scene, name, &p.preset_options).map_err(failure)?,
+            (None, Some(s)) => s,
+            (None, None) => return Err(JobFailure::invalid("params", "no scenario")),
+        };
+        scenario.validate(&scene).map_err(failure)?;
+        let path = ctx.output_path("video.y4m");
+        let mut writer = video::create_writer(
+            &path,
+            OutputFormat::Y4m,
+            scene.width,
+            scene.height,
+            scenario.fps,
+            &ctx.media,
+        )?;
+        let mut truth = Vec::new();
+        let summary = vsynth_traffic::synthesize(
+            &scene,
+            &scenario,
+            &p.options,
+            ctx.progress,
+            |_, frame, t| {
+                writer
+                    .push(frame)
+                    .map_err(|e| TrafficError::Sink(e.to_string()))?;
+                truth.push(t.clone());
+                Ok(())
+            },
+        )
+        .map_err(failure)?;
+        writer.finish()?;
+        let info = video::VideoInfo {
+            width: scene.width,
+            height: scene.height,
+            frame_count: summary.frames,
+            fps: scenario.fps,
+            container: "y4m".into(),
+            codec: None,
+        };
+        ctx.add_output("video", OutputFormat::Y4m.media_type(), &path, Some(info));
+        let mot = ctx.output_path("ground_truth_mot.csv");
+        std::fs::write(&mot, export_mot(&truth))?;
+        ctx.add_output("ground_truth_mot", "text/csv", &mot, None);
+        ctx.add_json_output("ground_truth_coco", &export_coco(&truth))?;
+        ctx.add_json_output(
+            "ground_truth",
+            &serde_json::to_value(&truth).map_err(|e| JobFailure::Internal(e.to_string()))?,
+        )?;
+        ctx.add_json_output(
+            "summary",
+            &serde_json::json!({"summary": summary, "scenario": scenario}),
+        )?;
+        Ok(())
+    }
+}

@@ -1,0 +1,249 @@
+//! Traffic synthesis through the API: propose → analyze → synthesize, on the
+//! procedural scene (exact truth) and on real footage from ../shared/data.
+
+mod common;
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use common::*;
+use serde_json::{json, Value};
+use vsynth_core::video::{MemorySource, OutputFormat};
+
+async fn run_ok(t: &TestServer, body: Value, timeout_s: u64) -> Value {
+    let (s, job) = t.submit(body).await;
+    assert_eq!(s, 202, "{job}");
+    let job = t
+        .wait_done(job["id"].as_str().unwrap(), Duration::from_secs(timeout_s))
+        .await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    job
+}
+
+fn output_url(job: &Value, name: &str) -> String {
+    job["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["name"] == name)
+        .unwrap_or_else(|| panic!("no output {name} in {job}"))["url"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+#[tokio::test]
+async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_truth() {
+    let t = TestServer::start();
+    let clip = vsynth_traffic::procedural::procedural_clip(320, 240, 3, 90, 5);
+    let mut src = MemorySource::new(clip.frames.clone(), 30.0).unwrap();
+    let zip = t.dir.path().join("road.zip");
+    write_video(&mut src, &zip, OutputFormat::Zip);
+    let asset = t.upload_ok(&zip, "application/zip").await;
+    let aid = asset["id"].as_str().unwrap();
+
+    // Proposals find vehicles on their own.
+    let job = run_ok(
+        &t,
+        json!({"kind": "traffic.propose", "inputs": {"video": aid}}),
+        300,
+    )
+    .await;
+    let props: Value = t
+        .get(&output_url(&job, "proposals"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let n = props["vehicles"].as_array().unwrap().len();
+    assert!(n >= 1, "no proposals: {props}");
+
+    // Bad annotations are a 422 naming the vehicle and field; nothing is queued.
+    let mut bad = serde_json::to_value(&clip.annotations).unwrap();
+    bad[0]["keyframes"][1]["frame"] = bad[0]["keyframes"][0]["frame"].clone();
+    let (s, b) = t.submit(json!({"kind": "traffic.analyze", "inputs": {"video": aid}, "params": {"vehicles": bad}})).await;
+    assert_eq!(s, 422, "{b}");
+    assert!(
+        b["field"].as_str().unwrap().starts_with("params.vehicles"),
+        "{b}"
+    );
+
+    // Analysis with the exact annotations.
+    let vehicles = serde_json::to_value(&clip.annotations).unwrap();
+    let analysis = run_ok(
+        &t,
+        json!({"kind": "traffic.analyze", "inputs": {"video": aid}, "params": {"vehicles": vehicles}}),
+        600,
+    )
+    .await;
+    let sid = analysis["id"].as_str().unwrap();
+    let scene: Value = t
+        .get(&format!("/v1/traffic/scenes/{sid}"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(scene["vehicles"].as_array().unwrap().len(), 3, "{scene}");
+    for v in scene["vehicles"].as_array().unwrap() {
+        assert!(v["recon_psnr_db"].as_f64().unwrap() > 30.0, "{v}");
+    }
+    let r = t
+        .get(&format!("/v1/traffic/scenes/{sid}/vehicles/0/preview?t=40"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-type"], "image/png");
+    let r = t
+        .get(&format!("/v1/traffic/scenes/{sid}/vehicles/99"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
+
+    // A scenario naming an unknown vehicle is refused at submission.
+    let (s, b) = t
+        .submit(json!({"kind": "traffic.synthesize", "inputs": {"scene": sid}, "params": {"scenario": {
+            "duration_s": 2.0, "fps": 30.0, "instances": [{"vehicle": "no-such-car", "entry_s": 0.0}]}}}))
+        .await;
+    assert_eq!(s, 422, "{b}");
+    let (s, _) = t.submit(json!({"kind": "traffic.synthesize", "inputs": {"scene": sid}, "params": {"preset": "crash"}})).await;
+    assert_eq!(s, 422);
+
+    for preset in ["sudden_stop", "jam", "reverse"] {
+        let job = run_ok(
+            &t,
+            json!({"kind": "traffic.synthesize", "inputs": {"scene": sid},
+                   "params": {"preset": preset, "preset_options": {"duration_s": 3.0, "seed": 7}}}),
+            600,
+        )
+        .await;
+        let video = job["outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|o| o["name"] == "video")
+            .unwrap()
+            .clone();
+        assert_eq!(video["video"]["width"], 320);
+        assert!(
+            video["video"]["frame_count"].as_u64().unwrap() >= 60,
+            "{video}"
+        );
+        let f = t
+            .get(&format!("{}/frames/10", video["url"].as_str().unwrap()))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(f.status(), 200);
+        let mot = t
+            .get(&output_url(&job, "ground_truth_mot"))
+            .send()
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap();
+        assert!(mot.lines().count() > 10, "{preset}: {mot}");
+        let coco: Value = t
+            .get(&output_url(&job, "ground_truth_coco"))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert!(
+            !coco["annotations"].as_array().unwrap().is_empty(),
+            "{preset}"
+        );
+    }
+}
+
+fn shared_data() -> Option<PathBuf> {
+    let rel = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    [rel, PathBuf::from("/work/shared/data")]
+        .into_iter()
+        .find(|p| p.join("video/traffic_overpass.avi").is_file())
+}
+
+#[tokio::test]
+async fn real_traffic_footage_runs_propose_analyze_and_all_presets() {
+    let Some(data) = shared_data() else {
+        eprintln!("notice: ../shared/data is absent; skipping the real-footage traffic test");
+        return;
+    };
+    if !ffmpeg_available() {
+        return;
+    }
+    let t = TestServer::start();
+    let asset = t
+        .upload_ok(&data.join("video/traffic_overpass.avi"), "video/x-msvideo")
+        .await;
+    assert_eq!(asset["video"]["width"], 320);
+    let aid = asset["id"].as_str().unwrap();
+    let job = run_ok(
+        &t,
+        json!({"kind": "traffic.propose", "inputs": {"video": aid}}),
+        900,
+    )
+    .await;
+    let props: Value = t
+        .get(&output_url(&job, "proposals"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let vehicles: Vec<Value> = props["vehicles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .take(4)
+        .cloned()
+        .collect();
+    eprintln!(
+        "real footage: {} proposals",
+        props["vehicles"].as_array().unwrap().len()
+    );
+    assert!(!vehicles.is_empty(), "no proposals on real footage");
+    let analysis = run_ok(
+        &t,
+        json!({"kind": "traffic.analyze", "inputs": {"video": aid}, "params": {"vehicles": vehicles}}),
+        900,
+    )
+    .await;
+    let sid = analysis["id"].as_str().unwrap();
+    let scene: Value = t
+        .get(&format!("/v1/traffic/scenes/{sid}"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    eprintln!("real footage scene: {}", scene["stats"]);
+    for preset in ["jam", "sudden_stop", "reverse"] {
+        let job = run_ok(
+            &t,
+            json!({"kind": "traffic.synthesize", "inputs": {"scene": sid},
+                   "params": {"preset": preset, "preset_options": {"duration_s": 2.0}}}),
+            900,
+        )
+        .await;
+        let mot = t
+            .get(&output_url(&job, "ground_truth_mot"))
+            .send()
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap();
+        assert!(!mot.is_empty(), "{preset}");
+    }
+}
