@@ -21,7 +21,7 @@ fn main() -> Result<(), vsynth_traffic::TrafficError> {
         &vsynth_core::NoProgress,
     )?;
     let t = std::time::Instant::now();
-    let (fps, vis) = vsynth_traffic::bench::render_speed(&scene, v, f as u64)?;
+    let (fps, vis) = vsynth_traffic::bench::render_speed(&scene, v, f as u64, 0.15)?;
     println!(
         "{fps:.1} fps, {vis} visible, {:.2}s; sprite sizes {:?}",
         t.elapsed().as_secs_f64(),

@@ -128,11 +128,14 @@ pub fn extrapolation_psnr(scene: &Scene, params: &AnalyzeParams) -> Result<f64, 
     Ok(psnr(se / n.max(1) as f64))
 }
 
-/// Render `frames` frames with `vehicles` instances spread along every lane; returns frames per second.
+/// Render `frames` frames with `vehicles` instances spread along every lane, all driving at
+/// speed `factor`; returns frames per second and the vehicles visible in the middle frame.
+/// (Slow vehicles reuse cached reconstructions; at factor ≥ 1 every frame needs new ones.)
 pub fn render_speed(
     scene: &Scene,
     vehicles: usize,
     frames: u64,
+    factor: f64,
 ) -> Result<(f64, usize), TrafficError> {
     let lanes = scene.road.lanes.max(1);
     let per_lane = vehicles.div_ceil(lanes);
@@ -148,8 +151,9 @@ pub fn render_speed(
         instances.push(VehicleInstance {
             vehicle: m.id.clone(),
             entry_s: 0.0,
-            profile: SpeedProfile::constant(0.3),
-            start_fraction: ((i / lanes) as f64 + 0.5) / (per_lane as f64 + 0.5) * 0.9,
+            profile: SpeedProfile::constant(factor),
+            // Spread along the visible part of each lane (the models start just below the bridge).
+            start_fraction: 0.05 + ((i / lanes) as f64 + 0.5) / per_lane as f64 * 0.65,
         });
     }
     let fps = scene.fps;
@@ -312,15 +316,15 @@ pub fn bench_metrics_with(
         &params,
         &NoProgress,
     )?;
-    let (fps, visible) = render_speed(&bscene, rv, rf)?;
-    out.insert(
-        if quick {
-            "render_fps_360p_10_vehicles".into()
-        } else {
-            "render_fps_720p_20_vehicles".into()
-        },
-        fps,
-    );
+    let (fps, visible) = render_speed(&bscene, rv, rf, 0.15)?;
+    let (fps_full, _) = render_speed(&bscene, rv, rf.min(40), 1.0)?;
+    let key = if quick {
+        "render_fps_360p_10_vehicles"
+    } else {
+        "render_fps_720p_20_vehicles"
+    };
+    out.insert(key.into(), fps);
+    out.insert(format!("{key}_at_full_speed"), fps_full);
     out.insert("render_vehicles_visible".into(), visible as f64);
     out.insert("render_threads".into(), rayon::current_num_threads() as f64);
     Ok(out)
