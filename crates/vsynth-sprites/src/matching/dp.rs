@@ -756,6 +756,44 @@ mod tests {
     }
 
     #[test]
+    fn pruned_mode_handles_asymmetric_transition_costs() {
+        let src: Vec<f32> = (0..50).map(|j| (j as f32 * 0.25).sin() * 4.0).collect();
+        let tgt: Vec<f32> = (0..30).map(|i| (i as f32 * 0.3).cos() * 4.0).collect();
+        let (mc, mut sc) = problem(&src, &tgt);
+        // Make C(S_j, S_k) asymmetric: moving backwards costs extra.
+        for j in 0..50 {
+            for k in 0..50 {
+                if k > j {
+                    sc.data[j * 50 + k] += 0.05;
+                }
+            }
+        }
+        let p = DpProblem {
+            match_cost: &mc,
+            source_cost: &sc,
+            locks: &[],
+            rules: None,
+        };
+        let e = solve(&p, &DpParams::default(), &NoProgress).unwrap();
+        let pr = solve(
+            &p,
+            &DpParams {
+                mode: DpMode::Pruned { candidates: 10 },
+                ..DpParams::default()
+            },
+            &NoProgress,
+        )
+        .unwrap();
+        assert!((pr.total_cost - path_cost(&p, &DpParams::default(), &pr.chosen)).abs() < 1e-3);
+        assert!(
+            pr.total_cost <= e.total_cost * 1.1 + 1e-3,
+            "{} vs {}",
+            pr.total_cost,
+            e.total_cost
+        );
+    }
+
+    #[test]
     fn penalties_remove_freezes_and_stutter() {
         // A target that holds still while the source offers near-identical frames.
         let src: Vec<f32> = (0..30).map(|j| (j % 10) as f32 * 0.05).collect();
