@@ -41,7 +41,7 @@ pub enum Command {
         #[arg(long, default_value = "./demo-out")]
         out: PathBuf,
     },
-    /// Measure a benchmark suite: media, service.
+    /// Measure a benchmark suite: media, service, traffic, sprites.
     Bench {
         suite: String,
         /// Print one JSON object {"suite": ..., "metrics": {...}}.

@@ -11,7 +11,22 @@ pub async fn run(suite: &str, quick: bool) -> BenchResult {
     match suite {
         "media" => tokio::task::spawn_blocking(move || media(quick)).await?,
         "service" => service::run(quick).await,
-        other => Err(format!("unknown bench suite `{other}`; suites: media, service").into()),
+        "traffic" => {
+            tokio::task::spawn_blocking(move || {
+                vsynth_traffic::bench_metrics(quick).map_err(Into::into)
+            })
+            .await?
+        }
+        "sprites" => {
+            tokio::task::spawn_blocking(move || {
+                vsynth_sprites::bench_metrics(quick).map_err(Into::into)
+            })
+            .await?
+        }
+        other => Err(format!(
+            "unknown bench suite `{other}`; suites: media, service, traffic, sprites"
+        )
+        .into()),
     }
 }
 

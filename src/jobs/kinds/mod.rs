@@ -2,6 +2,7 @@
 
 mod background;
 mod media;
+mod sprites;
 pub mod traffic;
 
 use std::sync::Arc;
@@ -13,6 +14,9 @@ pub fn all() -> Vec<Arc<dyn JobKind>> {
         Arc::new(media::Probe),
         Arc::new(media::Transcode),
         Arc::new(background::Median),
+        Arc::new(sprites::Import),
+        Arc::new(sprites::Track),
+        Arc::new(sprites::Animate),
         Arc::new(traffic::Propose),
         Arc::new(traffic::Analyze),
         Arc::new(traffic::Synthesize),

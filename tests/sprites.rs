@@ -1,0 +1,184 @@
+//! Articulated video sprites through the API: track a skeleton, import motion
+//! capture, animate by skeleton matching.
+
+mod common;
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use common::*;
+use serde_json::{json, Value};
+use vsynth_core::video::{MemorySource, OutputFormat};
+use vsynth_scenes::puppet::{clip, Motion};
+
+async fn run_ok(t: &TestServer, body: Value) -> Value {
+    let (s, job) = t.submit(body).await;
+    assert_eq!(s, 202, "{job}");
+    let job = t
+        .wait_done(job["id"].as_str().unwrap(), Duration::from_secs(600))
+        .await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    job
+}
+
+async fn output(t: &TestServer, job: &Value, name: &str) -> reqwest::Response {
+    let url = job["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["name"] == name)
+        .unwrap()["url"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    t.get(&url).send().await.unwrap()
+}
+
+fn sequence(poses: &[[[f32; 2]; 21]], fps: f64) -> Value {
+    let frames: Vec<Value> = poses
+        .iter()
+        .map(|p| json!({"joints": p.to_vec()}))
+        .collect();
+    json!({"topology": "human21", "fps": fps, "frames": frames})
+}
+
+#[tokio::test]
+async fn a_puppet_is_tracked_and_animated_into_a_new_motion() {
+    let t = TestServer::start();
+    let (frames, poses) = clip(Motion::JumpingJacks, 48, 320, 240, 24.0);
+    let mut src = MemorySource::new(frames, 24.0).unwrap();
+    let zip = t.dir.path().join("puppet.zip");
+    write_video(&mut src, &zip, OutputFormat::Zip);
+    let asset = t.upload_ok(&zip, "application/zip").await;
+    let aid = asset["id"].as_str().unwrap();
+
+    // Tracking from the exact first-frame joints stays close to the truth.
+    let job = run_ok(&t, json!({"kind": "sprites.track", "inputs": {"video": aid}, "params": {"initial": poses[0].to_vec()}})).await;
+    let tracked: Value = output(&t, &job, "skeletons").await.json().await.unwrap();
+    let tf = tracked["frames"].as_array().unwrap();
+    assert_eq!(tf.len(), 48);
+    let mut err = 0.0;
+    let mut n = 0.0;
+    for (f, pose) in tf.iter().zip(&poses) {
+        for (j, truth) in pose.iter().enumerate() {
+            if let Some(p) = f["joints"][j].as_array() {
+                let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+                err += ((x - truth[0] as f64).powi(2) + (y - truth[1] as f64).powi(2)).sqrt();
+                n += 1.0;
+            }
+        }
+    }
+    let epe = err / n;
+    eprintln!("puppet tracking EPE through the API: {epe:.2} px");
+    assert!(epe < 4.0, "mean end-point error {epe}");
+    let preview = job["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["name"] == "preview")
+        .unwrap()
+        .clone();
+    assert_eq!(preview["video"]["frame_count"], 48);
+
+    // Animate: the jumping-jack source performs a waving target.
+    let (_, target) = clip(Motion::Wave, 30, 320, 240, 24.0);
+    let body = json!({"kind": "sprites.animate", "inputs": {"video": aid},
+        "params": {"source_skeletons": sequence(&poses, 24.0), "target_skeletons": sequence(&target, 24.0)}});
+    let job = run_ok(&t, body).await;
+    let order: Value = output(&t, &job, "frame_order").await.json().await.unwrap();
+    let chosen = order["frames"].as_array().unwrap();
+    assert_eq!(chosen.len(), 30);
+    assert!(chosen.iter().all(|f| f["source"].as_u64().unwrap() < 48));
+    let plot = output(&t, &job, "plot").await;
+    assert_eq!(plot.headers()["content-type"], "image/png");
+    let video = job["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["name"] == "video")
+        .unwrap()
+        .clone();
+    assert_eq!(video["video"]["frame_count"], 30);
+
+    // Bad skeletons: a wrong joint count and out-of-frame joints are 422s naming the frame.
+    let mut bad = sequence(&poses, 24.0);
+    bad["frames"][3]["joints"].as_array_mut().unwrap().pop();
+    let (s, b) = t
+        .submit(json!({"kind": "sprites.animate", "inputs": {"video": aid},
+            "params": {"source_skeletons": bad, "target_skeletons": sequence(&target, 24.0)}}))
+        .await;
+    assert_eq!(s, 422, "{b}");
+    assert!(b["detail"].as_str().unwrap().contains("frame 3"), "{b}");
+    let mut far = sequence(&poses, 24.0);
+    far["frames"][5]["joints"][7] = json!([5000.0, 10.0]);
+    let (s, b) = t
+        .submit(json!({"kind": "sprites.animate", "inputs": {"video": aid},
+            "params": {"source_skeletons": far, "target_skeletons": sequence(&target, 24.0)}}))
+        .await;
+    assert_eq!(s, 422, "{b}");
+    assert!(
+        b["field"].as_str().unwrap().contains("frames[5].joints[7]"),
+        "{b}"
+    );
+    let (s, b) = t
+        .submit(json!({"kind": "sprites.animate", "inputs": {"video": aid},
+            "params": {"source_skeletons": sequence(&poses, 24.0), "target_skeletons": {"topology": "human21", "fps": 24.0, "frames": []}}}))
+        .await;
+    assert_eq!(s, 422, "{b}");
+    let (s, b) = t.submit(json!({"kind": "sprites.track", "inputs": {"video": aid}, "params": {"initial": [[1.0, 2.0]]}})).await;
+    assert_eq!(s, 422, "{b}");
+}
+
+fn shared_data() -> Option<PathBuf> {
+    let rel = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    [rel, PathBuf::from("/work/shared/data")]
+        .into_iter()
+        .find(|p| p.join("mocap").is_dir())
+}
+
+#[tokio::test]
+async fn real_motion_capture_imports_through_the_api() {
+    let Some(data) = shared_data() else {
+        eprintln!("notice: ../shared/data is absent; skipping the motion-capture import test");
+        return;
+    };
+    let t = TestServer::start();
+    let bvh = t
+        .upload_ok(&data.join("mocap/cmu_131_01_walk.bvh"), "text/plain")
+        .await;
+    assert_eq!(bvh["kind"], "document");
+    let job = run_ok(&t, json!({"kind": "skeleton.import", "inputs": {"file": bvh["id"]}, "params": {"format": "bvh"}})).await;
+    let seq: Value = output(&t, &job, "skeletons").await.json().await.unwrap();
+    assert_eq!(seq["frames"].as_array().unwrap().len(), 994);
+    assert_eq!(seq["frames"][0]["joints"].as_array().unwrap().len(), 21);
+
+    let amc = t
+        .upload_ok(&data.join("mocap/cmu_02_01_walk.amc"), "text/plain")
+        .await;
+    let asf = t
+        .upload_ok(&data.join("mocap/cmu_12.asf"), "text/plain")
+        .await;
+    let (s, b) = t.submit(json!({"kind": "skeleton.import", "inputs": {"file": amc["id"]}, "params": {"format": "amc"}})).await;
+    assert_eq!((s, b["field"].as_str()), (422, Some("inputs.asf")), "{b}");
+    let job = run_ok(&t, json!({"kind": "skeleton.import", "inputs": {"file": amc["id"], "asf": asf["id"]}, "params": {"format": "amc"}})).await;
+    let seq: Value = output(&t, &job, "skeletons").await.json().await.unwrap();
+    assert_eq!(seq["frames"].as_array().unwrap().len(), 343);
+
+    // A BVH parsed as AMC... or garbage: the job fails with a clear reason.
+    let junk = t.dir.path().join("junk.bvh");
+    std::fs::write(&junk, "HIERARCHY\nROOT Hips\n{\n").unwrap();
+    let junk = t.upload_ok(&junk, "text/plain").await;
+    let (_, job) = t.submit(json!({"kind": "skeleton.import", "inputs": {"file": junk["id"]}, "params": {"format": "bvh"}})).await;
+    let job = t
+        .wait_done(job["id"].as_str().unwrap(), Duration::from_secs(60))
+        .await;
+    assert_eq!(job["status"], "failed");
+    assert!(
+        job["error"]["detail"]
+            .as_str()
+            .unwrap()
+            .to_lowercase()
+            .contains("bvh"),
+        "{job}"
+    );
+}
