@@ -55,7 +55,65 @@ pub fn run(out: &Path) -> DemoResult {
         workers,
         false,
     )?;
+
+    traffic(out, workers, &limits)?;
+    sprites(out, workers, &limits)?;
     println!("demo outputs are in {}", out.display());
+    Ok(())
+}
+
+/// Traffic (thesis ch. 2): analyse a procedural road clip with exact annotations, render `sudden_stop`.
+fn traffic(out: &Path, workers: usize, limits: &MediaLimits) -> DemoResult {
+    println!("== traffic: procedural road, 3 annotated vehicles");
+    let clip = vsynth_traffic::procedural::procedural_clip(320, 240, 3, 90, 5);
+    let mut src = vsynth_core::video::MemorySource::new(clip.frames.clone(), 30.0)?;
+    let input = out.join("road.y4m");
+    write_y4m(&mut src, &input, limits)?;
+    let analysis = out.join("traffic-analyze");
+    crate::local::run_job(
+        "traffic.analyze",
+        BTreeMap::from([("video".to_string(), input)]),
+        &serde_json::json!({"vehicles": clip.annotations}),
+        &analysis,
+        workers,
+        false,
+    )?;
+    println!("-- traffic.synthesize sudden_stop");
+    crate::local::run_job(
+        "traffic.synthesize",
+        BTreeMap::from([("scene".to_string(), analysis.join("scene.bin"))]),
+        &serde_json::json!({"preset": "sudden_stop", "preset_options": {"duration_s": 4.0}}),
+        &out.join("traffic-sudden-stop"),
+        workers,
+        false,
+    )?;
+    Ok(())
+}
+
+/// Articulated sprites (thesis §3.3): a jumping-jack puppet performs a waving motion.
+fn sprites(out: &Path, workers: usize, limits: &MediaLimits) -> DemoResult {
+    use vsynth_scenes::puppet::{clip, Motion};
+    println!("== sprites: a jumping-jack puppet animated into a wave");
+    let (frames, source) = clip(Motion::JumpingJacks, 72, 320, 240, 24.0);
+    let (_, target) = clip(Motion::Wave, 48, 320, 240, 24.0);
+    let mut src = vsynth_core::video::MemorySource::new(frames, 24.0)?;
+    let input = out.join("puppet.y4m");
+    write_y4m(&mut src, &input, limits)?;
+    let seq = |poses: &[vsynth_scenes::puppet::Pose]| {
+        let frames: Vec<_> = poses
+            .iter()
+            .map(|p| serde_json::json!({"joints": p.to_vec()}))
+            .collect();
+        serde_json::json!({"topology": "human21", "fps": 24.0, "frames": frames})
+    };
+    crate::local::run_job(
+        "sprites.animate",
+        BTreeMap::from([("video".to_string(), input)]),
+        &serde_json::json!({"source_skeletons": seq(&source), "target_skeletons": seq(&target)}),
+        &out.join("sprites-animate"),
+        workers,
+        false,
+    )?;
     Ok(())
 }
 
