@@ -42,7 +42,11 @@ pub enum CoreError {
 
 impl CoreError {
     /// Shorthand for [`CoreError::InvalidInput`].
-    pub fn invalid(field: impl Into<String>, expected: impl Into<String>, got: impl ToString) -> Self {
+    pub fn invalid(
+        field: impl Into<String>,
+        expected: impl Into<String>,
+        got: impl ToString,
+    ) -> Self {
         CoreError::InvalidInput {
             field: field.into(),
             expected: expected.into(),

@@ -55,7 +55,10 @@ mod tests {
     #[test]
     fn gaussian_blur_preserves_constant_images_and_mass_of_an_impulse() {
         let c = Plane::new(9, 7, 0.5);
-        assert!(gaussian_blur(&c, 1.5).data.iter().all(|v| (v - 0.5).abs() < 1e-5));
+        assert!(gaussian_blur(&c, 1.5)
+            .data
+            .iter()
+            .all(|v| (v - 0.5).abs() < 1e-5));
         let mut imp = Plane::new(21, 21, 0.0);
         imp.set(10, 10, 1.0);
         let b = gaussian_blur(&imp, 1.0);

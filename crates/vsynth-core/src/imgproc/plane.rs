@@ -85,7 +85,11 @@ impl Plane {
 /// Split an RGB frame into three planes scaled to 0..1.
 pub fn planes_from_rgb(frame: &Frame) -> [Plane; 3] {
     let (w, h) = (frame.width() as usize, frame.height() as usize);
-    let mut out = [Plane::new(w, h, 0.0), Plane::new(w, h, 0.0), Plane::new(w, h, 0.0)];
+    let mut out = [
+        Plane::new(w, h, 0.0),
+        Plane::new(w, h, 0.0),
+        Plane::new(w, h, 0.0),
+    ];
     for (i, p) in frame.pixels().enumerate() {
         for c in 0..3 {
             out[c].data[i] = p[c] as f32 / 255.0;
