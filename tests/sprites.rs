@@ -11,29 +11,6 @@ use serde_json::{json, Value};
 use vsynth_core::video::{MemorySource, OutputFormat};
 use vsynth_scenes::puppet::{clip, Motion};
 
-async fn run_ok(t: &TestServer, body: Value) -> Value {
-    let (s, job) = t.submit(body).await;
-    assert_eq!(s, 202, "{job}");
-    let job = t
-        .wait_done(job["id"].as_str().unwrap(), Duration::from_secs(600))
-        .await;
-    assert_eq!(job["status"], "succeeded", "{job}");
-    job
-}
-
-async fn output(t: &TestServer, job: &Value, name: &str) -> reqwest::Response {
-    let url = job["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|o| o["name"] == name)
-        .unwrap()["url"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    t.get(&url).send().await.unwrap()
-}
-
 fn sequence(poses: &[[[f32; 2]; 21]], fps: f64) -> Value {
     let frames: Vec<Value> = poses
         .iter()
@@ -53,8 +30,8 @@ async fn a_puppet_is_tracked_and_animated_into_a_new_motion() {
     let aid = asset["id"].as_str().unwrap();
 
     // Tracking from the exact first-frame joints stays close to the truth.
-    let job = run_ok(&t, json!({"kind": "sprites.track", "inputs": {"video": aid}, "params": {"initial": poses[0].to_vec()}})).await;
-    let tracked: Value = output(&t, &job, "skeletons").await.json().await.unwrap();
+    let job = t.run_ok(json!({"kind": "sprites.track", "inputs": {"video": aid}, "params": {"initial": poses[0].to_vec()}}), Duration::from_secs(600)).await;
+    let tracked: Value = t.output(&job, "skeletons").await.json().await.unwrap();
     let tf = tracked["frames"].as_array().unwrap();
     assert_eq!(tf.len(), 48);
     let mut err = 0.0;
@@ -84,12 +61,12 @@ async fn a_puppet_is_tracked_and_animated_into_a_new_motion() {
     let (_, target) = clip(Motion::Wave, 30, 320, 240, 24.0);
     let body = json!({"kind": "sprites.animate", "inputs": {"video": aid},
         "params": {"source_skeletons": sequence(&poses, 24.0), "target_skeletons": sequence(&target, 24.0)}});
-    let job = run_ok(&t, body).await;
-    let order: Value = output(&t, &job, "frame_order").await.json().await.unwrap();
+    let job = t.run_ok(body, Duration::from_secs(600)).await;
+    let order: Value = t.output(&job, "frame_order").await.json().await.unwrap();
     let chosen = order["frames"].as_array().unwrap();
     assert_eq!(chosen.len(), 30);
     assert!(chosen.iter().all(|f| f["source"].as_u64().unwrap() < 48));
-    let plot = output(&t, &job, "plot").await;
+    let plot = t.output(&job, "plot").await;
     assert_eq!(plot.headers()["content-type"], "image/png");
     let video = job["outputs"]
         .as_array()
@@ -147,8 +124,8 @@ async fn real_motion_capture_imports_through_the_api() {
         .upload_ok(&data.join("mocap/cmu_131_01_walk.bvh"), "text/plain")
         .await;
     assert_eq!(bvh["kind"], "document");
-    let job = run_ok(&t, json!({"kind": "skeleton.import", "inputs": {"file": bvh["id"]}, "params": {"format": "bvh"}})).await;
-    let seq: Value = output(&t, &job, "skeletons").await.json().await.unwrap();
+    let job = t.run_ok(json!({"kind": "skeleton.import", "inputs": {"file": bvh["id"]}, "params": {"format": "bvh"}}), Duration::from_secs(600)).await;
+    let seq: Value = t.output(&job, "skeletons").await.json().await.unwrap();
     assert_eq!(seq["frames"].as_array().unwrap().len(), 994);
     assert_eq!(seq["frames"][0]["joints"].as_array().unwrap().len(), 21);
 
@@ -160,8 +137,8 @@ async fn real_motion_capture_imports_through_the_api() {
         .await;
     let (s, b) = t.submit(json!({"kind": "skeleton.import", "inputs": {"file": amc["id"]}, "params": {"format": "amc"}})).await;
     assert_eq!((s, b["field"].as_str()), (422, Some("inputs.asf")), "{b}");
-    let job = run_ok(&t, json!({"kind": "skeleton.import", "inputs": {"file": amc["id"], "asf": asf["id"]}, "params": {"format": "amc"}})).await;
-    let seq: Value = output(&t, &job, "skeletons").await.json().await.unwrap();
+    let job = t.run_ok(json!({"kind": "skeleton.import", "inputs": {"file": amc["id"], "asf": asf["id"]}, "params": {"format": "amc"}}), Duration::from_secs(600)).await;
+    let seq: Value = t.output(&job, "skeletons").await.json().await.unwrap();
     assert_eq!(seq["frames"].as_array().unwrap().len(), 343);
 
     // A BVH parsed as AMC... or garbage: the job fails with a clear reason.

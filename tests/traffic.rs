@@ -10,28 +10,6 @@ use common::*;
 use serde_json::{json, Value};
 use vsynth_core::video::{MemorySource, OutputFormat};
 
-async fn run_ok(t: &TestServer, body: Value, timeout_s: u64) -> Value {
-    let (s, job) = t.submit(body).await;
-    assert_eq!(s, 202, "{job}");
-    let job = t
-        .wait_done(job["id"].as_str().unwrap(), Duration::from_secs(timeout_s))
-        .await;
-    assert_eq!(job["status"], "succeeded", "{job}");
-    job
-}
-
-fn output_url(job: &Value, name: &str) -> String {
-    job["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|o| o["name"] == name)
-        .unwrap_or_else(|| panic!("no output {name} in {job}"))["url"]
-        .as_str()
-        .unwrap()
-        .to_string()
-}
-
 #[tokio::test]
 async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_truth() {
     let t = TestServer::start();
@@ -43,12 +21,12 @@ async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_t
     let aid = asset["id"].as_str().unwrap();
 
     // Proposals find vehicles on their own.
-    let job = run_ok(
-        &t,
-        json!({"kind": "traffic.propose", "inputs": {"video": aid}}),
-        300,
-    )
-    .await;
+    let job = t
+        .run_ok(
+            json!({"kind": "traffic.propose", "inputs": {"video": aid}}),
+            Duration::from_secs(300),
+        )
+        .await;
     let props: Value = t
         .get(&output_url(&job, "proposals"))
         .send()
@@ -72,11 +50,7 @@ async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_t
 
     // Analysis with the exact annotations.
     let vehicles = serde_json::to_value(&clip.annotations).unwrap();
-    let analysis = run_ok(
-        &t,
-        json!({"kind": "traffic.analyze", "inputs": {"video": aid}, "params": {"vehicles": vehicles}}),
-        600,
-    )
+    let analysis = t.run_ok(json!({"kind": "traffic.analyze", "inputs": {"video": aid}, "params": {"vehicles": vehicles}}), Duration::from_secs(600))
     .await;
     let sid = analysis["id"].as_str().unwrap();
     let scene: Value = t
@@ -115,13 +89,13 @@ async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_t
     assert_eq!(s, 422);
 
     for preset in ["sudden_stop", "jam", "reverse"] {
-        let job = run_ok(
-            &t,
-            json!({"kind": "traffic.synthesize", "inputs": {"scene": sid},
+        let job = t
+            .run_ok(
+                json!({"kind": "traffic.synthesize", "inputs": {"scene": sid},
                    "params": {"preset": preset, "preset_options": {"duration_s": 3.0, "seed": 7}}}),
-            600,
-        )
-        .await;
+                Duration::from_secs(600),
+            )
+            .await;
         let video = job["outputs"]
             .as_array()
             .unwrap()
@@ -186,12 +160,12 @@ async fn real_traffic_footage_runs_propose_analyze_and_all_presets() {
         .await;
     assert_eq!(asset["video"]["width"], 320);
     let aid = asset["id"].as_str().unwrap();
-    let job = run_ok(
-        &t,
-        json!({"kind": "traffic.propose", "inputs": {"video": aid}}),
-        900,
-    )
-    .await;
+    let job = t
+        .run_ok(
+            json!({"kind": "traffic.propose", "inputs": {"video": aid}}),
+            Duration::from_secs(900),
+        )
+        .await;
     let props: Value = t
         .get(&output_url(&job, "proposals"))
         .send()
@@ -212,11 +186,7 @@ async fn real_traffic_footage_runs_propose_analyze_and_all_presets() {
         props["vehicles"].as_array().unwrap().len()
     );
     assert!(!vehicles.is_empty(), "no proposals on real footage");
-    let analysis = run_ok(
-        &t,
-        json!({"kind": "traffic.analyze", "inputs": {"video": aid}, "params": {"vehicles": vehicles}}),
-        900,
-    )
+    let analysis = t.run_ok(json!({"kind": "traffic.analyze", "inputs": {"video": aid}, "params": {"vehicles": vehicles}}), Duration::from_secs(900))
     .await;
     let sid = analysis["id"].as_str().unwrap();
     let scene: Value = t
@@ -229,13 +199,13 @@ async fn real_traffic_footage_runs_propose_analyze_and_all_presets() {
         .unwrap();
     eprintln!("real footage scene: {}", scene["stats"]);
     for preset in ["jam", "sudden_stop", "reverse"] {
-        let job = run_ok(
-            &t,
-            json!({"kind": "traffic.synthesize", "inputs": {"scene": sid},
+        let job = t
+            .run_ok(
+                json!({"kind": "traffic.synthesize", "inputs": {"scene": sid},
                    "params": {"preset": preset, "preset_options": {"duration_s": 2.0}}}),
-            900,
-        )
-        .await;
+                Duration::from_secs(900),
+            )
+            .await;
         let mot = t
             .get(&output_url(&job, "ground_truth_mot"))
             .send()

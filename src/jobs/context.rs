@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use vsynth_core::video::{self, FrameSource, MediaLimits, VideoInfo};
+use vsynth_core::video::{self, FrameSink, FrameSource, MediaLimits, OutputFormat, VideoInfo};
 use vsynth_core::Progress;
 
 use super::JobFailure;
@@ -144,11 +144,65 @@ impl<'a> JobContext<'a> {
         Ok(())
     }
 
+    /// Start a Y4M video output `name` of `width`×`height` frames at `fps`.
+    pub fn start_video_output(
+        &self,
+        name: &str,
+        width: u32,
+        height: u32,
+        fps: f64,
+    ) -> Result<VideoOutput, JobFailure> {
+        let path = self.output_path(&format!("{name}.y4m"));
+        let writer =
+            video::create_writer(&path, OutputFormat::Y4m, width, height, fps, &self.media)?;
+        Ok(VideoOutput {
+            name: name.to_string(),
+            path,
+            writer,
+            info: VideoInfo {
+                width,
+                height,
+                frame_count: 0,
+                fps,
+                container: "y4m".into(),
+                codec: None,
+            },
+        })
+    }
+
     pub fn into_outputs(self) -> Vec<StagedOutput> {
         self.outputs
     }
 
     pub fn staging_dir(&self) -> &Path {
         &self.staging
+    }
+}
+
+/// A video output being written frame by frame (see [`JobContext::start_video_output`]).
+pub struct VideoOutput {
+    name: String,
+    path: PathBuf,
+    writer: Box<dyn FrameSink>,
+    info: VideoInfo,
+}
+
+impl VideoOutput {
+    pub fn push(&mut self, frame: &vsynth_core::Frame) -> Result<(), vsynth_core::CoreError> {
+        self.writer.push(frame)?;
+        self.info.frame_count += 1;
+        Ok(())
+    }
+
+    /// Close the file and register it as an output of `ctx`.
+    pub fn finish(self, ctx: &mut JobContext) -> Result<(), JobFailure> {
+        self.writer.finish()?;
+        ctx.add_output(
+            &self.name,
+            OutputFormat::Y4m.media_type(),
+            &self.path,
+            Some(self.info),
+        );
+        Ok(())
     }
 }

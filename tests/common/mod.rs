@@ -112,6 +112,23 @@ impl TestServer {
         }
     }
 
+    /// Submit a job, wait for it, and insist that it succeeded.
+    pub async fn run_ok(&self, body: Value, timeout: Duration) -> Value {
+        let (s, job) = self.submit(body).await;
+        assert_eq!(s, 202, "{job}");
+        let job = self.wait_done(job["id"].as_str().unwrap(), timeout).await;
+        assert_eq!(job["status"], "succeeded", "{job}");
+        job
+    }
+
+    /// Fetch output `name` of a finished job.
+    pub async fn output(&self, job: &Value, name: &str) -> reqwest::Response {
+        self.get(&output_url(job, name))
+            .send()
+            .await
+            .expect("output")
+    }
+
     /// Poll until the job is running.
     pub async fn wait_running(&self, id: &str, timeout: Duration) -> Value {
         let deadline = Instant::now() + timeout;
@@ -176,4 +193,15 @@ pub fn problem_type(body: &Value) -> &str {
 
 pub fn median_job(asset: &str) -> Value {
     json!({"kind": "background.median", "inputs": {"video": asset}})
+}
+
+/// The URL of output `name` of a finished job.
+pub fn output_url(job: &Value, name: &str) -> String {
+    job["outputs"]
+        .as_array()
+        .and_then(|o| o.iter().find(|o| o["name"] == name))
+        .unwrap_or_else(|| panic!("no output {name} in {job}"))["url"]
+        .as_str()
+        .unwrap()
+        .to_string()
 }

@@ -5,7 +5,6 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use vsynth_core::video::{self, OutputFormat, VideoInfo};
 use vsynth_sprites::import::{import, ImportInput, ImportParams, SkeletonFormat};
 use vsynth_sprites::matching::plot::{plot_matching, PlotParams};
 use vsynth_sprites::matching::{match_skeletons, MatchParams};
@@ -45,25 +44,6 @@ fn failure(e: SpritesError, prefix: &str) -> JobFailure {
 
 fn problem(e: SpritesError, prefix: &str) -> ApiError {
     ApiError::validation(error_field(&e, prefix), e.to_string())
-}
-
-fn video_sink_info(
-    ctx: &JobContext,
-    name: &str,
-    w: u32,
-    h: u32,
-    fps: f64,
-) -> (std::path::PathBuf, VideoInfo) {
-    let path = ctx.output_path(&format!("{name}.y4m"));
-    let info = VideoInfo {
-        width: w,
-        height: h,
-        frame_count: 0,
-        fps,
-        container: "y4m".into(),
-        codec: None,
-    };
-    (path, info)
 }
 
 /// A skeleton sequence given inline in params or as an uploaded JSON document.
@@ -250,35 +230,15 @@ impl JobKind for Track {
         .map_err(|e| JobFailure::Internal(e.to_string()))?;
         doc["sources"] = serde_json::to_value(&result.sources).unwrap_or(Value::Null);
         ctx.add_json_output("skeletons", &doc)?;
-        let (path, mut vinfo) = video_sink_info(ctx, "preview", info.width, info.height, info.fps);
-        let mut writer = video::create_writer(
-            &path,
-            OutputFormat::Y4m,
-            info.width,
-            info.height,
-            info.fps,
-            &ctx.media,
-        )?;
-        let mut n = 0u64;
+        let mut preview = ctx.start_video_output("preview", info.width, info.height, info.fps)?;
         render_preview(
             src.as_mut(),
             &result.sequence,
-            &mut |f| {
-                n += 1;
-                writer.push(f).map_err(SpritesError::from)
-            },
+            &mut |f| preview.push(f).map_err(SpritesError::from),
             ctx.progress,
         )
         .map_err(|e| failure(e, "preview"))?;
-        writer.finish()?;
-        vinfo.frame_count = n;
-        ctx.add_output(
-            "preview",
-            OutputFormat::Y4m.media_type(),
-            &path,
-            Some(vinfo),
-        );
-        Ok(())
+        preview.finish(ctx)
     }
 }
 
@@ -432,30 +392,15 @@ impl JobKind for Animate {
             _ => None,
         };
         let fps = target.fps.max(1.0);
-        let (path, mut vinfo) = video_sink_info(ctx, "video", info.width, info.height, fps);
-        let mut writer = video::create_writer(
-            &path,
-            OutputFormat::Y4m,
-            info.width,
-            info.height,
-            fps,
-            &ctx.media,
-        )?;
-        let mut n = 0u64;
+        let mut out = ctx.start_video_output("video", info.width, info.height, fps)?;
         render_animation(
             src.as_mut(),
             &result.chosen,
             &RenderParams { cutout },
-            &mut |f| {
-                n += 1;
-                writer.push(f).map_err(SpritesError::from)
-            },
+            &mut |f| out.push(f).map_err(SpritesError::from),
             ctx.progress,
         )
         .map_err(|e| failure(e, "render"))?;
-        writer.finish()?;
-        vinfo.frame_count = n;
-        ctx.add_output("video", OutputFormat::Y4m.media_type(), &path, Some(vinfo));
-        Ok(())
+        out.finish(ctx)
     }
 }

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use vsynth_core::video::{self, OutputFormat};
+use vsynth_core::video;
 use vsynth_traffic::{
     analyze, analyze_with_background, export_coco, export_mot, preset, propose, AnalyzeParams,
     PresetParams, ProposeParams, Scenario, Scene, SynthParams, TrafficError, VehicleAnnotation,
@@ -327,15 +327,7 @@ impl JobKind for Synthesize {
             (None, None) => return Err(JobFailure::invalid("params", "no scenario")),
         };
         scenario.validate(&scene).map_err(failure)?;
-        let path = ctx.output_path("video.y4m");
-        let mut writer = video::create_writer(
-            &path,
-            OutputFormat::Y4m,
-            scene.width,
-            scene.height,
-            scenario.fps,
-            &ctx.media,
-        )?;
+        let mut out = ctx.start_video_output("video", scene.width, scene.height, scenario.fps)?;
         let mut truth = Vec::new();
         let summary = vsynth_traffic::synthesize(
             &scene,
@@ -343,24 +335,14 @@ impl JobKind for Synthesize {
             &p.options,
             ctx.progress,
             |_, frame, t| {
-                writer
-                    .push(frame)
+                out.push(frame)
                     .map_err(|e| TrafficError::Sink(e.to_string()))?;
                 truth.push(t.clone());
                 Ok(())
             },
         )
         .map_err(failure)?;
-        writer.finish()?;
-        let info = video::VideoInfo {
-            width: scene.width,
-            height: scene.height,
-            frame_count: summary.frames,
-            fps: scenario.fps,
-            container: "y4m".into(),
-            codec: None,
-        };
-        ctx.add_output("video", OutputFormat::Y4m.media_type(), &path, Some(info));
+        out.finish(ctx)?;
         let mot = ctx.output_path("ground_truth_mot.csv");
         std::fs::write(&mot, export_mot(&truth))?;
         ctx.add_output("ground_truth_mot", "text/csv", &mot, None);
