@@ -900,3 +900,21 @@ async fn health_readiness_and_metrics_report_the_service_state() {
     ));
     assert!(text.contains("vsynth_http_request_duration_seconds_bucket{route=\"/v1/assets\""));
 }
+
+#[tokio::test]
+async fn a_job_out_of_attempts_after_its_worker_died_fails_with_the_reason() {
+    let mut t = TestServer::start_with(&["--workers", "1", "--max-attempts", "1"]);
+    let mut scene = shapes_scene(160, 120, 30);
+    let y4m = t.dir.path().join("clip.y4m");
+    write_video(&mut scene, &y4m, OutputFormat::Y4m);
+    let asset = t.upload_ok(&y4m, "video/x-yuv4mpeg").await;
+    let (_, job) = t.submit(slow_job(asset["id"].as_str().unwrap())).await;
+    let jid = job["id"].as_str().unwrap().to_string();
+    t.wait_running(&jid, Duration::from_secs(30)).await;
+    t.restart(&["--workers", "1", "--max-attempts", "1"]);
+    let job = t.wait_done(&jid, Duration::from_secs(60)).await;
+    assert_eq!(job["status"], "failed", "{job}");
+    assert_eq!(job["attempts"], 1);
+    assert_eq!(problem_type(&job["error"]), "worker-lost", "{job}");
+    assert!(job["outputs"].as_array().unwrap().is_empty());
+}
