@@ -172,10 +172,7 @@ async fn mp4_uploads_probe_exactly_and_transcode_between_formats() {
 #[tokio::test]
 async fn outputs_support_range_and_etag_and_jobs_support_etag_and_long_polling() {
     let t = TestServer::start();
-    let mut scene = shapes_scene(64, 48, 9);
-    let zip = t.dir.path().join("clip.zip");
-    write_video(&mut scene, &zip, OutputFormat::Zip);
-    let asset = t.upload_ok(&zip, "application/zip").await;
+    let (_, asset) = t.upload_scene(64, 48, 9, OutputFormat::Zip).await;
     let (_, job) = t.submit(median_job(asset["id"].as_str().unwrap())).await;
     let id = job["id"].as_str().unwrap().to_string();
     let job = t.wait_done(&id, Duration::from_secs(30)).await;
@@ -272,10 +269,7 @@ async fn outputs_support_range_and_etag_and_jobs_support_etag_and_long_polling()
 #[tokio::test]
 async fn idempotency_keys_return_the_same_job_and_reject_a_different_body() {
     let t = TestServer::start();
-    let mut scene = shapes_scene(32, 32, 5);
-    let zip = t.dir.path().join("clip.zip");
-    write_video(&mut scene, &zip, OutputFormat::Zip);
-    let asset = t.upload_ok(&zip, "application/zip").await;
+    let (_, asset) = t.upload_scene(32, 32, 5, OutputFormat::Zip).await;
     let aid = asset["id"].as_str().unwrap();
     let body = json!({"kind": "background.median", "inputs": {"video": aid}, "metadata": {"run": 7, "tags": ["a"]}});
     let r1 = t
@@ -344,10 +338,7 @@ async fn idempotency_keys_return_the_same_job_and_reject_a_different_body() {
 #[tokio::test]
 async fn prefer_wait_returns_the_finished_job_and_sse_streams_progress_to_the_end() {
     let t = TestServer::start();
-    let mut scene = shapes_scene(64, 48, 15);
-    let zip = t.dir.path().join("clip.zip");
-    write_video(&mut scene, &zip, OutputFormat::Zip);
-    let asset = t.upload_ok(&zip, "application/zip").await;
+    let (_, asset) = t.upload_scene(64, 48, 15, OutputFormat::Zip).await;
     let r = t
         .post("/v1/jobs")
         .header("prefer", "wait=30")
@@ -393,10 +384,7 @@ fn slow_job(asset: &str) -> Value {
 #[tokio::test]
 async fn cancel_stops_a_running_job_within_a_second_and_a_queued_one_at_once() {
     let t = TestServer::start_with(&["--workers", "1"]);
-    let mut scene = shapes_scene(160, 120, 60);
-    let y4m = t.dir.path().join("clip.y4m");
-    write_video(&mut scene, &y4m, OutputFormat::Y4m);
-    let asset = t.upload_ok(&y4m, "video/x-yuv4mpeg").await;
+    let (_, asset) = t.upload_scene(160, 120, 60, OutputFormat::Y4m).await;
     let aid = asset["id"].as_str().unwrap();
     let (_, running) = t.submit(slow_job(aid)).await;
     let (_, queued) = t.submit(slow_job(aid)).await;
@@ -431,10 +419,7 @@ async fn cancel_stops_a_running_job_within_a_second_and_a_queued_one_at_once() {
 #[tokio::test]
 async fn another_tenant_gets_404_for_assets_jobs_and_outputs() {
     let t = TestServer::start();
-    let mut scene = shapes_scene(32, 32, 5);
-    let zip = t.dir.path().join("clip.zip");
-    write_video(&mut scene, &zip, OutputFormat::Zip);
-    let asset = t.upload_ok(&zip, "application/zip").await;
+    let (_, asset) = t.upload_scene(32, 32, 5, OutputFormat::Zip).await;
     let aid = asset["id"].as_str().unwrap();
     let (_, job) = t.submit(median_job(aid)).await;
     let jid = job["id"].as_str().unwrap();
@@ -503,10 +488,7 @@ async fn another_tenant_gets_404_for_assets_jobs_and_outputs() {
 #[tokio::test]
 async fn a_job_whose_server_was_killed_finishes_after_restart_with_no_lost_asset() {
     let mut t = TestServer::start_with(&["--workers", "1"]);
-    let mut scene = shapes_scene(160, 120, 30);
-    let y4m = t.dir.path().join("clip.y4m");
-    write_video(&mut scene, &y4m, OutputFormat::Y4m);
-    let asset = t.upload_ok(&y4m, "video/x-yuv4mpeg").await;
+    let (_, asset) = t.upload_scene(160, 120, 30, OutputFormat::Y4m).await;
     let aid = asset["id"].as_str().unwrap().to_string();
     let (_, job) = t.submit(slow_job(&aid)).await;
     let jid = job["id"].as_str().unwrap().to_string();
@@ -535,10 +517,7 @@ async fn a_job_whose_server_was_killed_finishes_after_restart_with_no_lost_asset
 #[tokio::test]
 async fn bad_inputs_get_problem_details_and_nothing_stored_is_lost() {
     let t = TestServer::start_with(&["--max-upload-bytes", "2000000"]);
-    let mut scene = shapes_scene(32, 32, 5);
-    let zip = t.dir.path().join("clip.zip");
-    write_video(&mut scene, &zip, OutputFormat::Zip);
-    let good = t.upload_ok(&zip, "application/zip").await;
+    let (mut scene, good) = t.upload_scene(32, 32, 5, OutputFormat::Zip).await;
     let gid = good["id"].as_str().unwrap();
 
     let check = |r: reqwest::Response, status: u16, kind: &'static str| async move {
@@ -836,10 +815,7 @@ async fn finished_jobs_are_posted_to_their_webhook_with_a_valid_signature() {
     tokio::spawn(async move { axum::serve(listener, app).await.unwrap() });
 
     let t = TestServer::start_with(&["--webhook-secret", "s3cret"]);
-    let mut scene = shapes_scene(32, 32, 5);
-    let zip = t.dir.path().join("clip.zip");
-    write_video(&mut scene, &zip, OutputFormat::Zip);
-    let asset = t.upload_ok(&zip, "application/zip").await;
+    let (_, asset) = t.upload_scene(32, 32, 5, OutputFormat::Zip).await;
     let mut body = median_job(asset["id"].as_str().unwrap());
     body["webhook"] = json!(format!("http://127.0.0.1:{port}/hook"));
     let (_, job) = t.submit(body).await;
@@ -874,10 +850,7 @@ async fn health_readiness_and_metrics_report_the_service_state() {
         .await
         .unwrap();
     assert_eq!(r["status"], "ready");
-    let mut scene = shapes_scene(32, 32, 5);
-    let zip = t.dir.path().join("clip.zip");
-    write_video(&mut scene, &zip, OutputFormat::Zip);
-    let asset = t.upload_ok(&zip, "application/zip").await;
+    let (_, asset) = t.upload_scene(32, 32, 5, OutputFormat::Zip).await;
     let (_, job) = t.submit(median_job(asset["id"].as_str().unwrap())).await;
     t.wait_done(job["id"].as_str().unwrap(), Duration::from_secs(30))
         .await;
@@ -904,10 +877,7 @@ async fn health_readiness_and_metrics_report_the_service_state() {
 #[tokio::test]
 async fn a_job_out_of_attempts_after_its_worker_died_fails_with_the_reason() {
     let mut t = TestServer::start_with(&["--workers", "1", "--max-attempts", "1"]);
-    let mut scene = shapes_scene(160, 120, 30);
-    let y4m = t.dir.path().join("clip.y4m");
-    write_video(&mut scene, &y4m, OutputFormat::Y4m);
-    let asset = t.upload_ok(&y4m, "video/x-yuv4mpeg").await;
+    let (_, asset) = t.upload_scene(160, 120, 30, OutputFormat::Y4m).await;
     let (_, job) = t.submit(slow_job(asset["id"].as_str().unwrap())).await;
     let jid = job["id"].as_str().unwrap().to_string();
     t.wait_running(&jid, Duration::from_secs(30)).await;

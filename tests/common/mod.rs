@@ -112,6 +112,26 @@ impl TestServer {
         }
     }
 
+    /// Write a procedural shapes clip in `format` into the test dir and upload it.
+    pub async fn upload_scene(
+        &self,
+        width: u32,
+        height: u32,
+        frames: u64,
+        format: OutputFormat,
+    ) -> (ShapesScene, Value) {
+        let mut scene = shapes_scene(width, height, frames);
+        let (name, content_type) = match format {
+            OutputFormat::Zip => ("clip.zip", "application/zip"),
+            OutputFormat::Y4m => ("clip.y4m", "video/x-yuv4mpeg"),
+            OutputFormat::Mp4 => ("clip.mp4", "video/mp4"),
+        };
+        let path = self.dir.path().join(name);
+        write_video(&mut scene, &path, format);
+        let asset = self.upload_ok(&path, content_type).await;
+        (scene, asset)
+    }
+
     /// Submit a job, wait for it, and insist that it succeeded.
     pub async fn run_ok(&self, body: Value, timeout: Duration) -> Value {
         let (s, job) = self.submit(body).await;
