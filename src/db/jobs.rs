@@ -374,7 +374,7 @@ pub async fn succeed(
     let now = now_ms();
     let mut tx = db.begin().await?;
     let r = sqlx::query(
-        "UPDATE jobs SET status = 'succeeded', progress_stage = 'done', progress_fraction = 1,
+        "UPDATE jobs SET status = 'succeeded', progress_stage = 'done', progress_fraction = 1, progress_message = 'done',
                 warnings = ?, finished_at = ?, updated_at = ?, lease_owner = NULL, lease_expires_at = NULL,
                 version = version + 1
          WHERE id = ? AND lease_owner = ? AND status = 'running'",
