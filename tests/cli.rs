@@ -78,3 +78,18 @@ fn openapi_command_prints_the_generated_document() {
     let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
     assert!(v["paths"]["/v1/jobs"].is_object());
 }
+
+#[test]
+fn bench_prints_one_json_object_with_the_suite_and_its_metrics() {
+    let r = std::process::Command::new(exe())
+        .args(["bench", "media", "--quick", "--json"])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(v["suite"], "media");
+    assert!(v["metrics"]["median_bg_s_50x360p"].as_f64().unwrap() > 0.0);
+    assert!(v["metrics"]["peak_rss_mb"].as_f64().unwrap() > 1.0);
+    let r = std::process::Command::new(exe()).args(["bench", "nope"]).output().unwrap();
+    assert!(!r.status.success());
+}

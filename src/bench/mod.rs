@@ -8,6 +8,31 @@ use std::time::Instant;
 type BenchResult = Result<BTreeMap<String, f64>, Box<dyn std::error::Error + Send + Sync>>;
 
 pub async fn run(suite: &str, quick: bool) -> BenchResult {
+    let mut metrics = run_suite(suite, quick).await?;
+    // The service suite's work happens in the server child process, not here.
+    if suite != "service" {
+        if let Some(mb) = peak_rss_mb() {
+            metrics.insert("peak_rss_mb".into(), mb);
+        }
+    }
+    Ok(metrics)
+}
+
+/// Peak resident set size of this process (Linux `VmHWM`), in MB.
+fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
+}
+
+async fn run_suite(suite: &str, quick: bool) -> BenchResult {
     match suite {
         "media" => tokio::task::spawn_blocking(move || media(quick)).await?,
         "service" => service::run(quick).await,
