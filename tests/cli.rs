@@ -90,6 +90,9 @@ fn bench_prints_one_json_object_with_the_suite_and_its_metrics() {
     assert_eq!(v["suite"], "media");
     assert!(v["metrics"]["median_bg_s_50x360p"].as_f64().unwrap() > 0.0);
     assert!(v["metrics"]["peak_rss_mb"].as_f64().unwrap() > 1.0);
-    let r = std::process::Command::new(exe()).args(["bench", "nope"]).output().unwrap();
+    let r = std::process::Command::new(exe())
+        .args(["bench", "nope"])
+        .output()
+        .unwrap();
     assert!(!r.status.success());
 }
