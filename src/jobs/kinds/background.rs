@@ -6,9 +6,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use vsynth_core::background::{temporal_median, MedianParams};
 
-use super::parse_params;
+use super::{parse_params, VIDEO_ONLY};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
+use crate::jobs::{InputFile, InputSpec, JobContext, JobFailure, JobKind};
 
 /// Params of `background.median`.
 #[derive(Debug, Serialize, Deserialize)]
@@ -36,11 +36,7 @@ impl JobKind for Median {
         "Static background of a fixed-camera video as the exact per-pixel temporal median (thesis §2.3.1.1)."
     }
     fn inputs(&self) -> &'static [InputSpec] {
-        &[InputSpec {
-            name: "video",
-            kind: InputKind::Video,
-            required: true,
-        }]
+        VIDEO_ONLY
     }
     fn validate(
         &self,

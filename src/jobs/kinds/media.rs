@@ -6,15 +6,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use vsynth_core::video::{self, OutputFormat, TranscodeParams};
 
-use super::parse_params;
+use super::{parse_params, VIDEO_ONLY};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
-
-const VIDEO_INPUT: &[InputSpec] = &[InputSpec {
-    name: "video",
-    kind: InputKind::Video,
-    required: true,
-}];
+use crate::jobs::{InputFile, InputSpec, JobContext, JobFailure, JobKind};
 
 pub struct Probe;
 
@@ -26,7 +20,7 @@ impl JobKind for Probe {
         "Probe a video: size, frame count, fps, container, codec."
     }
     fn inputs(&self) -> &'static [InputSpec] {
-        VIDEO_INPUT
+        VIDEO_ONLY
     }
     fn validate(&self, params: &Value, _: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
         #[derive(Serialize, Deserialize)]
@@ -71,7 +65,7 @@ impl JobKind for Transcode {
         "Convert a video or frame archive to MP4, Y4M or a ZIP of PNG frames, optionally resampling fps and size."
     }
     fn inputs(&self) -> &'static [InputSpec] {
-        VIDEO_INPUT
+        VIDEO_ONLY
     }
     fn validate(
         &self,

@@ -7,7 +7,17 @@ pub mod traffic;
 
 use std::sync::Arc;
 
-use super::JobKind;
+use super::{InputKind, InputSpec, JobKind};
+
+/// The required `video` input most kinds take.
+pub(crate) const VIDEO: InputSpec = InputSpec {
+    name: "video",
+    kind: InputKind::Video,
+    required: true,
+};
+
+/// Inputs of a kind that takes only a video.
+pub(crate) const VIDEO_ONLY: &[InputSpec] = &[VIDEO];
 
 pub fn all() -> Vec<Arc<dyn JobKind>> {
     vec![

@@ -13,7 +13,7 @@ use vsynth_sprites::skeleton::{human21, SkeletonFrame, SkeletonSequence, Topolog
 use vsynth_sprites::track::{render_preview, track, TrackParams};
 use vsynth_sprites::SpritesError;
 
-use super::parse_params;
+use super::{parse_params, VIDEO, VIDEO_ONLY};
 use crate::error::ApiError;
 use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
 
@@ -180,11 +180,7 @@ impl JobKind for Track {
         "Track a 2D skeleton through a video with pyramidal Lucas–Kanade, corrections and occlusion marks (thesis §3.3.1)."
     }
     fn inputs(&self) -> &'static [InputSpec] {
-        &[InputSpec {
-            name: "video",
-            kind: InputKind::Video,
-            required: true,
-        }]
+        VIDEO_ONLY
     }
     fn validate(
         &self,
@@ -271,11 +267,7 @@ impl JobKind for Animate {
     }
     fn inputs(&self) -> &'static [InputSpec] {
         &[
-            InputSpec {
-                name: "video",
-                kind: InputKind::Video,
-                required: true,
-            },
+            VIDEO,
             InputSpec {
                 name: "source_skeletons",
                 kind: InputKind::Document,

@@ -11,7 +11,7 @@ use vsynth_traffic::{
     PresetParams, ProposeParams, Scenario, Scene, SynthParams, TrafficError, VehicleAnnotation,
 };
 
-use super::parse_params;
+use super::{parse_params, VIDEO, VIDEO_ONLY};
 use crate::error::ApiError;
 use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
 
@@ -55,12 +55,6 @@ fn problem(e: TrafficError, prefix: &str) -> ApiError {
     }
 }
 
-const VIDEO: InputSpec = InputSpec {
-    name: "video",
-    kind: InputKind::Video,
-    required: true,
-};
-
 pub struct Propose;
 
 impl JobKind for Propose {
@@ -71,7 +65,7 @@ impl JobKind for Propose {
         "Propose vehicle annotations (three keyframes with window and mask each) from a static traffic camera."
     }
     fn inputs(&self) -> &'static [InputSpec] {
-        &[VIDEO]
+        VIDEO_ONLY
     }
     fn validate(&self, params: &Value, _: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
         let p: ProposeParams = parse_params(params)?;
