@@ -10,7 +10,11 @@
 pub mod background;
 pub mod error;
 pub mod geometry;
+pub mod homography;
 pub mod imgproc;
+pub mod mrf;
+pub mod optim;
+pub mod poisson;
 pub mod progress;
 pub mod track;
 pub mod video;

@@ -1,0 +1,1 @@
+//! Gradient-domain (Poisson) image reconstruction (thesis §4.3.3, §4.3.7).

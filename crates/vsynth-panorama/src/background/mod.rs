@@ -1,0 +1,1 @@
+//! Static background estimation (thesis §4.3.3).

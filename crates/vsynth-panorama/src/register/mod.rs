@@ -1,0 +1,1 @@
+//! Frame registration (thesis §4.3.2).

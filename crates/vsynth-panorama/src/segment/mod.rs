@@ -1,0 +1,1 @@
+//! Foreground segmentation (thesis §4.3.4).

@@ -1,0 +1,1 @@
+//! vsynth-pose: image-based pose synthesis (thesis §3.4, Vanaken).

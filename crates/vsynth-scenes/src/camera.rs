@@ -1,0 +1,1 @@
+//! Rotating/zooming camera simulator with exact homographies, masks and background (panorama tests).
