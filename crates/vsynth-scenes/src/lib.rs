@@ -4,3 +4,4 @@ pub mod camera;
 pub mod puppet;
 pub mod shapes;
 pub mod traffic;
+pub mod wardrobe;
