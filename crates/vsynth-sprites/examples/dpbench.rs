@@ -24,7 +24,13 @@ fn main() {
         dp::solve(
             &p,
             &DpParams {
-                mode: DpMode::Pruned { candidates: k },
+                mode: DpMode::Pruned {
+                    candidates: k,
+                    states: std::env::var("STATES")
+                        .ok()
+                        .and_then(|v| v.parse().ok())
+                        .unwrap_or(0),
+                },
                 ..DpParams::default()
             },
             &NoProgress,
@@ -38,7 +44,13 @@ fn main() {
     let q = dp::solve(
         &p,
         &DpParams {
-            mode: DpMode::Pruned { candidates: k },
+            mode: DpMode::Pruned {
+                candidates: k,
+                states: std::env::var("STATES")
+                    .ok()
+                    .and_then(|v| v.parse().ok())
+                    .unwrap_or(0),
+            },
             ..DpParams::default()
         },
         &NoProgress,

@@ -18,6 +18,8 @@ use crate::SpritesError;
 
 /// Predecessors kept by the pruned DP in the bench (plus j±3 and the 4 most similar frames).
 pub const PRUNED_CANDIDATES: usize = 150;
+/// Source frames kept as DP states per target frame by the pruned DP in the bench.
+pub const PRUNED_STATES: usize = 500;
 
 /// A long source performance: the four procedural motions at varying speeds.
 pub fn puppet_performance(frames: usize, seed: u32) -> SkeletonSequence {
@@ -201,6 +203,7 @@ pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, SpritesError>
         &DpParams {
             mode: DpMode::Pruned {
                 candidates: PRUNED_CANDIDATES,
+                states: PRUNED_STATES,
             },
             ..DpParams::default()
         },

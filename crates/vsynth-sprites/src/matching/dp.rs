@@ -30,8 +30,14 @@ pub enum DpMode {
     /// Every predecessor (exact).
     Exact,
     /// Only the `candidates` predecessors with the lowest `Prev`, plus `j±3`
-    /// and the 4 source frames most similar to `j`.
-    Pruned { candidates: usize },
+    /// and the 4 source frames most similar to `j`. With `states > 0` (a beam)
+    /// only the `states` source frames that match target `i` best, plus the
+    /// successors `k..=k+3` of the candidates, are kept as states of row `i`.
+    Pruned {
+        candidates: usize,
+        #[serde(default)]
+        states: usize,
+    },
 }
 
 /// Penalty weights of Table 3.1.
@@ -125,7 +131,7 @@ pub fn solve(
             ));
         }
     }
-    if let DpMode::Pruned { candidates } = params.mode {
+    if let DpMode::Pruned { candidates, .. } = params.mode {
         if candidates == 0 {
             return Err(SpritesError::invalid("dp.mode.candidates", "at least 1", 0));
         }
@@ -219,6 +225,9 @@ pub fn solve(
         Vec::new()
     };
     let work = std::sync::atomic::AtomicU64::new(0);
+    let mut beam = false;
+    let mut active = vec![false; s];
+    let mut order: Vec<u32> = Vec::new();
     let mut pmin_up = vec![f32::INFINITY; nb];
     let mut pmin_dn = vec![f32::INFINITY; nb];
     for i in 1..t {
@@ -270,7 +279,7 @@ pub fn solve(
             ),
             None => (1.0, None),
         };
-        if let DpMode::Pruned { candidates } = params.mode {
+        if let DpMode::Pruned { candidates, states } = params.mode {
             cand.clear();
             cand.extend(plo..phi);
             let kk = candidates.min(cand.len());
@@ -279,7 +288,56 @@ pub fn solve(
                 cand.truncate(kk);
             }
             cand.sort_unstable();
-            if symmetric && jump.is_none() {
+            beam = states > 0 && states < s && symmetric && jump.is_none();
+            if beam {
+                // States of this row: the best matches of target i and the
+                // continuations of the candidate predecessors.
+                active.iter_mut().for_each(|a| *a = false);
+                order.clear();
+                order.extend((0..s as u32).filter(|&j| cost_i[j as usize].is_finite()));
+                if states < order.len() {
+                    order.select_nth_unstable_by(states, |&a, &b| {
+                        cost_i[a as usize].total_cmp(&cost_i[b as usize])
+                    });
+                    order.truncate(states);
+                }
+                for &j in order.iter() {
+                    active[j as usize] = true;
+                }
+                for &k in cand.iter() {
+                    for a in active.iter_mut().take((k + NEAR + 1).min(s)).skip(k) {
+                        *a = true;
+                    }
+                }
+                // Best candidate per active j, read from row j (C is symmetric).
+                let (cand, prev_up, prev_dn, active) = (&cand, &prev_up, &prev_dn, &active);
+                gbest
+                    .chunks_mut(1024)
+                    .zip(gk.chunks_mut(1024))
+                    .enumerate()
+                    .for_each(|(c, (gb, gkk))| {
+                        for (o, (b, bk)) in gb.iter_mut().zip(gkk.iter_mut()).enumerate() {
+                            let j = c * 1024 + o;
+                            *b = f32::INFINITY;
+                            if !active[j] {
+                                continue;
+                            }
+                            let row = sc.row(j);
+                            for &k in cand.iter() {
+                                let p = match k.cmp(&j) {
+                                    std::cmp::Ordering::Less => prev_up[k],
+                                    std::cmp::Ordering::Greater => prev_dn[k],
+                                    std::cmp::Ordering::Equal => continue,
+                                };
+                                let v = p + row[k];
+                                if v < *b {
+                                    *b = v;
+                                    *bk = k as u32;
+                                }
+                            }
+                        }
+                    });
+            } else if symmetric && jump.is_none() {
                 // best over candidates k for every j: rows M[k][·] are contiguous.
                 let chunk = 256;
                 gbest
@@ -317,161 +375,172 @@ pub fn solve(
                 (&prev, &run, &dir, &prev_up, &prev_dn, &cand);
             let (pmin_up, pmin_dn, block_min, knn) = (&pmin_up, &pmin_dn, &block_min, &knn);
             let (gbest, gk, local, diag) = (&gbest, &gk, &local, &diag);
+            let (beam, active) = (beam, &active);
             let chunk = 64;
-            next.par_chunks_mut(chunk)
-                .zip(next_run.par_chunks_mut(chunk))
-                .zip(next_dir.par_chunks_mut(chunk))
-                .zip(link.par_chunks_mut(chunk))
-                .enumerate()
-                .for_each(|(c, (((nv, nr), nd), lk))| {
-                    let mut evals = 0u64;
-                    let mut lbuf = vec![f32::INFINITY; nb];
-                    for o in 0..nv.len() {
-                        let j = c * chunk + o;
-                        let w = cost_i[j];
-                        if !w.is_finite() {
-                            nv[o] = f32::INFINITY;
-                            nr[o] = 1;
-                            nd[o] = 0;
-                            lk[o] = j as u32;
-                            continue;
-                        }
-                        let mrow = sc.row(j);
-                        // k == j: repetition.
-                        let mut best = prev[j] + diag[j] + alpha * rep_scale * run[j] as f32;
-                        let mut bk = j;
-                        match params.mode {
-                            DpMode::Exact => {
-                                let (lo_up, hi_up) = (plo, j.min(phi));
-                                let (lo_dn, hi_dn) = ((j + 1).max(plo), phi);
-                                if let Some((free, jw)) = jump {
-                                    evals += (phi - plo) as u64;
-                                    if lo_up < hi_up {
-                                        let (v, k) = row_min_with_jump(
-                                            &prev_up[lo_up..hi_up],
-                                            &mrow[lo_up..hi_up],
-                                            lo_up,
-                                            j,
-                                            free,
-                                            jw,
-                                        );
-                                        upd(&mut best, &mut bk, lo_up + k, v);
-                                    }
-                                    if lo_dn < hi_dn {
-                                        let (v, k) = row_min_with_jump(
-                                            &prev_dn[lo_dn..hi_dn],
-                                            &mrow[lo_dn..hi_dn],
-                                            lo_dn,
-                                            j,
-                                            free,
-                                            jw,
-                                        );
-                                        upd(&mut best, &mut bk, lo_dn + k, v);
-                                    }
-                                } else {
-                                    // Exact with block lower bounds: a block of predecessors
-                                    // is scanned only if min(Prev') + min(C(S_j, ·)) over the
-                                    // block can beat the best found so far.
-                                    let bj = j / BLOCK;
-                                    let (bs, be) = (bj * BLOCK, ((bj + 1) * BLOCK).min(s));
-                                    if bs < j {
-                                        let (v, k) = row_min(&prev_up[bs..j], &mrow[bs..j]);
-                                        upd(&mut best, &mut bk, bs + k, v);
-                                    }
-                                    if j + 1 < be {
-                                        let (v, k) = row_min(&prev_dn[j + 1..be], &mrow[j + 1..be]);
-                                        upd(&mut best, &mut bk, j + 1 + k, v);
-                                    }
-                                    evals += (be - bs + nb) as u64;
-                                    let bm = &block_min[j * nb..(j + 1) * nb];
-                                    // Lower bounds per block; the most promising block is
-                                    // scanned first so `best` drops early.
-                                    for b in 0..bj {
-                                        lbuf[b] = pmin_up[b] + bm[b];
-                                    }
-                                    lbuf[bj] = f32::INFINITY;
-                                    for b in bj + 1..nb {
-                                        lbuf[b] = pmin_dn[b] + bm[b];
-                                    }
-                                    let mut scan_block =
-                                        |b: usize, best: &mut f32, bk: &mut usize| {
-                                            let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(s));
-                                            let pr = if b < bj {
-                                                &prev_up[lo..hi]
-                                            } else {
-                                                &prev_dn[lo..hi]
-                                            };
-                                            let v = min_sum(pr, &mrow[lo..hi]);
-                                            evals += (hi - lo) as u64;
-                                            if v < *best {
-                                                let k = position_of_sum(pr, &mrow[lo..hi], v);
-                                                upd(best, bk, lo + k, v);
-                                            }
-                                        };
-                                    let (mut fb, mut fl) = (usize::MAX, f32::INFINITY);
-                                    for (b, &l) in lbuf[..nb].iter().enumerate() {
-                                        if l < fl {
-                                            fl = l;
-                                            fb = b;
-                                        }
-                                    }
-                                    if fb != usize::MAX && fl < best {
-                                        scan_block(fb, &mut best, &mut bk);
-                                        lbuf[fb] = f32::INFINITY;
-                                    }
-                                    for (b, &l) in lbuf[..nb].iter().enumerate() {
-                                        if l < best {
-                                            scan_block(b, &mut best, &mut bk);
-                                        }
-                                    }
+            let body = |(c, (((nv, nr), nd), lk)): RowChunk<'_>| {
+                let mut evals = 0u64;
+                let mut lbuf = vec![f32::INFINITY; nb];
+                for o in 0..nv.len() {
+                    let j = c * chunk + o;
+                    let w = cost_i[j];
+                    if !w.is_finite() || (beam && !active[j]) {
+                        nv[o] = f32::INFINITY;
+                        nr[o] = 1;
+                        nd[o] = 0;
+                        lk[o] = j as u32;
+                        continue;
+                    }
+                    let mrow = sc.row(j);
+                    // k == j: repetition.
+                    let mut best = prev[j] + diag[j] + alpha * rep_scale * run[j] as f32;
+                    let mut bk = j;
+                    match params.mode {
+                        DpMode::Exact => {
+                            let (lo_up, hi_up) = (plo, j.min(phi));
+                            let (lo_dn, hi_dn) = ((j + 1).max(plo), phi);
+                            if let Some((free, jw)) = jump {
+                                evals += (phi - plo) as u64;
+                                if lo_up < hi_up {
+                                    let (v, k) = row_min_with_jump(
+                                        &prev_up[lo_up..hi_up],
+                                        &mrow[lo_up..hi_up],
+                                        lo_up,
+                                        j,
+                                        free,
+                                        jw,
+                                    );
+                                    upd(&mut best, &mut bk, lo_up + k, v);
                                 }
-                            }
-                            DpMode::Pruned { .. } => {
-                                let jp = |k: usize| match jump {
-                                    Some((free, jw)) => {
-                                        jw * ((k as f32 - j as f32).abs() - free).max(0.0)
+                                if lo_dn < hi_dn {
+                                    let (v, k) = row_min_with_jump(
+                                        &prev_dn[lo_dn..hi_dn],
+                                        &mrow[lo_dn..hi_dn],
+                                        lo_dn,
+                                        j,
+                                        free,
+                                        jw,
+                                    );
+                                    upd(&mut best, &mut bk, lo_dn + k, v);
+                                }
+                            } else {
+                                // Exact with block lower bounds: a block of predecessors
+                                // is scanned only if min(Prev') + min(C(S_j, ·)) over the
+                                // block can beat the best found so far.
+                                let bj = j / BLOCK;
+                                let (bs, be) = (bj * BLOCK, ((bj + 1) * BLOCK).min(s));
+                                if bs < j {
+                                    let (v, k) = row_min(&prev_up[bs..j], &mrow[bs..j]);
+                                    upd(&mut best, &mut bk, bs + k, v);
+                                }
+                                if j + 1 < be {
+                                    let (v, k) = row_min(&prev_dn[j + 1..be], &mrow[j + 1..be]);
+                                    upd(&mut best, &mut bk, j + 1 + k, v);
+                                }
+                                evals += (be - bs + nb) as u64;
+                                let bm = &block_min[j * nb..(j + 1) * nb];
+                                // Lower bounds per block; the most promising block is
+                                // scanned first so `best` drops early.
+                                for b in 0..bj {
+                                    lbuf[b] = pmin_up[b] + bm[b];
+                                }
+                                lbuf[bj] = f32::INFINITY;
+                                for b in bj + 1..nb {
+                                    lbuf[b] = pmin_dn[b] + bm[b];
+                                }
+                                let mut scan_block = |b: usize, best: &mut f32, bk: &mut usize| {
+                                    let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(s));
+                                    let pr = if b < bj {
+                                        &prev_up[lo..hi]
+                                    } else {
+                                        &prev_dn[lo..hi]
+                                    };
+                                    let v = min_sum(pr, &mrow[lo..hi]);
+                                    evals += (hi - lo) as u64;
+                                    if v < *best {
+                                        let k = position_of_sum(pr, &mrow[lo..hi], v);
+                                        upd(best, bk, lo + k, v);
                                     }
-                                    None => 0.0,
                                 };
-                                if symmetric && jump.is_none() {
-                                    // Candidate rows were scanned contiguously into gbest; the
-                                    // per-j neighbours come with their costs precomputed.
-                                    upd(&mut best, &mut bk, gk[j] as usize, gbest[j]);
-                                    evals += (cand.len() + LOCAL) as u64;
-                                    for &(k, m) in &local[j * LOCAL..(j + 1) * LOCAL] {
-                                        let k = k as usize;
-                                        if k != j {
-                                            let p = if k < j { prev_up[k] } else { prev_dn[k] };
-                                            upd(&mut best, &mut bk, k, p + m);
-                                        }
+                                let (mut fb, mut fl) = (usize::MAX, f32::INFINITY);
+                                for (b, &l) in lbuf[..nb].iter().enumerate() {
+                                    if l < fl {
+                                        fl = l;
+                                        fb = b;
                                     }
-                                } else {
-                                    let near = j.saturating_sub(NEAR)..(j + NEAR + 1).min(s);
-                                    let similar =
-                                        knn[j * KNN..(j + 1) * KNN].iter().map(|&k| k as usize);
-                                    evals += (cand.len() + 2 * NEAR + 1 + KNN) as u64;
-                                    for k in cand.iter().copied().chain(near).chain(similar) {
-                                        if k == j {
-                                            continue;
-                                        }
-                                        let p = if k < j { prev_up[k] } else { prev_dn[k] };
-                                        upd(&mut best, &mut bk, k, p + mrow[k] + jp(k));
+                                }
+                                if fb != usize::MAX && fl < best {
+                                    scan_block(fb, &mut best, &mut bk);
+                                    lbuf[fb] = f32::INFINITY;
+                                }
+                                for (b, &l) in lbuf[..nb].iter().enumerate() {
+                                    if l < best {
+                                        scan_block(b, &mut best, &mut bk);
                                     }
                                 }
                             }
                         }
-                        nv[o] = best + w;
-                        lk[o] = bk as u32;
-                        if bk == j {
-                            nr[o] = run[j].saturating_add(1);
-                            nd[o] = dir[j];
-                        } else {
-                            nr[o] = 1;
-                            nd[o] = if bk < j { 1 } else { -1 };
+                        DpMode::Pruned { .. } => {
+                            let jp = |k: usize| match jump {
+                                Some((free, jw)) => {
+                                    jw * ((k as f32 - j as f32).abs() - free).max(0.0)
+                                }
+                                None => 0.0,
+                            };
+                            if symmetric && jump.is_none() {
+                                // Candidate rows were scanned contiguously into gbest; the
+                                // per-j neighbours come with their costs precomputed.
+                                upd(&mut best, &mut bk, gk[j] as usize, gbest[j]);
+                                evals += (cand.len() + LOCAL) as u64;
+                                for &(k, m) in &local[j * LOCAL..(j + 1) * LOCAL] {
+                                    let k = k as usize;
+                                    if k != j {
+                                        let p = if k < j { prev_up[k] } else { prev_dn[k] };
+                                        upd(&mut best, &mut bk, k, p + m);
+                                    }
+                                }
+                            } else {
+                                let near = j.saturating_sub(NEAR)..(j + NEAR + 1).min(s);
+                                let similar =
+                                    knn[j * KNN..(j + 1) * KNN].iter().map(|&k| k as usize);
+                                evals += (cand.len() + 2 * NEAR + 1 + KNN) as u64;
+                                for k in cand.iter().copied().chain(near).chain(similar) {
+                                    if k == j {
+                                        continue;
+                                    }
+                                    let p = if k < j { prev_up[k] } else { prev_dn[k] };
+                                    upd(&mut best, &mut bk, k, p + mrow[k] + jp(k));
+                                }
+                            }
                         }
                     }
-                    work.fetch_add(evals, std::sync::atomic::Ordering::Relaxed);
-                });
+                    nv[o] = best + w;
+                    lk[o] = bk as u32;
+                    if bk == j {
+                        nr[o] = run[j].saturating_add(1);
+                        nd[o] = dir[j];
+                    } else {
+                        nr[o] = 1;
+                        nd[o] = if bk < j { 1 } else { -1 };
+                    }
+                }
+                work.fetch_add(evals, std::sync::atomic::Ordering::Relaxed);
+            };
+            if beam {
+                // A beam row is ~10⁵ operations: cheaper here than a fork-join.
+                next.chunks_mut(chunk)
+                    .zip(next_run.chunks_mut(chunk))
+                    .zip(next_dir.chunks_mut(chunk))
+                    .zip(link.chunks_mut(chunk))
+                    .enumerate()
+                    .for_each(body);
+            } else {
+                next.par_chunks_mut(chunk)
+                    .zip(next_run.par_chunks_mut(chunk))
+                    .zip(next_dir.par_chunks_mut(chunk))
+                    .zip(link.par_chunks_mut(chunk))
+                    .enumerate()
+                    .for_each(body);
+            }
         }
         std::mem::swap(&mut prev, &mut next);
         std::mem::swap(&mut run, &mut next_run);
@@ -527,6 +596,15 @@ fn looks_symmetric(sc: &CostMatrix) -> bool {
         .all(|j| (0..j).step_by(step).all(|k| sc.get(j, k) == sc.get(k, j)))
 }
 
+/// One chunk of a DP row: (chunk index, (((next, run), dir), linkback)).
+type RowChunk<'a> = (
+    usize,
+    (
+        ((&'a mut [f32], &'a mut [u32]), &'a mut [i8]),
+        &'a mut [u32],
+    ),
+);
+
 /// Most similar source frames per source frame offered to the pruned mode.
 const KNN: usize = 4;
 /// Source frames on either side of `j` always offered to the pruned mode.
@@ -536,24 +614,25 @@ const LOCAL: usize = 2 * NEAR + KNN;
 
 /// `out[j * KNN ..]` = the `KNN` source frames `k != j` with the smallest `M[j][k]`.
 fn nearest_sources(sc: &CostMatrix) -> Vec<u32> {
-    let s = sc.cols;
     let mut out = vec![0u32; sc.rows * KNN];
-    out.par_chunks_mut(KNN)
-        .enumerate()
-        .for_each_init(Vec::new, |idx, (j, o)| {
-            let row = sc.row(j);
-            idx.clear();
-            idx.extend((0..s as u32).filter(|&k| k as usize != j));
-            let kk = KNN.min(idx.len());
-            if kk > 0 && kk < idx.len() {
-                idx.select_nth_unstable_by(kk - 1, |&a, &b| {
-                    row[a as usize].total_cmp(&row[b as usize])
-                });
+    out.par_chunks_mut(KNN).enumerate().for_each(|(j, o)| {
+        // One pass keeping the KNN smallest in a sorted array: far cheaper
+        // than an indirect selection over the whole row.
+        let mut best = [(f32::INFINITY, j as u32); KNN];
+        for (k, &v) in sc.row(j).iter().enumerate() {
+            if v < best[KNN - 1].0 && k != j {
+                let mut p = KNN - 1;
+                while p > 0 && best[p - 1].0 > v {
+                    best[p] = best[p - 1];
+                    p -= 1;
+                }
+                best[p] = (v, k as u32);
             }
-            for (n, v) in o.iter_mut().enumerate() {
-                *v = idx.get(n).copied().unwrap_or(j as u32);
-            }
-        });
+        }
+        for (slot, b) in o.iter_mut().zip(best) {
+            *slot = b.1;
+        }
+    });
     out
 }
 
@@ -778,7 +857,10 @@ mod tests {
         let pr = solve(
             &p,
             &DpParams {
-                mode: DpMode::Pruned { candidates: 10 },
+                mode: DpMode::Pruned {
+                    candidates: 10,
+                    states: 0,
+                },
                 ..DpParams::default()
             },
             &NoProgress,
@@ -790,6 +872,45 @@ mod tests {
             "{} vs {}",
             pr.total_cost,
             e.total_cost
+        );
+    }
+
+    #[test]
+    fn beam_pruning_stays_within_one_percent_of_the_exact_cost_with_far_less_work() {
+        let src: Vec<f32> = (0..400)
+            .map(|j| (j as f32 * 0.07).sin() * 4.0 + (j as f32 * 0.31).cos())
+            .collect();
+        let tgt: Vec<f32> = (0..120).map(|i| (i as f32 * 0.11).sin() * 4.5).collect();
+        let (mc, sc) = problem(&src, &tgt);
+        let p = DpProblem {
+            match_cost: &mc,
+            source_cost: &sc,
+            locks: &[],
+            rules: None,
+        };
+        let e = solve(&p, &DpParams::default(), &NoProgress).unwrap();
+        let params = DpParams {
+            mode: DpMode::Pruned {
+                candidates: 30,
+                states: 60,
+            },
+            ..DpParams::default()
+        };
+        let b = solve(&p, &params, &NoProgress).unwrap();
+        // The beam's reported cost is the true cost of the path it returns.
+        assert!((b.total_cost - path_cost(&p, &params, &b.chosen)).abs() < 1e-2);
+        assert!(b.total_cost >= e.total_cost - 1e-3);
+        assert!(
+            b.total_cost <= e.total_cost * 1.01 + 1e-3,
+            "{} vs {}",
+            b.total_cost,
+            e.total_cost
+        );
+        assert!(
+            b.work_fraction < e.work_fraction / 4.0,
+            "{} vs {}",
+            b.work_fraction,
+            e.work_fraction
         );
     }
 
@@ -850,7 +971,10 @@ mod tests {
         let pr = solve(
             &free,
             &DpParams {
-                mode: DpMode::Pruned { candidates: 8 },
+                mode: DpMode::Pruned {
+                    candidates: 8,
+                    states: 0,
+                },
                 ..DpParams::default()
             },
             &NoProgress,
