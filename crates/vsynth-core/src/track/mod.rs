@@ -6,6 +6,8 @@
 //! pipeline (thesis §3.3.1) tracks skeleton joints with it; the panorama
 //! pipeline tracks Shi–Tomasi corners.
 
+pub mod corners;
 pub mod lucas_kanade;
 
+pub use corners::{shi_tomasi, Corner, CornerParams};
 pub use lucas_kanade::{track_points, LkParams, LkPyramid, PointStatus, TrackedPoint};

@@ -1,0 +1,227 @@
+//! Generic RANSAC [Fischler 81] over any model with minimal samples,
+//! adaptive iteration count and a seeded generator (thesis §4.3.2.1).
+
+use super::rng::SplitMix64;
+use crate::CoreError;
+
+/// A model family RANSAC can fit.
+pub trait Estimator {
+    type Datum;
+    type Model: Clone;
+    /// Size of a minimal sample.
+    const MIN_SAMPLES: usize;
+    /// Fit a model to `data` (a minimal sample or an over-determined inlier
+    /// set); `None` for degenerate data.
+    fn fit(&self, data: &[&Self::Datum]) -> Option<Self::Model>;
+    /// Squared error of `datum` under `model` (compared with the threshold).
+    fn residual(&self, model: &Self::Model, datum: &Self::Datum) -> f64;
+}
+
+/// Parameters of [`ransac`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct RansacParams {
+    /// A datum is an inlier when its residual is ≤ this (same units as
+    /// [`Estimator::residual`], e.g. squared pixels).
+    pub threshold: f64,
+    /// Desired probability of drawing at least one all-inlier sample.
+    pub confidence: f64,
+    /// Iteration cap (the adaptive count never exceeds it).
+    pub max_iterations: usize,
+    /// Seed of the sampler.
+    pub seed: u64,
+}
+
+impl Default for RansacParams {
+    fn default() -> Self {
+        Self {
+            threshold: 4.0,
+            confidence: 0.999,
+            max_iterations: 2000,
+            seed: 0x5eed,
+        }
+    }
+}
+
+/// The best model and its consensus set.
+#[derive(Debug, Clone)]
+pub struct RansacResult<M> {
+    pub model: M,
+    pub inliers: Vec<bool>,
+    pub inlier_count: usize,
+    pub iterations: usize,
+}
+
+/// Find the model with the largest consensus, re-fit it on its inliers
+/// (keeping the re-fit when it does not lose support) and classify again.
+pub fn ransac<E: Estimator>(
+    est: &E,
+    data: &[E::Datum],
+    params: &RansacParams,
+) -> Result<RansacResult<E::Model>, CoreError> {
+    if !(params.threshold.is_finite() && params.threshold > 0.0) {
+        return Err(CoreError::invalid(
+            "threshold",
+            "a positive number",
+            params.threshold,
+        ));
+    }
+    if !(params.confidence > 0.0 && params.confidence < 1.0) {
+        return Err(CoreError::invalid(
+            "confidence",
+            "in (0, 1)",
+            params.confidence,
+        ));
+    }
+    if params.max_iterations == 0 {
+        return Err(CoreError::invalid("max_iterations", "≥ 1", 0));
+    }
+    let n = data.len();
+    let k = E::MIN_SAMPLES;
+    if n < k {
+        return Err(CoreError::invalid("data", format!("at least {k} items"), n));
+    }
+    let mut rng = SplitMix64::new(params.seed);
+    let mut idx = Vec::with_capacity(k);
+    let mut best: Option<(E::Model, usize)> = None;
+    let mut needed = params.max_iterations;
+    let mut it = 0;
+    while it < needed.min(params.max_iterations) {
+        it += 1;
+        rng.sample_distinct(n, k, &mut idx);
+        let sample: Vec<&E::Datum> = idx.iter().map(|&i| &data[i]).collect();
+        let Some(model) = est.fit(&sample) else {
+            continue;
+        };
+        let count = data
+            .iter()
+            .filter(|d| est.residual(&model, d) <= params.threshold)
+            .count();
+        if best.as_ref().is_none_or(|(_, c)| count > *c) {
+            best = Some((model, count));
+            // Adaptive count: N = log(1-p) / log(1 - w^k).
+            let w = count as f64 / n as f64;
+            let pk = w.powi(k as i32);
+            needed = if pk >= 1.0 - 1e-12 {
+                it
+            } else if pk <= 0.0 {
+                params.max_iterations
+            } else {
+                ((1.0 - params.confidence).ln() / (1.0 - pk).ln())
+                    .ceil()
+                    .max(1.0) as usize
+            };
+        }
+    }
+    let (mut model, _) = best.ok_or_else(|| {
+        CoreError::invalid("data", "a non-degenerate sample", "only degenerate samples")
+    })?;
+    let classify = |m: &E::Model| -> Vec<bool> {
+        data.iter()
+            .map(|d| est.residual(m, d) <= params.threshold)
+            .collect()
+    };
+    let mut inliers = classify(&model);
+    let mut count = inliers.iter().filter(|b| **b).count();
+    // Least-squares re-fit on the consensus set, while it keeps or gains support.
+    for _ in 0..3 {
+        let set: Vec<&E::Datum> = data
+            .iter()
+            .zip(&inliers)
+            .filter(|(_, b)| **b)
+            .map(|(d, _)| d)
+            .collect();
+        let Some(refit) = est.fit(&set) else { break };
+        let new_in = classify(&refit);
+        let new_count = new_in.iter().filter(|b| **b).count();
+        if new_count < count {
+            break;
+        }
+        let same = new_in == inliers;
+        model = refit;
+        inliers = new_in;
+        count = new_count;
+        if same {
+            break;
+        }
+    }
+    Ok(RansacResult {
+        model,
+        inliers,
+        inlier_count: count,
+        iterations: it,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Lines y = a x + b through two points.
+    struct Line;
+    impl Estimator for Line {
+        type Datum = [f64; 2];
+        type Model = (f64, f64);
+        const MIN_SAMPLES: usize = 2;
+        fn fit(&self, d: &[&[f64; 2]]) -> Option<(f64, f64)> {
+            let n = d.len() as f64;
+            let (sx, sy) = (
+                d.iter().map(|p| p[0]).sum::<f64>(),
+                d.iter().map(|p| p[1]).sum::<f64>(),
+            );
+            let sxx: f64 = d.iter().map(|p| p[0] * p[0]).sum();
+            let sxy: f64 = d.iter().map(|p| p[0] * p[1]).sum();
+            let den = n * sxx - sx * sx;
+            if den.abs() < 1e-12 {
+                return None;
+            }
+            let a = (n * sxy - sx * sy) / den;
+            Some((a, (sy - a * sx) / n))
+        }
+        fn residual(&self, m: &(f64, f64), p: &[f64; 2]) -> f64 {
+            (p[1] - m.0 * p[0] - m.1).powi(2)
+        }
+    }
+
+    #[test]
+    fn finds_a_line_among_forty_percent_outliers_reproducibly() {
+        let mut rng = SplitMix64::new(3);
+        let mut data = Vec::new();
+        for i in 0..60 {
+            let x = i as f64;
+            data.push([x, 2.0 * x + 1.0 + 0.1 * (rng.unit() - 0.5)]);
+        }
+        for _ in 0..40 {
+            data.push([rng.unit() * 60.0, rng.unit() * 200.0 - 50.0]);
+        }
+        let p = RansacParams {
+            threshold: 0.25,
+            ..RansacParams::default()
+        };
+        let r = ransac(&Line, &data, &p).unwrap();
+        assert!(
+            (r.model.0 - 2.0).abs() < 0.01 && (r.model.1 - 1.0).abs() < 0.2,
+            "{:?}",
+            r.model
+        );
+        assert!(r.inliers[..60].iter().all(|b| *b));
+        assert!(r.inlier_count < 66);
+        let r2 = ransac(&Line, &data, &p).unwrap();
+        assert_eq!(r.inliers, r2.inliers);
+        assert!(
+            r.iterations < p.max_iterations,
+            "adaptive stop: {}",
+            r.iterations
+        );
+    }
+
+    #[test]
+    fn too_few_data_and_bad_params_are_errors() {
+        assert!(ransac(&Line, &[[0.0, 0.0]], &RansacParams::default()).is_err());
+        let bad = RansacParams {
+            confidence: 1.0,
+            ..RansacParams::default()
+        };
+        assert!(ransac(&Line, &[[0.0, 0.0], [1.0, 1.0]], &bad).is_err());
+    }
+}
