@@ -11,6 +11,8 @@
 //! is close to the target but not exact, which exercises ARAP). Each torso
 //! half of the truth therefore carries the folds of exactly one input, so a
 //! fusion that follows the confident arms reproduces it while averaging ghosts.
+//! A button placket down the shirt's middle and fold-free fabric at the waist
+//! are the same in every pose: the places where a good fusion puts its seams.
 
 use crate::puppet::{pose_from_angles, rest_angles, Pose, JOINTS, PARENTS};
 use image::{GrayImage, Luma, Rgb, RgbImage};
@@ -81,8 +83,14 @@ fn cloth(pose: &Pose, scale: f32, j: usize, along: f32, across: f32, x: f32, y: 
         // Shirt torso: drag folds per side, oriented by that side's upper arm.
         1 | 2 | 5 | 9 => {
             let neck = pose[2];
-            let side = ((x - neck[0]) / (0.06 * scale)).clamp(-1.0, 1.0);
-            let wl = 0.5 + 0.5 * side; // left shoulder (5) is on the image right
+            // A button placket down the middle is the same in every pose; each
+            // side of it carries that side's drag folds.
+            let dx = x - neck[0];
+            if dx.abs() < 0.025 * scale {
+                let t = 0.85 + fine;
+                return [200.0 * t, 90.0 * t, 80.0 * t];
+            }
+            let wl = if dx > 0.0 { 1.0 } else { 0.0 }; // left shoulder (5) is on the image right
             let fold = |arm: usize| -> f32 {
                 let p = PARENTS[arm].unwrap_or(0);
                 let th = (pose[arm][1] - pose[p][1]).atan2(pose[arm][0] - pose[p][0]);
@@ -90,7 +98,11 @@ fn cloth(pose: &Pose, scale: f32, j: usize, along: f32, across: f32, x: f32, y: 
                 let u = (x - pose[p][0]) * c + (y - pose[p][1]) * s;
                 (u * 0.32 + 2.0 * th).sin()
             };
-            let f = wl * fold(6) + (1.0 - wl) * fold(10);
+            // Drag folds fade out towards the waist (the shirt hangs loose there).
+            let (pel, up) = (pose[0], (pose[0][1] - neck[1]).max(1.0));
+            let hgt = (((pel[1] - y) / up - 0.15) / 0.4).clamp(0.0, 1.0);
+            let amp = hgt * hgt * (3.0 - 2.0 * hgt);
+            let f = amp * (wl * fold(6) + (1.0 - wl) * fold(10));
             let t = 0.7 + 0.22 * f + fine;
             [190.0 * t, 70.0 * t, 60.0 * t]
         }

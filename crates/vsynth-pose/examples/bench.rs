@@ -1,0 +1,25 @@
+//! Print the pose bench metrics as JSON:
+//! `cargo run --release -p vsynth-pose --example bench [quick]`
+//! (env PATCH, OVERLAP, ALPHA, BETA override the defaults for tuning).
+
+fn env<T: std::str::FromStr>(k: &str, d: T) -> T {
+    std::env::var(k)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(d)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let quick = std::env::args().any(|a| a == "quick");
+    let d = vsynth_pose::PoseParams::default();
+    let p = vsynth_pose::PoseParams {
+        patch_size: env("PATCH", d.patch_size),
+        overlap: env("OVERLAP", d.overlap),
+        alpha: env("ALPHA", d.alpha),
+        beta: env("BETA", d.beta),
+        ..d
+    };
+    let b = vsynth_pose::bench::bench_with(quick, &p)?;
+    println!("{}", serde_json::to_string_pretty(&b)?);
+    Ok(())
+}
