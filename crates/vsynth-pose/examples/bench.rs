@@ -19,6 +19,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         beta: env("BETA", d.beta),
         ..d
     };
+    let mut p = p;
+    if let Ok(i) = std::env::var("ITERS") {
+        p.bp.max_iterations = i.parse().unwrap_or(50);
+        p.bp.stable_iterations = 0;
+        p.bp.tolerance = 0.0;
+    }
     let b = vsynth_pose::bench::bench_with(quick, &p)?;
     println!("{}", serde_json::to_string_pretty(&b)?);
     Ok(())

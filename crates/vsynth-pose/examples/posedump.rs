@@ -33,10 +33,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut sheet: Vec<image::RgbImage> = s.inputs.iter().map(|i| i.image.clone()).collect();
     sheet.push(s.target.image.clone());
     for (name, mode) in [("mrf", FusionMode::Mrf), ("avg", FusionMode::Average)] {
-        let p = PoseParams {
+        let mut p = PoseParams {
             fusion: mode,
             ..PoseParams::default()
         };
+        match std::env::var("SCHED").as_deref() {
+            Ok("flood") => p.bp.schedule = vsynth_core::mrf::Schedule::Flooding,
+            Ok("prio") => p.bp.schedule = vsynth_core::mrf::Schedule::Priority { confidence: 0.01 },
+            _ => {}
+        }
+        if let Ok(d) = std::env::var("DAMP") {
+            p.bp.damping = d.parse().unwrap_or(0.0);
+        }
+        p.bp.max_iterations = 200;
+        p.bp.stable_iterations = 0;
+        p.bp.tolerance = 0.0;
         let out = synthesize_pose(
             &inputs,
             &human21(),
@@ -51,6 +62,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         out.debug.part_map.save(format!("{dir}/{name}_parts.png"))?;
         if let Some(c) = &out.composite {
             sheet.push(c.clone());
+        }
+        if let Some(c) = &out.composite {
+            // Error map inside the overlap region (white = 64+ levels off).
+            let e = image::RgbImage::from_fn(w, h, |x, y| {
+                let k = (y * w + x) as usize;
+                if !out.overlap.data[k] {
+                    return image::Rgb([0, 0, 60]);
+                }
+                let (a, b) = (c.get_pixel(x, y), s.target.image.get_pixel(x, y));
+                let d: i32 = (0..3)
+                    .map(|i| (a[i] as i32 - b[i] as i32).abs())
+                    .max()
+                    .unwrap_or(0);
+                let v = (d * 4).min(255) as u8;
+                image::Rgb([v, v, v])
+            });
+            e.save(format!("{dir}/{name}_err.png"))?;
         }
         if name == "mrf" {
             sheet.push(out.debug.part_map.clone());
@@ -74,10 +102,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     // Zoomed crops of truth, MRF, average and labels around the torso.
     let (cx, cy) = (s.target.pose[1][0] as u32, s.target.pose[1][1] as u32);
-    let (cw, ch) = ((w / 3).max(8), (h / 3).max(8));
+    let (cw, ch) = ((w / 4).max(8), (h / 4).max(8));
     let (x0, y0) = (cx.saturating_sub(cw / 2), cy.saturating_sub(ch / 2));
-    let picks = [3usize, 4, sheet.len() - 1, 6];
-    let mut zoom = image::RgbImage::new(cw * 4 * 4, ch * 4);
+    let picks = [3usize, 4, 6, 7, 8, 9];
+    let mut zoom = image::RgbImage::new(cw * 4 * picks.len() as u32, ch * 4);
     for (k, &i) in picks.iter().enumerate() {
         let crop = image::imageops::crop_imm(&sheet[i], x0, y0, cw, ch).to_image();
         let z =

@@ -142,7 +142,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn quick_bench_measures_both_fusions_against_the_truth() {
+    fn quick_bench_shows_fusion_beating_averaging_in_the_overlaps() {
         let b = bench_metrics(true).unwrap();
         eprintln!("{}", serde_json::to_string_pretty(&b).unwrap());
         assert!(b.overlap_pixels > 100);
@@ -152,6 +152,8 @@ mod tests {
             "{b:?}"
         );
         assert!((b.overlap_gain_db - (b.overlap_psnr_db - b.average_overlap_psnr_db)).abs() < 1e-9);
+        // Fusion keeps one input's folds per region where averaging ghosts them.
+        assert!(b.overlap_gain_db > 1.0, "{b:?}");
         assert!(b.psnr_db > 20.0, "{b:?}");
         assert!(b.arap_residual_px < 0.5, "{b:?}");
     }

@@ -71,8 +71,8 @@ impl Default for PoseParams {
         Self {
             alpha: 10.0,
             beta: 1.0,
-            patch_size: 8,
-            overlap: 3,
+            patch_size: 16,
+            overlap: 6,
             ambiguity: 0.02,
             arap: true,
             cost: CostParams::default(),

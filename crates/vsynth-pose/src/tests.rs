@@ -120,10 +120,13 @@ fn bad_inputs_are_reported_naming_the_input() {
         Err(PoseError::InvalidInput { .. })
     ));
     let bad_params = PoseParams {
-        overlap: 12,
+        overlap: 16,
         ..PoseParams::default()
     };
-    assert!(synthesize_pose(&ok, &human21(), &target, None, &bad_params, &NoProgress).is_err());
+    assert!(matches!(
+        synthesize_pose(&ok, &human21(), &target, None, &bad_params, &NoProgress),
+        Err(PoseError::InvalidInput { field, .. }) if field == "overlap"
+    ));
 }
 
 #[test]

@@ -12,7 +12,7 @@
 //! half of the truth therefore carries the folds of exactly one input, so a
 //! fusion that follows the confident arms reproduces it while averaging ghosts.
 //! A button placket down the shirt's middle and fold-free fabric at the waist
-//! are the same in every pose: the places where a good fusion puts its seams.
+//! and hips are the same in every pose: the places where a good fusion puts its seams.
 
 use crate::puppet::{pose_from_angles, rest_angles, Pose, JOINTS, PARENTS};
 use image::{GrayImage, Luma, Rgb, RgbImage};
@@ -100,7 +100,7 @@ fn cloth(pose: &Pose, scale: f32, j: usize, along: f32, across: f32, x: f32, y: 
             };
             // Drag folds fade out towards the waist (the shirt hangs loose there).
             let (pel, up) = (pose[0], (pose[0][1] - neck[1]).max(1.0));
-            let hgt = (((pel[1] - y) / up - 0.15) / 0.4).clamp(0.0, 1.0);
+            let hgt = (((pel[1] - y) / up - 0.35) / 0.3).clamp(0.0, 1.0);
             let amp = hgt * hgt * (3.0 - 2.0 * hgt);
             let f = amp * (wl * fold(6) + (1.0 - wl) * fold(10));
             let t = 0.7 + 0.22 * f + fine;
@@ -114,10 +114,11 @@ fn cloth(pose: &Pose, scale: f32, j: usize, along: f32, across: f32, x: f32, y: 
         }
         // Trousers: knee creases.
         13..=15 | 17..=19 => {
-            let knee = if j < 17 {
-                bend(pose, 14)
-            } else {
-                bend(pose, 18)
+            // The hips (limbs 13, 17) carry no knee creases: a calm waistband.
+            let knee = match j {
+                14 | 15 => bend(pose, 14),
+                18 | 19 => bend(pose, 18),
+                _ => 0.0,
             };
             let t = 0.7 + 0.18 * (along * 0.3 + across * 0.2 + 4.0 * knee).sin() + fine;
             [50.0 * t, 70.0 * t, 160.0 * t]
