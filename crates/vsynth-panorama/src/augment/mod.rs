@@ -1,1 +1,663 @@
-//! Dynamic background, compositing and virtual camera (thesis §4.3.5–4.3.7).
+//! Augmented panoramic video (thesis §4.3.5–4.3.7): dynamic background for
+//! the parts of the mosaic a frame does not see, flicker-free
+//! gradient-domain compositing, and re-rendering through a virtual camera.
+//!
+//! - [`dynamic`]: 3D MRF labels for dynamic nodes outside the view (eqs. 4.21–4.26).
+//! - Compositing (§4.3.6): outside the current view the content (static
+//!   background or dynamic source) is corrected by a membrane that matches
+//!   the frame's colours at the view border. The membrane is the solution of
+//!   a 3D (x, y, t) Poisson problem on a coarse grid (Wang et al. 2004: zero
+//!   guidance, Dirichlet values where the frame sees clean background,
+//!   Neumann elsewhere, temporal edges weighted by `temporal_weight`), so
+//!   the fill follows exposure changes without flicker.
+//! - [`camera`]: calibration `H = K_r R K_i⁻¹`, the virtual rotation path and
+//!   field of view; per frame the rotation is pulled towards the original
+//!   and the focal length increased until no output pixel is empty (hard),
+//!   preferring settings that keep the actors in view (soft).
+
+pub mod camera;
+pub(crate) mod dynamic;
+
+use crate::background::mosaic::apply;
+use crate::background::{BackgroundResult, Mosaic};
+use crate::error::PanoramaError;
+use crate::segment::SegmentResult;
+use camera::{calibrate, output_to_reference, rotation_path, Calibration, Keyframe};
+use nalgebra::{Matrix3, UnitQuaternion};
+use rayon::prelude::*;
+use std::collections::HashMap;
+use vsynth_core::mrf::{BpParams, Schedule};
+use vsynth_core::poisson::{solve, CellKind, PoissonParams, PoissonProblem};
+use vsynth_core::progress::{checkpoint, Progress, SubProgress};
+use vsynth_core::Frame;
+
+/// Parameters of [`augment`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct AugmentParams {
+    /// Output frame size (0 = the input frame size).
+    pub output_width: u32,
+    /// Output frame size (0 = the input frame size).
+    pub output_height: u32,
+    /// Virtual focal length as a multiple of the reference focal length
+    /// (< 1 widens the field of view).
+    pub zoom: f64,
+    /// User rotation keyframes; empty = stabilised original path.
+    pub keyframes: Vec<Keyframe>,
+    /// Gaussian smoothing of the rotation path, in frames.
+    pub smoothing: f64,
+    /// Focal increases of 5 % allowed when no rotation avoids gaps.
+    pub max_zoom_steps: usize,
+    /// `α` of eq. 4.21 (agreement with the frame at the view border).
+    pub alpha: f32,
+    /// `β` of eq. 4.22 (spatial overlap SSD).
+    pub beta: f32,
+    /// `γ` of eq. 4.24 (penalty for a dynamic label jump in time).
+    pub gamma: f32,
+    /// Labels (time offsets into the clip) per dynamic node.
+    pub dynamic_labels: usize,
+    /// Frames per temporal chunk of the 3D MRF and the 3D Poisson solve.
+    pub chunk_frames: usize,
+    /// BP settings of the 3D MRF.
+    pub bp: BpParams,
+    /// Cell size (pixels) of the coarse compositing membrane; 0 disables
+    /// gradient-domain compositing.
+    pub blend_cell: usize,
+    /// Weight of the temporal edges of the 3D membrane solve.
+    pub temporal_weight: f32,
+}
+
+impl Default for AugmentParams {
+    fn default() -> Self {
+        Self {
+            output_width: 0,
+            output_height: 0,
+            zoom: 0.8,
+            keyframes: Vec::new(),
+            smoothing: 8.0,
+            max_zoom_steps: 12,
+            alpha: 1.0,
+            beta: 1.0,
+            gamma: 0.5,
+            dynamic_labels: 4,
+            chunk_frames: 32,
+            bp: BpParams {
+                max_iterations: 20,
+                schedule: Schedule::Coloured,
+                ..BpParams::default()
+            },
+            blend_cell: 8,
+            temporal_weight: 4.0,
+        }
+    }
+}
+
+/// The augmented video.
+#[derive(Debug, Clone)]
+pub struct AugmentResult {
+    /// One output frame per input frame (black for unregistered frames).
+    pub frames: Vec<Frame>,
+    /// Virtual focal length used per frame.
+    pub focal: Vec<f64>,
+    /// Per frame, whether the actors' centre stayed in view (soft constraint).
+    pub actors_in_view: Vec<bool>,
+    /// Frames where no gap-free virtual camera was found (gaps left black).
+    pub frames_with_gaps: usize,
+    /// The recovered calibration.
+    pub calibration: Calibration,
+}
+
+/// Everything needed to colour a mosaic pixel at time `t`.
+pub struct AugmentedPanorama<'a> {
+    mosaic: &'a Mosaic,
+    bg: &'a BackgroundResult,
+    seg: &'a SegmentResult,
+    labels: HashMap<(usize, usize), usize>,
+    /// Coarse membrane per frame: `[cw·ch]` RGB corrections.
+    correction: Vec<Vec<[f32; 3]>>,
+    cell: usize,
+    cw: usize,
+    ch: usize,
+}
+
+impl AugmentedPanorama<'_> {
+    /// Fill content (no correction) at mosaic pixel `(x, y)` for time `t`.
+    fn fill(&self, t: usize, x: usize, y: usize) -> Option<[f32; 3]> {
+        let n = self.bg.lattice.owner(x, y);
+        if let Some(&s) = self.labels.get(&(n, t)) {
+            if let Some(p) = self.mosaic.frames[s].as_ref().and_then(|f| f.get(x, y)) {
+                return Some(p.map(|v| v as f32));
+            }
+        }
+        self.bg.coverage.get(x, y).then(|| {
+            let p = self.bg.image.get_pixel(x as u32, y as u32);
+            [p[0] as f32, p[1] as f32, p[2] as f32]
+        })
+    }
+
+    fn correction_at(&self, t: usize, x: usize, y: usize) -> [f32; 3] {
+        let Some(c) = self.correction.get(t).filter(|c| !c.is_empty()) else {
+            return [0.0; 3];
+        };
+        let fx = ((x as f32 + 0.5) / self.cell as f32 - 0.5).clamp(0.0, (self.cw - 1) as f32);
+        let fy = ((y as f32 + 0.5) / self.cell as f32 - 0.5).clamp(0.0, (self.ch - 1) as f32);
+        let (x0, y0) = (fx as usize, fy as usize);
+        let (x1, y1) = ((x0 + 1).min(self.cw - 1), (y0 + 1).min(self.ch - 1));
+        let (ax, ay) = (fx - x0 as f32, fy - y0 as f32);
+        let g = |x: usize, y: usize| c[y * self.cw + x];
+        let mut out = [0f32; 3];
+        for (k, o) in out.iter_mut().enumerate() {
+            let top = g(x0, y0)[k] * (1.0 - ax) + g(x1, y0)[k] * ax;
+            let bot = g(x0, y1)[k] * (1.0 - ax) + g(x1, y1)[k] * ax;
+            *o = top * (1.0 - ay) + bot * ay;
+        }
+        out
+    }
+
+    /// Colour of mosaic pixel `(x, y)` in augmented frame `t`: the frame
+    /// itself where it sees the pixel, else corrected fill; `None` = gap.
+    pub fn pixel(&self, t: usize, x: usize, y: usize) -> Option<[u8; 3]> {
+        if let Some(p) = self
+            .mosaic
+            .frames
+            .get(t)
+            .and_then(|f| f.as_ref())
+            .and_then(|f| f.get(x, y))
+        {
+            return Some(p);
+        }
+        let f = self.fill(t, x, y)?;
+        let c = self.correction_at(t, x, y);
+        Some([0, 1, 2].map(|k| (f[k] + c[k]).round().clamp(0.0, 255.0) as u8))
+    }
+
+    /// The whole augmented mosaic frame `t` (black in gaps).
+    pub fn panorama_frame(&self, t: usize) -> Frame {
+        let (w, h) = (self.mosaic.width, self.mosaic.height);
+        let mut img = Frame::new(w as u32, h as u32);
+        img.as_mut()
+            .par_chunks_mut(3 * w)
+            .enumerate()
+            .for_each(|(y, row)| {
+                for x in 0..w {
+                    if let Some(p) = self.pixel(t, x, y) {
+                        row[3 * x..3 * x + 3].copy_from_slice(&p);
+                    }
+                }
+            });
+        img
+    }
+}
+
+/// Build the dynamic labels and the flicker-free membrane (§4.3.5–4.3.6).
+pub fn augment_panorama<'a>(
+    mosaic: &'a Mosaic,
+    bg: &'a BackgroundResult,
+    seg: &'a SegmentResult,
+    params: &AugmentParams,
+    progress: &dyn Progress,
+) -> Result<AugmentedPanorama<'a>, PanoramaError> {
+    let reg = mosaic.registered();
+    if reg < 2 {
+        return Err(PanoramaError::TooFewFrames {
+            expected: 2,
+            got: reg,
+        });
+    }
+    if seg.masks.len() != mosaic.frames.len() || seg.dynamic_nodes.len() != bg.lattice.len() {
+        return Err(PanoramaError::invalid(
+            "segmentation",
+            format!(
+                "{} masks and {} node flags",
+                mosaic.frames.len(),
+                bg.lattice.len()
+            ),
+            format!("{} / {}", seg.masks.len(), seg.dynamic_nodes.len()),
+        ));
+    }
+    for (name, v) in [
+        ("alpha", params.alpha),
+        ("beta", params.beta),
+        ("gamma", params.gamma),
+        ("temporal_weight", params.temporal_weight),
+    ] {
+        if !v.is_finite() || v < 0.0 {
+            return Err(PanoramaError::invalid(name, "a finite value ≥ 0", v));
+        }
+    }
+    let labels = dynamic::dynamic_labels(
+        mosaic,
+        bg,
+        seg,
+        params,
+        &SubProgress::new(progress, 0.0, 0.5),
+    )?;
+    let mut pano = AugmentedPanorama {
+        mosaic,
+        bg,
+        seg,
+        labels,
+        correction: Vec::new(),
+        cell: params.blend_cell.max(1),
+        cw: mosaic.width.div_ceil(params.blend_cell.max(1)),
+        ch: mosaic.height.div_ceil(params.blend_cell.max(1)),
+    };
+    if params.blend_cell > 0 {
+        pano.correction = membrane(&pano, params, &SubProgress::new(progress, 0.5, 1.0))?;
+    }
+    Ok(pano)
+}
+
+/// Coarse 3D membrane: Dirichlet `I_t − fill` where frame `t` cleanly sees a
+/// whole cell, harmonic (zero guidance) elsewhere, chunk by chunk.
+fn membrane(
+    pano: &AugmentedPanorama,
+    p: &AugmentParams,
+    progress: &dyn Progress,
+) -> Result<Vec<Vec<[f32; 3]>>, PanoramaError> {
+    let m = pano.mosaic;
+    let cell = pano.cell;
+    let (cw, ch) = (m.width.div_ceil(cell), m.height.div_ceil(cell));
+    let nf = m.frames.len();
+    let plane = cw * ch;
+    // Cells that any frame covers at all are in the domain.
+    let covered: Vec<bool> = (0..plane)
+        .map(|i| {
+            let (cx, cy) = (i % cw, i / cw);
+            let (x, y) = (
+                (cx * cell + cell / 2).min(m.width - 1),
+                (cy * cell + cell / 2).min(m.height - 1),
+            );
+            pano.bg.coverage.get(x, y)
+        })
+        .collect();
+    let mut out = vec![Vec::new(); nf];
+    let chunk = p.chunk_frames.max(1);
+    let mut t0 = 0;
+    while t0 < nf {
+        checkpoint(progress)?;
+        progress.report("augment", t0 as f64 / nf as f64, "compositing");
+        let t1 = (t0 + chunk).min(nf);
+        let depth = t1 - t0;
+        // Per (t, cell): Some(mean difference) when the frame cleanly sees the whole cell.
+        let fixed: Vec<Vec<Option<[f32; 3]>>> = (t0..t1)
+            .into_par_iter()
+            .map(|t| {
+                let mut v = vec![None; plane];
+                let (Some(wf), Some(mask)) = (m.frames[t].as_ref(), pano.seg.masks[t].as_ref())
+                else {
+                    return v;
+                };
+                for (i, slot) in v.iter_mut().enumerate() {
+                    let (x0, y0) = ((i % cw) * cell, (i / cw) * cell);
+                    let (x1, y1) = ((x0 + cell).min(m.width), (y0 + cell).min(m.height));
+                    if !wf.covers(x0, y0, x1, y1) {
+                        continue;
+                    }
+                    let mut acc = [0f64; 3];
+                    let mut n = 0usize;
+                    let mut fg = false;
+                    for y in y0..y1 {
+                        for x in x0..x1 {
+                            if mask.get(x - wf.x0, y - wf.y0) {
+                                fg = true;
+                                break;
+                            }
+                            if let (Some(q), Some(f)) = (wf.get(x, y), pano.fill(t, x, y)) {
+                                for c in 0..3 {
+                                    acc[c] += q[c] as f64 - f[c] as f64;
+                                }
+                                n += 1;
+                            }
+                        }
+                        if fg {
+                            break;
+                        }
+                    }
+                    if !fg && n > 0 {
+                        *slot = Some(acc.map(|a| (a / n as f64) as f32));
+                    }
+                }
+                v
+            })
+            .collect();
+        let n = plane * depth;
+        let mut kind = vec![CellKind::Outside; n];
+        let mut init = [vec![0f32; n], vec![0f32; n], vec![0f32; n]];
+        for (dt, fx) in fixed.iter().enumerate() {
+            for i in 0..plane {
+                let j = dt * plane + i;
+                if !covered[i] {
+                    continue;
+                }
+                kind[j] = match fx[i] {
+                    Some(d) => {
+                        for c in 0..3 {
+                            init[c][j] = d[c];
+                        }
+                        CellKind::Fixed
+                    }
+                    None => CellKind::Unknown,
+                };
+            }
+        }
+        let zero = vec![0f32; n];
+        let params = PoissonParams {
+            tolerance: 1e-4,
+            max_iterations: 200,
+            axis_weights: [1.0, 1.0, p.temporal_weight],
+            anchor_weight: 0.0,
+        };
+        let solved: Vec<Result<Vec<f32>, PanoramaError>> = (0..3)
+            .into_par_iter()
+            .map(|c| {
+                let prob = PoissonProblem {
+                    dims: [cw, ch, depth],
+                    kind: &kind,
+                    guide: [&zero, &zero, &zero],
+                    initial: &init[c],
+                };
+                Ok(solve(&prob, &params, progress)?.values)
+            })
+            .collect();
+        let mut planes = Vec::with_capacity(3);
+        for s in solved {
+            planes.push(s?);
+        }
+        for dt in 0..depth {
+            out[t0 + dt] = (0..plane)
+                .map(|i| [0, 1, 2].map(|c| planes[c][dt * plane + i]))
+                .collect();
+        }
+        t0 = t1;
+    }
+    Ok(out)
+}
+
+/// Run the whole augmentation: dynamic background, compositing and the
+/// virtual camera (thesis §4.3.5–4.3.7).
+#[allow(clippy::needless_range_loop)]
+pub fn augment(
+    mosaic: &Mosaic,
+    bg: &BackgroundResult,
+    seg: &SegmentResult,
+    params: &AugmentParams,
+    progress: &dyn Progress,
+) -> Result<AugmentResult, PanoramaError> {
+    let Some(first) = mosaic.frames.iter().flatten().next() else {
+        return Err(PanoramaError::TooFewFrames {
+            expected: 2,
+            got: 0,
+        });
+    };
+    let (fw, fh) = first.frame_size;
+    if !(params.zoom.is_finite() && params.zoom > 0.05 && params.zoom <= 20.0) {
+        return Err(PanoramaError::invalid(
+            "zoom",
+            "a value in (0.05, 20]",
+            params.zoom,
+        ));
+    }
+    let (ow, oh) = (
+        if params.output_width == 0 {
+            fw
+        } else {
+            params.output_width
+        },
+        if params.output_height == 0 {
+            fh
+        } else {
+            params.output_height
+        },
+    );
+    if !(16..=8192).contains(&ow) || !(16..=8192).contains(&oh) {
+        return Err(PanoramaError::invalid(
+            "output_width/output_height",
+            "16..=8192",
+            format!("{ow}×{oh}"),
+        ));
+    }
+    // Homographies frame → reference, recovered from the mosaic.
+    let to_ref = mosaic.mosaic_to_reference();
+    let hs: Vec<Option<Matrix3<f64>>> = mosaic
+        .frames
+        .iter()
+        .map(|f| {
+            f.as_ref()
+                .and_then(|f| f.to_frame.try_inverse())
+                .map(|h| to_ref * h)
+        })
+        .collect();
+    let cal = calibrate(&hs, fw, fh)?;
+    let path = rotation_path(&cal, &params.keyframes, params.smoothing)?;
+    let pano = augment_panorama(
+        mosaic,
+        bg,
+        seg,
+        params,
+        &SubProgress::new(progress, 0.0, 0.6),
+    )?;
+    let oc = ((ow as f64 - 1.0) / 2.0, (oh as f64 - 1.0) / 2.0);
+    let ref_to_mosaic = to_ref.try_inverse().unwrap_or_else(Matrix3::identity);
+    let covered = |m: &Matrix3<f64>| -> bool {
+        let step = 16usize;
+        let mut pts = Vec::new();
+        for x in (0..ow as usize).step_by(step).chain([ow as usize - 1]) {
+            pts.push((x, 0));
+            pts.push((x, oh as usize - 1));
+        }
+        for y in (0..oh as usize).step_by(step).chain([oh as usize - 1]) {
+            pts.push((0, y));
+            pts.push((ow as usize - 1, y));
+        }
+        pts.iter().all(|&(x, y)| {
+            apply(m, x as f64, y as f64).is_some_and(|(u, v)| {
+                u >= 0.0
+                    && v >= 0.0
+                    && (u as usize) < mosaic.width
+                    && (v as usize) < mosaic.height
+                    && bg.coverage.get(u as usize, v as usize)
+            })
+        })
+    };
+    let n = mosaic.frames.len();
+    let mut frames = Vec::with_capacity(n);
+    let mut focal = Vec::with_capacity(n);
+    let mut actors_in_view = Vec::with_capacity(n);
+    let mut gaps = 0;
+    for t in 0..n {
+        if t % 4 == 0 {
+            checkpoint(progress)?;
+            progress.report("augment", 0.6 + 0.4 * t as f64 / n as f64, "virtual camera");
+        }
+        let (Some(pose), Some(_)) = (cal.poses[t], mosaic.frames[t].as_ref()) else {
+            frames.push(Frame::new(ow, oh));
+            focal.push(0.0);
+            actors_in_view.push(false);
+            continue;
+        };
+        let original = UnitQuaternion::from_rotation_matrix(&pose.rotation);
+        // Actors' centre in mosaic coordinates (soft constraint).
+        let actor = seg.masks[t]
+            .as_ref()
+            .zip(mosaic.frames[t].as_ref())
+            .and_then(|(m, wf)| {
+                let (mut sx, mut sy, mut c) = (0f64, 0f64, 0usize);
+                for (i, &v) in m.data.iter().enumerate() {
+                    if v {
+                        sx += (wf.x0 + i % m.width) as f64;
+                        sy += (wf.y0 + i / m.width) as f64;
+                        c += 1;
+                    }
+                }
+                (c > 0).then(|| (sx / c as f64, sy / c as f64))
+            });
+        let mut chosen: Option<(Matrix3<f64>, f64, bool)> = None;
+        'search: for z in 0..=params.max_zoom_steps {
+            let f = cal.reference_focal * params.zoom * 1.05f64.powi(z as i32);
+            for a in [0.0, 0.25, 0.5, 0.75, 1.0] {
+                let r = path[t].slerp(&original, a);
+                let Some(o2r) = output_to_reference(&cal, &r, f, oc) else {
+                    continue;
+                };
+                let o2m = ref_to_mosaic * o2r;
+                if !covered(&o2m) {
+                    continue;
+                }
+                let visible = actor.is_none_or(|(x, y)| {
+                    o2m.try_inverse()
+                        .and_then(|m2o| apply(&m2o, x, y))
+                        .is_some_and(|(u, v)| {
+                            u >= 0.0 && v >= 0.0 && u < ow as f64 && v < oh as f64
+                        })
+                });
+                if chosen.is_none() || visible {
+                    chosen = Some((o2m, f, visible));
+                }
+                if visible {
+                    break 'search;
+                }
+            }
+            if chosen.is_some() {
+                break;
+            }
+        }
+        let (o2m, f, visible) = match chosen {
+            Some(c) => c,
+            None => {
+                gaps += 1;
+                let f = cal.reference_focal * params.zoom;
+                let o2r =
+                    output_to_reference(&cal, &path[t], f, oc).unwrap_or_else(Matrix3::identity);
+                (ref_to_mosaic * o2r, f, false)
+            }
+        };
+        let mut img = Frame::new(ow, oh);
+        img.as_mut()
+            .par_chunks_mut(3 * ow as usize)
+            .enumerate()
+            .for_each(|(y, row)| {
+                for x in 0..ow as usize {
+                    if let Some((u, v)) = apply(&o2m, x as f64, y as f64) {
+                        let (u, v) = (u.round(), v.round());
+                        if u >= 0.0
+                            && v >= 0.0
+                            && (u as usize) < mosaic.width
+                            && (v as usize) < mosaic.height
+                        {
+                            if let Some(p) = pano.pixel(t, u as usize, v as usize) {
+                                row[3 * x..3 * x + 3].copy_from_slice(&p);
+                            }
+                        }
+                    }
+                }
+            });
+        frames.push(img);
+        focal.push(f);
+        actors_in_view.push(visible);
+    }
+    Ok(AugmentResult {
+        frames,
+        focal,
+        actors_in_view,
+        frames_with_gaps: gaps,
+        calibration: cal,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::background::tests::{lingering_scene, small_params};
+    use crate::background::{build_mosaic, estimate_background, MosaicParams};
+    use crate::segment::{segment, SegmentParams};
+    use vsynth_core::NoProgress;
+
+    #[test]
+    fn revealed_background_matches_the_world_and_follows_a_brighter_frame() {
+        let (mut frames, hs, world, _) = lingering_scene(24);
+        // Frames 0..=5 are over-exposed by 8 levels (below the X84 threshold):
+        // the fill next to them must follow.
+        for f in frames.iter_mut().take(6) {
+            for p in f.pixels_mut() {
+                for c in 0..3 {
+                    p.0[c] = p.0[c].saturating_add(8);
+                }
+            }
+        }
+        let m = build_mosaic(&frames, &hs, &MosaicParams::default(), &NoProgress).unwrap();
+        let bg = estimate_background(&m, &small_params(), &NoProgress).unwrap();
+        let seg = segment(
+            &m,
+            &bg.image,
+            &bg.lattice,
+            &SegmentParams::default(),
+            &NoProgress,
+        )
+        .unwrap();
+        let params = AugmentParams {
+            blend_cell: 4,
+            ..AugmentParams::default()
+        };
+        let pano = augment_panorama(&m, &bg, &seg, &params, &NoProgress).unwrap();
+        // Frame 20 sees world x in 80..128; everything left of it is revealed.
+        let f20 = pano.panorama_frame(20);
+        let mut err = 0f64;
+        let mut n = 0;
+        for y in 0..40u32 {
+            for x in 0..70u32 {
+                let (a, b) = (f20.get_pixel(x, y), world.get_pixel(x, y));
+                err += (0..3)
+                    .map(|c| (a[c] as f64 - b[c] as f64).powi(2))
+                    .sum::<f64>()
+                    / 3.0;
+                n += 1;
+            }
+        }
+        let psnr = 10.0 * (255.0f64.powi(2) / (err / n as f64).max(1e-9)).log10();
+        assert!(psnr > 30.0, "revealed PSNR {psnr}");
+        // Next to the bright frame 3 (world x 12..60) the fill is lifted.
+        let f3 = pano.panorama_frame(3);
+        let lift: f64 = (0..40u32)
+            .map(|y| f3.get_pixel(62, y)[1] as f64 - world.get_pixel(62, y)[1] as f64)
+            .sum::<f64>()
+            / 40.0;
+        assert!(
+            lift > 5.0,
+            "fill next to the bright frame lifted by {lift}"
+        );
+    }
+
+    #[test]
+    fn augment_renders_gap_free_frames_and_rejects_bad_keyframes() {
+        let (frames, hs, _, _) = lingering_scene(12);
+        let m = build_mosaic(&frames, &hs, &MosaicParams::default(), &NoProgress).unwrap();
+        let bg = estimate_background(&m, &small_params(), &NoProgress).unwrap();
+        let seg = segment(
+            &m,
+            &bg.image,
+            &bg.lattice,
+            &SegmentParams::default(),
+            &NoProgress,
+        )
+        .unwrap();
+        let params = AugmentParams {
+            zoom: 1.0,
+            ..AugmentParams::default()
+        };
+        let out = augment(&m, &bg, &seg, &params, &NoProgress).unwrap();
+        assert_eq!(out.frames.len(), 12);
+        assert_eq!(out.frames_with_gaps, 0);
+        assert!(out.frames.iter().all(|f| f.dimensions() == (48, 40)));
+        let bad = AugmentParams {
+            keyframes: vec![Keyframe {
+                frame: 50,
+                pan_deg: 0.0,
+                tilt_deg: 0.0,
+                roll_deg: 0.0,
+            }],
+            ..AugmentParams::default()
+        };
+        let e = augment(&m, &bg, &seg, &bad, &NoProgress).unwrap_err();
+        assert!(e.to_string().contains("keyframes[0]"), "{e}");
+    }
+}
