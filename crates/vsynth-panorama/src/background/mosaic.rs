@@ -7,7 +7,7 @@
 
 use crate::error::PanoramaError;
 use nalgebra::{Matrix3, Vector3};
-use rayon::prelude::*;
+use vsynth_core::homography::warp_frame;
 use vsynth_core::progress::{checkpoint, Progress};
 use vsynth_core::video::FrameSource;
 use vsynth_core::Frame;
@@ -123,26 +123,6 @@ pub(crate) fn apply(h: &Matrix3<f64>, x: f64, y: f64) -> Option<(f64, f64)> {
     Some((p.x / p.z, p.y / p.z))
 }
 
-/// Bilinear RGB sample of `frame` at `(u, v)` (caller checks bounds).
-#[inline]
-pub(crate) fn bilinear(frame: &Frame, u: f64, v: f64) -> [u8; 3] {
-    let (w, h) = (frame.width() as usize, frame.height() as usize);
-    let x0 = (u.floor() as usize).min(w - 1);
-    let y0 = (v.floor() as usize).min(h - 1);
-    let x1 = (x0 + 1).min(w - 1);
-    let y1 = (y0 + 1).min(h - 1);
-    let (fx, fy) = ((u - x0 as f64) as f32, (v - y0 as f64) as f32);
-    let raw = frame.as_raw();
-    let px = |x: usize, y: usize, c: usize| raw[(y * w + x) * 3 + c] as f32;
-    let mut out = [0u8; 3];
-    for (c, o) in out.iter_mut().enumerate() {
-        let top = px(x0, y0, c) * (1.0 - fx) + px(x1, y0, c) * fx;
-        let bot = px(x0, y1, c) * (1.0 - fx) + px(x1, y1, c) * fx;
-        *o = (top * (1.0 - fy) + bot * fy).round().clamp(0.0, 255.0) as u8;
-    }
-    out
-}
-
 /// Validate homographies and compute the mosaic rectangle.
 fn layout(
     sizes: &[(u32, u32)],
@@ -234,22 +214,21 @@ fn warp_one(
     let x1 = ((bx1.ceil() as usize) + 1).min(mw);
     let y1 = ((by1.ceil() as usize) + 1).min(mh);
     let (width, height) = (x1 - x0, y1 - y0);
-    let mut rgb = vec![0u8; width * height * 3];
-    let mut valid = vec![false; width * height];
-    rgb.par_chunks_mut(width * 3)
-        .zip(valid.par_chunks_mut(width))
-        .enumerate()
-        .for_each(|(r, (row, vrow))| {
-            let y = (y0 + r) as f64;
-            for c in 0..width {
-                if let Some((u, v)) = apply(&to_frame, (x0 + c) as f64, y) {
-                    if u >= 0.0 && v >= 0.0 && u <= fw - 1.0 && v <= fh - 1.0 {
-                        row[3 * c..3 * c + 3].copy_from_slice(&bilinear(frame, u, v));
-                        vrow[c] = true;
-                    }
-                }
-            }
-        });
+    // The shared warper resamples into the frame's box of the mosaic.
+    let box_from_frame = Matrix3::new(
+        1.0,
+        0.0,
+        -(x0 as f64),
+        0.0,
+        1.0,
+        -(y0 as f64),
+        0.0,
+        0.0,
+        1.0,
+    ) * from_frame;
+    let warped = warp_frame(frame, &box_from_frame, width as u32, height as u32).ok()?;
+    let rgb = warped.image.into_raw();
+    let valid = warped.valid.data;
     Some(WarpedFrame {
         x0,
         y0,
