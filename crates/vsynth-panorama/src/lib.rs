@@ -13,6 +13,7 @@
 
 pub mod augment;
 pub mod background;
+pub mod bench;
 pub mod error;
 pub mod register;
 pub mod segment;
