@@ -1,1 +1,667 @@
-//! Frame registration (thesis §4.3.2).
+//! Frame registration (thesis §4.3.2): per-frame homographies to a reference
+//! frame for a rotating/zooming camera.
+//!
+//! Pipeline ([`register`]):
+//! 1. **Features** (§4.3.2.1, [`features`]): every frame is read once from a
+//!    `vsynth_core::video::FrameSource` (never all RGB frames in memory),
+//!    reduced to 8-bit luma at a working width (large frames are halved),
+//!    and Shi–Tomasi corners are detected. A pair `(i, j)` is matched by
+//!    tracking `i`'s corners into `j` with pyramidal Lucas–Kanade, starting
+//!    from the predicted warp (equivalent to the thesis' pre-warping), then
+//!    RANSAC 4-point DLT and LM refinement of the symmetric transfer error.
+//!    Confidence = number of inliers.
+//! 2. **Topology-independent alignment** (§4.3.2.2, [`align`]): outward from
+//!    the reference, each frame links to the closest committed frame in a
+//!    sliding window whose match has ≥ `min_inliers` inliers (else the most
+//!    confident one), chaining homographies (eq. 4.8).
+//! 3. **Topology-dependent alignment** (§4.3.2.3, Table 4.1): rounds that
+//!    link the unconnected frames to the frames connected in the previous
+//!    round, candidates filtered by the normalised centroid distance (eq. 4.9)
+//!    of the step-2 footprints and sorted by temporal distance, so frames on
+//!    a loop back link directly to the reference.
+//! 4. **Bundle adjustment** (§4.3.2.4, eqs. 4.10–4.11, [`bundle`]): grid
+//!    points of all measured links, block-sparse Levenberg–Marquardt from
+//!    the tree solution, reference fixed.
+//!
+//! Homographies map **frame pixels to reference-frame pixels** (pixel centres
+//! at integers), the convention of `vsynth_scenes::camera`. The mosaic is the
+//! reference plane translated by [`MosaicBounds::offset`].
+//!
+//! Bad input: fewer than two frames is an error; frames that cannot be linked
+//! get `None` and are listed in [`Registration::unlinked`] with a warning;
+//! large residuals on accepted links (parallax or camera translation) add a
+//! warning. Radial distortion estimation is not implemented.
+
+mod align;
+pub mod bench;
+mod bundle;
+mod features;
+mod render;
+
+use nalgebra::Matrix3;
+use serde::{Deserialize, Serialize};
+use vsynth_core::homography::apply;
+use vsynth_core::progress::{Progress, SubProgress};
+use vsynth_core::video::{FrameSource, VideoInfo};
+use vsynth_core::{CoreError, Frame};
+
+pub use bench::{bench, RegisterBench};
+pub use render::{encode_png, render_mosaic_preview, render_topology};
+
+use crate::PanoramaError;
+
+/// Parameters of [`register`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RegisterParams {
+    /// Reference frame (its homography is the identity).
+    pub reference: usize,
+    /// Frames wider than this are halved (repeatedly) for feature work.
+    pub max_working_width: usize,
+    /// Shi–Tomasi corners per frame at most.
+    pub max_corners: usize,
+    /// Lucas–Kanade pyramid levels.
+    pub pyramid_levels: usize,
+    /// RANSAC inlier threshold per direction, working pixels.
+    pub inlier_threshold_px: f64,
+    /// Inliers for a link to count as confident (the thesis' threshold).
+    pub min_inliers: usize,
+    /// Weakest link accepted as a fallback when nothing is confident.
+    pub min_link_inliers: usize,
+    /// Half-width of the §4.3.2.2 sliding window, frames.
+    pub window: usize,
+    /// Overlap test of eq. 4.9: candidates need δ_ij ≤ this.
+    pub max_overlap_distance: f64,
+    /// Candidates tried per frame and round in §4.3.2.3.
+    pub max_candidates: usize,
+    /// Skip §4.3.2.3 (keep the sequential tree).
+    pub relink: bool,
+    /// Run the bundle adjustment.
+    pub bundle_adjust: bool,
+    /// Grid points per side per link in the adjustment.
+    pub ba_grid: usize,
+    /// LM iterations of the adjustment at most.
+    pub ba_iterations: usize,
+    /// Warn when the median inlier RMS of accepted links exceeds this (working px).
+    pub parallax_warn_px: f64,
+    /// Warn when the median fraction of tracked corners that are inliers is below this.
+    pub parallax_min_inlier_ratio: f64,
+}
+
+impl Default for RegisterParams {
+    fn default() -> Self {
+        Self {
+            reference: 0,
+            max_working_width: 720,
+            max_corners: 200,
+            pyramid_levels: 3,
+            inlier_threshold_px: 1.5,
+            min_inliers: 40,
+            min_link_inliers: 12,
+            window: 4,
+            max_overlap_distance: 0.6,
+            max_candidates: 3,
+            relink: true,
+            bundle_adjust: true,
+            ba_grid: 5,
+            ba_iterations: 30,
+            parallax_warn_px: 1.0,
+            parallax_min_inlier_ratio: 0.6,
+        }
+    }
+}
+
+impl RegisterParams {
+    fn validate(&self, frames: usize) -> Result<(), PanoramaError> {
+        if self.reference >= frames {
+            return Err(PanoramaError::invalid(
+                "reference",
+                format!("0..{frames}"),
+                self.reference,
+            ));
+        }
+        if self.max_working_width < 64 {
+            return Err(PanoramaError::invalid(
+                "max_working_width",
+                "≥ 64",
+                self.max_working_width,
+            ));
+        }
+        if self.max_corners < 8 {
+            return Err(PanoramaError::invalid(
+                "max_corners",
+                "≥ 8",
+                self.max_corners,
+            ));
+        }
+        if !(1..=8).contains(&self.pyramid_levels) {
+            return Err(PanoramaError::invalid(
+                "pyramid_levels",
+                "1..=8",
+                self.pyramid_levels,
+            ));
+        }
+        if !(self.inlier_threshold_px.is_finite() && self.inlier_threshold_px > 0.0) {
+            return Err(PanoramaError::invalid(
+                "inlier_threshold_px",
+                "a positive number",
+                self.inlier_threshold_px,
+            ));
+        }
+        if self.min_link_inliers < 8 || self.min_inliers < self.min_link_inliers {
+            return Err(PanoramaError::invalid(
+                "min_inliers",
+                "min_inliers ≥ min_link_inliers ≥ 8",
+                format!("{} / {}", self.min_inliers, self.min_link_inliers),
+            ));
+        }
+        if self.window == 0 {
+            return Err(PanoramaError::invalid("window", "≥ 1", 0));
+        }
+        if !(self.max_overlap_distance.is_finite() && self.max_overlap_distance >= 0.0) {
+            return Err(PanoramaError::invalid(
+                "max_overlap_distance",
+                "a non-negative number",
+                self.max_overlap_distance,
+            ));
+        }
+        if self.max_candidates == 0 {
+            return Err(PanoramaError::invalid("max_candidates", "≥ 1", 0));
+        }
+        if self.ba_grid < 2 || self.ba_grid > 20 {
+            return Err(PanoramaError::invalid("ba_grid", "2..=20", self.ba_grid));
+        }
+        Ok(())
+    }
+}
+
+/// How a link was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EdgeKind {
+    /// §4.3.2.2 sliding-window link (temporal neighbour).
+    Sequential,
+    /// §4.3.2.3 topology-dependent link (e.g. a loop back to the reference).
+    Relinked,
+}
+
+/// A measured link of the topology graph.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Edge {
+    pub from: usize,
+    pub to: usize,
+    /// Frame `from` → frame `to`, full-resolution pixels, row-major.
+    pub homography: [[f64; 3]; 3],
+    /// Confidence: RANSAC/LM inliers.
+    pub inliers: usize,
+    /// Tracked corners offered to RANSAC.
+    pub tracked: usize,
+    /// Corners of `from` predicted inside `to` and offered to the tracker.
+    pub offered: usize,
+    /// Inlier RMS transfer error, full-resolution pixels.
+    pub rms_px: f64,
+    pub kind: EdgeKind,
+}
+
+/// The mosaic rectangle in reference coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MosaicBounds {
+    pub min: [f64; 2],
+    pub max: [f64; 2],
+    /// Mosaic pixel = reference pixel + offset.
+    pub offset: [f64; 2],
+    pub width: u32,
+    pub height: u32,
+}
+
+/// Bundle-adjustment summary (grid-point disagreement, full-resolution px).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BundleReport {
+    pub initial_rms_px: f64,
+    pub final_rms_px: f64,
+    pub iterations: usize,
+}
+
+/// The result of [`register`].
+#[derive(Debug, Clone)]
+pub struct Registration {
+    pub reference: usize,
+    pub frame_size: (u32, u32),
+    /// Frame → reference (full-resolution pixels); `None` for unlinked frames.
+    pub homographies: Vec<Option<Matrix3<f64>>>,
+    /// The tree solution before bundle adjustment (after re-linking).
+    pub tree_homographies: Vec<Option<Matrix3<f64>>>,
+    /// The §4.3.2.2 sequential solution.
+    pub sequential_homographies: Vec<Option<Matrix3<f64>>>,
+    /// Parent of each frame in the final tree (None for the reference/unlinked).
+    pub parents: Vec<Option<usize>>,
+    /// All accepted links (sequential and re-linked).
+    pub edges: Vec<Edge>,
+    pub bounds: MosaicBounds,
+    pub unlinked: Vec<usize>,
+    pub warnings: Vec<String>,
+    pub bundle: Option<BundleReport>,
+}
+
+impl Registration {
+    /// Frame `i` → mosaic pixels: `T(offset) H_i`.
+    pub fn mosaic_from_frame(&self, i: usize) -> Option<Matrix3<f64>> {
+        let o = self.bounds.offset;
+        let t = Matrix3::new(1.0, 0.0, o[0], 0.0, 1.0, o[1], 0.0, 0.0, 1.0);
+        Some(t * self.homographies.get(i).copied().flatten()?)
+    }
+}
+
+/// A `FrameSource` over a borrowed slice (for callers holding frames in memory).
+struct SliceSource<'a> {
+    frames: &'a [Frame],
+    info: VideoInfo,
+}
+
+impl FrameSource for SliceSource<'_> {
+    fn info(&self) -> &VideoInfo {
+        &self.info
+    }
+    fn frame(&mut self, index: u64) -> Result<Frame, CoreError> {
+        self.frames
+            .get(index as usize)
+            .cloned()
+            .ok_or(CoreError::FrameOutOfRange {
+                index,
+                count: self.frames.len() as u64,
+            })
+    }
+}
+
+/// [`register`] over frames in memory (all of one size).
+pub fn register_frames(
+    frames: &[Frame],
+    params: &RegisterParams,
+    progress: &dyn Progress,
+) -> Result<Registration, PanoramaError> {
+    let first = frames.first().ok_or(PanoramaError::TooFewFrames {
+        expected: 2,
+        got: 0,
+    })?;
+    if let Some((i, f)) = frames
+        .iter()
+        .enumerate()
+        .find(|(_, f)| f.dimensions() != first.dimensions())
+    {
+        return Err(PanoramaError::invalid(
+            format!("frames[{i}]"),
+            format!("{}x{}", first.width(), first.height()),
+            format!("{}x{}", f.width(), f.height()),
+        ));
+    }
+    let mut src = SliceSource {
+        frames,
+        info: VideoInfo {
+            width: first.width(),
+            height: first.height(),
+            frame_count: frames.len() as u64,
+            fps: 25.0,
+            container: "memory".into(),
+            codec: None,
+        },
+    };
+    register(&mut src, params, progress)
+}
+
+fn scale_h(h: &Matrix3<f64>, scale: f64) -> Matrix3<f64> {
+    // full = S⁻¹ · work · S with S = diag(scale, scale, 1).
+    let s = Matrix3::new(scale, 0.0, 0.0, 0.0, scale, 0.0, 0.0, 0.0, 1.0);
+    let si = Matrix3::new(1.0 / scale, 0.0, 0.0, 0.0, 1.0 / scale, 0.0, 0.0, 0.0, 1.0);
+    let m = si * h * s;
+    m / m[(2, 2)]
+}
+
+/// Register every frame of `source` to `params.reference` (§4.3.2).
+pub fn register(
+    source: &mut dyn FrameSource,
+    params: &RegisterParams,
+    progress: &dyn Progress,
+) -> Result<Registration, PanoramaError> {
+    let info = source.info().clone();
+    let n = info.frame_count as usize;
+    if n < 2 {
+        return Err(PanoramaError::TooFewFrames {
+            expected: 2,
+            got: n,
+        });
+    }
+    params.validate(n)?;
+    let r = params.reference;
+    let store =
+        features::FeatureStore::read(source, params, &SubProgress::new(progress, 0.0, 0.25))?;
+    let mut work_edges = Vec::new();
+    let seq = align::sequential(
+        &store,
+        params,
+        r,
+        &SubProgress::new(progress, 0.25, 0.5),
+        &mut work_edges,
+    )?;
+    let seq_edges = work_edges.clone();
+    let tree = if params.relink {
+        align::relink(
+            &store,
+            params,
+            r,
+            &seq,
+            &seq_edges,
+            &SubProgress::new(progress, 0.5, 0.85),
+            &mut work_edges,
+        )?
+    } else {
+        seq.clone()
+    };
+    let mut warnings = Vec::new();
+    let unlinked: Vec<usize> = (0..n).filter(|&i| tree[i].is_none()).collect();
+    if !unlinked.is_empty() {
+        warnings.push(format!(
+            "{} of {n} frames could not be linked to the reference and are left out: {:?}",
+            unlinked.len(),
+            unlinked
+        ));
+    }
+    // Parents: the last accepted edge out of each frame that is in the final tree.
+    let mut parents = vec![None; n];
+    for e in &work_edges {
+        if tree[e.from].is_some() && tree[e.to].is_some() {
+            parents[e.from] = Some(e.to);
+        }
+    }
+    parallax_warnings(&work_edges, params, store.scale, &mut warnings);
+    let linked = n - unlinked.len();
+    let (final_work, bundle) = if params.bundle_adjust && linked >= 2 && !work_edges.is_empty() {
+        let out = bundle::bundle_adjust(
+            &tree,
+            &work_edges,
+            r,
+            (store.width, store.height),
+            params.ba_grid,
+            params.ba_iterations,
+            &SubProgress::new(progress, 0.85, 1.0),
+        )?;
+        let rep = BundleReport {
+            initial_rms_px: out.initial_rms / store.scale,
+            final_rms_px: out.final_rms / store.scale,
+            iterations: out.iterations,
+        };
+        (out.homographies, Some(rep))
+    } else {
+        (tree.clone(), None)
+    };
+    let to_full = |v: &[Option<Matrix3<f64>>]| -> Vec<Option<Matrix3<f64>>> {
+        v.iter()
+            .map(|h| h.map(|h| scale_h(&h, store.scale)))
+            .collect()
+    };
+    let homographies = to_full(&final_work);
+    let edges = work_edges
+        .iter()
+        .map(|e| {
+            let h = scale_h(&e.fit.h, store.scale);
+            Edge {
+                from: e.from,
+                to: e.to,
+                homography: [
+                    [h[(0, 0)], h[(0, 1)], h[(0, 2)]],
+                    [h[(1, 0)], h[(1, 1)], h[(1, 2)]],
+                    [h[(2, 0)], h[(2, 1)], h[(2, 2)]],
+                ],
+                inliers: e.fit.inliers,
+                tracked: e.fit.tracked,
+                offered: e.fit.offered,
+                rms_px: e.fit.rms_px / store.scale,
+                kind: e.kind,
+            }
+        })
+        .collect();
+    let bounds = mosaic_bounds(&homographies, info.width, info.height)?;
+    for w in &warnings {
+        progress.warn(w);
+    }
+    Ok(Registration {
+        reference: r,
+        frame_size: (info.width, info.height),
+        homographies,
+        tree_homographies: to_full(&tree),
+        sequential_homographies: to_full(&seq),
+        parents,
+        edges,
+        bounds,
+        unlinked,
+        warnings,
+        bundle,
+    })
+}
+
+/// Warn when accepted links fit a homography poorly: a large median inlier
+/// RMS, or a low median inlier ratio (many tracks moving inconsistently, as
+/// with parallax from camera translation).
+fn parallax_warnings(
+    edges: &[align::WorkEdge],
+    params: &RegisterParams,
+    scale: f64,
+    warnings: &mut Vec<String>,
+) {
+    let median = |mut v: Vec<f64>| -> Option<f64> {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied()
+    };
+    if let Some(med) = median(edges.iter().map(|e| e.fit.rms_px).collect()) {
+        if med > params.parallax_warn_px {
+            warnings.push(format!(
+                "median link residual {:.2} px exceeds {:.2} px: parallax or camera translation; a homography model may not fit",
+                med / scale,
+                params.parallax_warn_px / scale
+            ));
+        }
+    }
+    // Longer baselines show parallax better: prefer the re-linked edges.
+    let relinked: Vec<&align::WorkEdge> = edges
+        .iter()
+        .filter(|e| e.kind == EdgeKind::Relinked)
+        .collect();
+    let pool: Vec<&align::WorkEdge> = if relinked.is_empty() {
+        edges.iter().collect()
+    } else {
+        relinked
+    };
+    let ratios = pool
+        .iter()
+        .map(|e| e.fit.inliers as f64 / e.fit.offered.max(1) as f64)
+        .collect();
+    if let Some(med) = median(ratios) {
+        if med < params.parallax_min_inlier_ratio {
+            warnings.push(format!(
+                "only {:.0} % of corners track consistently with the links' homographies (median): parallax, camera translation or large moving objects",
+                100.0 * med
+            ));
+        }
+    }
+}
+
+/// Bounding box of all registered frame footprints in the reference plane.
+pub fn mosaic_bounds(
+    homographies: &[Option<Matrix3<f64>>],
+    width: u32,
+    height: u32,
+) -> Result<MosaicBounds, PanoramaError> {
+    let (w, h) = (width as f64, height as f64);
+    let (mut min, mut max) = ([f64::MAX; 2], [f64::MIN; 2]);
+    for hm in homographies.iter().flatten() {
+        for c in [
+            [0.0, 0.0],
+            [w - 1.0, 0.0],
+            [w - 1.0, h - 1.0],
+            [0.0, h - 1.0],
+        ] {
+            let q = apply(hm, c);
+            if !(q[0].is_finite() && q[1].is_finite()) {
+                continue;
+            }
+            for k in 0..2 {
+                min[k] = min[k].min(q[k]);
+                max[k] = max[k].max(q[k]);
+            }
+        }
+    }
+    if min[0] > max[0] {
+        return Err(PanoramaError::TooFewFrames {
+            expected: 1,
+            got: 0,
+        });
+    }
+    let offset = [-min[0].floor(), -min[1].floor()];
+    let mw = (max[0].ceil() + offset[0]) as u64 + 1;
+    let mh = (max[1].ceil() + offset[1]) as u64 + 1;
+    if mw * mh > 1 << 28 {
+        return Err(PanoramaError::invalid(
+            "mosaic size",
+            "≤ 2^28 pixels (a diverging registration?)",
+            format!("{mw}x{mh}"),
+        ));
+    }
+    Ok(MosaicBounds {
+        min,
+        max,
+        offset,
+        width: mw as u32,
+        height: mh as u32,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vsynth_core::NoProgress;
+    use vsynth_scenes::camera::{CameraSceneParams, CameraWorld};
+
+    fn small_scene(frames: usize) -> CameraSceneParams {
+        CameraSceneParams {
+            width: 320,
+            height: 180,
+            frames,
+            ..CameraSceneParams::default()
+        }
+    }
+
+    fn render(p: &CameraSceneParams) -> (CameraWorld, Vec<Frame>) {
+        let world = CameraWorld::new(p).unwrap();
+        let frames = (0..p.frames).map(|i| world.frame(i).unwrap()).collect();
+        (world, frames)
+    }
+
+    #[test]
+    fn a_looping_pan_is_registered_to_subpixel_accuracy_with_direct_links_to_the_reference() {
+        let p = small_scene(48);
+        let (world, frames) = render(&p);
+        let reg = register_frames(&frames, &RegisterParams::default(), &NoProgress).unwrap();
+        assert!(reg.unlinked.is_empty(), "{:?}", reg.warnings);
+        let (rms, worst) =
+            bench::registration_error(&reg.homographies, world.homographies(), 320, 180);
+        let (tree, _) =
+            bench::registration_error(&reg.tree_homographies, world.homographies(), 320, 180);
+        eprintln!(
+            "rms {rms:.3} worst {worst:.3} tree {tree:.3} bundle {:?}",
+            reg.bundle
+        );
+        assert!(rms < 0.5, "rms {rms}");
+        assert!(worst < 1.5, "worst {worst}");
+        // The path comes back to the reference view: some frames link to it directly.
+        assert!(reg
+            .edges
+            .iter()
+            .any(|e| e.kind == EdgeKind::Relinked && e.to == 0 && e.from > 15));
+        assert!(reg.bounds.width > 320 && reg.bounds.height >= 180);
+        // Actors and the pond are not mistaken for parallax.
+        assert!(reg.warnings.is_empty(), "{:?}", reg.warnings);
+        let topo = render_topology(&reg, None, 400);
+        assert!(topo.pixels().any(|p| p.0 == [40, 230, 60]));
+        assert!(encode_png(&topo)
+            .unwrap()
+            .starts_with(&[0x89, b'P', b'N', b'G']));
+    }
+
+    #[test]
+    fn an_unrelated_frame_is_reported_unlinked_and_the_rest_is_kept() {
+        let p = CameraSceneParams {
+            loops: 0.15,
+            ..small_scene(12)
+        };
+        let (world, mut frames) = render(&p);
+        // Frame 11 (the last) shows something else entirely.
+        let mut s = 99u32;
+        frames[11] = Frame::from_fn(320, 180, |_, _| {
+            s = s.wrapping_mul(1664525).wrapping_add(1013904223);
+            image::Rgb([(s >> 24) as u8, (s >> 16) as u8, (s >> 8) as u8])
+        });
+        let reg = register_frames(&frames, &RegisterParams::default(), &NoProgress).unwrap();
+        assert_eq!(reg.unlinked, vec![11]);
+        assert!(reg.homographies[11].is_none());
+        assert!(reg
+            .warnings
+            .iter()
+            .any(|w| w.contains("could not be linked")));
+        let (rms, _) = bench::registration_error(&reg.homographies, world.homographies(), 320, 180);
+        assert!(rms < 0.5, "{rms}");
+    }
+
+    #[test]
+    fn fewer_than_two_frames_or_a_bad_reference_are_errors() {
+        let f = Frame::new(64, 64);
+        assert!(matches!(
+            register_frames(
+                std::slice::from_ref(&f),
+                &RegisterParams::default(),
+                &NoProgress
+            ),
+            Err(PanoramaError::TooFewFrames { .. })
+        ));
+        let bad = RegisterParams {
+            reference: 5,
+            ..RegisterParams::default()
+        };
+        let e = register_frames(&[f.clone(), f], &bad, &NoProgress).unwrap_err();
+        assert!(e.to_string().contains("reference"), "{e}");
+    }
+
+    #[test]
+    fn two_layers_moving_apart_trigger_a_parallax_warning() {
+        // A middle band and the outer bands of a textured scene translate in opposite
+        // directions, as near and far layers do under camera translation.
+        let tex = |x: f64, y: f64| {
+            let v = 0.5
+                + 0.25 * (x * 0.37).sin() * (y * 0.29).cos()
+                + 0.2 * ((x + 2.0 * y) * 0.13).sin();
+            let g = if ((x / 9.0).floor() + (y / 7.0).floor()) as i64 % 3 == 0 {
+                0.3
+            } else {
+                0.0
+            };
+            ((v + g).clamp(0.0, 1.0) * 255.0) as u8
+        };
+        let frames: Vec<Frame> = (0..8)
+            .map(|i| {
+                Frame::from_fn(240, 160, |x, y| {
+                    let dx = if (60..180).contains(&x) {
+                        2.0 * i as f64
+                    } else {
+                        -2.0 * i as f64
+                    };
+                    let v = tex(x as f64 + dx, y as f64);
+                    image::Rgb([v, v, v])
+                })
+            })
+            .collect();
+        let reg = register_frames(&frames, &RegisterParams::default(), &NoProgress).unwrap();
+        assert!(
+            reg.warnings.iter().any(|w| w.contains("parallax")),
+            "{:?}",
+            reg.warnings
+        );
+    }
+}

@@ -1,0 +1,167 @@
+//! Bundle adjustment of all frame homographies (§4.3.2.4, eqs. 4.10–4.11,
+//! after Marzotto et al.): for every measured link `a → b` and each point `p`
+//! of a regular grid on frame `a` that lands inside frame `b`, the two routes
+//! to the mosaic must agree: `π(H_b·H_ab·p) − π(H_a·p) = 0`. (Eq. 4.10 puts
+//! the grid on the mosaic; putting it on frame `a` avoids an inverse per
+//! residual and weighs each overlap the same to first order.) The reference
+//! frame is held fixed; the others have 8 parameters each, expressed in
+//! Hartley-standardised coordinates for conditioning, and the problem is
+//! solved with the block-sparse Levenberg–Marquardt of `vsynth_core::optim`
+//! starting from the tree solution.
+
+use nalgebra::{Matrix3, Vector3};
+use vsynth_core::homography::apply;
+use vsynth_core::optim::{sparse_levenberg_marquardt, BlockProblem, LmParams};
+use vsynth_core::Progress;
+
+use super::align::WorkEdge;
+use crate::PanoramaError;
+
+struct Ba<'a> {
+    sizes: Vec<usize>,
+    /// (parameter block of a, of b) per residual block; `None` = fixed reference.
+    blocks: Vec<Vec<usize>>,
+    /// For each residual block: edge index and grid point.
+    items: Vec<(usize, [f64; 2])>,
+    /// The fixed reference's parameter block.
+    reference_block: usize,
+    edges: &'a [WorkEdge],
+    t: Matrix3<f64>,
+    t_inv: Matrix3<f64>,
+}
+
+impl Ba<'_> {
+    fn h_of(&self, v: &[f64]) -> Matrix3<f64> {
+        let g = Matrix3::new(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], 1.0);
+        self.t_inv * g * self.t
+    }
+}
+
+impl BlockProblem for Ba<'_> {
+    fn block_sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+    fn residual_block_count(&self) -> usize {
+        self.items.len()
+    }
+    fn blocks_of(&self, k: usize) -> &[usize] {
+        &self.blocks[k]
+    }
+    fn residuals(&self, k: usize, values: &[&[f64]], out: &mut Vec<f64>) {
+        let (e, p) = self.items[k];
+        let edge = &self.edges[e];
+        let ha = self.h_of(values[0]);
+        let hb = self.h_of(values[1]);
+        let via_b = hb * edge.fit.h * Vector3::new(p[0], p[1], 1.0);
+        let direct = apply(&ha, p);
+        out.clear();
+        out.push(via_b.x / via_b.z - direct[0]);
+        out.push(via_b.y / via_b.z - direct[1]);
+    }
+    fn is_fixed(&self, block: usize) -> bool {
+        block == self.reference_block
+    }
+}
+
+/// Outcome of the adjustment, in working pixels.
+pub(crate) struct BaOutcome {
+    pub homographies: Vec<Option<Matrix3<f64>>>,
+    pub initial_rms: f64,
+    pub final_rms: f64,
+    pub iterations: usize,
+}
+
+/// Adjust `hs` (frame → reference, working coordinates) over `edges`.
+pub(crate) fn bundle_adjust(
+    hs: &[Option<Matrix3<f64>>],
+    edges: &[WorkEdge],
+    reference: usize,
+    size: (usize, usize),
+    grid: usize,
+    max_iterations: usize,
+    progress: &dyn Progress,
+) -> Result<BaOutcome, PanoramaError> {
+    let (w, h) = (size.0 as f64, size.1 as f64);
+    let s = std::f64::consts::SQRT_2 / (0.5 * w.hypot(h));
+    let (cx, cy) = ((w - 1.0) / 2.0, (h - 1.0) / 2.0);
+    let t = Matrix3::new(s, 0.0, -s * cx, 0.0, s, -s * cy, 0.0, 0.0, 1.0);
+    let t_inv = Matrix3::new(1.0 / s, 0.0, cx, 0.0, 1.0 / s, cy, 0.0, 0.0, 1.0);
+    let mut frame_block = vec![None; hs.len()];
+    let mut x0 = Vec::new();
+    let mut nblocks = 0;
+    for (i, hm) in hs.iter().enumerate() {
+        if let Some(hm) = hm {
+            let g = t * hm * t_inv;
+            let g = g / g[(2, 2)];
+            x0.extend_from_slice(&[
+                g[(0, 0)],
+                g[(0, 1)],
+                g[(0, 2)],
+                g[(1, 0)],
+                g[(1, 1)],
+                g[(1, 2)],
+                g[(2, 0)],
+                g[(2, 1)],
+            ]);
+            frame_block[i] = Some(nblocks);
+            nblocks += 1;
+        }
+    }
+    let reference_block = frame_block[reference]
+        .ok_or_else(|| PanoramaError::invalid("reference", "a registered frame", reference))?;
+    let mut items = Vec::new();
+    let mut blocks = Vec::new();
+    let g = grid.max(2);
+    for (ei, e) in edges.iter().enumerate() {
+        let (Some(ba), Some(bb)) = (frame_block[e.from], frame_block[e.to]) else {
+            continue;
+        };
+        if ba == bb {
+            continue;
+        }
+        for gy in 0..g {
+            for gx in 0..g {
+                let p = [
+                    (w - 1.0) * (0.05 + 0.9 * gx as f64 / (g - 1) as f64),
+                    (h - 1.0) * (0.05 + 0.9 * gy as f64 / (g - 1) as f64),
+                ];
+                let q = apply(&e.fit.h, p);
+                if q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= w - 1.0 && q[1] <= h - 1.0 {
+                    items.push((ei, p));
+                    blocks.push(vec![ba, bb]);
+                }
+            }
+        }
+    }
+    let problem = Ba {
+        sizes: vec![8; nblocks],
+        blocks,
+        items,
+        reference_block,
+        edges,
+        t,
+        t_inv,
+    };
+    let m = problem.items.len().max(1) as f64;
+    let params = LmParams {
+        max_iterations,
+        initial_lambda: 1e-4,
+        cost_tolerance: 1e-9,
+        step_tolerance: 1e-12,
+    };
+    let rep = sparse_levenberg_marquardt(&problem, x0, &params, progress)?;
+    let mut out = vec![None; hs.len()];
+    for (i, fb) in frame_block.iter().enumerate() {
+        if let Some(b) = fb {
+            let hm = problem.h_of(&rep.x[8 * b..8 * b + 8]);
+            out[i] = Some(hm / hm[(2, 2)]);
+        }
+    }
+    out[reference] = Some(Matrix3::identity());
+    Ok(BaOutcome {
+        homographies: out,
+        initial_rms: (2.0 * rep.initial_cost / m).sqrt(),
+        final_rms: (2.0 * rep.final_cost / m).sqrt(),
+        iterations: rep.iterations,
+    })
+}

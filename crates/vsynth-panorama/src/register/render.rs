@@ -1,0 +1,158 @@
+//! Pictures of a registration: a mosaic preview (frames warped into the
+//! reference plane, nearest frame centre wins) and a drawing of frame
+//! outlines and topology links on the mosaic (§4.3.2, Figs. 4.12–4.14).
+
+use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
+use vsynth_core::homography::apply;
+use vsynth_core::progress::{checkpoint, Progress};
+use vsynth_core::video::FrameSource;
+use vsynth_core::Frame;
+
+use super::{EdgeKind, Registration};
+use crate::PanoramaError;
+
+/// Mosaic pixel → preview pixel scale so the preview is at most `max_width` wide.
+fn preview_scale(reg: &Registration, max_width: u32) -> f64 {
+    (max_width.max(16) as f64 / reg.bounds.width as f64).min(1.0)
+}
+
+fn preview_from_frame(reg: &Registration, i: usize, s: f64) -> Option<Matrix3<f64>> {
+    let sm = Matrix3::new(s, 0.0, 0.0, 0.0, s, 0.0, 0.0, 0.0, 1.0);
+    Some(sm * reg.mosaic_from_frame(i)?)
+}
+
+/// Warp (at most 60, evenly spaced) registered frames into a preview of the
+/// mosaic at most `max_width` pixels wide; each pixel takes the frame whose
+/// centre is nearest in the mosaic.
+pub fn render_mosaic_preview(
+    source: &mut dyn FrameSource,
+    reg: &Registration,
+    max_width: u32,
+    progress: &dyn Progress,
+) -> Result<Frame, PanoramaError> {
+    let s = preview_scale(reg, max_width);
+    let pw = ((reg.bounds.width as f64 * s).ceil() as u32).max(1);
+    let ph = ((reg.bounds.height as f64 * s).ceil() as u32).max(1);
+    let linked: Vec<usize> = (0..reg.homographies.len())
+        .filter(|&i| reg.homographies[i].is_some())
+        .collect();
+    let step = linked.len().div_ceil(60).max(1);
+    let chosen: Vec<usize> = linked.iter().copied().step_by(step).collect();
+    let (fw, fh) = (reg.frame_size.0 as f64, reg.frame_size.1 as f64);
+    let mut best = vec![f64::INFINITY; (pw * ph) as usize];
+    let mut out = vec![0u8; (pw * ph * 3) as usize];
+    for (k, &i) in chosen.iter().enumerate() {
+        checkpoint(progress)?;
+        progress.report("mosaic preview", k as f64 / chosen.len() as f64, "");
+        let Some(m) = preview_from_frame(reg, i, s) else {
+            continue;
+        };
+        let Some(inv) = m.try_inverse() else { continue };
+        let frame = source.frame(i as u64)?;
+        let c = apply(&m, [(fw - 1.0) / 2.0, (fh - 1.0) / 2.0]);
+        out.par_chunks_mut(pw as usize * 3)
+            .zip(best.par_chunks_mut(pw as usize))
+            .enumerate()
+            .for_each(|(y, (row, brow))| {
+                for x in 0..pw as usize {
+                    let d = (x as f64 - c[0]).powi(2) + (y as f64 - c[1]).powi(2);
+                    if d >= brow[x] {
+                        continue;
+                    }
+                    let v = inv * Vector3::new(x as f64, y as f64, 1.0);
+                    if v.z <= 0.0 {
+                        continue;
+                    }
+                    let (sx, sy) = (v.x / v.z, v.y / v.z);
+                    if sx < 0.0 || sy < 0.0 || sx > fw - 1.0 || sy > fh - 1.0 {
+                        continue;
+                    }
+                    let p = frame.get_pixel(sx.round() as u32, sy.round() as u32);
+                    row[3 * x..3 * x + 3].copy_from_slice(&p.0);
+                    brow[x] = d;
+                }
+            });
+    }
+    Frame::from_raw(pw, ph, out)
+        .ok_or_else(|| PanoramaError::invalid("preview", "a valid size", format!("{pw}x{ph}")))
+}
+
+fn draw_line(img: &mut Frame, a: [f64; 2], b: [f64; 2], color: [u8; 3]) {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let n = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil() as usize).clamp(1, 100_000);
+    for k in 0..=n {
+        let t = k as f64 / n as f64;
+        let (x, y) = (
+            (a[0] + t * (b[0] - a[0])).round() as i64,
+            (a[1] + t * (b[1] - a[1])).round() as i64,
+        );
+        if x >= 0 && y >= 0 && x < w && y < h {
+            img.put_pixel(x as u32, y as u32, image::Rgb(color));
+        }
+    }
+}
+
+/// Frame outlines (reference in red, others grey, every `n/40`-th drawn) and
+/// links between footprint centres (sequential blue, re-linked green) on
+/// `background` (e.g. a [`render_mosaic_preview`] of the same `max_width`)
+/// or on black.
+pub fn render_topology(reg: &Registration, background: Option<&Frame>, max_width: u32) -> Frame {
+    let s = preview_scale(reg, max_width);
+    let pw = ((reg.bounds.width as f64 * s).ceil() as u32).max(1);
+    let ph = ((reg.bounds.height as f64 * s).ceil() as u32).max(1);
+    let mut img = match background {
+        Some(b) if b.dimensions() == (pw, ph) => {
+            // Dim the background so the drawing stands out.
+            let mut d = b.clone();
+            d.pixels_mut().for_each(|p| p.0 = p.0.map(|v| v / 2));
+            d
+        }
+        _ => Frame::new(pw, ph),
+    };
+    let (fw, fh) = (reg.frame_size.0 as f64, reg.frame_size.1 as f64);
+    let corners = [
+        [0.0, 0.0],
+        [fw - 1.0, 0.0],
+        [fw - 1.0, fh - 1.0],
+        [0.0, fh - 1.0],
+    ];
+    let centre = |i: usize| {
+        preview_from_frame(reg, i, s).map(|m| apply(&m, [(fw - 1.0) / 2.0, (fh - 1.0) / 2.0]))
+    };
+    let n = reg.homographies.len();
+    let step = n.div_ceil(40).max(1);
+    for i in (0..n).step_by(step).chain(std::iter::once(reg.reference)) {
+        let Some(m) = preview_from_frame(reg, i, s) else {
+            continue;
+        };
+        let q = corners.map(|c| apply(&m, c));
+        let color = if i == reg.reference {
+            [255, 40, 40]
+        } else {
+            [150, 150, 150]
+        };
+        for k in 0..4 {
+            draw_line(&mut img, q[k], q[(k + 1) % 4], color);
+        }
+    }
+    for e in &reg.edges {
+        if let (Some(a), Some(b)) = (centre(e.from), centre(e.to)) {
+            let color = match e.kind {
+                EdgeKind::Sequential => [60, 120, 255],
+                EdgeKind::Relinked => [40, 230, 60],
+            };
+            draw_line(&mut img, a, b, color);
+        }
+    }
+    img
+}
+
+/// PNG bytes of a frame.
+pub fn encode_png(frame: &Frame) -> Result<Vec<u8>, PanoramaError> {
+    let mut buf = std::io::Cursor::new(Vec::new());
+    frame
+        .write_to(&mut buf, image::ImageFormat::Png)
+        .map_err(|e| PanoramaError::invalid("png", "an encodable image", e))?;
+    Ok(buf.into_inner())
+}
