@@ -245,3 +245,29 @@ pub fn bench(quick: bool) -> Result<RegisterBench, PanoramaError> {
         render_s,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_simulated_pan_over_real_footage_is_registered_against_the_known_crops() {
+        let params = RegisterParams::default();
+        match real_footage_accuracy(24, 320, 240, &params).unwrap() {
+            None => eprintln!("notice: pedestrians_vtest.avi or ffmpeg not found; real-footage check skipped"),
+            Some(acc) => {
+                eprintln!("real footage: {acc:?}");
+                assert_eq!(acc.unlinked, 0, "{:?}", acc.warnings);
+                assert!(acc.reg_rms_px < 1.0, "{}", acc.reg_rms_px);
+            }
+        }
+    }
+
+    #[test]
+    #[ignore = "full benchmark; run in release by hand"]
+    fn full_bench_prints_json() {
+        let quick = std::env::var("VSYNTH_QUICK").is_ok();
+        let b = bench(quick).unwrap();
+        println!("{}", serde_json::to_string_pretty(&b).unwrap());
+    }
+}
