@@ -498,98 +498,7 @@ impl TrafficScene {
             .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
             .collect();
         let mut label = vec![u32::MAX; w * h];
-        let mut order: Vec<usize> = (0..vehicles.len()).collect();
-        order.sort_by(|&a, &b| vehicles[b].z_m.total_cmp(&vehicles[a].z_m));
-        // Soft shadows: average of sun directions spread around the nominal one.
-        let suns = [
-            [c.sun[0] * 0.85, c.sun[1] * 0.85],
-            [c.sun[0], c.sun[1]],
-            [c.sun[0] * 1.15, c.sun[1] * 1.15],
-            [c.sun[0] * 1.3, c.sun[1] * 1.3],
-        ];
-        for &vi in &order {
-            let v = &vehicles[vi];
-            let polys: Vec<Vec<Point>> = suns
-                .iter()
-                .map(|s| self.shadow_outline_sun(v, *s))
-                .collect();
-            let Some(b) = bounds_union(&polys) else {
-                continue;
-            };
-            let (bx0, by0, bx1, by1) = clip_box(b, w, h);
-            let hull = self.outline(v);
-            for y in by0..by1 {
-                for x in bx0..bx1 {
-                    if self.occluder[y * w + x] {
-                        continue;
-                    }
-                    let mut cov = 0.0;
-                    for sy in 0..2 {
-                        for sx in 0..2 {
-                            let px = x as f64 - 0.25 + 0.5 * sx as f64;
-                            let py = y as f64 - 0.25 + 0.5 * sy as f64;
-                            if point_in_polygon(&hull, px, py) {
-                                continue;
-                            }
-                            for p in &polys {
-                                if point_in_polygon(p, px, py) {
-                                    cov += 1.0;
-                                }
-                            }
-                        }
-                    }
-                    if cov > 0.0 {
-                        let f = 1.0 - c.shadow_strength * cov / 16.0;
-                        let q = &mut img[y * w + x];
-                        for ch in q.iter_mut() {
-                            *ch *= f;
-                        }
-                    }
-                }
-            }
-        }
-        let mut truths = Vec::with_capacity(vehicles.len());
-        for &vi in &order {
-            let v = &vehicles[vi];
-            let faces = self.faces(v);
-            let Some(b) = polygon_bounds(&faces.hull) else {
-                continue;
-            };
-            let (bx0, by0, bx1, by1) = clip_box(b, w, h);
-            for y in by0..by1 {
-                for x in bx0..bx1 {
-                    let mut acc = [0.0; 3];
-                    let mut n = 0.0;
-                    let mut centre_in = false;
-                    for sy in 0..2 {
-                        for sx in 0..2 {
-                            let px = x as f64 - 0.25 + 0.5 * sx as f64;
-                            let py = y as f64 - 0.25 + 0.5 * sy as f64;
-                            if let Some(col) = self.vehicle_color(v, &faces, px, py) {
-                                for k in 0..3 {
-                                    acc[k] += col[k];
-                                }
-                                n += 1.0;
-                            }
-                        }
-                    }
-                    if point_in_polygon(&faces.hull, x as f64, y as f64) {
-                        centre_in = true;
-                    }
-                    if n > 0.0 && !self.occluder[y * w + x] {
-                        let q = &mut img[y * w + x];
-                        let a = n / 4.0;
-                        for k in 0..3 {
-                            q[k] = q[k] * (1.0 - a) + acc[k] / n * a;
-                        }
-                    }
-                    if centre_in && !self.occluder[y * w + x] {
-                        label[y * w + x] = vi as u32;
-                    }
-                }
-            }
-            truths.push((vi, faces.hull));
-        }
+        let truths = self.composite(vehicles, [0, 0, w, h], &mut img, &mut label);
         let mut per: Vec<Vec<u32>> = vec![Vec::new(); vehicles.len()];
         for (i, l) in label.iter().enumerate() {
             if *l != u32::MAX {
@@ -642,6 +551,158 @@ impl TrafficScene {
             .collect();
         result.sort_by_key(|t| t.id);
         (out, result)
+    }
+
+    /// The noise-free pixels of `vehicles` with their shadows, only over the box they touch:
+    /// `Some(([x0, y0, x1, y1), rgb8 rows))`, None when nothing is inside the image. Identical
+    /// to the same box of [`TrafficScene::render`] without noise, at a cost proportional to
+    /// the box (for long clips where vehicles cover a small part of big frames).
+    pub fn render_patch(&self, vehicles: &[PlacedVehicle]) -> Option<([usize; 4], Vec<u8>)> {
+        let c = &self.config;
+        let (w, h) = (c.width as usize, c.height as usize);
+        let mut bb: Option<(usize, usize, usize, usize)> = None;
+        for v in vehicles {
+            let mut polys = self.shadow_polys(v);
+            polys.push(self.outline(v));
+            let Some(b) = bounds_union(&polys) else {
+                continue;
+            };
+            let r = clip_box(b, w, h);
+            bb = Some(match bb {
+                None => r,
+                Some(o) => (o.0.min(r.0), o.1.min(r.1), o.2.max(r.2), o.3.max(r.3)),
+            });
+        }
+        let (x0, y0, x1, y1) = bb?;
+        if x1 <= x0 || y1 <= y0 {
+            return None;
+        }
+        let rw = x1 - x0;
+        let bg = self.background.as_raw();
+        let mut img: Vec<[f64; 3]> = Vec::with_capacity(rw * (y1 - y0));
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let o = 3 * (y * w + x);
+                img.push([bg[o] as f64, bg[o + 1] as f64, bg[o + 2] as f64]);
+            }
+        }
+        let mut label = vec![u32::MAX; img.len()];
+        self.composite(vehicles, [x0, y0, x1, y1], &mut img, &mut label);
+        let rgb = img
+            .iter()
+            .flat_map(|q| q.map(|v| v.round().clamp(0.0, 255.0) as u8))
+            .collect();
+        Some(([x0, y0, x1, y1], rgb))
+    }
+
+    /// Shadow polygons of a vehicle: sun directions spread around the nominal one (soft shadows).
+    fn shadow_polys(&self, v: &PlacedVehicle) -> Vec<Vec<Point>> {
+        let c = &self.config;
+        [0.85, 1.0, 1.15, 1.3]
+            .iter()
+            .map(|s| self.shadow_outline_sun(v, [c.sun[0] * s, c.sun[1] * s]))
+            .collect()
+    }
+
+    /// Draw shadows and vehicles (far to near) into `img`, the pixels of the image box
+    /// `region` = `[x0, y0, x1, y1)` in row order, labelling vehicle pixels in `label`
+    /// (same layout) with the vehicle's index. Returns (index, silhouette) per drawn vehicle.
+    fn composite(
+        &self,
+        vehicles: &[PlacedVehicle],
+        region: [usize; 4],
+        img: &mut [[f64; 3]],
+        label: &mut [u32],
+    ) -> Vec<(usize, Vec<Point>)> {
+        let c = &self.config;
+        let w = c.width as usize;
+        let [rx0, ry0, rx1, ry1] = region;
+        let rw = rx1 - rx0;
+        let clip = |b| {
+            let (x0, y0, x1, y1) = clip_box(b, w, c.height as usize);
+            (x0.max(rx0), y0.max(ry0), x1.min(rx1), y1.min(ry1))
+        };
+        let mut order: Vec<usize> = (0..vehicles.len()).collect();
+        order.sort_by(|&a, &b| vehicles[b].z_m.total_cmp(&vehicles[a].z_m));
+        for &vi in &order {
+            let v = &vehicles[vi];
+            let polys = self.shadow_polys(v);
+            let Some(b) = bounds_union(&polys) else {
+                continue;
+            };
+            let (bx0, by0, bx1, by1) = clip(b);
+            let hull = self.outline(v);
+            for y in by0..by1 {
+                for x in bx0..bx1 {
+                    if self.occluder[y * w + x] {
+                        continue;
+                    }
+                    let mut cov = 0.0;
+                    for sy in 0..2 {
+                        for sx in 0..2 {
+                            let px = x as f64 - 0.25 + 0.5 * sx as f64;
+                            let py = y as f64 - 0.25 + 0.5 * sy as f64;
+                            if point_in_polygon(&hull, px, py) {
+                                continue;
+                            }
+                            for p in &polys {
+                                if point_in_polygon(p, px, py) {
+                                    cov += 1.0;
+                                }
+                            }
+                        }
+                    }
+                    if cov > 0.0 {
+                        let f = 1.0 - c.shadow_strength * cov / 16.0;
+                        let q = &mut img[(y - ry0) * rw + x - rx0];
+                        for ch in q.iter_mut() {
+                            *ch *= f;
+                        }
+                    }
+                }
+            }
+        }
+        let mut truths = Vec::with_capacity(vehicles.len());
+        for &vi in &order {
+            let v = &vehicles[vi];
+            let faces = self.faces(v);
+            let Some(b) = polygon_bounds(&faces.hull) else {
+                continue;
+            };
+            let (bx0, by0, bx1, by1) = clip(b);
+            for y in by0..by1 {
+                for x in bx0..bx1 {
+                    let mut acc = [0.0; 3];
+                    let mut n = 0.0;
+                    for sy in 0..2 {
+                        for sx in 0..2 {
+                            let px = x as f64 - 0.25 + 0.5 * sx as f64;
+                            let py = y as f64 - 0.25 + 0.5 * sy as f64;
+                            if let Some(col) = self.vehicle_color(v, &faces, px, py) {
+                                for k in 0..3 {
+                                    acc[k] += col[k];
+                                }
+                                n += 1.0;
+                            }
+                        }
+                    }
+                    let centre_in = point_in_polygon(&faces.hull, x as f64, y as f64);
+                    let i = (y - ry0) * rw + x - rx0;
+                    if n > 0.0 && !self.occluder[y * w + x] {
+                        let q = &mut img[i];
+                        let a = n / 4.0;
+                        for k in 0..3 {
+                            q[k] = q[k] * (1.0 - a) + acc[k] / n * a;
+                        }
+                    }
+                    if centre_in && !self.occluder[y * w + x] {
+                        label[i] = vi as u32;
+                    }
+                }
+            }
+            truths.push((vi, faces.hull));
+        }
+        truths
     }
 
     /// Render frame `f` of a script: every track present in that frame.
@@ -771,6 +832,31 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_rendered_patch_equals_the_same_box_of_the_noise_free_frame() {
+        let s = TrafficScene::new(TrafficSceneConfig::default());
+        let cars = [car(18.0, 0), car(30.0, 2)];
+        let (full, _) = s.render(&cars, 0, false);
+        let (b, rgb) = s.render_patch(&cars).unwrap();
+        assert!(b[2] > b[0] && b[3] > b[1] && b[2] <= 320 && b[3] <= 240);
+        let rw = b[2] - b[0];
+        for y in b[1]..b[3] {
+            for x in b[0]..b[2] {
+                let o = 3 * ((y - b[1]) * rw + x - b[0]);
+                assert_eq!(&rgb[o..o + 3], &full.get_pixel(x as u32, y as u32).0[..]);
+            }
+        }
+        // Outside the box the frame is the background.
+        for (x, y, p) in full.enumerate_pixels() {
+            let inside =
+                (b[0]..b[2]).contains(&(x as usize)) && (b[1]..b[3]).contains(&(y as usize));
+            if !inside {
+                assert_eq!(p, s.background().get_pixel(x, y));
+            }
+        }
+        assert!(s.render_patch(&[]).is_none());
     }
 
     #[test]

@@ -7,7 +7,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vsynth_core::background::{temporal_median, MedianParams};
-use vsynth_core::geometry::{polygon_bounds, rasterize_coverage_region, Point};
+use vsynth_core::geometry::{point_in_polygon, polygon_bounds, rasterize_coverage_region, Point};
 use vsynth_core::progress::SubProgress;
 use vsynth_core::video::FrameSource;
 use vsynth_core::{Frame, Progress};
@@ -17,7 +17,9 @@ use crate::extract::{make_shadow, make_sprite, Rgb3, WindowMap};
 use crate::masks::{
     equalize_polygons, interpolate_polygon, soft_mask, to_image_coords, to_window_coords,
 };
-use crate::model::{build_vector, split_vector, to_f16_bits, window_poly_to_sprite, VehicleModel};
+use crate::model::{
+    build_vector, quantise, round_f16, split_vector, window_poly_to_sprite, VehicleModel,
+};
 use crate::occlusion::{occlusion_map, OcclusionMap, OcclusionParams};
 use crate::pca::{self, Keep};
 use crate::scene::{Road, Scene, SceneStats};
@@ -36,6 +38,9 @@ pub struct AnalyzeParams {
     pub components: usize,
     /// Optional energy fraction (0..1]: keep the fewest components reaching it (capped by `components`).
     pub energy: Option<f64>,
+    /// RMS error (8-bit levels) the quantisation of the stored basis may add to a
+    /// reconstruction; smaller = bigger models.
+    pub quantisation_levels: f64,
     /// Longest side of the common sprite size (the largest window is scaled down to it).
     pub max_sprite_side: usize,
     /// Gaussian σ (sprite pixels) softening the rasterised masks.
@@ -68,6 +73,7 @@ impl Default for AnalyzeParams {
             occlusion: OcclusionParams::default(),
             components: 20,
             energy: None,
+            quantisation_levels: 3.5,
             max_sprite_side: 128,
             mask_softness: 0.7,
             vertex_scale: 0.05,
@@ -93,6 +99,13 @@ impl AnalyzeParams {
             if !(e > 0.0 && e <= 1.0) {
                 return Err(TrafficError::invalid("energy", "a fraction in (0, 1]", e));
             }
+        }
+        if !(self.quantisation_levels > 0.0 && self.quantisation_levels <= 64.0) {
+            return Err(TrafficError::invalid(
+                "quantisation_levels",
+                "a number of 8-bit levels in (0, 64]",
+                self.quantisation_levels,
+            ));
         }
         if self.max_sprite_side < 4 {
             return Err(TrafficError::invalid(
@@ -226,6 +239,8 @@ pub fn analyze_with_background(
         .map(|(i, v)| plan_vehicle(i, v, &occ, params, info.frame_count))
         .collect::<Result<Vec<_>, _>>()?;
 
+    exclude_overlaps(&mut plans, params);
+
     // One pass over the frames: every vehicle observed in a frame samples it.
     let t_min = plans.iter().map(|p| p.first).min().unwrap_or(0);
     let t_max = plans.iter().map(|p| p.last).max().unwrap_or(-1);
@@ -238,7 +253,18 @@ pub fn analyze_with_background(
         }
         checkpoint(progress)?;
         let frame = source.frame(t as u64)?;
-        plans.par_iter_mut().for_each(|p| {
+        // The other vehicles' image polygons in this frame: their pixels must not enter a
+        // neighbour's shadow map (they would reappear as ghosts wherever it is drawn).
+        let here: Vec<(usize, Vec<Point>)> = plans
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| t >= p.first && t <= p.last)
+            .map(|(j, p)| {
+                let i = (t - p.first) as usize;
+                (j, to_image_coords(&p.polys[i], &p.windows[i]))
+            })
+            .collect();
+        plans.par_iter_mut().enumerate().for_each(|(pi, p)| {
             if t < p.first || t > p.last || !p.observed[(t - p.first) as usize] {
                 return;
             }
@@ -258,7 +284,33 @@ pub fn analyze_with_background(
             );
             let sigma = (p.w.max(p.h) as f32 / 6.0).max(1.0);
             let sprite = make_sprite(&content, &mask, sigma);
-            let shadow = make_shadow(&content, &bgw, &mask);
+            let mut shadow = make_shadow(&content, &bgw, &mask);
+            let others: Vec<Vec<Point>> = here
+                .iter()
+                .filter(|(j, q)| *j != pi && overlaps(q, &map.window))
+                .map(|(_, q)| {
+                    q.iter()
+                        .map(|v| {
+                            let (sx, sy) = map.to_sprite(v[0], v[1]);
+                            [sx, sy]
+                        })
+                        .collect()
+                })
+                .collect();
+            if !others.is_empty() {
+                // Dilate by about a source pixel (soft edge) plus the mask softness.
+                let grow = (p.w as f64 / map.window.width()).max(1.0) as f32;
+                for q in &others {
+                    let cover = soft_mask(q, p.w, p.h, params.mask_softness + grow);
+                    for plane in shadow.iter_mut() {
+                        for (s, c) in plane.data.iter_mut().zip(&cover.data) {
+                            if *c > 0.02 {
+                                *s = 1.0;
+                            }
+                        }
+                    }
+                }
+            }
             p.samples.push(build_vector(
                 &p.polys[i],
                 &map,
@@ -298,7 +350,7 @@ pub fn analyze_with_background(
         stats: SceneStats {
             raw_window_bytes: raw,
             model_bytes: mb,
-            compression_ratio: raw as f64 / mb.max(1) as f64,
+            compression_ratio: mb as f64 / raw.max(1) as f64,
             analyze_seconds: started.elapsed().as_secs_f64(),
             mean_recon_psnr_db: mean_psnr,
         },
@@ -409,6 +461,84 @@ pub fn occluded_fraction(poly: &[Point], occ: &OcclusionMap) -> f64 {
         stat / tot
     } else {
         1.0
+    }
+}
+
+/// True when the bounds of `poly` meet the window.
+fn overlaps(poly: &[Point], w: &Rect) -> bool {
+    polygon_bounds(poly).is_some_and(|b| b.0 < w.x1 && b.2 > w.x0 && b.1 < w.y1 && b.3 > w.y0)
+}
+
+/// Leave out of the PCA the frames where other annotated vehicles cover more than
+/// `max_occluded_fraction` of a vehicle's mask (the appearance model holds one vehicle),
+/// unless that would leave fewer than a quarter of its usable frames.
+fn exclude_overlaps(plans: &mut [Plan], params: &AnalyzeParams) {
+    let image_poly = |p: &Plan, t: i64| {
+        let i = (t - p.first) as usize;
+        to_image_coords(&p.polys[i], &p.windows[i])
+    };
+    let mut drop: Vec<Vec<usize>> = vec![Vec::new(); plans.len()];
+    for (i, p) in plans.iter().enumerate() {
+        for t in p.first..=p.last {
+            let fi = (t - p.first) as usize;
+            if !p.observed[fi] {
+                continue;
+            }
+            let own = image_poly(p, t);
+            let others: Vec<Vec<Point>> = plans
+                .iter()
+                .enumerate()
+                .filter(|(j, q)| *j != i && t >= q.first && t <= q.last)
+                .map(|(_, q)| image_poly(q, t))
+                .filter(|q| overlaps(q, &p.windows[fi]))
+                .collect();
+            if !others.is_empty() && covered_fraction(&own, &others) > params.max_occluded_fraction
+            {
+                drop[i].push(fi);
+            }
+        }
+    }
+    for (p, d) in plans.iter_mut().zip(drop) {
+        let before = p.observed.iter().filter(|o| **o).count();
+        // A vehicle covered nearly all along (e.g. two annotations of one car) keeps its
+        // frames: a blended model beats none.
+        if before - d.len() < (before / 4).max(2) {
+            continue;
+        }
+        for fi in d {
+            p.observed[fi] = false;
+        }
+    }
+}
+
+/// Fraction of the coverage of `poly` whose pixel centres fall inside any of `others`.
+fn covered_fraction(poly: &[Point], others: &[Vec<Point>]) -> f64 {
+    let Some(b) = polygon_bounds(poly) else {
+        return 0.0;
+    };
+    let x0 = b.0.floor() as i64 - 1;
+    let y0 = b.1.floor() as i64 - 1;
+    let w = (b.2.ceil() as i64 + 2 - x0).max(1) as usize;
+    let h = (b.3.ceil() as i64 + 2 - y0).max(1) as usize;
+    let cov = rasterize_coverage_region(poly, x0, y0, w, h, 2);
+    let (mut tot, mut hit) = (0.0, 0.0);
+    for j in 0..h {
+        for i in 0..w {
+            let c = cov[j * w + i] as f64;
+            if c <= 0.0 {
+                continue;
+            }
+            tot += c;
+            let (x, y) = ((x0 + i as i64) as f64, (y0 + j as i64) as f64);
+            if others.iter().any(|q| point_in_polygon(q, x, y)) {
+                hit += c;
+            }
+        }
+    }
+    if tot > 0.0 {
+        hit / tot
+    } else {
+        0.0
     }
 }
 
@@ -523,10 +653,21 @@ fn build_model(
             coeffs[fi * k + comp] = *v as f32;
         }
     }
-    let mut basis = Vec::with_capacity(k * pca.dim);
-    for b in &pca.basis {
-        basis.extend(to_f16_bits(b));
-    }
+    round_f16(&mut coeffs);
+    let nv2 = 2 * p.polys.first().map(|q| q.len()).unwrap_or(0);
+    let rms: Vec<f64> = pca
+        .eigenvalues
+        .iter()
+        .map(|l| (l / p.samples.len().max(1) as f64).sqrt())
+        .collect();
+    let qz = quantise(
+        &pca.mean,
+        &pca.basis,
+        nv2,
+        p.w,
+        &rms,
+        params.quantisation_levels / 255.0,
+    );
     let mut model = VehicleModel {
         id: p.name,
         lane: 0,
@@ -540,8 +681,12 @@ fn build_model(
         mask_softness: params.mask_softness,
         dim: pca.dim,
         eigenvalues: pca.eigenvalues.clone(),
-        mean_f16: to_f16_bits(&pca.mean),
-        basis_f16: basis,
+        mean_vertices: qz.mean_vertices,
+        basis_vertices: qz.basis_vertices,
+        mean_lo: qz.mean_lo,
+        mean_step: qz.mean_step,
+        basis_steps: qz.basis_steps,
+        pixels_z: qz.pixels_z,
         coeffs,
         observed: p.observed,
         front_row: p.front_row,
@@ -551,7 +696,7 @@ fn build_model(
         raw_window_bytes: p.raw_bytes,
     };
     // Reconstruction quality over the observed frames (windows composited on the background).
-    let dec = model.decode();
+    let dec = model.decode()?;
     let mut se = 0.0;
     let mut count = 0usize;
     for (si, &fi) in obs_idx.iter().enumerate() {
@@ -600,7 +745,51 @@ pub fn psnr(mse: f64) -> f64 {
     }
 }
 
-/// Estimate the horizon and group vehicles into lanes by where their paths meet the bottom row.
+/// Window bottom-centre path of a model over its span: (bottom row, centre x, width).
+fn path(m: &VehicleModel) -> Vec<(f64, f64, f64)> {
+    (m.first_frame..=m.last_frame)
+        .map(|t| {
+            let w = m.trajectory.at(t as f64);
+            (w.y1, (w.x0 + w.x1) / 2.0, w.width())
+        })
+        .collect()
+}
+
+/// Least-squares line `v = a + b·u` through `(u, v)` pairs; None when `u` does not vary.
+fn line_fit(pts: impl Iterator<Item = (f64, f64)> + Clone) -> Option<(f64, f64)> {
+    let n = pts.clone().count() as f64;
+    if n < 2.0 {
+        return None;
+    }
+    let (su, sv) = pts
+        .clone()
+        .fold((0.0, 0.0), |(a, b), (u, v)| (a + u, b + v));
+    let (mu, mv) = (su / n, sv / n);
+    let (mut cov, mut var) = (0.0, 0.0);
+    for (u, v) in pts {
+        cov += (u - mu) * (v - mv);
+        var += (u - mu) * (u - mu);
+    }
+    (var > 1e-9).then(|| {
+        let b = cov / var;
+        (mv - b * mu, b)
+    })
+}
+
+/// Horizon estimate of one vehicle: on a flat road seen by a pinhole camera the window
+/// width is proportional to its bottom row's distance below the horizon, so the width
+/// regressed on the bottom row vanishes at the horizon.
+fn horizon_of(p: &[(f64, f64, f64)]) -> Option<f64> {
+    let (a, b) = line_fit(p.iter().map(|q| (q.0, q.2)))?;
+    // Width must grow toward the bottom of the image.
+    (b > 1e-3).then(|| -a / b)
+}
+
+/// Estimate the horizon and group vehicles into lanes by where they were filmed: two
+/// vehicles share a lane when the straight path of one's window bottom centre passes
+/// within a third of the other's width along the other's observed rows (rows where both
+/// paths are defined, extrapolated when they do not overlap). Lanes are numbered left to
+/// right by their path's column at the lowest observed row.
 fn assign_lanes(
     models: &mut [VehicleModel],
     ann: &[VehicleAnnotation],
@@ -608,76 +797,82 @@ fn assign_lanes(
     width: u32,
     height: u32,
 ) -> Road {
+    let paths: Vec<Vec<(f64, f64, f64)>> = models.iter().map(path).collect();
     let min_front = models
         .iter()
         .flat_map(|m| m.front_row.iter().copied())
         .fold(f32::INFINITY, f32::min) as f64;
-    let mut hs: Vec<f64> = models
+    let mut hs: Vec<f64> = paths
         .iter()
-        .filter_map(|m| m.trajectory.y1.asymptote())
-        .filter(|a| a.is_finite() && *a < min_front - 1.0 && *a > -(height as f64) * 2.0)
+        .filter_map(|p| horizon_of(p))
+        .filter(|h| h.is_finite() && *h < min_front - 1.0 && *h > -(height as f64) * 2.0)
         .collect();
     hs.sort_by(|a, b| a.total_cmp(b));
     let horizon = params
         .horizon_y
         .or_else(|| hs.get(hs.len() / 2).copied())
         .unwrap_or(min_front - 0.25 * height as f64);
-    let bottom = height as f64;
-    // Lane key: x where the path of the window's bottom centre meets the bottom row.
-    let keys: Vec<(f64, f64)> = models
+    // Column of each path as a line in the row: x = a + b·y.
+    let lines: Vec<Option<(f64, f64)>> = paths
         .iter()
-        .map(|m| {
-            let mut pts = Vec::new();
-            for t in m.first_frame..=m.last_frame {
-                let w = m.trajectory.at(t as f64);
-                pts.push(((w.y1 - horizon).max(1.0), (w.x0 + w.x1) / 2.0, w.width()));
-            }
-            // x − vx = β·(y − h): lines through the vanishing point (vx at the horizon).
-            let n = pts.len() as f64;
-            let (sy, sx) = (
-                pts.iter().map(|p| p.0).sum::<f64>() / n,
-                pts.iter().map(|p| p.1).sum::<f64>() / n,
-            );
-            let cov: f64 = pts.iter().map(|p| (p.0 - sy) * (p.1 - sx)).sum();
-            let var: f64 = pts
-                .iter()
-                .map(|p| (p.0 - sy).powi(2))
-                .sum::<f64>()
-                .max(1e-9);
-            let beta = cov / var;
-            let key = sx + beta * ((bottom - horizon) - sy);
-            let scale = pts
-                .iter()
-                .map(|p| p.2 * (bottom - horizon) / p.0)
-                .sum::<f64>()
-                / n;
-            (key, scale)
-        })
+        .map(|p| line_fit(p.iter().map(|q| (q.0, q.1))))
         .collect();
-    let mut widths: Vec<f64> = keys.iter().map(|k| k.1).collect();
-    widths.sort_by(|a, b| a.total_cmp(b));
-    let gap = 0.5
-        * widths
-            .get(widths.len() / 2)
-            .copied()
-            .unwrap_or(width as f64 / 4.0);
-    let mut order: Vec<usize> = (0..models.len()).collect();
-    order.sort_by(|&a, &b| keys[a].0.total_cmp(&keys[b].0));
-    let mut lane = 0usize;
-    let mut last: Option<f64> = None;
-    let mut auto = vec![0usize; models.len()];
-    for &i in &order {
-        if let Some(l) = last {
-            if keys[i].0 - l > gap {
-                lane += 1;
+    let same = |i: usize, j: usize| -> bool {
+        let Some(li) = lines[i] else {
+            return false;
+        };
+        // Mean distance of j's observed centres from i's line, in units of j's width.
+        let d = paths[j]
+            .iter()
+            .map(|q| ((li.0 + li.1 * q.0 - q.1) / q.2.max(1.0)).abs())
+            .sum::<f64>()
+            / paths[j].len().max(1) as f64;
+        d < 1.0 / 3.0
+    };
+    let n = models.len();
+    let mut group: Vec<usize> = (0..n).collect();
+    fn root(g: &mut [usize], mut i: usize) -> usize {
+        while g[i] != i {
+            g[i] = g[g[i]];
+            i = g[i];
+        }
+        i
+    }
+    for i in 0..n {
+        for j in i + 1..n {
+            if same(i, j) && same(j, i) {
+                let (a, b) = (root(&mut group, i), root(&mut group, j));
+                group[a] = b;
             }
         }
-        last = Some(keys[i].0);
-        auto[i] = lane;
+    }
+    // Order groups by their mean column at the lowest row any vehicle was seen at.
+    let bottom = paths
+        .iter()
+        .flat_map(|p| p.iter().map(|q| q.0))
+        .fold(f64::NEG_INFINITY, f64::max)
+        .min(height as f64);
+    let col = |i: usize| match lines[i] {
+        Some((a, b)) => a + b * bottom,
+        None => paths[i].last().map(|q| q.1).unwrap_or(0.0),
+    };
+    let mut roots: Vec<usize> = (0..n).map(|i| root(&mut group, i)).collect();
+    let mut keys: Vec<(f64, usize)> = Vec::new();
+    let mut uniq: Vec<usize> = roots.clone();
+    uniq.sort_unstable();
+    uniq.dedup();
+    for r in &uniq {
+        let members: Vec<usize> = (0..n).filter(|i| roots[*i] == *r).collect();
+        let x = members.iter().map(|&i| col(i)).sum::<f64>() / members.len() as f64;
+        keys.push((x, *r));
+    }
+    keys.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for r in roots.iter_mut() {
+        *r = keys.iter().position(|k| k.1 == *r).unwrap_or(0);
     }
     let mut lanes = 0;
     for (i, m) in models.iter_mut().enumerate() {
-        m.lane = ann[i].lane.unwrap_or(auto[i]);
+        m.lane = ann[i].lane.unwrap_or(roots[i]);
         m.keyframes = ann[i].keyframes.clone();
         lanes = lanes.max(m.lane + 1);
     }

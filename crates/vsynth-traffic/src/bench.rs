@@ -1,16 +1,22 @@
 //! Benchmark metrics on the procedural traffic scene (for `vsynth bench traffic`):
 //! reconstruction and extrapolation quality, resynthesis against directly
 //! rendered truth, ground-truth box accuracy, analysis and rendering speed and
-//! model compression.
+//! model compression; and ([`long_analysis_metrics`]) the analysis of a
+//! 10-minute 1080p clip streamed from a generator, with its time and peak memory.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
 
+use vsynth_core::background::MedianParams;
+use vsynth_core::video::FrameSource;
 use vsynth_core::NoProgress;
 use vsynth_scenes::traffic::{PlacedVehicle, ScriptTrack};
 
-use crate::analyze::{analyze_with_background, composite_se, psnr, sample_window, AnalyzeParams};
+use crate::analyze::{
+    analyze, analyze_with_background, composite_se, psnr, sample_window, AnalyzeParams,
+};
 use crate::extract::WindowMap;
+use crate::long_clip::LongClip;
 use crate::procedural::{procedural_clip, procedural_clip_with_keyframes, ProceduralClip};
 use crate::render::{synthesize, SynthParams};
 use crate::scenario::{preset, PresetParams, Scenario, SpeedProfile, VehicleInstance};
@@ -110,8 +116,8 @@ pub fn extrapolation_psnr(scene: &Scene, params: &AnalyzeParams) -> Result<f64, 
                 model.coeffs[i * k + comp] = filled[i] as f32;
             }
         }
-        let dt = m.decode();
-        let de = model.decode();
+        let dt = m.decode()?;
+        let de = model.decode()?;
         for &i in &held {
             let t = (m.first_frame + i as i64) as f64;
             let a = dt.appearance_at(t);
@@ -181,15 +187,94 @@ pub fn render_speed(
     Ok((s.frames as f64 / t0.elapsed().as_secs_f64(), visible))
 }
 
-/// All traffic metrics; `quick` uses small sizes for CI.
+/// All traffic metrics; `quick` uses small sizes for CI. With the environment variable
+/// `VSYNTH_BENCH_LONG` set, the long analysis ([`long_analysis_metrics`]) is added.
 pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError> {
-    bench_metrics_with(quick, 3)
+    let mut m = bench_metrics_with(quick, 3)?;
+    if std::env::var_os("VSYNTH_BENCH_LONG").is_some() {
+        m.extend(long_analysis_metrics(quick)?);
+    }
+    Ok(m)
+}
+
+/// Peak resident set size of this process (Linux `VmHWM`), in MB.
+pub fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
+}
+
+/// The long-footage analysis goal of issue #3: 10 minutes of 1920×1080 at 25 fps with 5
+/// vehicles (`quick`: 40 s of 320×180), generated frame by frame and streamed through
+/// [`analyze`]: the background median over 100 frames spread over the clip, the occlusion
+/// map over every frame, then the vehicles' spans. Reports the wall time (generation
+/// included, and separately), frames, vehicles, quality and the process' peak RSS
+/// (meaningful when nothing bigger ran before in the same process).
+pub fn long_analysis_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError> {
+    let (w, h, secs) = if quick {
+        (320, 180, 40.0)
+    } else {
+        (1920, 1080, 600.0)
+    };
+    let mut clip = LongClip::new(w, h, 25.0, secs, 5, 6.0, 21);
+    let ann = clip.annotations.clone();
+    let frames = clip.info().frame_count;
+    let params = AnalyzeParams {
+        background: MedianParams {
+            step: (frames / 100).max(1),
+            max_frames: Some(100),
+            ..MedianParams::default()
+        },
+        ..AnalyzeParams::default()
+    };
+    let t0 = Instant::now();
+    let scene = analyze(&mut clip, &ann, &params, &NoProgress)?;
+    let total = t0.elapsed().as_secs_f64();
+    let mut out = BTreeMap::new();
+    out.insert("long_analysis_s".into(), total);
+    out.insert("long_analysis_generate_s".into(), clip.generate_seconds);
+    out.insert("long_analysis_frames".into(), frames as f64);
+    out.insert(
+        "long_analysis_frames_generated".into(),
+        clip.generated as f64,
+    );
+    out.insert("long_analysis_width".into(), w as f64);
+    out.insert("long_analysis_height".into(), h as f64);
+    out.insert("long_analysis_vehicles".into(), scene.vehicles.len() as f64);
+    out.insert(
+        "long_analysis_recon_psnr_db".into(),
+        scene.stats.mean_recon_psnr_db,
+    );
+    out.insert(
+        "long_analysis_compression_ratio".into(),
+        scene.stats.compression_ratio,
+    );
+    if let Some(mb) = peak_rss_mb() {
+        out.insert("long_analysis_peak_rss_mb".into(), mb);
+    }
+    Ok(out)
 }
 
 /// [`bench_metrics`] with `keyframes` annotated keyframes per vehicle.
 pub fn bench_metrics_with(
     quick: bool,
     keyframes: usize,
+) -> Result<BTreeMap<String, f64>, TrafficError> {
+    bench_metrics_params(quick, keyframes, &AnalyzeParams::default())
+}
+
+/// [`bench_metrics_with`] with the given analysis settings.
+pub fn bench_metrics_params(
+    quick: bool,
+    keyframes: usize,
+    params: &AnalyzeParams,
 ) -> Result<BTreeMap<String, f64>, TrafficError> {
     let mut out = BTreeMap::new();
     let (w, h, n, frames) = if quick {
@@ -198,7 +283,7 @@ pub fn bench_metrics_with(
         (320, 240, 5, 200)
     };
     let clip = procedural_clip_with_keyframes(w, h, n, frames, 7, keyframes);
-    let params = AnalyzeParams::default();
+    let params = params.clone();
     let mut src = clip.source(25.0)?;
     let t0 = Instant::now();
     let scene = analyze_with_background(

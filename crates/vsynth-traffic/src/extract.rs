@@ -113,27 +113,28 @@ pub fn make_sprite(content: &Rgb3, mask: &Plane, sigma: f32) -> Rgb3 {
     [mk(0), mk(1), mk(2)]
 }
 
-/// The shadow map: content / background clamped to `0..SHADOW_MAX`, 1 wherever the soft mask
-/// is non-negligible (there the sprite carries the pixels).
+/// The shadow map, grey (cast shadows dim all channels alike; one plane is stored): the
+/// content's channel sum over the background's, clamped to `0..SHADOW_MAX`, 1 wherever the
+/// soft mask is non-negligible (there the sprite carries the pixels). The three returned
+/// planes are equal.
 pub fn make_shadow(content: &Rgb3, background: &Rgb3, mask: &Plane) -> Rgb3 {
-    let mk = |c: usize| {
-        let data = (0..mask.data.len())
-            .map(|i| {
-                if mask.data[i] > 0.98 {
-                    1.0
-                } else {
-                    (content[c].data[i] / background[c].data[i].max(1.0 / 255.0))
-                        .clamp(0.0, SHADOW_MAX)
-                }
-            })
-            .collect();
-        Plane {
-            width: mask.width,
-            height: mask.height,
-            data,
-        }
+    let data: Vec<f32> = (0..mask.data.len())
+        .map(|i| {
+            if mask.data[i] > 0.98 {
+                1.0
+            } else {
+                let c: f32 = content.iter().map(|p| p.data[i]).sum();
+                let b: f32 = background.iter().map(|p| p.data[i]).sum();
+                (c / b.max(3.0 / 255.0)).clamp(0.0, SHADOW_MAX)
+            }
+        })
+        .collect();
+    let p = Plane {
+        width: mask.width,
+        height: mask.height,
+        data,
     };
-    [mk(0), mk(1), mk(2)]
+    [p.clone(), p.clone(), p]
 }
 
 /// Composite a vehicle over a background patch: `mask·sprite + (1−mask)·bg·shadow`.
@@ -193,10 +194,24 @@ mod tests {
                 [shadow[0].data[i], shadow[1].data[i], shadow[2].data[i]],
                 mask.data[i],
             );
+            // The grey shadow map is exact where the mask is hard; across the soft edge the
+            // vehicle's colour mixes into it, bounded by m(1−m) times the colour spread.
+            let m = mask.data[i];
+            let tol = if !(0.02..=0.98).contains(&m) {
+                0.01
+            } else {
+                0.01 + m * (1.0 - m) * 0.3
+            };
+            assert!(
+                (shadow[0].data[i] - shadow[2].data[i]).abs() < 1e-6,
+                "grey at {i}"
+            );
             for c in 0..3 {
                 assert!(
-                    (out[c] - content[c].data[i]).abs() < 0.01,
-                    "pixel {i} ch {c}"
+                    (out[c] - content[c].data[i]).abs() < tol,
+                    "pixel {i} ch {c}: {} vs {}",
+                    out[c],
+                    content[c].data[i]
                 );
             }
         }

@@ -18,6 +18,7 @@ pub mod blur;
 mod error;
 pub mod extract;
 pub mod follow;
+pub mod long_clip;
 pub mod masks;
 pub mod model;
 pub mod occlusion;

@@ -2,10 +2,17 @@
 //! window trajectory, the PCA of concatenated mask vertices, sprite pixels and
 //! shadow-map pixels at a common size, and PCA coefficients for every frame of
 //! the vehicle's span (observed frames projected, the others extrapolated by
-//! autoregression). Mean and basis are stored as IEEE half floats.
+//! autoregression). The shadow map is grey (one plane). The vertex parts of
+//! mean and basis are kept as f32; their pixel parts are quantised (the mean
+//! to 8 bits over its range; basis component `i` to i8 with a step chosen so
+//! that every component adds the same small error, i.e. coarser for weaker
+//! components), delta-coded along rows and deflate-compressed; coefficients
+//! are rounded to half floats. This is what [`VehicleModel::model_bytes`] counts.
 
 use half::f16;
 use serde::{Deserialize, Serialize};
+
+use crate::TrafficError;
 use vsynth_core::geometry::Point;
 use vsynth_core::imgproc::Plane;
 
@@ -34,15 +41,23 @@ pub struct VehicleModel {
     pub vertex_scale: f32,
     /// Gaussian σ (sprite pixels) that softens the rasterised mask.
     pub mask_softness: f32,
-    /// Vector dimensionality D = 2·n_vertices + 6·W·H.
+    /// Vector dimensionality D = 2·n_vertices + 4·W·H (RGB sprite and grey shadow map).
     pub dim: usize,
     /// Eigenvalues of the kept components (descending).
     pub eigenvalues: Vec<f64>,
-    /// Mean vector μ as f16 bits.
-    pub mean_f16: Vec<u16>,
-    /// k basis vectors as f16 bits, component-major (`k·dim`).
-    pub basis_f16: Vec<u16>,
-    /// Coefficients per span frame, frame-major (`frames·k`).
+    /// Vertex part of the mean μ (2·n_vertices values).
+    pub mean_vertices: Vec<f32>,
+    /// Vertex parts of the k basis vectors, component-major (`k·2·n_vertices`).
+    pub basis_vertices: Vec<f32>,
+    /// Pixel part of the mean = `mean_lo + mean_step·q` with 8-bit `q`.
+    pub mean_lo: f32,
+    pub mean_step: f32,
+    /// Pixel part of basis vector `i` = `basis_steps[i]·q` with i8 `q`.
+    pub basis_steps: Vec<f32>,
+    /// The quantised pixel parts (mean as u8, then each component as i8; every plane row
+    /// delta-coded), deflate-compressed.
+    pub pixels_z: Vec<u8>,
+    /// Coefficients per span frame, frame-major (`frames·k`), rounded to half floats.
     pub coeffs: Vec<f32>,
     /// Whether each span frame was observed (used in the PCA) or extrapolated.
     pub observed: Vec<bool>,
@@ -76,10 +91,13 @@ impl VehicleModel {
     pub fn frames(&self) -> usize {
         (self.last_frame - self.first_frame + 1).max(0) as usize
     }
-    /// Bytes of the compact model (mean, basis, coefficients, per-frame tables).
+    /// Bytes of the compact model as stored (vertex parts, quantisation steps, compressed
+    /// pixel parts, half-float coefficients, per-frame tables).
     pub fn model_bytes(&self) -> u64 {
-        (2 * (self.mean_f16.len() + self.basis_f16.len())
-            + 4 * (self.coeffs.len() + self.front_row.len() + self.mask_width.len())
+        (4 * (self.mean_vertices.len() + self.basis_vertices.len() + self.basis_steps.len() + 2)
+            + self.pixels_z.len()
+            + 2 * self.coeffs.len()
+            + 4 * (self.front_row.len() + self.mask_width.len())
             + self.observed.len()) as u64
     }
     /// Coefficients at fractional model time `t` (frames), interpolated linearly between
@@ -113,33 +131,150 @@ impl VehicleModel {
     pub fn front_row_at(&self, t: f64) -> f64 {
         Self::table_at(&self.front_row, self.first_frame, t)
     }
-    /// Decode the f16 arrays into a model ready for reconstruction.
-    pub fn decode(&self) -> DecodedModel<'_> {
-        let dim = self.dim;
-        let mean = self
-            .mean_f16
-            .iter()
-            .map(|b| f16::from_bits(*b).to_f32())
-            .collect();
-        let basis = (0..self.k())
+    /// Decode the quantised arrays into a model ready for reconstruction.
+    pub fn decode(&self) -> Result<DecodedModel<'_>, TrafficError> {
+        let bad = |m: String| TrafficError::CorruptScene(format!("vehicle {}: {m}", self.id));
+        let nv2 = 2 * self.n_vertices;
+        let k = self.k();
+        let npix = self.dim.saturating_sub(nv2);
+        if self.mean_vertices.len() != nv2
+            || self.basis_vertices.len() != k * nv2
+            || self.basis_steps.len() != k
+            || npix != 4 * self.sprite_width * self.sprite_height
+        {
+            return Err(bad("model array sizes do not match its header".into()));
+        }
+        let mut q = miniz_oxide::inflate::decompress_to_vec(&self.pixels_z)
+            .map_err(|e| bad(format!("pixel data: {e:?}")))?;
+        if q.len() != (k + 1) * npix {
+            return Err(bad(format!(
+                "pixel data has {} bytes, expected {}",
+                q.len(),
+                (k + 1) * npix
+            )));
+        }
+        undelta_rows(&mut q, self.sprite_width);
+        let mut mean = self.mean_vertices.clone();
+        mean.extend(
+            q[..npix]
+                .iter()
+                .map(|v| self.mean_lo + self.mean_step * *v as f32),
+        );
+        let basis = (0..k)
             .map(|i| {
-                self.basis_f16[i * dim..(i + 1) * dim]
-                    .iter()
-                    .map(|b| f16::from_bits(*b).to_f32())
-                    .collect()
+                let mut u = self.basis_vertices[i * nv2..(i + 1) * nv2].to_vec();
+                let step = self.basis_steps[i];
+                u.extend(
+                    q[(i + 1) * npix..(i + 2) * npix]
+                        .iter()
+                        .map(|v| step * (*v as i8) as f32),
+                );
+                u
             })
             .collect();
-        DecodedModel {
+        Ok(DecodedModel {
             model: self,
             mean,
             basis,
+        })
+    }
+}
+
+/// The stored form of a PCA's mean and basis (see the module docs).
+pub struct Quantised {
+    pub mean_vertices: Vec<f32>,
+    pub basis_vertices: Vec<f32>,
+    pub mean_lo: f32,
+    pub mean_step: f32,
+    pub basis_steps: Vec<f32>,
+    pub pixels_z: Vec<u8>,
+}
+
+/// Quantise mean and basis whose first `nv2` entries are vertex coordinates and whose
+/// pixel planes are `width` wide. `coeff_rms[i]` is the RMS coefficient of component `i`;
+/// its pixel step is chosen so that it adds an RMS error of about `error / √k` (0..1
+/// scale), with at most 127 steps either way.
+pub fn quantise(
+    mean: &[f32],
+    basis: &[Vec<f32>],
+    nv2: usize,
+    width: usize,
+    coeff_rms: &[f64],
+    error: f64,
+) -> Quantised {
+    let k = basis.len();
+    let nv2 = nv2.min(mean.len());
+    let mp = &mean[nv2..];
+    let lo = mp.iter().copied().fold(f32::INFINITY, f32::min);
+    let hi = mp.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let (lo, step) = if lo.is_finite() && hi > lo {
+        (lo, (hi - lo) / 255.0)
+    } else {
+        (if lo.is_finite() { lo } else { 0.0 }, 1.0)
+    };
+    let mut q: Vec<u8> = mp
+        .iter()
+        .map(|v| ((v - lo) / step).round().clamp(0.0, 255.0) as u8)
+        .collect();
+    // Uniform quantisation with step s adds an RMS error s/√12 per entry, times the coefficient.
+    let per = error / (k.max(1) as f64).sqrt() * 12f64.sqrt();
+    let mut steps = Vec::with_capacity(k);
+    let mut bv = Vec::with_capacity(k * nv2);
+    for (u, rms) in basis.iter().zip(coeff_rms) {
+        let up = &u[nv2..];
+        let amax = up.iter().fold(0f32, |a, v| a.max(v.abs()));
+        let s = ((per / rms.max(1e-12)) as f32).max(amax / 127.0).max(1e-12);
+        q.extend(
+            up.iter()
+                .map(|v| ((v / s).round().clamp(-127.0, 127.0) as i8) as u8),
+        );
+        steps.push(s);
+        bv.extend_from_slice(&u[..nv2]);
+    }
+    delta_rows(&mut q, width);
+    Quantised {
+        mean_vertices: mean[..nv2].to_vec(),
+        basis_vertices: bv,
+        mean_lo: lo,
+        mean_step: step,
+        basis_steps: steps,
+        pixels_z: miniz_oxide::deflate::compress_to_vec(&q, 9),
+    }
+}
+
+/// Replace every row of `width` bytes by its first byte and successive differences (mod 256):
+/// smooth planes turn into runs of small values that deflate well.
+fn delta_rows(q: &mut [u8], width: usize) {
+    for row in q.chunks_mut(width.max(1)) {
+        for i in (1..row.len()).rev() {
+            row[i] = row[i].wrapping_sub(row[i - 1]);
         }
     }
 }
 
-/// Encode f32 values as f16 bits.
+fn undelta_rows(q: &mut [u8], width: usize) {
+    for row in q.chunks_mut(width.max(1)) {
+        for i in 1..row.len() {
+            row[i] = row[i].wrapping_add(row[i - 1]);
+        }
+    }
+}
+
+/// Round values to half-float precision (the stored precision of coefficients).
+pub fn round_f16(v: &mut [f32]) {
+    for x in v {
+        *x = f16::from_f32(*x).to_f32();
+    }
+}
+
+/// f32 values as f16 bits.
 pub fn to_f16_bits(v: &[f32]) -> Vec<u16> {
     v.iter().map(|x| f16::from_f32(*x).to_bits()).collect()
+}
+
+/// f16 bits as f32 values.
+pub fn from_f16_bits(v: &[u16]) -> Vec<f32> {
+    v.iter().map(|b| f16::from_bits(*b).to_f32()).collect()
 }
 
 /// A model with its mean and basis in f32.
@@ -189,13 +324,8 @@ pub fn split_vector(m: &VehicleModel, y: &[f32], window: Rect) -> Appearance {
         plane(off + wh, 0.0, 1.0),
         plane(off + 2 * wh, 0.0, 1.0),
     ];
-    let so = off + 3 * wh;
-    let sm = crate::extract::SHADOW_MAX;
-    let shadow = [
-        plane(so, 0.0, sm),
-        plane(so + wh, 0.0, sm),
-        plane(so + 2 * wh, 0.0, sm),
-    ];
+    let grey = plane(off + 3 * wh, 0.0, crate::extract::SHADOW_MAX);
+    let shadow = [grey.clone(), grey.clone(), grey];
     Appearance {
         window,
         polygon,
@@ -215,7 +345,7 @@ pub fn build_vector(
 ) -> Vec<f32> {
     let (w, h) = (map.w, map.h);
     let c = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
-    let mut y = Vec::with_capacity(2 * window_poly.len() + 6 * w * h);
+    let mut y = Vec::with_capacity(2 * window_poly.len() + 4 * w * h);
     for p in window_poly {
         // Window-relative (0..1) → sprite pixel coordinates → relative to the centre.
         let sx = p[0] * w as f64 - 0.5;
@@ -223,7 +353,8 @@ pub fn build_vector(
         y.push(((sx - c[0]) as f32) * vertex_scale);
         y.push(((sy - c[1]) as f32) * vertex_scale);
     }
-    for p in sprite.iter().chain(shadow.iter()) {
+    // The shadow map is grey: its three planes are equal, one is stored.
+    for p in sprite.iter().chain(shadow.iter().take(1)) {
         y.extend_from_slice(&p.data);
     }
     y

@@ -7,6 +7,7 @@
 //! computed one ([`OcclusionMap::from_image`]).
 
 use image::{GrayImage, Luma};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vsynth_core::geometry::{connected_components, BinaryMask};
 use vsynth_core::video::FrameSource;
@@ -112,15 +113,42 @@ pub fn occlusion_map(
     }
     let (w, h) = (info.width, info.height);
     let mut white = vec![false; (w * h) as usize];
+    // ssd > T  ⇔  Σ d² > T·255² on 8-bit differences (integer arithmetic, rows in parallel).
+    let limit = params.threshold * 255.0 * 255.0;
+    let chunk = (w as usize * 16).max(1);
+    let bg = background.as_raw();
     let mut f = 0;
     while f < info.frame_count {
         checkpoint(progress)?;
         let frame = source.frame(f)?;
-        for (i, (p, b)) in frame.pixels().zip(background.pixels()).enumerate() {
-            if !white[i] && ssd(p, b) > params.threshold {
-                white[i] = true;
-            }
+        if frame.dimensions() != (w, h) {
+            return Err(TrafficError::invalid(
+                format!("frame {f}"),
+                format!("{w}x{h}"),
+                format!("{}x{}", frame.width(), frame.height()),
+            ));
         }
+        white
+            .par_chunks_mut(chunk)
+            .zip(frame.as_raw().par_chunks(3 * chunk))
+            .zip(bg.par_chunks(3 * chunk))
+            .for_each(|((wh, fr), bb)| {
+                for (i, m) in wh.iter_mut().enumerate() {
+                    if *m {
+                        continue;
+                    }
+                    let o = 3 * i;
+                    let d: i32 = (0..3)
+                        .map(|c| {
+                            let d = fr[o + c] as i32 - bb[o + c] as i32;
+                            d * d
+                        })
+                        .sum();
+                    if d as f64 > limit {
+                        *m = true;
+                    }
+                }
+            });
         progress.report("occlusion map", f as f64 / info.frame_count as f64, "");
         f += params.step;
     }

@@ -214,7 +214,11 @@ where
         ));
     }
     let bgf: Vec<f32> = bg.as_raw().iter().map(|v| *v as f32 / 255.0).collect();
-    let decoded: Vec<_> = scene.vehicles.iter().map(|m| m.decode()).collect();
+    let decoded = scene
+        .vehicles
+        .iter()
+        .map(|m| m.decode())
+        .collect::<Result<Vec<_>, _>>()?;
     let mut sim = Simulation::new(
         &scene.vehicles,
         &scene.road,

@@ -4,8 +4,8 @@
 //!
 //! Binary layout ([`Scene::to_bytes`]): `b"VSTRAF01"`, a little-endian `u64`
 //! header length, the JSON header (the scene with its large arrays emptied),
-//! then per vehicle the mean and basis as raw little-endian f16 and the
-//! coefficients as f32.
+//! then per vehicle the compressed pixel data of mean and basis and the
+//! coefficients as little-endian f16 (each section preceded by its u64 length).
 
 use image::{GrayImage, ImageFormat, Rgba, RgbaImage};
 use serde::{Deserialize, Serialize};
@@ -15,7 +15,7 @@ use crate::model::VehicleModel;
 use crate::occlusion::OcclusionMap;
 use crate::TrafficError;
 
-const MAGIC: &[u8; 8] = b"VSTRAF01";
+const MAGIC: &[u8; 8] = b"VSTRAF02";
 
 /// Road geometry used to measure gaps for car following: a flat road seen by a
 /// pinhole camera; a road point at image row `y` is `focal_px·camera_height_m/(y − horizon_y)` metres away.
@@ -39,7 +39,7 @@ impl Road {
 pub struct SceneStats {
     pub raw_window_bytes: u64,
     pub model_bytes: u64,
-    /// Raw RGB8 window bytes over model bytes.
+    /// Model bytes over raw RGB8 window bytes (the fraction of the input vehicle data stored).
     pub compression_ratio: f64,
     pub analyze_seconds: f64,
     /// Mean of the per-vehicle reconstruction PSNRs.
@@ -142,7 +142,7 @@ impl Scene {
     /// RGBA PNG of the mean appearance μ of vehicle `i` (alpha = soft mask).
     pub fn mean_appearance_png(&self, i: usize) -> Result<Vec<u8>, TrafficError> {
         let m = self.vehicle(i)?;
-        let d = m.decode();
+        let d = m.decode()?;
         let mid = (m.first_frame + m.last_frame) as f64 / 2.0;
         let app = crate::model::split_vector(m, &d.mean, m.trajectory.at(mid));
         png_rgba(&appearance_rgba(&app))
@@ -159,7 +159,7 @@ impl Scene {
                 t,
             ));
         }
-        let app = m.decode().appearance_at(t);
+        let app = m.decode()?.appearance_at(t);
         png_rgba(&appearance_rgba(&app))
     }
 
@@ -168,11 +168,8 @@ impl Scene {
         let mut header = self.clone();
         let mut sections: Vec<Vec<u8>> = Vec::new();
         for v in &mut header.vehicles {
-            let mean = std::mem::take(&mut v.mean_f16);
-            let basis = std::mem::take(&mut v.basis_f16);
-            let coeffs = std::mem::take(&mut v.coeffs);
-            sections.push(mean.iter().flat_map(|b| b.to_le_bytes()).collect());
-            sections.push(basis.iter().flat_map(|b| b.to_le_bytes()).collect());
+            sections.push(std::mem::take(&mut v.pixels_z));
+            let coeffs = crate::model::to_f16_bits(&std::mem::take(&mut v.coeffs));
             sections.push(coeffs.iter().flat_map(|b| b.to_le_bytes()).collect());
         }
         let json =
@@ -194,7 +191,9 @@ impl Scene {
     pub fn from_bytes(bytes: &[u8]) -> Result<Scene, TrafficError> {
         let bad = |m: &str| TrafficError::CorruptScene(m.to_string());
         if bytes.len() < 16 || &bytes[..8] != MAGIC {
-            return Err(bad("missing VSTRAF01 header"));
+            return Err(bad(
+                "missing VSTRAF02 header (older scenes must be analysed again)",
+            ));
         }
         let mut pos = 8usize;
         let mut take = |n: usize| -> Result<&[u8], TrafficError> {
@@ -216,22 +215,16 @@ impl Scene {
             serde_json::from_slice(take(jl)?).map_err(|e| bad(&e.to_string()))?;
         for v in &mut scene.vehicles {
             let n = len_of(take(8)?);
-            v.mean_f16 = take(n)?
+            v.pixels_z = take(n)?.to_vec();
+            let n = len_of(take(8)?);
+            let bits: Vec<u16> = take(n)?
                 .chunks_exact(2)
                 .map(|c| u16::from_le_bytes([c[0], c[1]]))
                 .collect();
-            let n = len_of(take(8)?);
-            v.basis_f16 = take(n)?
-                .chunks_exact(2)
-                .map(|c| u16::from_le_bytes([c[0], c[1]]))
-                .collect();
-            let n = len_of(take(8)?);
-            v.coeffs = take(n)?
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            if v.mean_f16.len() != v.dim
-                || v.basis_f16.len() != v.dim * v.k()
+            v.coeffs = crate::model::from_f16_bits(&bits);
+            if v.mean_vertices.len() != 2 * v.n_vertices
+                || v.basis_vertices.len() != 2 * v.n_vertices * v.k()
+                || v.basis_steps.len() != v.k()
                 || v.coeffs.len() != v.k() * v.frames()
             {
                 return Err(bad(&format!(

@@ -35,14 +35,20 @@ fn analysing_the_procedural_scene_reconstructs_vehicle_windows_well() {
         "compression {:.1}x, horizon {:.1}, lanes {}",
         scene.stats.compression_ratio, scene.road.horizon_y, scene.road.lanes
     );
+    // The stored model is a fraction of the raw windows (thesis: 20 %).
     assert!(scene.stats.compression_ratio > 0.0 && scene.stats.model_bytes > 0);
+    assert!(
+        scene.stats.model_bytes < scene.stats.raw_window_bytes,
+        "{:?}",
+        scene.stats
+    );
     let bytes = scene.to_bytes().unwrap();
     let back = Scene::from_bytes(&bytes).unwrap();
     assert_eq!(back.vehicles.len(), scene.vehicles.len());
     for (a, b) in back.vehicles.iter().zip(&scene.vehicles) {
         assert!(
-            a.mean_f16 == b.mean_f16
-                && a.basis_f16 == b.basis_f16
+            a.pixels_z == b.pixels_z
+                && a.basis_steps == b.basis_steps
                 && a.coeffs == b.coeffs
                 && a.observed == b.observed
         );
@@ -91,4 +97,32 @@ fn the_full_entry_point_estimates_the_background_and_rejects_bad_annotations_by_
         }
         other => panic!("unexpected {other:?}"),
     }
+}
+
+#[test]
+fn lanes_and_horizon_follow_where_the_vehicles_were_filmed() {
+    // Five vehicles on lanes 0, 1, 2, 0, 1 (left to right in the image).
+    let clip = procedural_clip(240, 180, 5, 200, 7);
+    let mut src = clip.source(25.0).unwrap();
+    let scene = analyze_with_background(
+        &mut src,
+        clip.scene.background(),
+        None,
+        &clip.annotations,
+        &AnalyzeParams::default(),
+        &NoProgress,
+    )
+    .unwrap();
+    assert_eq!(scene.road.lanes, 3);
+    for v in &scene.vehicles {
+        let id: u64 = v.id.trim_start_matches("car").parse().unwrap();
+        let truth = clip.tracks.iter().find(|t| t.id == id).unwrap().lane;
+        assert_eq!(v.lane, truth, "{}", v.id);
+    }
+    let horizon = clip.scene.config.horizon * 180.0;
+    assert!(
+        (scene.road.horizon_y - horizon).abs() < 0.05 * 180.0,
+        "horizon {} vs {horizon}",
+        scene.road.horizon_y
+    );
 }
