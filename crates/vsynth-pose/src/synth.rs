@@ -36,8 +36,9 @@ pub struct PoseInput {
     pub sprite: SpriteSource,
 }
 
-/// Parameters of [`synthesize_pose`].
-#[derive(Debug, Clone, PartialEq)]
+/// Parameters of [`synthesize_pose`] (JSON: any subset of the fields).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct PoseParams {
     /// α of eq. 3.4 (agreement with fixed content).
     pub alpha: f32,

@@ -159,3 +159,19 @@ fn the_animate_fallback_composites_a_frame_over_the_plate() {
     assert!(metrics::psnr_masked(&img, &s.target.image, &mask) > 18.0);
     assert_eq!(img.get_pixel(1, 1), s.background.get_pixel(1, 1));
 }
+
+#[test]
+fn params_parse_from_partial_json_with_defaults_for_the_rest() {
+    let p: PoseParams = serde_json::from_str(
+        r#"{"alpha": 5, "patch_size": 20, "fusion": "average", "bp": {"schedule": {"priority": {"confidence": 0.5}}}}"#,
+    )
+    .unwrap();
+    assert_eq!(p.alpha, 5.0);
+    assert_eq!(p.patch_size, 20);
+    assert_eq!(p.fusion, FusionMode::Average);
+    assert_eq!(p.overlap, PoseParams::default().overlap);
+    assert_eq!(
+        p.bp.schedule,
+        vsynth_core::mrf::Schedule::Priority { confidence: 0.5 }
+    );
+}

@@ -1,7 +1,8 @@
 //! Parameters of the belief-propagation solver and its result type.
 
 /// Order in which nodes send their messages within one iteration.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Schedule {
     /// Synchronous "flooding": every node sends from the previous iteration's
     /// messages (double-buffered), all nodes in parallel.
@@ -24,7 +25,8 @@ pub enum Schedule {
 }
 
 /// How hard [`PruneParams`] prunes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum PruneMode {
     /// Prune once, at `start_iteration`, by the belief threshold only.
     Conservative,
@@ -37,7 +39,8 @@ pub enum PruneMode {
 /// belief exceeds the node's minimum belief by more than `threshold`. Dropped
 /// labels are no longer considered by messages or decoding, which makes later
 /// iterations cheaper (message cost is `O(L_a · L_b)`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct PruneParams {
     /// First iteration (0-based) after which pruning is applied.
     pub start_iteration: usize,
@@ -64,7 +67,8 @@ impl Default for PruneParams {
 }
 
 /// Parameters of [`super::solve`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct BpParams {
     /// Maximum number of iterations (one iteration = every node sends once; >= 1).
     pub max_iterations: usize,
