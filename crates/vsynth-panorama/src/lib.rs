@@ -1,12 +1,16 @@
 //! vsynth-panorama: augmented panoramic video (thesis ch. 4, Vanaken).
 //!
 //! 1. [`register`] — frame-to-reference homographies (§4.3.2).
-//! 2. [`background`] — mosaic of warped frames and the static background by a
-//!    two-step patch MRF (§4.3.3).
+//! 2. [`background`] — mosaic of warped frames ([`background::build_mosaic`],
+//!    [`background::build_mosaic_from_source`]) and the static background by a
+//!    two-step patch MRF ([`background::estimate_background`], §4.3.3).
 //! 3. [`segment`] — foreground masks by the X84 rule and static/dynamic
-//!    background labels (§4.3.4).
-//! 4. [`augment`] — dynamic background (3D MRF), gradient-domain compositing
-//!    and the virtual camera (§4.3.5–4.3.7).
+//!    background labels ([`segment::segment`], §4.3.4).
+//! 4. [`augment`] — dynamic background (3D MRF), flicker-free gradient-domain
+//!    compositing ([`augment::augment_panorama`]) and the virtual camera
+//!    ([`augment::augment`], §4.3.5–4.3.7); [`augment::pipeline::run_pipeline`]
+//!    chains stages 2–4 for a `FrameSource` plus homographies.
+//! 5. [`bench`] — measured goals on the procedural camera scene.
 //!
 //! All entry points take a `&dyn vsynth_core::Progress` and return
 //! [`PanoramaError`] on bad input; none panics.

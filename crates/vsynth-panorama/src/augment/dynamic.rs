@@ -175,14 +175,12 @@ pub(crate) fn dynamic_labels(
                         // Eq. 4.21: agree with what frame t sees of the window (non-foreground).
                         let cur = |x: usize, y: usize| {
                             let wf = mosaic.frames[t].as_ref()?;
+                            // `get` is None outside the frame's box, so the mask index is in range.
+                            let px = wf.get(x, y)?;
                             let fg = seg.masks[t]
                                 .as_ref()
                                 .is_some_and(|m| m.get(x - wf.x0, y - wf.y0));
-                            if fg {
-                                None
-                            } else {
-                                wf.get(x, y)
-                            }
+                            (!fg).then_some(px)
                         };
                         let mut u = p.alpha * ssd(mosaic, s, &cur, &win).unwrap_or(0.0);
                         // Eq. 4.22 against static neighbours (their content is fixed).

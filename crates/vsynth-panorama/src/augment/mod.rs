@@ -17,6 +17,7 @@
 
 pub mod camera;
 pub(crate) mod dynamic;
+pub mod pipeline;
 
 use crate::background::mosaic::apply;
 use crate::background::{BackgroundResult, Mosaic};
@@ -621,10 +622,7 @@ mod tests {
             .map(|y| f3.get_pixel(62, y)[1] as f64 - world.get_pixel(62, y)[1] as f64)
             .sum::<f64>()
             / 40.0;
-        assert!(
-            lift > 5.0,
-            "fill next to the bright frame lifted by {lift}"
-        );
+        assert!(lift > 5.0, "fill next to the bright frame lifted by {lift}");
     }
 
     #[test]
