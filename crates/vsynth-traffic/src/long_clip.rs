@@ -84,7 +84,7 @@ impl LongClip {
             .filter_map(|t| annotate(&scene, t, 3))
             .collect();
         let bytes = 3 * width as usize * height as usize;
-        let mut rng = Rng::new(seed ^ 0x4E01_5E);
+        let mut rng = Rng::new(seed ^ 0x004E_015E);
         let sigma = scene.config.noise_sigma;
         let noise = (0..bytes + NOISE_OFFSETS)
             .map(|_| (rng.normal() * sigma).round().clamp(-127.0, 127.0) as i8)
