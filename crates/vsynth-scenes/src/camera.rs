@@ -34,9 +34,9 @@
 //!
 //! # Content
 //! The world is a seeded procedural texture with many corners (blocks with
-//! windows over multi-octave value noise), precomputed once in angular
-//! coordinates (`u = f_ref·azimuth`, `v = f_ref·elevation`, so texture detail
-//! is about one texel per frame pixel everywhere). Actors (textured figures:
+//! windows over multi-octave value noise), precomputed once on the sphere of
+//! directions (`(u, v) = f_ref·(d_x, d_y)/‖d‖`, so texture detail is never
+//! finer than about one texel per frame pixel). Actors (textured figures:
 //! an ellipse body and a head) walk across the world; actor 0 stands still
 //! between 10 % and 80 % of the clip. Dynamic background: a water-like
 //! animated pond and a turning wheel (their mosaic pixels are
@@ -913,11 +913,12 @@ fn apply(hm: &Matrix3<f64>, p: [f64; 2]) -> [f64; 2] {
     [v.x / v.z, v.y / v.z]
 }
 
-/// Angular texel coordinates of a world direction (`u` right, `v` down).
+/// Texel coordinates of a world direction (`u` right, `v` down): `f_ref`
+/// times the unit direction's x and y.
+/// (Cheaper than azimuth/elevation and injective on the front hemisphere.)
 fn angular(d: &Vector3<f64>, f_ref: f64) -> (f64, f64) {
-    let u = f_ref * d.x.atan2(d.z);
-    let v = f_ref * d.y.atan2((d.x * d.x + d.z * d.z).sqrt());
-    (u, v)
+    let s = f_ref / d.norm();
+    (s * d.x, s * d.y)
 }
 
 fn make_actors(p: &CameraSceneParams, f_ref: f64, ext: [f64; 4], seed: u32) -> Vec<Actor> {
@@ -1207,6 +1208,9 @@ mod tests {
             scene.frames[i].save(format!("/tmp/cam_{i}.png")).unwrap();
         }
         scene.background.image.save("/tmp/cam_mosaic.png").unwrap();
-        eprintln!("mosaic {}x{}", scene.background.width, scene.background.height);
+        eprintln!(
+            "mosaic {}x{}",
+            scene.background.width, scene.background.height
+        );
     }
 }
