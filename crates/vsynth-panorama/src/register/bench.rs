@@ -251,10 +251,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_simulated_pan_over_real_footage_is_registered_against_the_known_crops() {
-        let params = RegisterParams::default();
-        match real_footage_accuracy(24, 320, 240, &params).unwrap() {
-            None => eprintln!("notice: pedestrians_vtest.avi or ffmpeg not found; real-footage check skipped"),
+    fn the_quick_bench_meets_the_goal_and_registers_a_simulated_pan_over_real_footage() {
+        let b = bench(true).unwrap();
+        assert!(b.goal_met, "{:?}", b.synthetic);
+        assert!(b.synthetic.reg_rms_px < b.synthetic.reg_rms_px_sequential);
+        match b.real {
+            None => eprintln!(
+                "notice: pedestrians_vtest.avi or ffmpeg not found; real-footage check skipped"
+            ),
             Some(acc) => {
                 eprintln!("real footage: {acc:?}");
                 assert_eq!(acc.unlinked, 0, "{:?}", acc.warnings);
