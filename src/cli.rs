@@ -41,7 +41,7 @@ pub enum Command {
         #[arg(long, default_value = "./demo-out")]
         out: PathBuf,
     },
-    /// Measure a benchmark suite: media, service, traffic, sprites.
+    /// Measure a benchmark suite: media, service, traffic, sprites, pose, panorama.
     Bench {
         suite: String,
         /// Print one JSON object {"suite": ..., "metrics": {...}}.
@@ -50,6 +50,9 @@ pub enum Command {
         /// Smaller sizes (CI smoke run).
         #[arg(long)]
         quick: bool,
+        /// traffic: also the 10-minute 1080p analysis (`long_*` metrics; minutes).
+        #[arg(long)]
+        long: bool,
     },
     /// Print the OpenAPI document generated from the code.
     Openapi,
@@ -168,8 +171,13 @@ async fn run(cli: Cli) -> CliResult {
         Command::Demo { out } => {
             tokio::task::spawn_blocking(move || crate::demo::run(&out)).await??;
         }
-        Command::Bench { suite, json, quick } => {
-            let metrics = crate::bench::run(&suite, quick).await?;
+        Command::Bench {
+            suite,
+            json,
+            quick,
+            long,
+        } => {
+            let metrics = crate::bench::run(&suite, quick, long).await?;
             let doc = serde_json::json!({"suite": suite, "metrics": metrics});
             if json {
                 println!("{doc}");

@@ -58,6 +58,8 @@ pub fn run(out: &Path) -> DemoResult {
 
     traffic(out, workers, &limits)?;
     sprites(out, workers, &limits)?;
+    pose(out, workers)?;
+    // panorama(out, workers, &limits)?;
     println!("demo outputs are in {}", out.display());
     Ok(())
 }
@@ -111,6 +113,40 @@ fn sprites(out: &Path, workers: usize, limits: &MediaLimits) -> DemoResult {
         BTreeMap::from([("video".to_string(), input)]),
         &serde_json::json!({"source_skeletons": seq(&source), "target_skeletons": seq(&target)}),
         &out.join("sprites-animate"),
+        workers,
+        false,
+    )?;
+    Ok(())
+}
+
+/// Image-based pose synthesis (thesis §3.4): a clothed puppet in a new pose from three photos.
+fn pose(out: &Path, workers: usize) -> DemoResult {
+    println!("== pose: a clothed puppet synthesised in a new pose from 3 photos");
+    let scene = vsynth_scenes::wardrobe::scene(240, 300, 3);
+    let dir = out.join("pose-inputs");
+    std::fs::create_dir_all(&dir)?;
+    let mut inputs = BTreeMap::new();
+    let mut skeletons = Vec::new();
+    for (i, shot) in scene.inputs.iter().enumerate() {
+        let (photo, mask) = (
+            dir.join(format!("photo{}.png", i + 1)),
+            dir.join(format!("mask{}.png", i + 1)),
+        );
+        shot.image.save(&photo)?;
+        shot.mask.save(&mask)?;
+        inputs.insert(format!("photo{}", i + 1), photo);
+        inputs.insert(format!("mask{}", i + 1), mask);
+        skeletons.push(shot.pose.to_vec());
+    }
+    let background = dir.join("background.png");
+    scene.background.save(&background)?;
+    inputs.insert("background".into(), background);
+    scene.target.image.save(out.join("pose-truth.png"))?;
+    crate::local::run_job(
+        "pose.synthesize",
+        inputs,
+        &serde_json::json!({"skeletons": skeletons, "target": scene.target.pose.to_vec()}),
+        &out.join("pose-synthesize"),
         workers,
         false,
     )?;

@@ -77,6 +77,33 @@ async fn a_puppet_is_tracked_and_animated_into_a_new_motion() {
         .clone();
     assert_eq!(video["video"]["frame_count"], 30);
 
+    // The §3.4 fallback: the worst-matched target frames are synthesised from
+    // source frames instead of copied; the video keeps its length.
+    let body = json!({"kind": "sprites.animate", "inputs": {"video": aid},
+        "params": {"source_skeletons": sequence(&poses, 24.0), "target_skeletons": sequence(&target, 24.0),
+                   "synthesize_above": 0.0, "synthesize_max_frames": 2}});
+    let job = t.run_ok(body, Duration::from_secs(600)).await;
+    let synth: Value = t.output(&job, "synthesized").await.json().await.unwrap();
+    let done = synth["frames"].as_array().unwrap();
+    eprintln!(
+        "animate fallback synthesised target frames {done:?}, failed {}",
+        synth["failed"]
+    );
+    assert_eq!(
+        done.len() + synth["failed"].as_array().unwrap().len(),
+        2,
+        "{synth}"
+    );
+    assert!(!done.is_empty(), "{synth}");
+    let video = job["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["name"] == "video")
+        .unwrap()
+        .clone();
+    assert_eq!(video["video"]["frame_count"], 30);
+
     // Bad skeletons: a wrong joint count and out-of-frame joints are 422s naming the frame.
     let mut bad = sequence(&poses, 24.0);
     bad["frames"][3]["joints"].as_array_mut().unwrap().pop();

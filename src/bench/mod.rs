@@ -7,8 +7,15 @@ use std::time::Instant;
 
 type BenchResult = Result<BTreeMap<String, f64>, Box<dyn std::error::Error + Send + Sync>>;
 
-pub async fn run(suite: &str, quick: bool) -> BenchResult {
+pub async fn run(suite: &str, quick: bool, long: bool) -> BenchResult {
     let mut metrics = run_suite(suite, quick).await?;
+    if long && suite == "traffic" {
+        let m = tokio::task::spawn_blocking(move || {
+            vsynth_traffic::bench::long_analysis_metrics(quick)
+        })
+        .await??;
+        metrics.extend(m);
+    }
     // The service suite's work happens in the server child process, not here.
     if suite != "service" {
         if let Some(mb) = peak_rss_mb() {
@@ -48,11 +55,56 @@ async fn run_suite(suite: &str, quick: bool) -> BenchResult {
             })
             .await?
         }
+        "pose" => {
+            tokio::task::spawn_blocking(move || {
+                flatten(&vsynth_pose::bench_metrics(quick).map_err(|e| e.to_string())?)
+            })
+            .await?
+        }
+        "panorama" => {
+            tokio::task::spawn_blocking(move || {
+                Err::<BTreeMap<String, f64>, _>("the panorama bench is not built yet".into())
+            })
+            .await?
+        }
         other => Err(format!(
-            "unknown bench suite `{other}`; suites: media, service, traffic, sprites"
+            "unknown bench suite `{other}`; suites: media, service, traffic, sprites, pose, panorama"
         )
         .into()),
     }
+}
+
+/// The numeric fields of a crate's bench report as `name → value`
+/// (nested objects joined with `.`, booleans as 0/1).
+fn flatten(report: &impl serde::Serialize) -> BenchResult {
+    fn walk(prefix: &str, v: &serde_json::Value, out: &mut BTreeMap<String, f64>) {
+        let key = |k: &str| {
+            if prefix.is_empty() {
+                k.to_string()
+            } else {
+                format!("{prefix}.{k}")
+            }
+        };
+        match v {
+            serde_json::Value::Number(n) => {
+                if let Some(x) = n.as_f64() {
+                    out.insert(prefix.to_string(), x);
+                }
+            }
+            serde_json::Value::Bool(b) => {
+                out.insert(prefix.to_string(), f64::from(u8::from(*b)));
+            }
+            serde_json::Value::Object(m) => {
+                for (k, v) in m {
+                    walk(&key(k), v, out);
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk("", &serde_json::to_value(report)?, &mut out);
+    Ok(out)
 }
 
 pub fn median(mut v: Vec<f64>) -> f64 {

@@ -2,6 +2,8 @@
 
 mod background;
 mod media;
+pub mod panorama;
+mod pose;
 mod sprites;
 pub mod traffic;
 
@@ -27,6 +29,8 @@ pub fn all() -> Vec<Arc<dyn JobKind>> {
         Arc::new(sprites::Import),
         Arc::new(sprites::Track),
         Arc::new(sprites::Animate),
+        Arc::new(pose::Synthesize),
+        Arc::new(panorama::Register),
         Arc::new(traffic::Propose),
         Arc::new(traffic::Analyze),
         Arc::new(traffic::Synthesize),

@@ -254,6 +254,67 @@ pub struct AnimateJobParams {
     /// Cut the sprite out against the source's median background and composite it onto the `background` input.
     #[serde(default)]
     pub cutout_threshold: Option<u8>,
+    /// Fallback of thesis §3.4: target frames whose best source pose cost
+    /// exceeds this are synthesised by `pose.synthesize` from the best-matching
+    /// source frames instead of copied (None = never).
+    #[serde(default)]
+    pub synthesize_above: Option<f32>,
+    /// At most this many frames are synthesised (the worst first).
+    #[serde(default = "default_synthesize_max")]
+    pub synthesize_max_frames: usize,
+}
+
+fn default_synthesize_max() -> usize {
+    50
+}
+
+/// Source frames offered to the pose-synthesis fallback per target frame.
+const FALLBACK_CANDIDATES: usize = 24;
+
+/// `target` moved and scaled onto `reference` (same root position, same mean
+/// bone length): matching is invariant to both, pose synthesis is not.
+fn align_skeleton(
+    topology: &Topology,
+    target: &SkeletonFrame,
+    reference: &SkeletonFrame,
+) -> SkeletonFrame {
+    let bone = |f: &SkeletonFrame| -> f32 {
+        let (mut sum, mut n) = (0.0f32, 0usize);
+        for j in 0..topology.len() {
+            if let (Some(a), Some(b)) = (
+                f.joints.get(j).copied().flatten(),
+                topology
+                    .parent(j)
+                    .and_then(|p| f.joints.get(p).copied().flatten()),
+            ) {
+                sum += ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+                n += 1;
+            }
+        }
+        if n == 0 {
+            1.0
+        } else {
+            sum / n as f32
+        }
+    };
+    let root = (0..topology.len())
+        .find(|&j| topology.parent(j).is_none())
+        .unwrap_or(0);
+    let (Some(rt), Some(rr)) = (
+        target.joints.get(root).copied().flatten(),
+        reference.joints.get(root).copied().flatten(),
+    ) else {
+        return target.clone();
+    };
+    let k = bone(reference) / bone(target).max(1e-6);
+    SkeletonFrame {
+        joints: target
+            .joints
+            .iter()
+            .map(|p| p.map(|p| [rr[0] + k * (p[0] - rt[0]), rr[1] + k * (p[1] - rt[1])]))
+            .collect(),
+        confidence: None,
+    }
 }
 
 pub struct Animate;
@@ -323,6 +384,14 @@ impl JobKind for Animate {
                 }
             }
         }
+        if let Some(t) = p.synthesize_above {
+            if !(t.is_finite() && t >= 0.0) {
+                return Err(ApiError::validation(
+                    "params.synthesize_above",
+                    format!("must be a finite non-negative pose cost, got {t}"),
+                ));
+            }
+        }
         if p.cutout_threshold.is_some() && !inputs.contains_key("background") {
             return Err(ApiError::validation(
                 "inputs.background",
@@ -360,13 +429,74 @@ impl JobKind for Animate {
 
         let mut src = ctx.open_video("video")?;
         let info = src.info().clone();
+        // Frames to synthesise (thesis §3.4 fallback): the worst matches above the threshold.
+        let mut worst: Vec<usize> = match p.synthesize_above {
+            Some(t) => (0..result.cost.len())
+                .filter(|&i| result.cost[i] > t)
+                .collect(),
+            None => Vec::new(),
+        };
+        worst.sort_by(|&a, &b| result.cost[b].total_cmp(&result.cost[a]));
+        worst.truncate(p.synthesize_max_frames);
+        let plate = if p.cutout_threshold.is_some() || !worst.is_empty() {
+            Some(vsynth_core::background::temporal_median(
+                src.as_mut(),
+                &Default::default(),
+                ctx.progress,
+            )?)
+        } else {
+            None
+        };
+        let mut synthesized: BTreeMap<usize, image::RgbImage> = BTreeMap::new();
+        if let (Some(plate), false) = (&plate, worst.is_empty()) {
+            let cp = &p.options.cost;
+            let sf = vsynth_sprites::matching::sequence_features(&source, cp);
+            let tf = vsynth_sprites::matching::sequence_features(&target, cp);
+            let pose_params = vsynth_pose::PoseParams::default();
+            for (n, &i) in worst.iter().enumerate() {
+                ctx.progress.report(
+                    "synthesize",
+                    n as f64 / worst.len() as f64,
+                    &format!("pose synthesis for target frame {i}"),
+                );
+                let costs = vsynth_sprites::matching::cost_matrix(&tf[i..i + 1], &sf, cp, 1.0);
+                let mut cand: Vec<usize> =
+                    (0..source.len().min(info.frame_count as usize)).collect();
+                cand.sort_by(|&a, &b| costs.get(0, a).total_cmp(&costs.get(0, b)));
+                cand.truncate(FALLBACK_CANDIDATES);
+                let frames = cand
+                    .iter()
+                    .map(|&k| src.frame(k as u64))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let refs: Vec<&image::RgbImage> = frames.iter().collect();
+                let skels: Vec<SkeletonFrame> =
+                    cand.iter().map(|&k| source.frames[k].clone()).collect();
+                let aligned =
+                    align_skeleton(&source.topology, &target.frames[i], &source.frames[cand[0]]);
+                match vsynth_pose::synthesize_frame(
+                    &refs,
+                    &skels,
+                    plate,
+                    30.0,
+                    &source.topology,
+                    &aligned,
+                    &pose_params,
+                    ctx.progress,
+                ) {
+                    Ok(img) => {
+                        synthesized.insert(i, img);
+                    }
+                    Err(vsynth_pose::PoseError::Canceled) => return Err(JobFailure::Canceled),
+                    // A frame that cannot be synthesised keeps its matched source frame.
+                    Err(e) => {
+                        tracing::warn!(frame = i, error = %e, "pose synthesis fallback failed")
+                    }
+                }
+            }
+        }
         let cutout = match (p.cutout_threshold, ctx.inputs.contains_key("background")) {
             (Some(threshold), true) => {
-                let plate = vsynth_core::background::temporal_median(
-                    src.as_mut(),
-                    &Default::default(),
-                    ctx.progress,
-                )?;
+                let plate = plate.clone().unwrap_or_default();
                 let mut bg_src = ctx.open_video("background")?;
                 let background = image::imageops::resize(
                     &bg_src.frame(0)?,
@@ -385,14 +515,27 @@ impl JobKind for Animate {
         };
         let fps = target.fps.max(1.0);
         let mut out = ctx.start_video_output("video", info.width, info.height, fps)?;
+        let mut i = 0usize;
         render_animation(
             src.as_mut(),
             &result.chosen,
             &RenderParams { cutout },
-            &mut |f| out.push(f).map_err(SpritesError::from),
+            &mut |f| {
+                let frame = synthesized.get(&i).unwrap_or(f);
+                i += 1;
+                out.push(frame).map_err(SpritesError::from)
+            },
             ctx.progress,
         )
         .map_err(|e| failure(e, "render"))?;
-        out.finish(ctx)
+        out.finish(ctx)?;
+        ctx.add_json_output(
+            "synthesized",
+            &serde_json::json!({
+                "threshold": p.synthesize_above,
+                "frames": synthesized.keys().collect::<Vec<_>>(),
+                "failed": worst.iter().filter(|i| !synthesized.contains_key(i)).collect::<Vec<_>>(),
+            }),
+        )
     }
 }
