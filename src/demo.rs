@@ -59,7 +59,7 @@ pub fn run(out: &Path) -> DemoResult {
     traffic(out, workers, &limits)?;
     sprites(out, workers, &limits)?;
     pose(out, workers)?;
-    // panorama(out, workers, &limits)?;
+    panorama(out, workers, &limits)?;
     println!("demo outputs are in {}", out.display());
     Ok(())
 }
@@ -147,6 +147,47 @@ fn pose(out: &Path, workers: usize) -> DemoResult {
         inputs,
         &serde_json::json!({"skeletons": skeletons, "target": scene.target.pose.to_vec()}),
         &out.join("pose-synthesize"),
+        workers,
+        false,
+    )?;
+    Ok(())
+}
+
+/// Augmented panoramic video (thesis ch. 4): a simulated pan, registered and re-rendered wider.
+fn panorama(out: &Path, workers: usize, limits: &MediaLimits) -> DemoResult {
+    use vsynth_scenes::camera::{render, CameraSceneParams};
+    println!(
+        "== panorama: a simulated panning camera, registered and re-rendered with a wider view"
+    );
+    let scene = render(&CameraSceneParams {
+        width: 320,
+        height: 180,
+        frames: 60,
+        ..CameraSceneParams::default()
+    })?;
+    let mut src = vsynth_core::video::MemorySource::new(scene.frames, 25.0)?;
+    let input = out.join("pan.y4m");
+    write_y4m(&mut src, &input, limits)?;
+    let video = BTreeMap::from([("video".to_string(), input.clone())]);
+    let reg = out.join("panorama-register");
+    crate::local::run_job(
+        "panorama.register",
+        video,
+        &serde_json::json!({}),
+        &reg,
+        workers,
+        false,
+    )?;
+    let staged = BTreeMap::from([
+        ("video".to_string(), input),
+        ("registration".to_string(), reg.join("registration.json")),
+    ]);
+    println!("-- panorama.augment");
+    crate::local::run_job(
+        "panorama.augment",
+        staged,
+        &serde_json::json!({"zoom": 0.8}),
+        &out.join("panorama-augment"),
         workers,
         false,
     )?;

@@ -86,6 +86,86 @@ async fn a_panning_video_registers_to_the_true_homographies() {
             img.height()
         );
     }
+    let reg_id = job["id"].as_str().unwrap().to_string();
+
+    // Later stages take the registration job as input.
+    let stage = |kind: &str, params: Value| json!({"kind": kind, "inputs": {"video": video, "registration": reg_id}, "params": params});
+    let bg = t
+        .run_ok(
+            stage("panorama.background", json!({})),
+            Duration::from_secs(600),
+        )
+        .await;
+    let pano = t.output(&bg, "background").await.bytes().await.unwrap();
+    assert!(image::load_from_memory(&pano).unwrap().width() > 320);
+
+    let seg = t
+        .run_ok(
+            stage("panorama.segment", json!({})),
+            Duration::from_secs(600),
+        )
+        .await;
+    let (mut tp, mut fp, mut fne) = (0.0f64, 0.0f64, 0.0f64);
+    for n in [5usize, 20, 35] {
+        let url = format!("{}/frames/{n}", output_url(&seg, "masks"));
+        let png = t.get(&url).send().await.unwrap().bytes().await.unwrap();
+        let mask = image::load_from_memory(&png).unwrap().to_luma8();
+        for (p, &truth) in mask.pixels().zip(&s.fg_masks[n].data) {
+            match (p[0] > 127, truth) {
+                (true, true) => tp += 1.0,
+                (true, false) => fp += 1.0,
+                (false, true) => fne += 1.0,
+                _ => {}
+            }
+        }
+    }
+    let f1 = 2.0 * tp / (2.0 * tp + fp + fne).max(1.0);
+    eprintln!("panorama.segment through the API: foreground F1 {f1:.3} on frames 5, 20, 35");
+    assert!(f1 > 0.5, "F1 {f1}");
+
+    let aug = t
+        .run_ok(
+            stage(
+                "panorama.augment",
+                json!({"zoom": 0.8, "keyframes": [{"frame": 0, "pan_deg": 0.0, "tilt_deg": 0.0, "roll_deg": 0.0},
+                                                  {"frame": 39, "pan_deg": 8.0, "tilt_deg": 0.0, "roll_deg": 0.0}]}),
+            ),
+            Duration::from_secs(900),
+        )
+        .await;
+    let v = aug["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["name"] == "video")
+        .unwrap()
+        .clone();
+    assert_eq!(v["video"]["frame_count"], 40);
+    let summary: Value = t.output(&aug, "summary").await.json().await.unwrap();
+    eprintln!(
+        "panorama.augment summary: gaps in {} frames",
+        summary["frames_with_gaps"]
+    );
+
+    // A registration of another video does not fit this one.
+    let other = upload(&t, &scene(12), "other").await;
+    let (status, p) = t
+        .submit(
+            json!({"kind": "panorama.segment", "inputs": {"video": other, "registration": reg_id}}),
+        )
+        .await;
+    assert_eq!(status, 422, "{p}");
+    assert_eq!(p["field"], "inputs.registration");
+    // Keyframes out of order are rejected at submission.
+    let (status, p) = t
+        .submit(stage(
+            "panorama.augment",
+            json!({"keyframes": [{"frame": 9, "pan_deg": 0.0, "tilt_deg": 0.0, "roll_deg": 0.0},
+                                 {"frame": 3, "pan_deg": 1.0, "tilt_deg": 0.0, "roll_deg": 0.0}]}),
+        ))
+        .await;
+    assert_eq!(status, 422, "{p}");
+    assert_eq!(p["field"], "params.keyframes[1]");
 }
 
 #[tokio::test]

@@ -63,7 +63,7 @@ async fn run_suite(suite: &str, quick: bool) -> BenchResult {
         }
         "panorama" => {
             tokio::task::spawn_blocking(move || {
-                Err::<BTreeMap<String, f64>, _>("the panorama bench is not built yet".into())
+                flatten(&vsynth_panorama::bench::bench(quick).map_err(|e| e.to_string())?)
             })
             .await?
         }

@@ -11,12 +11,23 @@ use std::collections::BTreeMap;
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use vsynth_core::geometry::BinaryMask;
+use vsynth_core::progress::SubProgress;
+use vsynth_core::Frame;
+use vsynth_panorama::augment::camera::Keyframe;
+use vsynth_panorama::augment::pipeline::{run_pipeline, PipelineParams};
+use vsynth_panorama::augment::AugmentParams;
+use vsynth_panorama::background::{
+    build_mosaic_from_source, estimate_background, BackgroundParams, BackgroundResult, Mosaic,
+    MosaicParams,
+};
 use vsynth_panorama::register::{register, render_mosaic_preview, render_topology, RegisterParams};
+use vsynth_panorama::segment::{segment, SegmentParams};
 use vsynth_panorama::PanoramaError;
 
 use super::{parse_params, VIDEO};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputSpec, JobContext, JobFailure, JobKind};
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
 
 /// The field a panorama error is about, and the failure it maps to.
 pub(crate) fn failure(e: PanoramaError) -> JobFailure {
@@ -202,6 +213,388 @@ impl JobKind for Register {
         ctx.add_json_output(
             "registration",
             &serde_json::to_value(&doc).map_err(|e| JobFailure::Internal(e.to_string()))?,
+        )
+    }
+}
+
+/// The `registration` input every later stage takes.
+const REGISTRATION: InputSpec = InputSpec {
+    name: "registration",
+    kind: InputKind::JobOutput {
+        kind: "panorama.register",
+        output: "registration",
+    },
+    required: true,
+};
+
+/// Inputs of the stages after registration.
+static STAGE_INPUTS: [InputSpec; 2] = [VIDEO, REGISTRATION];
+
+/// The registration's frame count must be the video's.
+fn check_stage_inputs(inputs: &BTreeMap<String, InputFile>) -> Result<(), ApiError> {
+    let (Some(v), Some(r)) = (
+        inputs.get("video").and_then(|i| i.video.as_ref()),
+        inputs.get("registration"),
+    ) else {
+        return Ok(());
+    };
+    let doc: RegistrationDoc = std::fs::read_to_string(&r.path)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| {
+            ApiError::validation("inputs.registration", "not a panorama.register output")
+        })?;
+    if doc.homographies.len() as u64 != v.frame_count {
+        return Err(ApiError::validation(
+            "inputs.registration",
+            format!(
+                "the registration covers {} frames but the video has {}",
+                doc.homographies.len(),
+                v.frame_count
+            ),
+        ));
+    }
+    if doc.homographies.iter().flatten().count() < 2 {
+        return Err(ApiError::validation(
+            "inputs.registration",
+            "fewer than two frames of the video were registered",
+        ));
+    }
+    Ok(())
+}
+
+/// A binary mask as a black/white frame.
+fn mask_frame(m: Option<&BinaryMask>, width: u32, height: u32) -> Frame {
+    let mut f = Frame::new(width, height);
+    if let Some(m) = m.filter(|m| m.width == width as usize && m.height == height as usize) {
+        for (p, &v) in f.pixels_mut().zip(&m.data) {
+            if v {
+                p.0 = [255, 255, 255];
+            }
+        }
+    }
+    f
+}
+
+/// Mosaic and static background from the video and its registration.
+fn mosaic_and_background(
+    ctx: &JobContext,
+    src: &mut dyn vsynth_core::video::FrameSource,
+    params: &BackgroundParams,
+) -> Result<(Mosaic, BackgroundResult), JobFailure> {
+    let hs = RegistrationDoc::load(ctx)?.matrices();
+    let m = build_mosaic_from_source(
+        src,
+        &hs,
+        &MosaicParams::default(),
+        &SubProgress::new(ctx.progress, 0.0, 0.3),
+    )
+    .map_err(failure)?;
+    let bg = estimate_background(&m, params, &SubProgress::new(ctx.progress, 0.3, 0.7))
+        .map_err(failure)?;
+    Ok((m, bg))
+}
+
+/// Params of `panorama.background`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BackgroundJobParams {
+    /// Patch side in mosaic pixels (nodes every `patch_size / 2`).
+    pub patch_size: Option<usize>,
+    /// Weight of the persistence prior (0 = the thesis' eq. 4.12 alone).
+    pub persistence_weight: Option<f32>,
+}
+
+impl BackgroundJobParams {
+    fn params(&self) -> BackgroundParams {
+        let d = BackgroundParams::default();
+        let (w, h, sx, sy) = match self.patch_size {
+            Some(s) => (s, s, (s / 2).max(1), (s / 2).max(1)),
+            None => (d.patch_width, d.patch_height, d.step_x, d.step_y),
+        };
+        BackgroundParams {
+            patch_width: w,
+            patch_height: h,
+            step_x: sx,
+            step_y: sy,
+            persistence_weight: self.persistence_weight.unwrap_or(d.persistence_weight),
+            ..d
+        }
+    }
+}
+
+pub struct Background;
+
+impl JobKind for Background {
+    fn name(&self) -> &'static str {
+        "panorama.background"
+    }
+    fn summary(&self) -> &'static str {
+        "Static background panorama by the two-step patch MRF and gradient-domain compositing (thesis §4.3.3)."
+    }
+    fn inputs(&self) -> &'static [InputSpec] {
+        &STAGE_INPUTS
+    }
+    fn validate(
+        &self,
+        params: &Value,
+        inputs: &BTreeMap<String, InputFile>,
+    ) -> Result<Value, ApiError> {
+        let p: BackgroundJobParams = parse_params(params)?;
+        if let Some(s) = p.patch_size {
+            if !(4..=256).contains(&s) {
+                return Err(ApiError::validation(
+                    "params.patch_size",
+                    format!("must be in 4..=256, got {s}"),
+                ));
+            }
+        }
+        if let Some(w) = p.persistence_weight {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(ApiError::validation(
+                    "params.persistence_weight",
+                    format!("must be finite and ≥ 0, got {w}"),
+                ));
+            }
+        }
+        check_stage_inputs(inputs)?;
+        Ok(serde_json::to_value(p).unwrap_or_default())
+    }
+    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
+        let p: BackgroundJobParams = ctx.params()?;
+        let mut src = ctx.open_video("video")?;
+        let (m, bg) = mosaic_and_background(ctx, src.as_mut(), &p.params())?;
+        ctx.add_png_output("background", &bg.image)?;
+        ctx.add_png_output(
+            "coverage",
+            &mask_frame(Some(&bg.coverage), m.width as u32, m.height as u32),
+        )?;
+        ctx.add_json_output(
+            "summary",
+            &serde_json::json!({
+                "mosaic": {"width": m.width, "height": m.height, "origin": [m.origin.0, m.origin.1]},
+                "registered_frames": m.registered(),
+                "nodes": bg.lattice.nx * bg.lattice.ny,
+                "energies": [bg.energies.0, bg.energies.1],
+            }),
+        )
+    }
+}
+
+/// Params of `panorama.segment`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentJobParams {
+    /// Confidence of the X84 rule's χ²₃ threshold (default 0.99).
+    pub confidence: Option<f64>,
+    pub background: BackgroundJobParams,
+}
+
+pub struct Segment;
+
+impl JobKind for Segment {
+    fn name(&self) -> &'static str {
+        "panorama.segment"
+    }
+    fn summary(&self) -> &'static str {
+        "Foreground masks by the X84 rule against the static background, static/dynamic labels (thesis §4.3.4)."
+    }
+    fn inputs(&self) -> &'static [InputSpec] {
+        &STAGE_INPUTS
+    }
+    fn validate(
+        &self,
+        params: &Value,
+        inputs: &BTreeMap<String, InputFile>,
+    ) -> Result<Value, ApiError> {
+        let p: SegmentJobParams = parse_params(params)?;
+        if let Some(c) = p.confidence {
+            if !(c > 0.5 && c < 1.0) {
+                return Err(ApiError::validation(
+                    "params.confidence",
+                    format!("must be in (0.5, 1), got {c}"),
+                ));
+            }
+        }
+        check_stage_inputs(inputs)?;
+        Ok(serde_json::to_value(p).unwrap_or_default())
+    }
+    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
+        let p: SegmentJobParams = ctx.params()?;
+        let mut src = ctx.open_video("video")?;
+        let info = src.info().clone();
+        let (m, bg) = mosaic_and_background(ctx, src.as_mut(), &p.background.params())?;
+        let d = SegmentParams::default();
+        let sp = SegmentParams {
+            confidence: p.confidence.unwrap_or(d.confidence),
+            ..d
+        };
+        let seg = segment(
+            &m,
+            &bg.image,
+            &bg.lattice,
+            &sp,
+            &SubProgress::new(ctx.progress, 0.7, 0.9),
+        )
+        .map_err(failure)?;
+        let mut out = ctx.start_video_output("masks", info.width, info.height, info.fps)?;
+        for i in 0..info.frame_count as usize {
+            out.push(&mask_frame(
+                seg.frame_mask(&m, i).as_ref(),
+                info.width,
+                info.height,
+            ))?;
+        }
+        out.finish(ctx)?;
+        // Static (grey) and dynamic (orange) lattice nodes over the background.
+        let mut labels = bg.image.clone();
+        let lat = &bg.lattice;
+        for (n, &dynamic) in seg.dynamic_nodes.iter().enumerate() {
+            if !dynamic {
+                continue;
+            }
+            let (x0, y0) = ((n % lat.nx) * lat.step_x, (n / lat.nx) * lat.step_y);
+            for y in y0..(y0 + lat.step_y).min(lat.height) {
+                for x in x0..(x0 + lat.step_x).min(lat.width) {
+                    let p = labels.get_pixel_mut(x as u32, y as u32);
+                    p.0 = [255, (p.0[1] / 2).saturating_add(60), 0];
+                }
+            }
+        }
+        ctx.add_png_output("labels", &labels)?;
+        ctx.add_png_output("background", &bg.image)?;
+        ctx.add_json_output(
+            "summary",
+            &serde_json::json!({
+                "threshold": seg.threshold,
+                "dynamic_nodes": seg.dynamic_nodes.iter().filter(|d| **d).count(),
+                "nodes": seg.dynamic_nodes.len(),
+            }),
+        )
+    }
+}
+
+/// Params of `panorama.augment`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AugmentJobParams {
+    /// Virtual focal length relative to the reference (< 1 widens the view).
+    pub zoom: f64,
+    /// Camera keyframes `{frame, pan_deg, tilt_deg, roll_deg}`; empty = the
+    /// stabilised original path.
+    pub keyframes: Vec<Keyframe>,
+    /// Gaussian smoothing of the camera path, frames.
+    pub smoothing: Option<f64>,
+    /// Output size (0 = the input's).
+    pub output_width: u32,
+    pub output_height: u32,
+    pub background: BackgroundJobParams,
+}
+
+impl Default for AugmentJobParams {
+    fn default() -> Self {
+        let d = AugmentParams::default();
+        Self {
+            zoom: d.zoom,
+            keyframes: Vec::new(),
+            smoothing: None,
+            output_width: 0,
+            output_height: 0,
+            background: BackgroundJobParams::default(),
+        }
+    }
+}
+
+pub struct Augment;
+
+impl JobKind for Augment {
+    fn name(&self) -> &'static str {
+        "panorama.augment"
+    }
+    fn summary(&self) -> &'static str {
+        "Wide-field-of-view video along a user camera path with a moving background filled in (thesis §4.3.5–4.3.7)."
+    }
+    fn inputs(&self) -> &'static [InputSpec] {
+        &STAGE_INPUTS
+    }
+    fn validate(
+        &self,
+        params: &Value,
+        inputs: &BTreeMap<String, InputFile>,
+    ) -> Result<Value, ApiError> {
+        let p: AugmentJobParams = parse_params(params)?;
+        if !(p.zoom.is_finite() && (0.2..=4.0).contains(&p.zoom)) {
+            return Err(ApiError::validation(
+                "params.zoom",
+                format!("must be in 0.2..=4, got {}", p.zoom),
+            ));
+        }
+        let frames = inputs
+            .get("video")
+            .and_then(|i| i.video.as_ref())
+            .map(|v| v.frame_count as usize);
+        for (i, k) in p.keyframes.iter().enumerate() {
+            let angles = [k.pan_deg, k.tilt_deg, k.roll_deg];
+            if angles.iter().any(|a| !a.is_finite() || a.abs() > 89.0)
+                || frames.is_some_and(|n| k.frame >= n)
+                || (i > 0 && p.keyframes[i - 1].frame >= k.frame)
+            {
+                return Err(ApiError::validation(
+                    format!("params.keyframes[{i}]"),
+                    "keyframes need increasing frames inside the video and finite angles within ±89°",
+                ));
+            }
+        }
+        if p.output_width > 4096 || p.output_height > 4096 {
+            return Err(ApiError::validation(
+                "params.output_width",
+                "output size at most 4096×4096",
+            ));
+        }
+        check_stage_inputs(inputs)?;
+        Ok(serde_json::to_value(p).unwrap_or_default())
+    }
+    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
+        let p: AugmentJobParams = ctx.params()?;
+        let hs = RegistrationDoc::load(ctx)?.matrices();
+        let mut src = ctx.open_video("video")?;
+        let info = src.info().clone();
+        let d = AugmentParams::default();
+        let params = PipelineParams {
+            background: p.background.params(),
+            augment: AugmentParams {
+                zoom: p.zoom,
+                keyframes: p.keyframes.clone(),
+                smoothing: p.smoothing.unwrap_or(d.smoothing),
+                output_width: p.output_width,
+                output_height: p.output_height,
+                ..d
+            },
+            ..PipelineParams::default()
+        };
+        let out = run_pipeline(src.as_mut(), &hs, &params, ctx.progress).map_err(failure)?;
+        let (w, h) = out
+            .augmented
+            .frames
+            .first()
+            .map(|f| f.dimensions())
+            .unwrap_or((info.width, info.height));
+        let mut video = ctx.start_video_output("video", w, h, info.fps)?;
+        for f in &out.augmented.frames {
+            video.push(f)?;
+        }
+        video.finish(ctx)?;
+        ctx.add_png_output("panorama", &out.background)?;
+        let a = &out.augmented;
+        ctx.add_json_output(
+            "summary",
+            &serde_json::json!({
+                "frames": a.frames.len(),
+                "frames_with_gaps": a.frames_with_gaps,
+                "actors_in_view_fraction": a.actors_in_view.iter().filter(|v| **v).count() as f64 / a.actors_in_view.len().max(1) as f64,
+                "focal": a.focal,
+                "dynamic_fraction": out.dynamic_fraction,
+            }),
         )
     }
 }
