@@ -1,5 +1,5 @@
 //! Print the pose bench metrics as JSON:
-//! `cargo run --release -p vsynth-pose --example bench [quick]`
+//! `cargo run --release -p vsynth-pose --example pose_bench [quick]`
 //! (env PATCH, OVERLAP, ALPHA, BETA override the defaults for tuning).
 
 fn env<T: std::str::FromStr>(k: &str, d: T) -> T {
