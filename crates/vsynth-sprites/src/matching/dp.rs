@@ -312,8 +312,8 @@ pub fn solve(
                 // Best candidate per active j, read from row j (C is symmetric).
                 let (cand, prev_up, prev_dn, active) = (&cand, &prev_up, &prev_dn, &active);
                 gbest
-                    .chunks_mut(1024)
-                    .zip(gk.chunks_mut(1024))
+                    .par_chunks_mut(1024)
+                    .zip(gk.par_chunks_mut(1024))
                     .enumerate()
                     .for_each(|(c, (gb, gkk))| {
                         for (o, (b, bk)) in gb.iter_mut().zip(gkk.iter_mut()).enumerate() {
@@ -526,12 +526,13 @@ pub fn solve(
                 work.fetch_add(evals, std::sync::atomic::Ordering::Relaxed);
             };
             if beam {
-                // A beam row is ~10⁵ operations: cheaper here than a fork-join.
-                next.chunks_mut(chunk)
-                    .zip(next_run.chunks_mut(chunk))
-                    .zip(next_dir.chunks_mut(chunk))
-                    .zip(link.chunks_mut(chunk))
+                // A beam row is ~10⁵ operations: large chunks keep the fork-join cheap.
+                next.par_chunks_mut(chunk)
+                    .zip(next_run.par_chunks_mut(chunk))
+                    .zip(next_dir.par_chunks_mut(chunk))
+                    .zip(link.par_chunks_mut(chunk))
                     .enumerate()
+                    .with_min_len(BEAM_MIN_CHUNKS)
                     .for_each(body);
             } else {
                 next.par_chunks_mut(chunk)
@@ -604,6 +605,9 @@ type RowChunk<'a> = (
         &'a mut [u32],
     ),
 );
+
+/// Chunks of 64 states per rayon task in a beam row.
+const BEAM_MIN_CHUNKS: usize = 16;
 
 /// Most similar source frames per source frame offered to the pruned mode.
 const KNN: usize = 4;
