@@ -306,6 +306,27 @@ pub struct BackgroundJobParams {
 }
 
 impl BackgroundJobParams {
+    /// Range checks; `prefix` is where these params sit (`params`, `params.background`).
+    fn check(&self, prefix: &str) -> Result<(), ApiError> {
+        if let Some(s) = self.patch_size {
+            if !(4..=256).contains(&s) {
+                return Err(ApiError::validation(
+                    format!("{prefix}.patch_size"),
+                    format!("must be in 4..=256, got {s}"),
+                ));
+            }
+        }
+        if let Some(w) = self.persistence_weight {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(ApiError::validation(
+                    format!("{prefix}.persistence_weight"),
+                    format!("must be finite and ≥ 0, got {w}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn params(&self) -> BackgroundParams {
         let d = BackgroundParams::default();
         let (w, h, sx, sy) = match self.patch_size {
@@ -341,22 +362,7 @@ impl JobKind for Background {
         inputs: &BTreeMap<String, InputFile>,
     ) -> Result<Value, ApiError> {
         let p: BackgroundJobParams = parse_params(params)?;
-        if let Some(s) = p.patch_size {
-            if !(4..=256).contains(&s) {
-                return Err(ApiError::validation(
-                    "params.patch_size",
-                    format!("must be in 4..=256, got {s}"),
-                ));
-            }
-        }
-        if let Some(w) = p.persistence_weight {
-            if !(w.is_finite() && w >= 0.0) {
-                return Err(ApiError::validation(
-                    "params.persistence_weight",
-                    format!("must be finite and ≥ 0, got {w}"),
-                ));
-            }
-        }
+        p.check("params")?;
         check_stage_inputs(inputs)?;
         Ok(serde_json::to_value(p).unwrap_or_default())
     }
@@ -408,6 +414,7 @@ impl JobKind for Segment {
         inputs: &BTreeMap<String, InputFile>,
     ) -> Result<Value, ApiError> {
         let p: SegmentJobParams = parse_params(params)?;
+        p.background.check("params.background")?;
         if let Some(c) = p.confidence {
             if !(c > 0.5 && c < 1.0) {
                 return Err(ApiError::validation(
@@ -523,6 +530,7 @@ impl JobKind for Augment {
         inputs: &BTreeMap<String, InputFile>,
     ) -> Result<Value, ApiError> {
         let p: AugmentJobParams = parse_params(params)?;
+        p.background.check("params.background")?;
         if !(p.zoom.is_finite() && (0.2..=4.0).contains(&p.zoom)) {
             return Err(ApiError::validation(
                 "params.zoom",
