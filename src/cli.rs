@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use crate::config::{DataArgs, ServeArgs, Settings};
+use crate::config::{DataArgs, RunArgs, ServeArgs, Settings};
 
 #[derive(Debug, Parser)]
 #[command(name = "vsynth", version, about = "Video-based animation job service")]
@@ -18,6 +18,17 @@ pub struct Cli {
 pub enum Command {
     /// Run the HTTP service (and its in-process worker).
     Serve(ServeArgs),
+    /// Run jobs without an HTTP listener (scale-out worker; needs PostgreSQL
+    /// and shared `--storage` when other processes serve the API).
+    Worker(RunArgs),
+    /// Delete blobs no asset, output or unfinished job refers to.
+    Gc {
+        #[command(flatten)]
+        data: DataArgs,
+        /// Keep unreferenced blobs younger than this (uploads still in flight).
+        #[arg(long, default_value_t = 3600)]
+        grace_secs: u64,
+    },
     /// Manage API keys.
     Keys {
         #[command(subcommand)]
@@ -112,12 +123,23 @@ pub fn main() -> ExitCode {
     }
 }
 
+async fn open(
+    data: &DataArgs,
+) -> Result<(crate::db::Db, crate::storage::BlobStore), crate::startup::StartupError> {
+    crate::startup::open_data(
+        &data.data_dir,
+        &data.database_url(),
+        data.storage.as_deref(),
+    )
+    .await
+}
+
 type CliResult = Result<(), Box<dyn std::error::Error + Send + Sync>>;
 
 async fn run(cli: Cli) -> CliResult {
     match cli.command {
         Command::Serve(args) => {
-            let settings = Settings::from_serve_args(&args);
+            let settings = Settings::from_serve_args(&args)?;
             let app = crate::startup::Application::build(settings).await?;
             // Tests and scripts read this line to learn the port.
             println!(
@@ -127,10 +149,20 @@ async fn run(cli: Cli) -> CliResult {
             );
             app.run_until_stopped().await?;
         }
+        Command::Worker(args) => {
+            let settings = Settings::from_run_args(&args)?;
+            let app = crate::startup::Application::build(settings).await?;
+            println!("vsynth worker {} running", app.state().worker_id);
+            app.run_until_stopped().await?;
+        }
+        Command::Gc { data, grace_secs } => {
+            let (db, blobs) = open(&data).await?;
+            let report = crate::gc::sweep(&db, &blobs, grace_secs).await?;
+            println!("{}", serde_json::to_string(&report)?);
+        }
         Command::Keys { command } => match command {
             KeysCommand::Create { name, tenant, data } => {
-                let (db, _) =
-                    crate::startup::open_data(&data.data_dir, &data.database_url()).await?;
+                let (db, _) = open(&data).await?;
                 let k = crate::db::keys::create(&db, &name, tenant.as_deref(), None).await?;
                 println!("{}", k.secret);
                 eprintln!(
@@ -139,8 +171,7 @@ async fn run(cli: Cli) -> CliResult {
                 );
             }
             KeysCommand::List { data } => {
-                let (db, _) =
-                    crate::startup::open_data(&data.data_dir, &data.database_url()).await?;
+                let (db, _) = open(&data).await?;
                 for (id, tenant, name, prefix, revoked) in crate::db::keys::list(&db).await? {
                     println!(
                         "{id}\t{tenant}\t{name}\t{prefix}…\t{}",
@@ -149,8 +180,7 @@ async fn run(cli: Cli) -> CliResult {
                 }
             }
             KeysCommand::Revoke { id, data } => {
-                let (db, _) =
-                    crate::startup::open_data(&data.data_dir, &data.database_url()).await?;
+                let (db, _) = open(&data).await?;
                 if !crate::db::keys::revoke(&db, &id).await? {
                     return Err(format!("no active key `{id}`").into());
                 }
@@ -158,7 +188,7 @@ async fn run(cli: Cli) -> CliResult {
             }
         },
         Command::Migrate(data) => {
-            crate::startup::open_data(&data.data_dir, &data.database_url()).await?;
+            open(&data).await?;
             println!("migrations applied");
         }
         Command::Run { job, out, workers } => {

@@ -1,5 +1,6 @@
 //! Service configuration: CLI flags, each also a `VSYNTH_*` environment variable.
 
+use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -16,6 +17,11 @@ pub struct DataArgs {
     /// Database URL; defaults to SQLite at `<data-dir>/vsynth.db`.
     #[arg(long, env = "VSYNTH_DATABASE_URL")]
     pub database_url: Option<String>,
+    /// Blob storage: `s3://bucket/prefix` (endpoint, region and credentials from
+    /// the usual `AWS_*` variables) or `file:///shared/folder`; default: the
+    /// data dir's own `blobs/` folder. Several processes must share one.
+    #[arg(long, env = "VSYNTH_STORAGE")]
+    pub storage: Option<String>,
 }
 
 impl DataArgs {
@@ -30,10 +36,20 @@ impl DataArgs {
 #[derive(Debug, Clone, Args)]
 pub struct ServeArgs {
     #[command(flatten)]
-    pub data: DataArgs,
+    pub run: RunArgs,
     /// Address to listen on (port 0 picks a free port).
     #[arg(long, env = "VSYNTH_BIND", default_value = "127.0.0.1:8080")]
     pub bind: SocketAddr,
+    /// Serve the API only; jobs run in `vsynth worker` processes (PostgreSQL).
+    #[arg(long, env = "VSYNTH_NO_WORKER")]
+    pub no_worker: bool,
+}
+
+/// Flags shared by `vsynth serve` and `vsynth worker`.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub data: DataArgs,
     /// CPU threads for jobs (default: number of cores).
     #[arg(long, env = "VSYNTH_WORKERS")]
     pub workers: Option<usize>,
@@ -58,14 +74,30 @@ pub struct ServeArgs {
     /// Secret for webhook signatures (default: generated into `<data-dir>/webhook-secret`).
     #[arg(long, env = "VSYNTH_WEBHOOK_SECRET", hide_env_values = true)]
     pub webhook_secret: Option<String>,
+    /// Most jobs one tenant may have running at once (0: no limit).
+    #[arg(long, env = "VSYNTH_TENANT_MAX_RUNNING", default_value_t = 0)]
+    pub tenant_max_running: i64,
+    /// Most jobs one tenant may have queued or running (0: no limit); more is a 429.
+    #[arg(long, env = "VSYNTH_TENANT_MAX_ACTIVE", default_value_t = 0)]
+    pub tenant_max_active: i64,
+    /// Wall-clock limit of one attempt of a job kind, as `kind=seconds`
+    /// (repeatable; e.g. `--max-runtime traffic.analyze=900`). Each kind has a default.
+    #[arg(long = "max-runtime", env = "VSYNTH_MAX_RUNTIME", value_delimiter = ',')]
+    pub max_runtime: Vec<String>,
+    /// Memory a worker may give one job, in MiB (default: 80 % of RAM). Jobs
+    /// estimated to need more are refused at submission.
+    #[arg(long, env = "VSYNTH_MEMORY_BUDGET_MB")]
+    pub memory_budget_mb: Option<u64>,
 }
 
 /// Resolved settings the running service uses.
 #[derive(Debug, Clone)]
 pub struct Settings {
-    pub bind: SocketAddr,
+    /// None for a worker process (no HTTP listener).
+    pub bind: Option<SocketAddr>,
     pub data_dir: PathBuf,
     pub database_url: String,
+    pub storage: Option<String>,
     pub workers: usize,
     pub max_upload_bytes: u64,
     pub max_json_bytes: usize,
@@ -73,12 +105,25 @@ pub struct Settings {
     pub lease: Duration,
     pub media: MediaLimits,
     pub webhook_secret: Option<String>,
-    /// Start the in-process worker (always on for SQLite).
+    /// Claim and run jobs in this process.
     pub run_worker: bool,
+    pub tenant_max_running: i64,
+    pub tenant_max_active: i64,
+    /// Per-kind overrides of [`crate::jobs::JobKind::max_runtime`].
+    pub max_runtime: HashMap<String, Duration>,
+    pub memory_budget_bytes: u64,
 }
 
 impl Settings {
-    pub fn from_serve_args(a: &ServeArgs) -> Self {
+    pub fn from_serve_args(a: &ServeArgs) -> Result<Self, String> {
+        let mut s = Self::from_run_args(&a.run)?;
+        s.bind = Some(a.bind);
+        s.run_worker = !a.no_worker;
+        Ok(s)
+    }
+
+    /// Settings of a `vsynth worker` process: no listener, runs jobs.
+    pub fn from_run_args(a: &RunArgs) -> Result<Self, String> {
         let media = MediaLimits {
             max_width: a.max_dimension,
             max_height: a.max_dimension,
@@ -86,10 +131,20 @@ impl Settings {
             ffmpeg_timeout: Duration::from_secs(a.ffmpeg_timeout_secs),
             ..MediaLimits::default()
         };
-        Self {
-            bind: a.bind,
+        let mut max_runtime = HashMap::new();
+        for item in &a.max_runtime {
+            let (kind, secs) = item
+                .split_once('=')
+                .and_then(|(k, v)| Some((k.trim(), v.trim().parse::<f64>().ok()?)))
+                .filter(|(_, v)| v.is_finite() && *v > 0.0)
+                .ok_or_else(|| format!("--max-runtime expects kind=seconds, got {item:?}"))?;
+            max_runtime.insert(kind.to_string(), Duration::from_secs_f64(secs));
+        }
+        Ok(Self {
+            bind: None,
             data_dir: a.data.data_dir.clone(),
             database_url: a.data.database_url(),
+            storage: a.data.storage.clone(),
             workers: a.workers.unwrap_or_else(default_workers).max(1),
             max_upload_bytes: a.max_upload_bytes,
             max_json_bytes: 16 << 20,
@@ -98,8 +153,31 @@ impl Settings {
             media,
             webhook_secret: a.webhook_secret.clone(),
             run_worker: true,
-        }
+            tenant_max_running: a.tenant_max_running.max(0),
+            tenant_max_active: a.tenant_max_active.max(0),
+            max_runtime,
+            memory_budget_bytes: a
+                .memory_budget_mb
+                .map(|m| m << 20)
+                .unwrap_or_else(default_memory_budget),
+        })
     }
+}
+
+/// 80 % of physical memory (4 GiB when it cannot be read).
+pub fn default_memory_budget() -> u64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|m| {
+            m.lines()
+                .find(|l| l.starts_with("MemTotal:"))?
+                .split_whitespace()
+                .nth(1)?
+                .parse::<u64>()
+                .ok()
+        })
+        .map(|kib| kib * 1024 / 5 * 4)
+        .unwrap_or(4 << 30)
 }
 
 pub fn default_workers() -> usize {

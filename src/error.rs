@@ -55,6 +55,11 @@ pub enum ApiError {
     InsufficientStorage(String),
     #[error("service unavailable: {0}")]
     Unavailable(String),
+    /// The job would need more memory than a worker may give it.
+    #[error("{detail}")]
+    JobTooLarge { detail: String, field: String },
+    #[error("{0}")]
+    TooManyRequests(String),
     #[error("internal error")]
     Internal(#[source] anyhow_lite::Error),
 }
@@ -134,6 +139,16 @@ impl ApiError {
                 "unavailable",
                 "Service unavailable",
             ),
+            JobTooLarge { .. } => (
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "job-too-large",
+                "Job too large for the workers",
+            ),
+            TooManyRequests(_) => (
+                StatusCode::TOO_MANY_REQUESTS,
+                "too-many-requests",
+                "Too many requests",
+            ),
             Internal(_) => (
                 StatusCode::INTERNAL_SERVER_ERROR,
                 "internal",
@@ -155,6 +170,7 @@ impl ApiError {
         };
         let field = match self {
             ApiError::Validation { field, .. } => field.clone(),
+            ApiError::JobTooLarge { field, .. } => Some(field.clone()),
             _ => None,
         };
         Problem {

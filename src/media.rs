@@ -132,6 +132,8 @@ pub async fn ingest_asset(
             return Err(e);
         }
     };
+    // The blob reaches the shared store before the row naming it exists.
+    state.blobs.share(&sha).await?;
     let kind = if video.is_some() { "video" } else { "document" };
     let row = assets::insert(
         &state.db,
@@ -151,7 +153,7 @@ pub async fn ingest_asset(
 
 /// Decode frame `n` of a stored blob and encode it as PNG.
 pub async fn frame_png(state: &AppState, sha: &str, n: u64) -> Result<Vec<u8>, ApiError> {
-    let path = state.blobs.path(sha);
+    let path = state.blobs.fetch(sha).await?;
     let cache = state.blobs.cache_dir(sha);
     let limits = state.settings.media.clone();
     tokio::task::spawn_blocking(move || -> Result<Vec<u8>, ApiError> {

@@ -17,6 +17,50 @@ pub struct ServerProcess {
 /// The API key every spawned server is bootstrapped with.
 pub const TEST_KEY: &str = "vsk_test_bootstrap_key_0123456789abcdef";
 
+/// Backend flags for a spawned process, from the test environment:
+/// `VSYNTH_TEST_DATABASE_URL` (a PostgreSQL server URL; each data dir gets its
+/// own database on it) and `VSYNTH_TEST_STORAGE` (`s3://bucket`; each data dir
+/// gets its own prefix). Derived from the data dir, so a restart on the same
+/// dir finds the same state. Empty when unset: SQLite and local blobs.
+pub fn backend_args(data_dir: &Path, extra_args: &[&str]) -> Vec<String> {
+    use sha2::Digest;
+    let tag = hex::encode(&sha2::Sha256::digest(data_dir.to_string_lossy().as_bytes())[..8]);
+    let mut out = Vec::new();
+    let given = |flag: &str| extra_args.iter().any(|a| a.starts_with(flag));
+    if let Ok(url) = std::env::var("VSYNTH_TEST_DATABASE_URL") {
+        if !url.is_empty() && !given("--database-url") {
+            out.push("--database-url".into());
+            out.push(with_database(&url, &format!("vsynth_t_{tag}")));
+        }
+    }
+    if let Ok(storage) = std::env::var("VSYNTH_TEST_STORAGE") {
+        if !storage.is_empty() && !given("--storage") {
+            out.push("--storage".into());
+            out.push(format!("{}/t_{tag}", storage.trim_end_matches('/')));
+        }
+    }
+    out
+}
+
+/// `url` with its database name replaced by `name`.
+pub fn with_database(url: &str, name: &str) -> String {
+    let (base, query) = match url.split_once('?') {
+        Some((b, q)) => (b, Some(q)),
+        None => (url, None),
+    };
+    let scheme_end = base.find("://").map(|i| i + 3).unwrap_or(0);
+    let host_end = base[scheme_end..]
+        .find('/')
+        .map(|i| i + scheme_end)
+        .unwrap_or(base.len());
+    let mut out = format!("{}/{name}", &base[..host_end]);
+    if let Some(q) = query {
+        out.push('?');
+        out.push_str(q);
+    }
+    out
+}
+
 impl ServerProcess {
     /// Start `exe serve` on 127.0.0.1:0 with `data_dir`; waits until it listens.
     pub fn start(exe: &Path, data_dir: &Path, extra_args: &[&str]) -> std::io::Result<Self> {
@@ -26,6 +70,7 @@ impl ServerProcess {
             .arg("127.0.0.1:0")
             .arg("--data-dir")
             .arg(data_dir)
+            .args(backend_args(data_dir, extra_args))
             .args(extra_args)
             .env("VSYNTH_BOOTSTRAP_KEY", TEST_KEY)
             .env(
@@ -99,6 +144,62 @@ impl ServerProcess {
 }
 
 impl Drop for ServerProcess {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// A `vsynth worker` child process (no HTTP listener).
+pub struct WorkerProcess {
+    pub child: Child,
+    pub data_dir: PathBuf,
+}
+
+impl WorkerProcess {
+    /// Start `exe worker --data-dir data_dir <args>`; waits until it runs.
+    pub fn start(exe: &Path, data_dir: &Path, args: &[&str]) -> std::io::Result<Self> {
+        let mut child = Command::new(exe)
+            .arg("worker")
+            .arg("--data-dir")
+            .arg(data_dir)
+            .args(args)
+            .env(
+                "VSYNTH_LOG",
+                std::env::var("VSYNTH_LOG").unwrap_or_else(|_| "warn".into()),
+            )
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .stdin(Stdio::null())
+            .spawn()?;
+        let stdout = child
+            .stdout
+            .take()
+            .ok_or_else(|| std::io::Error::other("no stdout"))?;
+        let mut reader = BufReader::new(stdout);
+        let mut first = String::new();
+        reader.read_line(&mut first)?;
+        // Keep draining so the worker never writes into a closed pipe.
+        std::thread::spawn(move || for _ in reader.lines() {});
+        if !first.starts_with("vsynth worker") {
+            let _ = child.kill();
+            return Err(std::io::Error::other(format!(
+                "worker did not start: {first:?}"
+            )));
+        }
+        Ok(Self {
+            child,
+            data_dir: data_dir.to_path_buf(),
+        })
+    }
+
+    /// SIGKILL the worker and reap it.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for WorkerProcess {
     fn drop(&mut self) {
         self.kill();
     }

@@ -40,7 +40,7 @@ pub enum StartupError {
 
 pub struct Application {
     port: u16,
-    listener: TcpListener,
+    listener: Option<TcpListener>,
     state: AppState,
     _lock: std::fs::File,
 }
@@ -76,17 +76,19 @@ fn write_secret_file(path: &Path, secret: &str) -> std::io::Result<()> {
     f.write_all(b"\n")
 }
 
-fn webhook_secret(settings: &Settings) -> std::io::Result<String> {
+/// The webhook signing secret: the flag, else the deployment's stored secret
+/// (created on first start, from an older data dir's `webhook-secret` file if
+/// there is one), so that every process of a deployment signs alike.
+async fn webhook_secret(settings: &Settings, db: &db::Db) -> Result<String, StartupError> {
     if let Some(s) = &settings.webhook_secret {
         return Ok(s.clone());
     }
     let path = settings.data_dir.join("webhook-secret");
-    if let Ok(s) = std::fs::read_to_string(&path) {
-        return Ok(s.trim().to_string());
-    }
-    let s = db::keys::generate_secret();
-    write_secret_file(&path, &s)?;
-    Ok(s)
+    let init = match std::fs::read_to_string(&path) {
+        Ok(s) => s.trim().to_string(),
+        Err(_) => db::keys::generate_secret(),
+    };
+    Ok(db::settings::get_or_init(db, "webhook_secret", &init).await?)
 }
 
 /// On first start with no keys: create one (or take `VSYNTH_BOOTSTRAP_KEY`),
@@ -98,7 +100,12 @@ async fn bootstrap_key(db: &db::Db, dir: &Path) -> Result<(), StartupError> {
     let preset = std::env::var("VSYNTH_BOOTSTRAP_KEY")
         .ok()
         .filter(|k| !k.is_empty());
-    let key = db::keys::create(db, "bootstrap", Some("default"), preset).await?;
+    let key = match db::keys::create(db, "bootstrap", Some("default"), preset).await {
+        Ok(k) => k,
+        // Another process of the deployment bootstrapped at the same moment.
+        Err(_) if db::keys::count(db).await? > 0 => return Ok(()),
+        Err(e) => return Err(e.into()),
+    };
     write_secret_file(&dir.join("bootstrap-key"), &key.secret)?;
     println!(
         "created the first API key (also in {}):\n  {}",
@@ -112,13 +119,14 @@ async fn bootstrap_key(db: &db::Db, dir: &Path) -> Result<(), StartupError> {
 pub async fn open_data(
     data_dir: &Path,
     database_url: &str,
+    storage: Option<&str>,
 ) -> Result<(db::Db, BlobStore), StartupError> {
     std::fs::create_dir_all(data_dir).map_err(|source| StartupError::DataDir {
         path: data_dir.display().to_string(),
         source,
     })?;
     let pool = db::connect(database_url).await?;
-    let blobs = BlobStore::open(data_dir)?;
+    let blobs = BlobStore::open_with(data_dir, storage)?;
     Ok((pool, blobs))
 }
 
@@ -128,27 +136,50 @@ impl Application {
             path: settings.data_dir.display().to_string(),
             source,
         })?;
+        // Every process has its own data dir (caches, temporaries); shared
+        // state lives in the database and the object store.
         let lock = lock_data_dir(&settings.data_dir)?;
-        let (pool, blobs) = open_data(&settings.data_dir, &settings.database_url).await?;
+        let (pool, blobs) = open_data(
+            &settings.data_dir,
+            &settings.database_url,
+            settings.storage.as_deref(),
+        )
+        .await?;
+        let backend = db::backend(&pool);
         bootstrap_key(&pool, &settings.data_dir).await?;
-        let recovered = db::jobs::recover(&pool, true).await?;
+        // With SQLite this process is the only one: whatever is marked running
+        // was left by a dead process. With PostgreSQL other workers may be alive,
+        // so only expired leases are recovered (by the reaper).
+        let recovered = db::jobs::recover(&pool, backend == db::Backend::Sqlite).await?;
         if !recovered.is_empty() {
             tracing::warn!(
                 count = recovered.len(),
                 "re-queued jobs left running by a previous process"
             );
         }
-        let listener =
-            TcpListener::bind(settings.bind)
-                .await
-                .map_err(|source| StartupError::Bind {
-                    addr: settings.bind.to_string(),
+        let listener = match settings.bind {
+            Some(addr) => Some(TcpListener::bind(addr).await.map_err(|source| {
+                StartupError::Bind {
+                    addr: addr.to_string(),
                     source,
-                })?;
-        let port = listener.local_addr()?.port();
+                }
+            })?),
+            None => None,
+        };
+        let port = match &listener {
+            Some(l) => l.local_addr()?.port(),
+            None => 0,
+        };
         let (job_changes, _) = broadcast::channel(4096);
+        let (notify_tx, notify_rx) = match backend {
+            db::Backend::Postgres => {
+                let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
+                (Some(tx), Some(rx))
+            }
+            db::Backend::Sqlite => (None, None),
+        };
         let state = AppState {
-            webhook_secret: Arc::new(webhook_secret(&settings)?),
+            webhook_secret: Arc::new(webhook_secret(&settings, &pool).await?),
             settings: Arc::new(settings),
             db: pool,
             blobs,
@@ -163,12 +194,17 @@ impl Application {
                 std::process::id(),
                 uuid::Uuid::new_v4().simple()
             )),
+            notify: notify_tx,
         };
+        if let Some(rx) = notify_rx {
+            crate::notify::start(&state, rx);
+        }
         if state.settings.run_worker {
             let pool = Arc::new(runner::build_pool(state.settings.workers)?);
             tokio::spawn(runner::run(state.clone(), pool));
-            tokio::spawn(runner::reaper(state.clone()));
         }
+        tokio::spawn(runner::reaper(state.clone()));
+        tokio::spawn(runner::collect_garbage(state.clone()));
         tokio::spawn(webhooks::deliver_forever(state.clone()));
         Ok(Self {
             port,
@@ -178,6 +214,7 @@ impl Application {
         })
     }
 
+    /// The HTTP port (0 for a worker process, which has no listener).
     pub fn port(&self) -> u16 {
         self.port
     }
@@ -186,12 +223,21 @@ impl Application {
         &self.state
     }
 
-    /// Serve until SIGINT/SIGTERM; in-flight jobs are re-queued by the next start.
+    /// Serve until SIGINT/SIGTERM; in-flight jobs are re-queued (SQLite: by
+    /// the next start; PostgreSQL: when their lease expires).
     pub async fn run_until_stopped(self) -> std::io::Result<()> {
-        let app = crate::routes::app(self.state.clone());
-        axum::serve(self.listener, app)
-            .with_graceful_shutdown(shutdown_signal())
-            .await
+        match self.listener {
+            Some(listener) => {
+                let app = crate::routes::app(self.state.clone());
+                axum::serve(listener, app)
+                    .with_graceful_shutdown(shutdown_signal())
+                    .await
+            }
+            None => {
+                shutdown_signal().await;
+                Ok(())
+            }
+        }
     }
 }
 

@@ -3,7 +3,7 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
-use tokio::sync::{broadcast, Notify};
+use tokio::sync::{broadcast, mpsc, Notify};
 
 use crate::config::Settings;
 use crate::db::Db;
@@ -29,12 +29,33 @@ pub struct AppState {
     pub webhook_secret: Arc<String>,
     /// Identifies this process as a lease owner.
     pub worker_id: Arc<String>,
+    /// With PostgreSQL: signals for the other processes (see [`crate::notify`]).
+    pub notify: Option<mpsc::UnboundedSender<crate::notify::Outgoing>>,
 }
 
 impl AppState {
     /// Tell listeners that job `id` changed.
     pub fn job_changed(&self, id: &str) {
         let _ = self.job_changes.send(id.to_string());
+        self.tell_others(crate::notify::JOBS, id);
+    }
+
+    /// Wake a worker (here or, with PostgreSQL, anywhere) for a newly queued job.
+    pub fn job_queued(&self, id: &str) {
+        self.queue_wake.notify_one();
+        self.tell_others(crate::notify::QUEUE, id);
+    }
+
+    /// Stop job `id` wherever it runs (it also sees the flag at its next heartbeat).
+    pub fn cancel_everywhere(&self, id: &str) {
+        self.cancel_local(id);
+        self.tell_others(crate::notify::CANCEL, id);
+    }
+
+    fn tell_others(&self, channel: &'static str, id: &str) {
+        if let Some(tx) = &self.notify {
+            let _ = tx.send((channel, id.to_string()));
+        }
     }
 
     /// Flag a job running in this process as canceled (no-op if it runs elsewhere).

@@ -1,21 +1,234 @@
-//! Content-addressed blob store on the local file system.
+//! Content-addressed blob store.
 //!
 //! Blobs live at `<root>/blobs/<sha[0..2]>/<sha>`; they are written under
 //! `<root>/tmp` first and renamed into place, so a crash never leaves a
 //! half-written blob visible. Derived data (frame caches, transcodes) lives
 //! under `<root>/cache` and can always be rebuilt.
+//!
+//! With a shared object store (`--storage s3://…` or `file:///…`) the object
+//! store is the truth and `<root>/blobs` is this machine's cache of it: blobs
+//! are uploaded (multipart, streamed from disk) before the database row that
+//! names them is written, and fetched on first use by any other process.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
+use futures_util::StreamExt;
+use object_store::{path::Path as ObjectPath, ObjectStore, WriteMultipart};
 use sha2::{Digest, Sha256};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
 #[derive(Debug, Clone)]
 pub struct BlobStore {
     root: PathBuf,
+    remote: Option<Remote>,
+}
+
+/// The shared object store and the key prefix of this deployment's blobs.
+#[derive(Debug, Clone)]
+struct Remote {
+    store: Arc<dyn ObjectStore>,
+    prefix: String,
+}
+
+/// Parse `--storage`: `s3://bucket[/prefix]` (AWS_* environment) or `file:///folder`.
+pub fn open_remote(url: &str) -> std::io::Result<(Arc<dyn ObjectStore>, String)> {
+    let bad = |why: String| std::io::Error::new(std::io::ErrorKind::InvalidInput, why);
+    if let Some(rest) = url.strip_prefix("s3://") {
+        let (bucket, prefix) = rest.split_once('/').unwrap_or((rest, ""));
+        if bucket.is_empty() {
+            return Err(bad(format!("storage URL {url:?} names no bucket")));
+        }
+        let store = object_store::aws::AmazonS3Builder::from_env()
+            .with_bucket_name(bucket)
+            .build()
+            .map_err(|e| bad(format!("storage {url:?}: {e}")))?;
+        Ok((Arc::new(store), prefix.trim_matches('/').to_string()))
+    } else if let Some(dir) = url.strip_prefix("file://") {
+        std::fs::create_dir_all(dir)?;
+        let store = object_store::local::LocalFileSystem::new_with_prefix(dir)
+            .map_err(|e| bad(format!("storage {url:?}: {e}")))?;
+        Ok((Arc::new(store), String::new()))
+    } else {
+        Err(bad(format!(
+            "unsupported storage URL {url:?}: use s3://bucket/prefix or file:///folder"
+        )))
+    }
+}
+
+fn object_error(e: object_store::Error) -> std::io::Error {
+    match e {
+        object_store::Error::NotFound { .. } => {
+            std::io::Error::new(std::io::ErrorKind::NotFound, e.to_string())
+        }
+        other => std::io::Error::other(other.to_string()),
+    }
 }
 
 impl BlobStore {
+    /// Open the store, with an optional shared object store behind the local cache.
+    pub fn open_with(root: &Path, storage: Option<&str>) -> std::io::Result<Self> {
+        let mut s = Self::open(root)?;
+        if let Some(url) = storage {
+            let (store, prefix) = open_remote(url)?;
+            s.remote = Some(Remote { store, prefix });
+        }
+        Ok(s)
+    }
+
+    /// Whether blobs live in a shared object store.
+    pub fn is_shared(&self) -> bool {
+        self.remote.is_some()
+    }
+
+    fn key(remote: &Remote, sha: &str) -> ObjectPath {
+        let prefix = sha.get(0..2).unwrap_or("xx");
+        if remote.prefix.is_empty() {
+            ObjectPath::from(format!("blobs/{prefix}/{sha}"))
+        } else {
+            ObjectPath::from(format!("{}/blobs/{prefix}/{sha}", remote.prefix))
+        }
+    }
+
+    /// Upload local blob `sha` to the shared store (no-op without one, or when
+    /// it is there already). Streams the file in 8 MiB multipart chunks.
+    pub async fn share(&self, sha: &str) -> std::io::Result<()> {
+        let Some(remote) = &self.remote else {
+            return Ok(());
+        };
+        let key = Self::key(remote, sha);
+        match remote.store.head(&key).await {
+            Ok(_) => return Ok(()),
+            Err(object_store::Error::NotFound { .. }) => {}
+            Err(e) => return Err(object_error(e)),
+        }
+        let mut file = tokio::fs::File::open(self.path(sha)).await?;
+        let upload = remote
+            .store
+            .put_multipart(&key)
+            .await
+            .map_err(object_error)?;
+        let mut w = WriteMultipart::new_with_chunk_size(upload, 8 << 20);
+        let mut buf = vec![0u8; 1 << 20];
+        loop {
+            let n = match file.read(&mut buf).await {
+                Ok(n) => n,
+                Err(e) => {
+                    let _ = w.abort().await;
+                    return Err(e);
+                }
+            };
+            if n == 0 {
+                break;
+            }
+            if let Err(e) = w.wait_for_capacity(4).await {
+                return Err(object_error(e));
+            }
+            w.write(&buf[..n]);
+        }
+        w.finish().await.map_err(object_error)?;
+        Ok(())
+    }
+
+    /// The local path of blob `sha`, downloading it from the shared store into
+    /// this machine's cache first when needed.
+    pub async fn fetch(&self, sha: &str) -> std::io::Result<PathBuf> {
+        let dst = self.path(sha);
+        if dst.is_file() {
+            return Ok(dst);
+        }
+        let Some(remote) = &self.remote else {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                format!("blob {sha} is not stored"),
+            ));
+        };
+        let got = remote
+            .store
+            .get(&Self::key(remote, sha))
+            .await
+            .map_err(object_error)?;
+        let tmp = self.temp_path("fetch");
+        let mut out = tokio::fs::File::create(&tmp).await?;
+        let mut stream = got.into_stream();
+        let written: std::io::Result<()> = async {
+            while let Some(chunk) = stream.next().await {
+                out.write_all(&chunk.map_err(object_error)?).await?;
+            }
+            out.flush().await?;
+            out.sync_all().await
+        }
+        .await;
+        if let Err(e) = written {
+            let _ = tokio::fs::remove_file(&tmp).await;
+            return Err(e);
+        }
+        let store = self.clone();
+        let sha = sha.to_string();
+        tokio::task::spawn_blocking(move || store.ingest(&tmp, &sha))
+            .await
+            .map_err(std::io::Error::other)?
+    }
+
+    /// Remove blob `sha` here and from the shared store.
+    pub async fn remove_everywhere(&self, sha: &str) -> std::io::Result<()> {
+        let store = self.clone();
+        let s = sha.to_string();
+        tokio::task::spawn_blocking(move || store.remove(&s))
+            .await
+            .map_err(std::io::Error::other)??;
+        if let Some(remote) = &self.remote {
+            match remote.store.delete(&Self::key(remote, sha)).await {
+                Ok(()) | Err(object_store::Error::NotFound { .. }) => {}
+                Err(e) => return Err(object_error(e)),
+            }
+        }
+        Ok(())
+    }
+
+    /// Every stored blob with its age in seconds (the shared store when there
+    /// is one, else the local folder): input to garbage collection.
+    pub async fn list(&self) -> std::io::Result<Vec<(String, u64)>> {
+        let now = std::time::SystemTime::now();
+        if let Some(remote) = &self.remote {
+            let prefix = if remote.prefix.is_empty() {
+                ObjectPath::from("blobs")
+            } else {
+                ObjectPath::from(format!("{}/blobs", remote.prefix))
+            };
+            let mut out = Vec::new();
+            let mut listing = remote.store.list(Some(&prefix));
+            while let Some(meta) = listing.next().await {
+                let meta = meta.map_err(object_error)?;
+                let age = (chrono_like_age(meta.last_modified.timestamp_millis(), now)) / 1000;
+                if let Some(name) = meta.location.filename() {
+                    out.push((name.to_string(), age));
+                }
+            }
+            return Ok(out);
+        }
+        let root = self.root.join("blobs");
+        tokio::task::spawn_blocking(move || {
+            let mut out = Vec::new();
+            for d in std::fs::read_dir(&root)?.flatten() {
+                for f in std::fs::read_dir(d.path())?.flatten() {
+                    let age = f
+                        .metadata()
+                        .and_then(|m| m.modified())
+                        .ok()
+                        .and_then(|t| now.duration_since(t).ok())
+                        .map(|d| d.as_secs())
+                        .unwrap_or(0);
+                    out.push((f.file_name().to_string_lossy().into_owned(), age));
+                }
+            }
+            Ok(out)
+        })
+        .await
+        .map_err(std::io::Error::other)?
+    }
+
     /// Open the store, creating its folders and clearing stale temporaries.
     pub fn open(root: &Path) -> std::io::Result<Self> {
         for d in ["blobs", "tmp", "cache", "uploads"] {
@@ -34,6 +247,7 @@ impl BlobStore {
         }
         Ok(Self {
             root: root.to_path_buf(),
+            remote: None,
         })
     }
 
@@ -95,6 +309,15 @@ impl BlobStore {
     pub fn cache_dir(&self, sha: &str) -> PathBuf {
         self.root.join("cache").join(sha)
     }
+}
+
+/// Milliseconds between a Unix-epoch timestamp and `now`.
+fn chrono_like_age(ms: i64, now: std::time::SystemTime) -> u64 {
+    let now_ms = now
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0);
+    (now_ms - ms).max(0) as u64
 }
 
 /// SHA-256 (hex) and length of a file.

@@ -428,6 +428,7 @@ async fn another_tenant_gets_404_for_assets_jobs_and_outputs() {
     let out = std::process::Command::new(exe())
         .args(["keys", "create", "--name", "other", "--data-dir"])
         .arg(&t.server.data_dir)
+        .args(vsynth::spawn::backend_args(&t.server.data_dir, &[]))
         .output()
         .unwrap();
     assert!(
@@ -474,6 +475,7 @@ async fn another_tenant_gets_404_for_assets_jobs_and_outputs() {
     let out = std::process::Command::new(exe())
         .args(["keys", "revoke", &other_key[..12], "--data-dir"])
         .arg(&t.server.data_dir)
+        .args(vsynth::spawn::backend_args(&t.server.data_dir, &[]))
         .output()
         .unwrap();
     assert!(

@@ -105,7 +105,7 @@ pub async fn insert(db: &Db, a: NewAsset<'_>) -> Result<AssetRow, sqlx::Error> {
     };
     sqlx::query(
         "INSERT INTO assets (id, tenant_id, sha256, bytes, media_type, filename, kind, video, created_at)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)",
     )
     .bind(&row.id)
     .bind(&row.tenant_id)
@@ -123,7 +123,7 @@ pub async fn insert(db: &Db, a: NewAsset<'_>) -> Result<AssetRow, sqlx::Error> {
 
 /// The tenant's asset, or None (also for another tenant's asset).
 pub async fn get(db: &Db, tenant_id: &str, id: &str) -> Result<Option<AssetRow>, sqlx::Error> {
-    sqlx::query_as("SELECT * FROM assets WHERE id = ? AND tenant_id = ?")
+    sqlx::query_as("SELECT * FROM assets WHERE id = $1 AND tenant_id = $2")
         .bind(id)
         .bind(tenant_id)
         .fetch_optional(db)
@@ -137,7 +137,7 @@ pub async fn list(
     limit: i64,
 ) -> Result<Vec<AssetRow>, sqlx::Error> {
     sqlx::query_as(
-        "SELECT * FROM assets WHERE tenant_id = ? AND (? IS NULL OR id < ?) ORDER BY id DESC LIMIT ?",
+        "SELECT * FROM assets WHERE tenant_id = $1 AND (CAST($2 AS TEXT) IS NULL OR id < $3) ORDER BY id DESC LIMIT $4",
     )
     .bind(tenant_id)
     .bind(cursor)
@@ -150,15 +150,15 @@ pub async fn list(
 /// Delete the row; returns the blob hash when no asset or output references it any more.
 pub async fn delete(db: &Db, row: &AssetRow) -> Result<Option<String>, sqlx::Error> {
     let mut tx = db.begin().await?;
-    sqlx::query("DELETE FROM assets WHERE id = ?")
+    sqlx::query("DELETE FROM assets WHERE id = $1")
         .bind(&row.id)
         .execute(&mut *tx)
         .await?;
     let refs: i64 = sqlx::query_scalar(
         // Unfinished jobs keep their inputs' blobs alive: their inputs name the hash.
-        "SELECT (SELECT COUNT(*) FROM assets WHERE sha256 = ?1)
-              + (SELECT COUNT(*) FROM job_outputs WHERE sha256 = ?1)
-              + (SELECT COUNT(*) FROM jobs WHERE status IN ('queued', 'running') AND instr(inputs, ?1) > 0)",
+        "SELECT (SELECT COUNT(*) FROM assets WHERE sha256 = $1)
+              + (SELECT COUNT(*) FROM job_outputs WHERE sha256 = $1)
+              + (SELECT COUNT(*) FROM jobs WHERE status IN ('queued', 'running') AND inputs LIKE '%' || $1 || '%')",
     )
     .bind(&row.sha256)
     .fetch_one(&mut *tx)

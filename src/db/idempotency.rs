@@ -22,7 +22,7 @@ pub async fn claim(
     request_hash: &str,
 ) -> Result<Claim, sqlx::Error> {
     let inserted = sqlx::query(
-        "INSERT INTO idempotency_keys (tenant_id, key, request_hash, created_at) VALUES (?, ?, ?, ?)
+        "INSERT INTO idempotency_keys (tenant_id, key, request_hash, created_at) VALUES ($1, $2, $3, $4)
          ON CONFLICT (tenant_id, key) DO NOTHING",
     )
     .bind(tenant_id)
@@ -35,7 +35,7 @@ pub async fn claim(
         return Ok(Claim::Reserved);
     }
     let (hash, job_id): (String, Option<String>) = sqlx::query_as(
-        "SELECT request_hash, job_id FROM idempotency_keys WHERE tenant_id = ? AND key = ?",
+        "SELECT request_hash, job_id FROM idempotency_keys WHERE tenant_id = $1 AND key = $2",
     )
     .bind(tenant_id)
     .bind(key)
@@ -54,7 +54,7 @@ pub async fn complete(
     key: &str,
     job_id: &str,
 ) -> Result<(), sqlx::Error> {
-    sqlx::query("UPDATE idempotency_keys SET job_id = ? WHERE tenant_id = ? AND key = ?")
+    sqlx::query("UPDATE idempotency_keys SET job_id = $1 WHERE tenant_id = $2 AND key = $3")
         .bind(job_id)
         .bind(tenant_id)
         .bind(key)
@@ -65,7 +65,7 @@ pub async fn complete(
 
 /// Forget a reservation whose request failed validation, so the key can be reused.
 pub async fn release(db: &Db, tenant_id: &str, key: &str) -> Result<(), sqlx::Error> {
-    sqlx::query("DELETE FROM idempotency_keys WHERE tenant_id = ? AND key = ? AND job_id IS NULL")
+    sqlx::query("DELETE FROM idempotency_keys WHERE tenant_id = $1 AND key = $2 AND job_id IS NULL")
         .bind(tenant_id)
         .bind(key)
         .execute(db)

@@ -211,14 +211,14 @@ pub struct NewJob<'a> {
 
 pub async fn insert<'c, E>(exec: E, j: NewJob<'_>) -> Result<String, sqlx::Error>
 where
-    E: sqlx::Executor<'c, Database = sqlx::Sqlite>,
+    E: sqlx::Executor<'c, Database = sqlx::Any>,
 {
     let id = uuid::Uuid::now_v7().to_string();
     let now = now_ms();
     sqlx::query(
         "INSERT INTO jobs (id, tenant_id, kind, status, priority, inputs, params, metadata, webhook,
                            max_attempts, created_at, updated_at)
-         VALUES (?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?)",
+         VALUES ($1, $2, $3, 'queued', $4, $5, $6, $7, $8, $9, $10, $11)",
     )
     .bind(&id)
     .bind(j.tenant_id)
@@ -237,7 +237,7 @@ where
 }
 
 pub async fn get(db: &Db, tenant_id: &str, id: &str) -> Result<Option<JobRow>, sqlx::Error> {
-    sqlx::query_as("SELECT * FROM jobs WHERE id = ? AND tenant_id = ?")
+    sqlx::query_as("SELECT * FROM jobs WHERE id = $1 AND tenant_id = $2")
         .bind(id)
         .bind(tenant_id)
         .fetch_optional(db)
@@ -245,21 +245,21 @@ pub async fn get(db: &Db, tenant_id: &str, id: &str) -> Result<Option<JobRow>, s
 }
 
 pub async fn get_any(db: &Db, id: &str) -> Result<Option<JobRow>, sqlx::Error> {
-    sqlx::query_as("SELECT * FROM jobs WHERE id = ?")
+    sqlx::query_as("SELECT * FROM jobs WHERE id = $1")
         .bind(id)
         .fetch_optional(db)
         .await
 }
 
 pub async fn outputs(db: &Db, job_id: &str) -> Result<Vec<OutputRow>, sqlx::Error> {
-    sqlx::query_as("SELECT * FROM job_outputs WHERE job_id = ? ORDER BY name")
+    sqlx::query_as("SELECT * FROM job_outputs WHERE job_id = $1 ORDER BY name")
         .bind(job_id)
         .fetch_all(db)
         .await
 }
 
 pub async fn output(db: &Db, job_id: &str, name: &str) -> Result<Option<OutputRow>, sqlx::Error> {
-    sqlx::query_as("SELECT * FROM job_outputs WHERE job_id = ? AND name = ?")
+    sqlx::query_as("SELECT * FROM job_outputs WHERE job_id = $1 AND name = $2")
         .bind(job_id)
         .bind(name)
         .fetch_optional(db)
@@ -279,9 +279,10 @@ pub async fn list(
     f: &ListFilter<'_>,
 ) -> Result<Vec<JobRow>, sqlx::Error> {
     sqlx::query_as(
-        "SELECT * FROM jobs WHERE tenant_id = ?
-           AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR kind = ?3) AND (?4 IS NULL OR id < ?4)
-         ORDER BY id DESC LIMIT ?5",
+        "SELECT * FROM jobs WHERE tenant_id = $1
+           AND (CAST($2 AS TEXT) IS NULL OR status = $2) AND (CAST($3 AS TEXT) IS NULL OR kind = $3)
+           AND (CAST($4 AS TEXT) IS NULL OR id < $4)
+         ORDER BY id DESC LIMIT $5",
     )
     .bind(tenant_id)
     .bind(f.status)
@@ -292,21 +293,60 @@ pub async fn list(
     .await
 }
 
-/// Claim the next queued job for `owner`: highest priority first, then oldest.
-pub async fn claim(db: &Db, owner: &str, lease_ms: i64) -> Result<Option<JobRow>, sqlx::Error> {
+/// Claim the next queued job for `owner`, fairly across tenants: the tenant
+/// with the fewest running jobs goes first (so one with 500 queued jobs cannot
+/// starve one with 1), then the job's priority, then age. With
+/// `tenant_limit > 0` a tenant never has more than that many jobs running.
+///
+/// On PostgreSQL claims are serialised by a transaction-scoped advisory lock
+/// (so the running counts are exact across processes) and the row is taken
+/// `FOR UPDATE SKIP LOCKED`.
+pub async fn claim(
+    db: &Db,
+    owner: &str,
+    lease_ms: i64,
+    tenant_limit: i64,
+) -> Result<Option<JobRow>, sqlx::Error> {
     let now = now_ms();
-    sqlx::query_as(
-        "UPDATE jobs SET status = 'running', lease_owner = ?1, lease_expires_at = ?2,
-                attempts = attempts + 1, started_at = COALESCE(started_at, ?3), updated_at = ?3,
+    let postgres = super::backend(db) == super::Backend::Postgres;
+    let sql = format!(
+        "UPDATE jobs SET status = 'running', lease_owner = $1, lease_expires_at = $2,
+                attempts = attempts + 1, started_at = COALESCE(started_at, $3), updated_at = $3,
                 progress_stage = 'starting', progress_fraction = 0, progress_message = NULL,
                 version = version + 1
-         WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY priority DESC, id LIMIT 1)
+         WHERE status = 'queued' AND id = (
+             SELECT j.id FROM jobs j
+             LEFT JOIN (SELECT tenant_id, COUNT(*) AS n FROM jobs WHERE status = 'running'
+                        GROUP BY tenant_id) r ON r.tenant_id = j.tenant_id
+             WHERE j.status = 'queued' AND ($4 <= 0 OR COALESCE(r.n, 0) < $4)
+             ORDER BY COALESCE(r.n, 0), j.priority DESC, j.id LIMIT 1{})
          RETURNING *",
+        if postgres { " FOR UPDATE OF j SKIP LOCKED" } else { "" }
+    );
+    let mut tx = db.begin().await?;
+    if postgres {
+        sqlx::query("SELECT pg_advisory_xact_lock(7263001)")
+            .execute(&mut *tx)
+            .await?;
+    }
+    let row = sqlx::query_as(&sql)
+        .bind(owner)
+        .bind(now + lease_ms)
+        .bind(now)
+        .bind(tenant_limit)
+        .fetch_optional(&mut *tx)
+        .await?;
+    tx.commit().await?;
+    Ok(row)
+}
+
+/// Jobs queued or running for a tenant (per-tenant admission).
+pub async fn active_count(db: &Db, tenant_id: &str) -> Result<i64, sqlx::Error> {
+    sqlx::query_scalar(
+        "SELECT COUNT(*) FROM jobs WHERE tenant_id = $1 AND status IN ('queued', 'running')",
     )
-    .bind(owner)
-    .bind(now + lease_ms)
-    .bind(now)
-    .fetch_optional(db)
+    .bind(tenant_id)
+    .fetch_one(db)
     .await
 }
 
@@ -318,7 +358,7 @@ pub async fn heartbeat(
     lease_ms: i64,
 ) -> Result<Option<bool>, sqlx::Error> {
     let row: Option<(i64,)> = sqlx::query_as(
-        "UPDATE jobs SET lease_expires_at = ? WHERE id = ? AND lease_owner = ? AND status = 'running'
+        "UPDATE jobs SET lease_expires_at = $1 WHERE id = $2 AND lease_owner = $3 AND status = 'running'
          RETURNING cancel_requested",
     )
     .bind(now_ms() + lease_ms)
@@ -338,9 +378,9 @@ pub async fn set_progress(
     message: &str,
 ) -> Result<bool, sqlx::Error> {
     let r = sqlx::query(
-        "UPDATE jobs SET progress_stage = ?, progress_fraction = ?, progress_message = ?,
-                updated_at = ?, version = version + 1
-         WHERE id = ? AND lease_owner = ? AND status = 'running'",
+        "UPDATE jobs SET progress_stage = $1, progress_fraction = $2, progress_message = $3,
+                updated_at = $4, version = version + 1
+         WHERE id = $5 AND lease_owner = $6 AND status = 'running'",
     )
     .bind(stage)
     .bind(fraction.clamp(0.0, 1.0))
@@ -375,9 +415,9 @@ pub async fn succeed(
     let mut tx = db.begin().await?;
     let r = sqlx::query(
         "UPDATE jobs SET status = 'succeeded', progress_stage = 'done', progress_fraction = 1, progress_message = 'done',
-                warnings = ?, finished_at = ?, updated_at = ?, lease_owner = NULL, lease_expires_at = NULL,
+                warnings = $1, finished_at = $2, updated_at = $3, lease_owner = NULL, lease_expires_at = NULL,
                 version = version + 1
-         WHERE id = ? AND lease_owner = ? AND status = 'running'",
+         WHERE id = $4 AND lease_owner = $5 AND status = 'running'",
     )
     .bind(serde_json::to_string(warnings).unwrap_or_else(|_| "[]".into()))
     .bind(now)
@@ -390,13 +430,13 @@ pub async fn succeed(
         tx.rollback().await?;
         return Ok(false);
     }
-    sqlx::query("DELETE FROM job_outputs WHERE job_id = ?")
+    sqlx::query("DELETE FROM job_outputs WHERE job_id = $1")
         .bind(id)
         .execute(&mut *tx)
         .await?;
     for o in outputs {
         sqlx::query(
-            "INSERT INTO job_outputs (job_id, name, media_type, sha256, bytes, video) VALUES (?, ?, ?, ?, ?, ?)",
+            "INSERT INTO job_outputs (job_id, name, media_type, sha256, bytes, video) VALUES ($1, $2, $3, $4, $5, $6)",
         )
         .bind(id)
         .bind(&o.name)
@@ -422,9 +462,9 @@ pub async fn finish_unsuccessfully(
 ) -> Result<bool, sqlx::Error> {
     let now = now_ms();
     let r = sqlx::query(
-        "UPDATE jobs SET status = ?, error = ?, warnings = ?, finished_at = ?, updated_at = ?,
+        "UPDATE jobs SET status = $1, error = $2, warnings = $3, finished_at = $4, updated_at = $5,
                 lease_owner = NULL, lease_expires_at = NULL, version = version + 1
-         WHERE id = ? AND lease_owner = ? AND status = 'running'",
+         WHERE id = $6 AND lease_owner = $7 AND status = 'running'",
     )
     .bind(status)
     .bind(error.to_string())
@@ -448,9 +488,9 @@ pub async fn request_cancel(
     let now = now_ms();
     let error = serde_json::json!({"type": crate::error::problem_type("canceled"), "detail": "canceled by the client"});
     sqlx::query(
-        "UPDATE jobs SET status = 'canceled', cancel_requested = 1, finished_at = ?1, updated_at = ?1,
-                error = ?2, version = version + 1
-         WHERE id = ?3 AND tenant_id = ?4 AND status = 'queued'",
+        "UPDATE jobs SET status = 'canceled', cancel_requested = 1, finished_at = $1, updated_at = $1,
+                error = $2, version = version + 1
+         WHERE id = $3 AND tenant_id = $4 AND status = 'queued'",
     )
     .bind(now)
     .bind(error.to_string())
@@ -459,8 +499,8 @@ pub async fn request_cancel(
     .execute(db)
     .await?;
     sqlx::query(
-        "UPDATE jobs SET cancel_requested = 1, updated_at = ?1, version = version + 1
-         WHERE id = ?2 AND tenant_id = ?3 AND status = 'running' AND cancel_requested = 0",
+        "UPDATE jobs SET cancel_requested = 1, updated_at = $1, version = version + 1
+         WHERE id = $2 AND tenant_id = $3 AND status = 'running' AND cancel_requested = 0",
     )
     .bind(now)
     .bind(id)
@@ -481,9 +521,9 @@ pub async fn recover(db: &Db, all_running: bool) -> Result<Vec<String>, sqlx::Er
         "detail": "the worker running this job died or lost its lease too many times",
     });
     let failed: Vec<(String,)> = sqlx::query_as(
-        "UPDATE jobs SET status = 'failed', error = ?1, finished_at = ?2, updated_at = ?2,
+        "UPDATE jobs SET status = 'failed', error = $1, finished_at = $2, updated_at = $2,
                 lease_owner = NULL, lease_expires_at = NULL, version = version + 1
-         WHERE status = 'running' AND lease_expires_at < ?3 AND attempts >= max_attempts RETURNING id",
+         WHERE status = 'running' AND lease_expires_at < $3 AND attempts >= max_attempts RETURNING id",
     )
     .bind(error.to_string())
     .bind(now)
@@ -494,8 +534,8 @@ pub async fn recover(db: &Db, all_running: bool) -> Result<Vec<String>, sqlx::Er
         "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL,
                 progress_stage = 'queued', progress_fraction = 0,
                 progress_message = 'retrying after the previous worker was lost',
-                updated_at = ?1, version = version + 1
-         WHERE status = 'running' AND lease_expires_at < ?2 RETURNING id",
+                updated_at = $1, version = version + 1
+         WHERE status = 'running' AND lease_expires_at < $2 RETURNING id",
     )
     .bind(now)
     .bind(cutoff)
@@ -503,7 +543,7 @@ pub async fn recover(db: &Db, all_running: bool) -> Result<Vec<String>, sqlx::Er
     .await?;
     // A canceled-while-queued-for-retry job should not run again.
     sqlx::query(
-        "UPDATE jobs SET status = 'canceled', finished_at = ?1, updated_at = ?1, version = version + 1
+        "UPDATE jobs SET status = 'canceled', finished_at = $1, updated_at = $1, version = version + 1
          WHERE status = 'queued' AND cancel_requested = 1",
     )
     .bind(now)

@@ -35,7 +35,7 @@ pub async fn create(
     let mut tx = db.begin().await?;
     let tenant_id = match tenant_id {
         Some(t) => {
-            sqlx::query("INSERT OR IGNORE INTO tenants (id, name, created_at) VALUES (?, ?, ?)")
+            sqlx::query("INSERT INTO tenants (id, name, created_at) VALUES ($1, $2, $3) ON CONFLICT (id) DO NOTHING")
                 .bind(t)
                 .bind(t)
                 .bind(now)
@@ -45,7 +45,7 @@ pub async fn create(
         }
         None => {
             let t = uuid::Uuid::now_v7().to_string();
-            sqlx::query("INSERT INTO tenants (id, name, created_at) VALUES (?, ?, ?)")
+            sqlx::query("INSERT INTO tenants (id, name, created_at) VALUES ($1, $2, $3)")
                 .bind(&t)
                 .bind(name)
                 .bind(now)
@@ -56,7 +56,7 @@ pub async fn create(
     };
     let id = uuid::Uuid::now_v7().to_string();
     sqlx::query(
-        "INSERT INTO api_keys (id, tenant_id, name, key_hash, prefix, created_at) VALUES (?, ?, ?, ?, ?, ?)",
+        "INSERT INTO api_keys (id, tenant_id, name, key_hash, prefix, created_at) VALUES ($1, $2, $3, $4, $5, $6)",
     )
     .bind(&id)
     .bind(&tenant_id)
@@ -81,7 +81,7 @@ pub async fn authenticate(db: &Db, secret: &str) -> Result<Option<Tenant>, sqlx:
         return Ok(None);
     }
     let row: Option<(String, String)> = sqlx::query_as(
-        "SELECT id, tenant_id FROM api_keys WHERE key_hash = ? AND revoked_at IS NULL",
+        "SELECT id, tenant_id FROM api_keys WHERE key_hash = $1 AND revoked_at IS NULL",
     )
     .bind(hash_key(secret))
     .fetch_optional(db)
@@ -98,7 +98,7 @@ pub async fn count(db: &Db) -> Result<i64, sqlx::Error> {
 /// Revoke a key by id or by its printed prefix; returns whether one was revoked.
 pub async fn revoke(db: &Db, id_or_prefix: &str) -> Result<bool, sqlx::Error> {
     let r = sqlx::query(
-        "UPDATE api_keys SET revoked_at = ? WHERE (id = ? OR prefix = ?) AND revoked_at IS NULL",
+        "UPDATE api_keys SET revoked_at = $1 WHERE (id = $2 OR prefix = $3) AND revoked_at IS NULL",
     )
     .bind(now_ms())
     .bind(id_or_prefix)

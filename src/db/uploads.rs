@@ -29,7 +29,7 @@ pub async fn create(
     let now = now_ms();
     sqlx::query_as(
         "INSERT INTO uploads (id, tenant_id, length, media_type, filename, metadata, created_at, updated_at)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?) RETURNING *",
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8) RETURNING *",
     )
     .bind(&id)
     .bind(tenant_id)
@@ -44,7 +44,7 @@ pub async fn create(
 }
 
 pub async fn get(db: &Db, tenant_id: &str, id: &str) -> Result<Option<UploadRow>, sqlx::Error> {
-    sqlx::query_as("SELECT * FROM uploads WHERE id = ? AND tenant_id = ?")
+    sqlx::query_as("SELECT * FROM uploads WHERE id = $1 AND tenant_id = $2")
         .bind(id)
         .bind(tenant_id)
         .fetch_optional(db)
@@ -54,7 +54,7 @@ pub async fn get(db: &Db, tenant_id: &str, id: &str) -> Result<Option<UploadRow>
 /// Advance the offset only from the value the client based its PATCH on.
 pub async fn advance(db: &Db, id: &str, from: i64, to: i64) -> Result<bool, sqlx::Error> {
     let r = sqlx::query(
-        "UPDATE uploads SET upload_offset = ?, updated_at = ? WHERE id = ? AND upload_offset = ?",
+        "UPDATE uploads SET upload_offset = $1, updated_at = $2 WHERE id = $3 AND upload_offset = $4",
     )
     .bind(to)
     .bind(now_ms())
@@ -66,7 +66,7 @@ pub async fn advance(db: &Db, id: &str, from: i64, to: i64) -> Result<bool, sqlx
 }
 
 pub async fn set_asset(db: &Db, id: &str, asset_id: &str) -> Result<(), sqlx::Error> {
-    sqlx::query("UPDATE uploads SET asset_id = ?, updated_at = ? WHERE id = ?")
+    sqlx::query("UPDATE uploads SET asset_id = $1, updated_at = $2 WHERE id = $3")
         .bind(asset_id)
         .bind(now_ms())
         .bind(id)
@@ -76,7 +76,7 @@ pub async fn set_asset(db: &Db, id: &str, asset_id: &str) -> Result<(), sqlx::Er
 }
 
 pub async fn delete(db: &Db, id: &str) -> Result<(), sqlx::Error> {
-    sqlx::query("DELETE FROM uploads WHERE id = ?")
+    sqlx::query("DELETE FROM uploads WHERE id = $1")
         .bind(id)
         .execute(db)
         .await?;

@@ -56,6 +56,9 @@ pub enum JobFailure {
     /// A required tool (ffmpeg) is missing.
     #[error("{0}")]
     Dependency(String),
+    /// The attempt ran longer than its kind's maximum runtime.
+    #[error("the job ran longer than its limit of {0} s and was stopped")]
+    TimedOut(u64),
     /// An unexpected failure (I/O, bug); logged in full, shown briefly.
     #[error("{0}")]
     Internal(String),
@@ -75,6 +78,7 @@ impl JobFailure {
             JobFailure::Canceled => ("canceled", None),
             JobFailure::Invalid { field, .. } => ("invalid-input", field.clone()),
             JobFailure::Dependency(_) => ("dependency-missing", None),
+            JobFailure::TimedOut(_) => ("timed-out", None),
             JobFailure::Internal(_) => ("internal", None),
         };
         let mut v = serde_json::json!({
@@ -128,6 +132,24 @@ pub trait JobKind: Send + Sync + 'static {
     ) -> Result<Value, crate::error::ApiError>;
     /// Run the job. Long work must call `ctx.progress` often (≤ ~100 ms apart).
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure>;
+    /// Longest one attempt may run before it is stopped and failed
+    /// (`--max-runtime kind=secs` overrides it).
+    fn max_runtime(&self) -> std::time::Duration {
+        std::time::Duration::from_secs(2 * 3600)
+    }
+    /// Peak memory the job is expected to need, in bytes, from its probed
+    /// inputs: a job above a worker's budget is refused at submission. The
+    /// default assumes the whole of each input video may be held decoded
+    /// (RGB8), as the pipelines that build backgrounds and models do, plus a
+    /// fixed working set; kinds that stream frames say less.
+    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
+        let frames: u64 = inputs
+            .values()
+            .filter_map(|i| i.video.as_ref())
+            .map(|v| v.width as u64 * v.height as u64 * 3 * v.frame_count)
+            .sum();
+        (256 << 20) + frames
+    }
 }
 
 /// All job kinds this build knows, by name.

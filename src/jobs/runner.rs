@@ -44,7 +44,8 @@ pub async fn run(state: AppState, pool: Arc<rayon::ThreadPool>) {
         let Ok(permit) = slots.clone().acquire_owned().await else {
             return;
         };
-        match jobdb::claim(&state.db, &state.worker_id, lease_ms).await {
+        let limit = state.settings.tenant_max_running;
+        match jobdb::claim(&state.db, &state.worker_id, lease_ms, limit).await {
             Ok(Some(job)) => {
                 state.job_changed(&job.id);
                 let (state, pool) = (state.clone(), pool.clone());
@@ -129,14 +130,17 @@ async fn run_attempt(
     let mut inputs: BTreeMap<String, InputFile> = serde_json::from_str(&job.inputs)
         .map_err(|e| JobFailure::Internal(format!("stored inputs unreadable: {e}")))?;
     for input in inputs.values_mut() {
-        input.path = state.blobs.path(&input.sha256);
+        input.path = match state.blobs.fetch(&input.sha256).await {
+            Ok(p) => p,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(JobFailure::Invalid {
+                    detail: format!("input asset {:?} is no longer stored", input.asset_id),
+                    field: Some("inputs".into()),
+                })
+            }
+            Err(e) => return Err(JobFailure::Internal(format!("fetching an input: {e}"))),
+        };
         input.cache_dir = state.blobs.cache_dir(&input.sha256);
-        if !input.path.is_file() {
-            return Err(JobFailure::Invalid {
-                detail: format!("input asset {:?} is no longer stored", input.asset_id),
-                field: Some("inputs".into()),
-            });
-        }
     }
     let params = job.params_json();
     let media = state.settings.media.clone();
@@ -171,12 +175,34 @@ async fn run_attempt(
     });
 
     let lease_ms = state.settings.lease.as_millis() as i64;
+    let max_runtime = state
+        .settings
+        .max_runtime
+        .get(&job.kind)
+        .copied()
+        .unwrap_or_else(|| kind_limit(state, &job.kind));
+    let deadline = tokio::time::sleep(max_runtime);
+    tokio::pin!(deadline);
+    let mut timed_out = false;
     let mut progress_tick = tokio::time::interval(Duration::from_millis(200));
     let mut heartbeat =
         tokio::time::interval((state.settings.lease / 3).max(Duration::from_millis(200)));
     loop {
         tokio::select! {
-            r = &mut rx => return r.map_err(|_| JobFailure::Internal("the job's worker thread vanished".into())),
+            r = &mut rx => {
+                let r = r.map_err(|_| JobFailure::Internal("the job's worker thread vanished".into()))?;
+                return Ok(match r {
+                    (Err(JobFailure::Canceled), _) if timed_out => {
+                        (Err(JobFailure::TimedOut(max_runtime.as_secs())), vec![])
+                    }
+                    other => other,
+                });
+            }
+            _ = &mut deadline, if !timed_out => {
+                tracing::warn!(job = %job.id, kind = %job.kind, "job exceeded its maximum runtime; stopping it");
+                timed_out = true;
+                progress.cancel();
+            }
             _ = progress_tick.tick() => {
                 if let Some((stage, fraction, message)) = progress.take_update() {
                     if let Ok(true) = jobdb::set_progress(&state.db, &job.id, &state.worker_id, &stage, fraction, &message).await {
@@ -196,6 +222,28 @@ async fn run_attempt(
                     Err(e) => tracing::warn!(error = %e, "heartbeat failed"),
                 }
             }
+        }
+    }
+}
+
+fn kind_limit(state: &AppState, kind: &str) -> Duration {
+    state
+        .kinds
+        .get(kind)
+        .map(|k| k.max_runtime())
+        .unwrap_or(Duration::from_secs(3600))
+}
+
+/// Hourly: delete blobs nothing refers to that are older than an hour (left by
+/// processes killed between upload and commit).
+pub async fn collect_garbage(state: AppState) {
+    let every = Duration::from_secs(3600);
+    loop {
+        tokio::time::sleep(every).await;
+        match crate::gc::sweep(&state.db, &state.blobs, every.as_secs()).await {
+            Ok(r) if r.deleted > 0 => tracing::info!(deleted = r.deleted, "collected orphaned blobs"),
+            Ok(_) => {}
+            Err(e) => tracing::warn!(error = %e, "blob garbage collection failed"),
         }
     }
 }
@@ -272,6 +320,14 @@ async fn publish(
         })
         .await
         .map_err(|e| JobFailure::Internal(e.to_string()))??;
+    // Blobs reach the shared store before the rows naming them are committed.
+    for o in &published {
+        state
+            .blobs
+            .share(&o.sha256)
+            .await
+            .map_err(|e| JobFailure::Internal(format!("storing output {}: {e}", o.name)))?;
+    }
     jobdb::succeed(&state.db, &job.id, &state.worker_id, &published, warnings)
         .await
         .map_err(|e| JobFailure::Internal(format!("publishing outputs: {e}")))

@@ -39,7 +39,7 @@ pub async fn enqueue(state: &AppState, job_id: &str) {
         .unwrap_or_default();
     let payload = serde_json::to_string(&job.view(&outputs)).unwrap_or_default();
     let r = sqlx::query(
-        "INSERT INTO webhook_deliveries (job_id, url, payload, next_attempt_at, created_at) VALUES (?, ?, ?, ?, ?)",
+        "INSERT INTO webhook_deliveries (job_id, url, payload, next_attempt_at, created_at) VALUES ($1, $2, $3, $4, $5)",
     )
     .bind(job_id)
     .bind(url)
@@ -64,12 +64,15 @@ pub async fn deliver_forever(state: AppState) {
         .unwrap_or_default();
     loop {
         // A 'sending' row whose deadline passed belongs to a process that died mid-send.
-        let due: Vec<(i64, String, String, i64)> = sqlx::query_as(
-            "UPDATE webhook_deliveries SET status = 'sending', next_attempt_at = ?1 + 60000
+        // SKIP LOCKED keeps two processes from taking the same deliveries.
+        let sql = format!(
+            "UPDATE webhook_deliveries SET status = 'sending', next_attempt_at = $1 + 60000
              WHERE id IN (SELECT id FROM webhook_deliveries
-                          WHERE status IN ('pending', 'sending') AND next_attempt_at <= ?1 LIMIT 32)
+                          WHERE status IN ('pending', 'sending') AND next_attempt_at <= $1 LIMIT 32{})
              RETURNING id, url, payload, attempts",
-        )
+            crate::db::skip_locked(&state.db)
+        );
+        let due: Vec<(i64, String, String, i64)> = sqlx::query_as(&sql)
         .bind(now_ms())
         .fetch_all(&state.db)
         .await
@@ -120,7 +123,7 @@ async fn deliver_one(
         ),
     };
     let _ = sqlx::query(
-        "UPDATE webhook_deliveries SET status = ?, attempts = ?, next_attempt_at = ?, last_error = ? WHERE id = ?",
+        "UPDATE webhook_deliveries SET status = $1, attempts = $2, next_attempt_at = $3, last_error = $4 WHERE id = $5",
     )
     .bind(status)
     .bind(attempts)

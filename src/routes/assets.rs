@@ -218,8 +218,10 @@ async fn delete_asset(
 ) -> ApiResult<StatusCode> {
     let row = load(&state, &tenant, &id).await?;
     if let Some(sha) = assets::delete(&state.db, &row).await? {
-        let blobs = state.blobs.clone();
-        let _ = tokio::task::spawn_blocking(move || blobs.remove(&sha)).await;
+        if let Err(e) = state.blobs.remove_everywhere(&sha).await {
+            // The row is gone; garbage collection retries the bytes later.
+            tracing::warn!(error = %e, sha, "removing an unreferenced blob failed");
+        }
     }
     Ok(StatusCode::NO_CONTENT)
 }

@@ -171,7 +171,13 @@ async fn resolve_inputs(
         };
         let mut input = input;
         // Validators may read the input (e.g. a scene); the runner sets these again.
-        input.path = state.blobs.path(&input.sha256);
+        // Validators may read documents and earlier outputs (small): fetch
+        // those from shared storage; videos are judged by their probed metadata.
+        input.path = if input.video.is_some() {
+            state.blobs.path(&input.sha256)
+        } else {
+            state.blobs.fetch(&input.sha256).await?
+        };
         input.cache_dir = state.blobs.cache_dir(&input.sha256);
         out.insert(spec.name.to_string(), input);
     }
@@ -302,7 +308,7 @@ async fn create_job(
         (Err(e), None) => return Err(e),
     };
     state.job_changed(&row.id);
-    state.queue_wake.notify_one();
+    state.job_queued(&row.id);
     if let Some(wait) = prefer_wait(&headers) {
         let wait = wait.min(300);
         let row = wait_for(&state, &tenant, &row.id, None, Duration::from_secs(wait)).await?;
@@ -335,6 +341,7 @@ async fn submit(state: &AppState, tenant: &Tenant, req: &CreateJob) -> ApiResult
     })?;
     let inputs = resolve_inputs(state, tenant, kind.as_ref(), &req.inputs).await?;
     let params = kind.validate(&req.params, &inputs)?;
+    admit(state, tenant, kind.as_ref(), &params, &inputs).await?;
     let inputs_json = serde_json::to_value(&inputs).map_err(ApiError::internal)?;
     let id = jobdb::insert(
         &state.db,
@@ -353,6 +360,43 @@ async fn submit(state: &AppState, tenant: &Tenant, req: &CreateJob) -> ApiResult
     jobdb::get(&state.db, &tenant.tenant_id, &id)
         .await?
         .ok_or_else(|| ApiError::internal("job vanished after insert"))
+}
+
+/// Refuse, before anything is stored, a job no worker could run (estimated
+/// memory above the budget) or one over the tenant's active-job quota.
+async fn admit(
+    state: &AppState,
+    tenant: &Tenant,
+    kind: &dyn crate::jobs::JobKind,
+    params: &serde_json::Value,
+    inputs: &BTreeMap<String, InputFile>,
+) -> ApiResult<()> {
+    let need = kind.memory_estimate(params, inputs);
+    let budget = state.settings.memory_budget_bytes;
+    if need > budget {
+        let field = inputs
+            .iter()
+            .find(|(_, i)| i.video.is_some())
+            .map(|(n, _)| format!("inputs.{n}"))
+            .unwrap_or_else(|| "inputs".into());
+        return Err(ApiError::JobTooLarge {
+            detail: format!(
+                "`{}` on these inputs needs about {} MiB, more than the {} MiB a worker may give one job; \
+                 use a shorter or smaller video",
+                kind.name(),
+                need >> 20,
+                budget >> 20
+            ),
+            field,
+        });
+    }
+    let quota = state.settings.tenant_max_active;
+    if quota > 0 && jobdb::active_count(&state.db, &tenant.tenant_id).await? >= quota {
+        return Err(ApiError::TooManyRequests(format!(
+            "this tenant already has {quota} jobs queued or running, its limit; retry when some finish"
+        )));
+    }
+    Ok(())
 }
 
 /// Wait until the job differs from `etag` (or, with no etag, is terminal), or the timeout passes.
@@ -380,7 +424,7 @@ async fn wait_for(
         loop {
             match tokio::time::timeout_at(deadline, rx.recv()).await {
                 Err(_) => break,
-                Ok(Ok(changed)) if changed == id => break,
+                Ok(Ok(changed)) if changed == id || changed == crate::notify::ANY_JOB => break,
                 Ok(Ok(_)) => continue,
                 Ok(Err(_)) => break,
             }
@@ -533,7 +577,7 @@ async fn job_events(
                     }
                 }
                 match rx.recv().await {
-                    Ok(changed) if changed != id => continue,
+                    Ok(changed) if changed != id && changed != crate::notify::ANY_JOB => continue,
                     Ok(_) | Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {
                         row = jobdb::get_any(&state.db, &id).await.ok().flatten();
                         row.as_ref()?;
@@ -570,7 +614,7 @@ async fn cancel_job(
     let row = jobdb::request_cancel(&state.db, &tenant.tenant_id, &id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
-    state.cancel_local(&id);
+    state.cancel_everywhere(&id);
     state.job_changed(&id);
     job_response(&state, &row, StatusCode::ACCEPTED).await
 }

@@ -55,7 +55,7 @@ async fn get_output(
 ) -> ApiResult<Response> {
     let out = load(&state, &tenant, &id, &name).await?;
     let Some(format) = q.format else {
-        let path = state.blobs.path(&out.sha256);
+        let path = state.blobs.fetch(&out.sha256).await?;
         return crate::serve_file::serve(
             &path,
             &out.media_type,
@@ -78,7 +78,7 @@ async fn get_output(
     };
     let derived = state.blobs.cache_dir(&out.sha256).join(format!("as.{ext}"));
     if !derived.is_file() {
-        let src_path = state.blobs.path(&out.sha256);
+        let src_path = state.blobs.fetch(&out.sha256).await?;
         let cache = state.blobs.cache_dir(&out.sha256);
         let tmp = state.blobs.temp_path(&format!("derived.{ext}"));
         let limits = state.settings.media.clone();

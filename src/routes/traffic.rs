@@ -34,7 +34,7 @@ async fn load_scene(state: &AppState, tenant: &Tenant, id: &str) -> ApiResult<(S
     let out = jobdb::output(&state.db, id, "scene")
         .await?
         .ok_or_else(not_found)?;
-    let path = state.blobs.path(&out.sha256);
+    let path = state.blobs.fetch(&out.sha256).await?;
     let scene = tokio::task::spawn_blocking(move || -> ApiResult<Scene> {
         let bytes = std::fs::read(path)?;
         Scene::from_bytes(&bytes).map_err(ApiError::internal)

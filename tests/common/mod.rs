@@ -225,3 +225,35 @@ pub fn output_url(job: &Value, name: &str) -> String {
         .unwrap()
         .to_string()
 }
+
+impl TestServer {
+    /// Create an API key for a new tenant with the CLI (same database as the server).
+    pub fn create_key(&self, name: &str) -> String {
+        let out = std::process::Command::new(exe())
+            .args(["keys", "create", "--name", name, "--data-dir"])
+            .arg(&self.server.data_dir)
+            .args(vsynth::spawn::backend_args(&self.server.data_dir, &[]))
+            .output()
+            .expect("keys create runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap().trim().to_string()
+    }
+
+    /// Submit a job as the tenant of `key`.
+    pub async fn submit_as(&self, key: &str, body: &Value) -> (u16, Value) {
+        let r = self
+            .client
+            .post(self.url("/v1/jobs"))
+            .header("authorization", format!("Bearer {key}"))
+            .json(body)
+            .send()
+            .await
+            .expect("submit");
+        let s = r.status().as_u16();
+        (s, r.json().await.expect("json"))
+    }
+}

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Start an S3-compatible test server (moto, from PyPI) on loopback with an
+# empty bucket, and print the environment a vsynth process needs to use it.
+# Usage: scripts/s3.sh [port] [bucket]
+set -euo pipefail
+PORT=${1:-55433}
+BUCKET=${2:-vsynth-test}
+if ! command -v moto_server >/dev/null 2>&1; then
+  python3 -m pip install --quiet 'moto[server]>=5,<6' >&2
+fi
+if ! curl -fs "http://127.0.0.1:$PORT/" >/dev/null 2>&1; then
+  nohup moto_server -H 127.0.0.1 -p "$PORT" >/tmp/vsynth-moto.log 2>&1 &
+  for _ in $(seq 1 100); do
+    curl -fs "http://127.0.0.1:$PORT/" >/dev/null 2>&1 && break
+    sleep 0.1
+  done
+fi
+curl -fs -X PUT "http://127.0.0.1:$PORT/$BUCKET" >/dev/null
+cat <<ENV
+export AWS_ENDPOINT=http://127.0.0.1:$PORT
+export AWS_ALLOW_HTTP=true
+export AWS_ACCESS_KEY_ID=test
+export AWS_SECRET_ACCESS_KEY=test
+export AWS_REGION=us-east-1
+export VSYNTH_TEST_STORAGE=s3://$BUCKET
+ENV

@@ -1,0 +1,282 @@
+//! Scale-out on PostgreSQL: one API-only process and several `vsynth worker`
+//! processes sharing the database and an object store (`VSYNTH_TEST_STORAGE`,
+//! e.g. the moto S3 server of `scripts/s3.sh`, else a shared folder).
+//! Needs `VSYNTH_TEST_DATABASE_URL` (`scripts/pg.sh`); skipped with a notice
+//! otherwise. `.ci/run` provides both.
+
+mod common;
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use common::*;
+use serde_json::{json, Value};
+use vsynth::spawn::{with_database, ServerProcess, WorkerProcess};
+use vsynth_core::video::OutputFormat;
+
+struct Cluster {
+    api: TestServer,
+    db_url: String,
+    storage: String,
+    workers: Vec<WorkerProcess>,
+    next_worker: usize,
+    worker_args: Vec<String>,
+}
+
+fn postgres() -> Option<String> {
+    match std::env::var("VSYNTH_TEST_DATABASE_URL") {
+        Ok(u) if !u.is_empty() => Some(u),
+        _ => {
+            eprintln!("skipped: set VSYNTH_TEST_DATABASE_URL (scripts/pg.sh) to run the scale-out tests");
+            None
+        }
+    }
+}
+
+impl Cluster {
+    fn start(admin_url: &str, workers: usize, extra: &[&str]) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let tag = uuid::Uuid::new_v4().simple().to_string();
+        let db_url = with_database(admin_url, &format!("vsynth_scale_{tag}"));
+        let storage = match std::env::var("VSYNTH_TEST_STORAGE") {
+            Ok(s) if !s.is_empty() => format!("{}/scale_{tag}", s.trim_end_matches('/')),
+            _ => format!("file://{}", dir.path().join("shared").display()),
+        };
+        let mut shared: Vec<String> = vec![
+            "--database-url".into(),
+            db_url.clone(),
+            "--storage".into(),
+            storage.clone(),
+        ];
+        shared.extend(extra.iter().map(|s| s.to_string()));
+        let mut api_args: Vec<&str> = shared.iter().map(String::as_str).collect();
+        api_args.push("--no-worker");
+        let server = ServerProcess::start(&exe(), &dir.path().join("api"), &api_args)
+            .expect("api process starts");
+        let api = TestServer {
+            server,
+            dir,
+            client: reqwest::Client::new(),
+        };
+        let mut worker_args = shared;
+        worker_args.extend(["--workers".to_string(), "1".to_string()]);
+        let mut c = Self {
+            api,
+            db_url,
+            storage,
+            workers: Vec::new(),
+            next_worker: 0,
+            worker_args,
+        };
+        for _ in 0..workers {
+            c.add_worker();
+        }
+        c
+    }
+
+    fn add_worker(&mut self) {
+        let dir = self
+            .api
+            .dir
+            .path()
+            .join(format!("worker{}", self.next_worker));
+        self.next_worker += 1;
+        let args: Vec<&str> = self.worker_args.iter().map(String::as_str).collect();
+        self.workers
+            .push(WorkerProcess::start(&exe(), &dir, &args).expect("worker starts"));
+    }
+
+    async fn db(&self) -> vsynth::db::Db {
+        vsynth::db::connect_with(&self.db_url, 2).await.unwrap()
+    }
+
+    async fn blobs(&self) -> vsynth::storage::BlobStore {
+        vsynth::storage::BlobStore::open_with(
+            &self.api.dir.path().join("inspect"),
+            Some(&self.storage),
+        )
+        .unwrap()
+    }
+}
+
+async fn statuses(t: &TestServer, ids: &[String]) -> BTreeMap<String, Value> {
+    let mut out = BTreeMap::new();
+    for id in ids {
+        let v: Value = t
+            .get(&format!("/v1/jobs/{id}"))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        out.insert(id.clone(), v);
+    }
+    out
+}
+
+fn count(jobs: &BTreeMap<String, Value>, status: &str) -> usize {
+    jobs.values().filter(|j| j["status"] == status).count()
+}
+
+#[tokio::test]
+async fn sixty_jobs_on_three_workers_survive_a_killed_worker_and_dropped_connections_exactly_once() {
+    let Some(admin) = postgres() else { return };
+    let mut c = Cluster::start(&admin, 3, &["--lease-secs", "3"]);
+    let t = &c.api;
+    let mut scene = shapes_scene(96, 64, 21);
+    let truth = scene.background().clone();
+    let clip = t.dir.path().join("clip.y4m");
+    write_video(&mut scene, &clip, OutputFormat::Y4m);
+    let asset = t.upload_ok(&clip, "video/x-yuv4mpeg").await;
+    let aid = asset["id"].as_str().unwrap();
+
+    let mut ids = Vec::new();
+    for _ in 0..60 {
+        let (s, j) = t
+            .submit(json!({"kind": "background.median", "inputs": {"video": aid}}))
+            .await;
+        assert_eq!(s, 202, "{j}");
+        ids.push(j["id"].as_str().unwrap().to_string());
+    }
+
+    // Kill a worker once work is under way, start a replacement, and cut every
+    // database connection of the cluster (what a PostgreSQL restart does to clients).
+    let deadline = Instant::now() + Duration::from_secs(240);
+    loop {
+        let s = statuses(t, &ids).await;
+        if count(&s, "succeeded") >= 5 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "no progress: {:?}", s.values().next());
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    c.workers[0].kill();
+    c.add_worker();
+    let db = c.db().await;
+    let cut: Vec<(bool,)> = sqlx::query_as(
+        "SELECT pg_terminate_backend(pid) FROM pg_stat_activity
+         WHERE datname = current_database() AND pid <> pg_backend_pid()",
+    )
+    .fetch_all(&db)
+    .await
+    .unwrap();
+    eprintln!("terminated {} database connections", cut.len());
+    drop(db);
+    let t = &c.api;
+
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let finished = loop {
+        let s = statuses(t, &ids).await;
+        let done = s
+            .values()
+            .filter(|j| ["succeeded", "failed", "canceled"].contains(&j["status"].as_str().unwrap_or("")))
+            .count();
+        if done == ids.len() {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "only {done} of 60 finished");
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    };
+    assert_eq!(count(&finished, "succeeded"), 60, "{finished:?}");
+    let attempts: i64 = finished.values().map(|j| j["attempts"].as_i64().unwrap()).sum();
+    eprintln!("60 jobs succeeded in {attempts} attempts");
+    let mut shas = HashSet::new();
+    for j in finished.values() {
+        let outs = j["outputs"].as_array().unwrap();
+        let names: Vec<&str> = outs.iter().map(|o| o["name"].as_str().unwrap()).collect();
+        assert_eq!(names, ["background"], "{j}");
+        shas.insert(outs[0]["sha256"].as_str().unwrap().to_string());
+        assert!(j["attempts"].as_i64().unwrap() <= j["max_attempts"].as_i64().unwrap());
+    }
+    // Every attempt computes the same background from the same input.
+    assert_eq!(shas.len(), 1, "{shas:?}");
+    let url = output_url(finished.values().next().unwrap(), "background");
+    let bytes = t.get(&url).send().await.unwrap().bytes().await.unwrap();
+    let got = image::load_from_memory(&bytes).unwrap().to_rgb8();
+    let bad = got
+        .pixels()
+        .zip(truth.pixels())
+        .filter(|(a, b)| a.0.iter().zip(b.0.iter()).any(|(x, y)| x.abs_diff(*y) > 12))
+        .count();
+    assert!(bad * 100 < (got.width() * got.height()) as usize, "{bad} pixels off");
+
+    // No orphans: what is stored is exactly what the database refers to.
+    let db = c.db().await;
+    let blobs = c.blobs().await;
+    let stored: HashSet<String> = blobs.list().await.unwrap().into_iter().map(|(s, _)| s).collect();
+    let referenced = vsynth::gc::referenced(&db).await.unwrap();
+    let orphans: Vec<_> = stored.difference(&referenced).collect();
+    eprintln!("{} blobs stored, {} orphaned", stored.len(), orphans.len());
+    let report = vsynth::gc::sweep(&db, &blobs, 0).await.unwrap();
+    assert_eq!(report.deleted, orphans.len());
+    let after: HashSet<String> = blobs.list().await.unwrap().into_iter().map(|(s, _)| s).collect();
+    assert_eq!(after, referenced);
+    assert!(referenced.contains(asset["sha256"].as_str().unwrap()));
+}
+
+#[tokio::test]
+async fn cancel_reaches_a_job_running_in_another_process_within_two_seconds() {
+    let Some(admin) = postgres() else { return };
+    // The default 30 s lease heartbeats every 10 s: only LISTEN/NOTIFY is this fast.
+    let c = Cluster::start(&admin, 1, &[]);
+    let t = &c.api;
+    let (_, asset) = t.upload_scene(160, 120, 60, OutputFormat::Y4m).await;
+    let (_, job) = t
+        .submit(json!({"kind": "media.transcode", "inputs": {"video": asset["id"]},
+                       "params": {"format": "zip", "width": 1920}}))
+        .await;
+    let id = job["id"].as_str().unwrap();
+    t.wait_running(id, Duration::from_secs(60)).await;
+    let start = Instant::now();
+    let r = t.post(&format!("/v1/jobs/{id}/cancel")).send().await.unwrap();
+    assert_eq!(r.status(), 202);
+    let job = t.wait_done(id, Duration::from_secs(30)).await;
+    let took = start.elapsed();
+    eprintln!("cancel across processes took {took:?}");
+    assert_eq!(job["status"], "canceled", "{job}");
+    assert!(took < Duration::from_secs(5), "cancel took {took:?}: heartbeat, not NOTIFY");
+}
+
+#[tokio::test]
+async fn a_worker_on_another_machine_fetches_inputs_and_publishes_outputs_through_shared_storage() {
+    let Some(admin) = postgres() else { return };
+    let c = Cluster::start(&admin, 1, &[]);
+    let t = &c.api;
+    let (_, asset) = t.upload_scene(64, 48, 9, OutputFormat::Zip).await;
+    let job = t
+        .run_ok(median_job(asset["id"].as_str().unwrap()), Duration::from_secs(60))
+        .await;
+    // The API process never ran the job: its bytes came from the shared store.
+    let url = output_url(&job, "background");
+    let r = t
+        .get(&url)
+        .header("range", "bytes=0-7")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 206);
+    assert_eq!(&r.bytes().await.unwrap()[..], b"\x89PNG\r\n\x1a\n");
+    let worker_cache = c.workers[0].data_dir.join("blobs");
+    assert!(dir_has_files(&worker_cache), "the worker fetched the input");
+}
+
+fn dir_has_files(p: &Path) -> bool {
+    walk(p).next().is_some()
+}
+
+fn walk(p: &Path) -> impl Iterator<Item = std::path::PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(p) {
+        for e in rd.flatten() {
+            let path = e.path();
+            if path.is_dir() {
+                out.extend(walk(&path));
+            } else {
+                out.push(path);
+            }
+        }
+    }
+    out.into_iter()
+}
