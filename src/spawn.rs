@@ -153,6 +153,8 @@ impl Drop for ServerProcess {
 pub struct WorkerProcess {
     pub child: Child,
     pub data_dir: PathBuf,
+    /// The lease owner id it claims jobs under.
+    pub id: String,
 }
 
 impl WorkerProcess {
@@ -186,9 +188,15 @@ impl WorkerProcess {
                 "worker did not start: {first:?}"
             )));
         }
+        let id = first
+            .trim()
+            .trim_start_matches("vsynth worker ")
+            .trim_end_matches(" running")
+            .to_string();
         Ok(Self {
             child,
             data_dir: data_dir.to_path_buf(),
+            id,
         })
     }
 

@@ -125,7 +125,8 @@ async fn sixty_jobs_on_three_workers_survive_a_killed_worker_and_dropped_connect
     let Some(admin) = postgres() else { return };
     let mut c = Cluster::start(&admin, 3, &["--lease-secs", "3"]);
     let t = &c.api;
-    let mut scene = shapes_scene(96, 64, 21);
+    // Large enough that each job takes a while, so the kill lands mid-job.
+    let mut scene = shapes_scene(320, 240, 90);
     let truth = scene.background().clone();
     let clip = t.dir.path().join("clip.y4m");
     write_video(&mut scene, &clip, OutputFormat::Y4m);
@@ -143,18 +144,27 @@ async fn sixty_jobs_on_three_workers_survive_a_killed_worker_and_dropped_connect
 
     // Kill a worker once work is under way, start a replacement, and cut every
     // database connection of the cluster (what a PostgreSQL restart does to clients).
+    // The victim is killed while it holds a lease (mid-job), once others finished some.
+    let db = c.db().await;
+    let victim = c.workers[0].id.clone();
     let deadline = Instant::now() + Duration::from_secs(240);
     loop {
-        let s = statuses(t, &ids).await;
-        if count(&s, "succeeded") >= 5 {
+        let (done, held): (i64, i64) = sqlx::query_as(
+            "SELECT (SELECT COUNT(*) FROM jobs WHERE status = 'succeeded'),
+                    (SELECT COUNT(*) FROM jobs WHERE status = 'running' AND lease_owner = $1)",
+        )
+        .bind(&victim)
+        .fetch_one(&db)
+        .await
+        .unwrap();
+        if done >= 5 && held > 0 {
             break;
         }
-        assert!(Instant::now() < deadline, "no progress: {:?}", s.values().next());
-        tokio::time::sleep(Duration::from_millis(100)).await;
+        assert!(Instant::now() < deadline, "no progress ({done} done)");
+        tokio::time::sleep(Duration::from_millis(20)).await;
     }
     c.workers[0].kill();
     c.add_worker();
-    let db = c.db().await;
     let cut: Vec<(bool,)> = sqlx::query_as(
         "SELECT pg_terminate_backend(pid) FROM pg_stat_activity
          WHERE datname = current_database() AND pid <> pg_backend_pid()",
@@ -182,6 +192,7 @@ async fn sixty_jobs_on_three_workers_survive_a_killed_worker_and_dropped_connect
     assert_eq!(count(&finished, "succeeded"), 60, "{finished:?}");
     let attempts: i64 = finished.values().map(|j| j["attempts"].as_i64().unwrap()).sum();
     eprintln!("60 jobs succeeded in {attempts} attempts");
+    assert!(attempts > 60, "the killed worker's job was retried");
     let mut shas = HashSet::new();
     for j in finished.values() {
         let outs = j["outputs"].as_array().unwrap();

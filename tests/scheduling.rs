@@ -69,10 +69,12 @@ async fn a_tenant_with_one_job_is_served_before_another_tenants_backlog() {
             assert!(std::time::Instant::now() < deadline, "{v}");
         }
     };
+    eprintln!("lone created {} started {}", lone_job["created_at"], lone_job["started_at"]);
     let mut started_before = 0;
     for id in &backlog {
         let j = t.wait_done(id, Duration::from_secs(120)).await;
         assert_eq!(j["status"], "succeeded", "{j}");
+        eprintln!("busy {} started {} finished {}", id, j["started_at"], j["finished_at"]);
         if j["started_at"].as_str() < lone_job["started_at"].as_str() {
             started_before += 1;
         }

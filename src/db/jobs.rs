@@ -294,8 +294,9 @@ pub async fn list(
 }
 
 /// Claim the next queued job for `owner`, fairly across tenants: the tenant
-/// with the fewest running jobs goes first (so one with 500 queued jobs cannot
-/// starve one with 1), then the job's priority, then age. With
+/// with the fewest running jobs goes first, ties going to the tenant served
+/// longest ago (round robin, so one with 500 queued jobs cannot starve one
+/// with 1); within a tenant, higher priority first, then the oldest. With
 /// `tenant_limit > 0` a tenant never has more than that many jobs running.
 ///
 /// On PostgreSQL claims are serialised by a transaction-scoped advisory lock
@@ -316,12 +317,18 @@ pub async fn claim(
                 version = version + 1
          WHERE status = 'queued' AND id = (
              SELECT j.id FROM jobs j
+             JOIN tenants t ON t.id = j.tenant_id
              LEFT JOIN (SELECT tenant_id, COUNT(*) AS n FROM jobs WHERE status = 'running'
                         GROUP BY tenant_id) r ON r.tenant_id = j.tenant_id
              WHERE j.status = 'queued' AND ($4 <= 0 OR COALESCE(r.n, 0) < $4)
-             ORDER BY COALESCE(r.n, 0), j.priority DESC, j.id LIMIT 1{})
+             ORDER BY COALESCE(r.n, 0), COALESCE(t.last_claimed_at, 0), j.priority DESC, j.id
+             LIMIT 1{})
          RETURNING *",
-        if postgres { " FOR UPDATE OF j SKIP LOCKED" } else { "" }
+        if postgres {
+            " FOR UPDATE OF j SKIP LOCKED"
+        } else {
+            ""
+        }
     );
     let mut tx = db.begin().await?;
     if postgres {
@@ -329,13 +336,20 @@ pub async fn claim(
             .execute(&mut *tx)
             .await?;
     }
-    let row = sqlx::query_as(&sql)
+    let row: Option<JobRow> = sqlx::query_as(&sql)
         .bind(owner)
         .bind(now + lease_ms)
         .bind(now)
         .bind(tenant_limit)
         .fetch_optional(&mut *tx)
         .await?;
+    if let Some(job) = &row {
+        sqlx::query("UPDATE tenants SET last_claimed_at = $1 WHERE id = $2")
+            .bind(now)
+            .bind(&job.tenant_id)
+            .execute(&mut *tx)
+            .await?;
+    }
     tx.commit().await?;
     Ok(row)
 }
