@@ -12,14 +12,18 @@
 //! Both penalties depend on `k` only through `k == j`, `k < j` or `k > j` and
 //! per-`k` state, so the minimum over `k` splits into the `k == j` case plus
 //! two contiguous row scans of `Prev'[k] + C(S_j,S_k)` over a precomputed
-//! `S×S` matrix ([`super::scan::row_min`]). Rows are processed in parallel.
-//! Exact cost O(T·S²) vectorised; the pruned mode scans only the top-K
-//! predecessors by `Prev` plus `j±2`, O(T·S·K).
+//! `S×S` matrix. Rows are processed in parallel. The exact mode visits only
+//! the blocks of 16 predecessors whose lower bound `min Prev' + min C` can
+//! beat the best so far ([`super::scan::block_search`]: bounds compared eight
+//! at a time into a bit mask, a block tested as two AVX2 vectors without a
+//! horizontal reduction unless it improves); worst case O(T·S²). The pruned
+//! mode scans only the top-K predecessors by `Prev` plus `j±3` and similar
+//! frames, O(T·S·K), reading candidate rows contiguously.
 
 use rayon::prelude::*;
 
 use super::cost::CostMatrix;
-use super::scan::{min_sum, min_update, position_of_sum, row_min, row_min_with_jump};
+use super::scan::{block_search, min_update, row_min, row_min_with_jump, BlockSearch, BLOCK};
 use crate::SpritesError;
 use vsynth_core::Progress;
 
@@ -309,37 +313,13 @@ pub fn solve(
                         *a = true;
                     }
                 }
-                // Best candidate per active j, read from row j (C is symmetric).
+            }
+            if symmetric && jump.is_none() {
+                // Best over the candidates k for every j, reading the rows
+                // M[k][·] = M[·][k] contiguously (vectorised). A beam only
+                // needs its active states: chunks without one are skipped.
+                let chunk = if beam { BEAM_CHUNK } else { 256 };
                 let (cand, prev_up, prev_dn, active) = (&cand, &prev_up, &prev_dn, &active);
-                gbest
-                    .par_chunks_mut(1024)
-                    .zip(gk.par_chunks_mut(1024))
-                    .enumerate()
-                    .for_each(|(c, (gb, gkk))| {
-                        for (o, (b, bk)) in gb.iter_mut().zip(gkk.iter_mut()).enumerate() {
-                            let j = c * 1024 + o;
-                            *b = f32::INFINITY;
-                            if !active[j] {
-                                continue;
-                            }
-                            let row = sc.row(j);
-                            for &k in cand.iter() {
-                                let p = match k.cmp(&j) {
-                                    std::cmp::Ordering::Less => prev_up[k],
-                                    std::cmp::Ordering::Greater => prev_dn[k],
-                                    std::cmp::Ordering::Equal => continue,
-                                };
-                                let v = p + row[k];
-                                if v < *b {
-                                    *b = v;
-                                    *bk = k as u32;
-                                }
-                            }
-                        }
-                    });
-            } else if symmetric && jump.is_none() {
-                // best over candidates k for every j: rows M[k][·] are contiguous.
-                let chunk = 256;
                 gbest
                     .par_chunks_mut(chunk)
                     .zip(gk.par_chunks_mut(chunk))
@@ -348,6 +328,9 @@ pub fn solve(
                         let j0 = c * chunk;
                         gb.iter_mut().for_each(|v| *v = f32::INFINITY);
                         let j1 = j0 + gb.len();
+                        if beam && !active[j0..j1].iter().any(|&a| a) {
+                            return;
+                        }
                         for &k in cand.iter() {
                             let row = &sc.row(k)[j0..j1];
                             // j < k: a downward step from k (prev_dn); j > k: upward (prev_up).
@@ -437,46 +420,16 @@ pub fn solve(
                                     upd(&mut best, &mut bk, j + 1 + k, v);
                                 }
                                 evals += (be - bs + nb) as u64;
-                                let bm = &block_min[j * nb..(j + 1) * nb];
-                                // Lower bounds per block; the most promising block is
-                                // scanned first so `best` drops early.
-                                for b in 0..bj {
-                                    lbuf[b] = pmin_up[b] + bm[b];
-                                }
-                                lbuf[bj] = f32::INFINITY;
-                                for b in bj + 1..nb {
-                                    lbuf[b] = pmin_dn[b] + bm[b];
-                                }
-                                let mut scan_block = |b: usize, best: &mut f32, bk: &mut usize| {
-                                    let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(s));
-                                    let pr = if b < bj {
-                                        &prev_up[lo..hi]
-                                    } else {
-                                        &prev_dn[lo..hi]
-                                    };
-                                    let v = min_sum(pr, &mrow[lo..hi]);
-                                    evals += (hi - lo) as u64;
-                                    if v < *best {
-                                        let k = position_of_sum(pr, &mrow[lo..hi], v);
-                                        upd(best, bk, lo + k, v);
-                                    }
+                                let search = BlockSearch {
+                                    prev_up,
+                                    prev_dn,
+                                    row: mrow,
+                                    pmin_up,
+                                    pmin_dn,
+                                    row_block_min: &block_min[j * nb..(j + 1) * nb],
+                                    own_block: bj,
                                 };
-                                let (mut fb, mut fl) = (usize::MAX, f32::INFINITY);
-                                for (b, &l) in lbuf[..nb].iter().enumerate() {
-                                    if l < fl {
-                                        fl = l;
-                                        fb = b;
-                                    }
-                                }
-                                if fb != usize::MAX && fl < best {
-                                    scan_block(fb, &mut best, &mut bk);
-                                    lbuf[fb] = f32::INFINITY;
-                                }
-                                for (b, &l) in lbuf[..nb].iter().enumerate() {
-                                    if l < best {
-                                        scan_block(b, &mut best, &mut bk);
-                                    }
-                                }
+                                evals += block_search(&search, &mut lbuf, &mut best, &mut bk);
                             }
                         }
                         DpMode::Pruned { .. } => {
@@ -608,6 +561,8 @@ type RowChunk<'a> = (
 
 /// Chunks of 64 states per rayon task in a beam row.
 const BEAM_MIN_CHUNKS: usize = 16;
+/// States per chunk of the beam's candidate-row scan (chunks without an active state are skipped).
+const BEAM_CHUNK: usize = 64;
 
 /// Most similar source frames per source frame offered to the pruned mode.
 const KNN: usize = 4;
@@ -639,9 +594,6 @@ fn nearest_sources(sc: &CostMatrix) -> Vec<u32> {
     });
     out
 }
-
-/// Predecessor block size of the exact mode's lower-bound pruning.
-const BLOCK: usize = 16;
 
 /// `out[j * nb + b] = min over k in block b of M[j][k]`.
 fn block_minima(sc: &CostMatrix) -> (Vec<f32>, usize) {
@@ -755,6 +707,110 @@ mod tests {
                 }
                 path[d] = 0;
                 d += 1;
+            }
+        }
+    }
+
+    /// The recursion of [`solve`] in exact mode, written out naively: every
+    /// predecessor of every state, O(T·S²).
+    #[allow(clippy::needless_range_loop)]
+    fn naive_exact(mc: &CostMatrix, sc: &CostMatrix, params: &DpParams) -> (f64, Vec<usize>) {
+        let (t, s) = (mc.rows, mc.cols);
+        let mut prev: Vec<f32> = mc.row(0).to_vec();
+        let mut run = vec![1u32; s];
+        let mut dir = vec![0i8; s];
+        let mut link = vec![vec![0usize; s]; t];
+        for i in 1..t {
+            let mut next = vec![0f32; s];
+            let mut nrun = vec![0u32; s];
+            let mut ndir = vec![0i8; s];
+            for j in 0..s {
+                let mut best = prev[j] + sc.get(j, j) + params.repeat_weight * run[j] as f32;
+                let mut bk = j;
+                for k in 0..s {
+                    let p = match k.cmp(&j) {
+                        std::cmp::Ordering::Equal => continue,
+                        std::cmp::Ordering::Less if dir[k] < 0 => {
+                            prev[k] + params.fluctuation_weight
+                        }
+                        std::cmp::Ordering::Greater if dir[k] > 0 => {
+                            prev[k] + params.fluctuation_weight
+                        }
+                        _ => prev[k],
+                    };
+                    let v = p + sc.get(j, k);
+                    if v < best {
+                        best = v;
+                        bk = k;
+                    }
+                }
+                next[j] = best + mc.get(i, j);
+                link[i][j] = bk;
+                (nrun[j], ndir[j]) = if bk == j {
+                    (run[j] + 1, dir[j])
+                } else {
+                    (1, if bk < j { 1 } else { -1 })
+                };
+            }
+            (prev, run, dir) = (next, nrun, ndir);
+        }
+        let mut j = (0..s).min_by(|&a, &b| prev[a].total_cmp(&prev[b])).unwrap();
+        let total = prev[j] as f64;
+        let mut chosen = vec![j; t];
+        for i in (1..t).rev() {
+            j = link[i][j];
+            chosen[i - 1] = j;
+        }
+        (total, chosen)
+    }
+
+    #[test]
+    fn exact_block_search_matches_a_naive_dp_on_several_hundred_frames() {
+        // Sizes with a partial last block; a symmetric pose cost and an
+        // asymmetric pseudo-random one (bounds are per row, not per pair).
+        let mut h = 0x1234_5678u32;
+        let mut rnd = move || {
+            h ^= h << 13;
+            h ^= h >> 17;
+            h ^= h << 5;
+            (h >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for (s, t) in [(300usize, 40usize), (133, 25)] {
+            let src: Vec<f32> = (0..s)
+                .map(|j| (j as f32 * 0.05).sin() * 4.0 + 0.3 * rnd())
+                .collect();
+            let tgt: Vec<f32> = (0..t).map(|i| (i as f32 * 0.13).cos() * 4.0).collect();
+            let (mc, sym) = problem(&src, &tgt);
+            let asym = CostMatrix {
+                rows: s,
+                cols: s,
+                data: (0..s * s).map(|_| 2.0 * rnd()).collect(),
+            };
+            for sc in [&sym, &asym] {
+                let p = DpProblem {
+                    match_cost: &mc,
+                    source_cost: sc,
+                    locks: &[],
+                    rules: None,
+                };
+                for params in [
+                    DpParams::default(),
+                    DpParams {
+                        repeat_weight: 0.0,
+                        fluctuation_weight: 0.0,
+                        mode: DpMode::Exact,
+                    },
+                ] {
+                    let r = solve(&p, &params, &NoProgress).unwrap();
+                    let (total, chosen) = naive_exact(&mc, sc, &params);
+                    assert!(
+                        (r.total_cost - total).abs() <= 1e-4 * total.abs().max(1.0),
+                        "S={s}: dp {} vs naive {total}",
+                        r.total_cost
+                    );
+                    assert_eq!(r.chosen, chosen, "S={s}");
+                    assert!(r.work_fraction < 1.0);
+                }
             }
         }
     }

@@ -150,6 +150,215 @@ pub fn row_min_with_jump(
     (b, a)
 }
 
+/// Predecessor block size of the exact mode's lower-bound pruning.
+pub const BLOCK: usize = 16;
+
+/// One target state's exact search over the predecessor blocks outside its
+/// own block (see [`block_search`]).
+pub struct BlockSearch<'a> {
+    /// `Prev'` for upward steps (`k < j`) and downward steps (`k > j`), length S.
+    pub prev_up: &'a [f32],
+    pub prev_dn: &'a [f32],
+    /// `C(S_j, S_·)`, length S.
+    pub row: &'a [f32],
+    /// Per block: `min Prev'` (up and down) and `min C(S_j, ·)`, length `S / BLOCK` rounded up.
+    pub pmin_up: &'a [f32],
+    pub pmin_dn: &'a [f32],
+    pub row_block_min: &'a [f32],
+    /// The block holding `j` (already scanned by the caller).
+    pub own_block: usize,
+}
+
+/// Exact `min_k (Prev'[k] + C(S_j, S_k))` over every block but `own_block`,
+/// improving `(best, bk)` in place: a block is scanned only if its lower bound
+/// `min Prev' + min C` beats the best so far, the most promising block first.
+/// `lbuf` is scratch of at least the block count. Returns the number of
+/// `(j, k)` pairs evaluated (block bounds excluded).
+///
+/// Ties keep the earlier candidate in scan order (the best-bound block, then
+/// ascending `k`), the same for every implementation.
+#[inline]
+pub fn block_search(a: &BlockSearch<'_>, lbuf: &mut [f32], best: &mut f32, bk: &mut usize) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { block_search_avx2(a, lbuf, best, bk) };
+        }
+    }
+    block_search_generic(a, lbuf, best, bk)
+}
+
+/// Fill `lbuf[..nb]` with the per-block lower bounds (`inf` for the own block).
+#[inline(always)]
+fn block_bounds(a: &BlockSearch<'_>, lbuf: &mut [f32]) -> usize {
+    let nb = a.row_block_min.len();
+    let bj = a.own_block.min(nb);
+    let lbuf = &mut lbuf[..nb];
+    for ((l, p), m) in lbuf[..bj]
+        .iter_mut()
+        .zip(&a.pmin_up[..bj])
+        .zip(&a.row_block_min[..bj])
+    {
+        *l = p + m;
+    }
+    if bj < nb {
+        lbuf[bj] = f32::INFINITY;
+        for ((l, p), m) in lbuf[bj + 1..]
+            .iter_mut()
+            .zip(&a.pmin_dn[bj + 1..nb])
+            .zip(&a.row_block_min[bj + 1..nb])
+        {
+            *l = p + m;
+        }
+    }
+    nb
+}
+
+/// The predecessors of block `b`: `(first k, Prev' slice, C slice)`.
+#[inline(always)]
+fn block_slices<'a>(a: &BlockSearch<'a>, b: usize) -> (usize, &'a [f32], &'a [f32]) {
+    let s = a.row.len();
+    let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(s));
+    let pr = if b < a.own_block {
+        &a.prev_up[lo..hi]
+    } else {
+        &a.prev_dn[lo..hi]
+    };
+    (lo, pr, &a.row[lo..hi])
+}
+
+#[inline(always)]
+fn block_search_generic(
+    a: &BlockSearch<'_>,
+    lbuf: &mut [f32],
+    best: &mut f32,
+    bk: &mut usize,
+) -> u64 {
+    let nb = block_bounds(a, lbuf);
+    let mut evals = 0u64;
+    let mut scan = |b: usize, best: &mut f32, bk: &mut usize| {
+        let (lo, pr, r) = block_slices(a, b);
+        let v = min_sum(pr, r);
+        evals += pr.len() as u64;
+        if v < *best {
+            *best = v;
+            *bk = lo + position_of_sum(pr, r, v);
+        }
+    };
+    let (mut fb, mut fl) = (usize::MAX, f32::INFINITY);
+    for (b, &l) in lbuf[..nb].iter().enumerate() {
+        if l < fl {
+            fl = l;
+            fb = b;
+        }
+    }
+    if fb != usize::MAX && fl < *best {
+        scan(fb, best, bk);
+        lbuf[fb] = f32::INFINITY;
+    }
+    for (b, &l) in lbuf[..nb].iter().enumerate() {
+        if l < *best {
+            scan(b, best, bk);
+        }
+    }
+    evals
+}
+
+/// AVX2 [`block_search`]: the bounds are compared eight at a time into a bit
+/// mask and only the set bits are visited; a full block is two vectors whose
+/// minimum is reduced horizontally only when some lane beats `best`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn block_search_avx2(
+    a: &BlockSearch<'_>,
+    lbuf: &mut [f32],
+    best: &mut f32,
+    bk: &mut usize,
+) -> u64 {
+    use std::arch::x86_64::*;
+    const _: () = assert!(BLOCK == 16);
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn hmin(x: __m256) -> f32 {
+        let m = _mm_min_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps::<1>(x));
+        let m = _mm_min_ps(m, _mm_movehl_ps(m, m));
+        let m = _mm_min_ss(m, _mm_shuffle_ps::<0b01>(m, m));
+        _mm_cvtss_f32(m)
+    }
+    let nb = block_bounds(a, lbuf);
+    let lbuf = &mut lbuf[..nb];
+    let mut evals = 0u64;
+    let mut scan = |b: usize, best: &mut f32, bk: &mut usize| {
+        let (lo, pr, r) = block_slices(a, b);
+        evals += pr.len() as u64;
+        if pr.len() == BLOCK {
+            let (pp, rp) = (pr.as_ptr(), r.as_ptr());
+            let v0 = _mm256_add_ps(_mm256_loadu_ps(pp), _mm256_loadu_ps(rp));
+            let v1 = _mm256_add_ps(_mm256_loadu_ps(pp.add(8)), _mm256_loadu_ps(rp.add(8)));
+            let m = _mm256_min_ps(v0, v1);
+            if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(m, _mm256_set1_ps(*best))) != 0 {
+                let v = hmin(m);
+                let vv = _mm256_set1_ps(v);
+                let e0 = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(v0, vv)) as u32;
+                let e1 = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(v1, vv)) as u32;
+                *best = v;
+                *bk = lo + (e0 | (e1 << 8)).trailing_zeros() as usize;
+            }
+        } else {
+            let v = min_sum(pr, r);
+            if v < *best {
+                *best = v;
+                *bk = lo + position_of_sum(pr, r, v);
+            }
+        }
+    };
+    // The most promising block first, so `best` drops early.
+    let lp = lbuf.as_ptr();
+    let full = nb / 8 * 8;
+    let mut acc = _mm256_set1_ps(f32::INFINITY);
+    let mut i = 0;
+    while i < full {
+        acc = _mm256_min_ps(acc, _mm256_loadu_ps(lp.add(i)));
+        i += 8;
+    }
+    let mut fl = hmin(acc);
+    for &l in &lbuf[full..] {
+        fl = if l < fl { l } else { fl };
+    }
+    if fl < *best {
+        if let Some(fb) = lbuf.iter().position(|&l| l == fl) {
+            scan(fb, best, bk);
+            lbuf[fb] = f32::INFINITY;
+        }
+    }
+    let lp = lbuf.as_ptr();
+    let mut base = 0;
+    while base < nb {
+        let mut m = if base + 8 <= nb {
+            _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(
+                _mm256_loadu_ps(lp.add(base)),
+                _mm256_set1_ps(*best),
+            )) as u32
+        } else {
+            let mut m = 0u32;
+            for (o, &l) in lbuf[base..].iter().enumerate() {
+                m |= ((l < *best) as u32) << o;
+            }
+            m
+        };
+        while m != 0 {
+            let b = base + m.trailing_zeros() as usize;
+            m &= m - 1;
+            if *lp.add(b) < *best {
+                scan(b, best, bk);
+            }
+        }
+        base += 8;
+    }
+    evals
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -171,5 +380,60 @@ mod tests {
         assert_eq!((g, gi), (vec![2.0, 1.0, 2.0], vec![7, 0, 7]));
         let (jb, ja) = row_min_with_jump(&[0.0, 0.0, 0.0], &[0.0, 0.0, 0.0], 10, 10, 0.0, 1.0);
         assert_eq!((jb, ja), (0.0, 0));
+    }
+
+    #[test]
+    fn block_search_finds_the_exact_minimum_outside_the_own_block_in_every_build() {
+        let mut h = 0x9E37_79B9u32;
+        let mut rnd = move || {
+            h ^= h << 13;
+            h ^= h >> 17;
+            h ^= h << 5;
+            (h >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for s in [16usize, 100, 257, 600] {
+            let nb = s.div_ceil(BLOCK);
+            let prev_up: Vec<f32> = (0..s).map(|_| 3.0 * rnd()).collect();
+            let mut prev_dn: Vec<f32> = prev_up.iter().map(|p| p + 0.5 * rnd()).collect();
+            prev_dn[s / 3] = f32::INFINITY;
+            let row: Vec<f32> = (0..s).map(|_| 2.0 * rnd()).collect();
+            let bmin = |v: &[f32], b: usize| {
+                v[b * BLOCK..((b + 1) * BLOCK).min(s)]
+                    .iter()
+                    .copied()
+                    .fold(f32::INFINITY, f32::min)
+            };
+            let pmin_up: Vec<f32> = (0..nb).map(|b| bmin(&prev_up, b)).collect();
+            let pmin_dn: Vec<f32> = (0..nb).map(|b| bmin(&prev_dn, b)).collect();
+            let row_block_min: Vec<f32> = (0..nb).map(|b| bmin(&row, b)).collect();
+            for j in [0, s / 2, s - 1] {
+                let a = BlockSearch {
+                    prev_up: &prev_up,
+                    prev_dn: &prev_dn,
+                    row: &row,
+                    pmin_up: &pmin_up,
+                    pmin_dn: &pmin_dn,
+                    row_block_min: &row_block_min,
+                    own_block: j / BLOCK,
+                };
+                let (lo, hi) = (j / BLOCK * BLOCK, ((j / BLOCK + 1) * BLOCK).min(s));
+                let mut want = (f32::INFINITY, usize::MAX);
+                for k in (0..s).filter(|k| !(lo..hi).contains(k)) {
+                    let v = if k < j { prev_up[k] } else { prev_dn[k] } + row[k];
+                    if v < want.0 {
+                        want = (v, k);
+                    }
+                }
+                for start in [f32::INFINITY, want.0 + 0.01] {
+                    let mut lbuf = vec![0.0; nb];
+                    let (mut b1, mut k1) = (start, usize::MAX);
+                    let (mut b2, mut k2) = (start, usize::MAX);
+                    let e1 = block_search(&a, &mut lbuf, &mut b1, &mut k1);
+                    let e2 = block_search_generic(&a, &mut lbuf, &mut b2, &mut k2);
+                    assert_eq!((b1, k1), want, "s {s} j {j}");
+                    assert_eq!((b1, k1, e1), (b2, k2, e2), "s {s} j {j}");
+                }
+            }
+        }
     }
 }
