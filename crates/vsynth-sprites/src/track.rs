@@ -4,7 +4,13 @@
 //! each next frame with the pyramidal Lucas–Kanade tracker of
 //! [`vsynth_core::track`]. A track that fails (forward–backward error,
 //! residual, texture) is *lost*: the joint is re-acquired by tracking from the
-//! last good frame's image, and user corrections restart it. Frames the user
+//! last good frame's image, and user corrections restart it. Chained
+//! frame-to-frame tracking drifts (each frame's template is cut where the
+//! last estimate was), so every result is re-aligned to the joint's *key
+//! template* (first frame or latest correction) with a robust, Tukey-weighted
+//! Lucas–Kanade step, kept when most of the window matches the key and the
+//! shift is small (the drift-corrected template update of Matthews, Ishikawa
+//! and Baker, 2004). Frames the user
 //! marks as occluded, and lost frames, are filled by linear interpolation
 //! between the good frames before and after (held at the ends). Each joint
 //! gets a confidence: tracked ≈ 1 (lowered by the forward–backward error),
@@ -54,6 +60,16 @@ pub struct TrackParams {
     /// A tracked joint farther from its parent than this factor times the
     /// first-frame limb length (+2 px) is treated as a failed track.
     pub max_limb_stretch: f32,
+    /// Re-align every frame-to-frame result to the joint's key template (its
+    /// first frame or latest user correction) with a robust Lucas–Kanade step
+    /// (the drift-corrected template update of Matthews et al. 2004).
+    pub drift_correction: bool,
+    /// A drift correction that moves the point farther than this (pixels) is
+    /// distrusted and the frame-to-frame result kept.
+    pub max_drift_correction: f32,
+    /// Least fraction of the window that must match the key template
+    /// (intensity residual < 0.03) for a drift correction to be trusted.
+    pub min_key_support: f32,
 }
 
 impl Default for TrackParams {
@@ -72,6 +88,9 @@ impl Default for TrackParams {
             max_frames: None,
             predict_velocity: true,
             max_limb_stretch: 1.25,
+            drift_correction: true,
+            max_drift_correction: 2.0,
+            min_key_support: 0.5,
         }
     }
 }
@@ -226,6 +245,12 @@ pub fn track(
     let mut anchor: Vec<(Arc<LkPyramid>, usize, [f32; 2])> = (0..nj)
         .map(|j| (pyr0.clone(), 0, first[j].unwrap_or([0.0, 0.0])))
         .collect();
+    // Per joint: the key template (frame where the user placed it, and where) that
+    // every frame-to-frame result is re-aligned to, so the template drift of
+    // chained frame-to-frame tracking does not accumulate.
+    let mut key: Vec<(Arc<LkPyramid>, [f32; 2])> = (0..nj)
+        .map(|j| (pyr0.clone(), first[j].unwrap_or([0.0, 0.0])))
+        .collect();
     let mut velocity = vec![[0.0f32; 2]; nj];
     let order = parent_first_order(topology);
     let lk_wide = LkParams {
@@ -308,7 +333,20 @@ pub fn track(
             });
             match best {
                 Some(r) => {
-                    pos[f][j] = Some(r.position);
+                    // Drift correction: re-align to the key template; trusted only
+                    // when most of the window still matches it and the shift is small.
+                    let corrected = if params.drift_correction {
+                        let (kpyr, kp) = (&key[j].0, key[j].1);
+                        let radius = params.lk.window_radius as isize;
+                        align_to_key(kpyr, kp, &pyr, r.position, radius).filter(|(q, support)| {
+                            *support >= params.min_key_support
+                                && (q[0] - r.position[0]).powi(2) + (q[1] - r.position[1]).powi(2)
+                                    <= params.max_drift_correction.powi(2)
+                        })
+                    } else {
+                        None
+                    };
+                    pos[f][j] = Some(corrected.map_or(r.position, |(q, _)| q));
                     conf[f][j] =
                         (1.0 - r.fb_error / params.lk.max_fb_error.max(1e-6) * 0.5).clamp(0.5, 1.0);
                     src[f][j] = JointSource::Tracked;
@@ -317,6 +355,7 @@ pub fn track(
             }
         }
         for &(j, p) in &corrections[f] {
+            key[j] = (pyr.clone(), p);
             pos[f][j] = Some(p);
             conf[f][j] = 1.0;
             src[f][j] = JointSource::Corrected;
@@ -380,6 +419,94 @@ pub fn track(
         failures,
     })
 }
+
+/// Robust Lucas–Kanade alignment at full resolution of the `(2r+1)²` window
+/// around `kp` in `key` to `img`, starting at `start` (inverse compositional,
+/// Tukey weights on the intensity residual with a MAD scale, so pixels of
+/// another part that moved differently over the window, e.g. an overlapping
+/// child marker, stop pulling the point). Returns the aligned position and
+/// the fraction of window pixels that match the template there (residual
+/// below [`KEY_MATCH_RESIDUAL`]); None when the system is singular or the
+/// point leaves the image.
+fn align_to_key(
+    key: &LkPyramid,
+    kp: [f32; 2],
+    img: &LkPyramid,
+    start: [f32; 2],
+    r: isize,
+) -> Option<([f32; 2], f32)> {
+    let (kimg, kgx, kgy) = (&key.images[0], &key.grad_x[0], &key.grad_y[0]);
+    let iimg = &img.images[0];
+    let (w, h) = (iimg.width as f32, iimg.height as f32);
+    let n = ((2 * r + 1) * (2 * r + 1)) as usize;
+    let mut offs = Vec::with_capacity(n);
+    let mut tmpl = Vec::with_capacity(n);
+    let mut grad = Vec::with_capacity(n);
+    for dy in -r..=r {
+        for dx in -r..=r {
+            let (x, y) = (kp[0] + dx as f32, kp[1] + dy as f32);
+            offs.push([dx as f32, dy as f32]);
+            tmpl.push(kimg.sample(x, y));
+            grad.push([kgx.sample(x, y), kgy.sample(x, y)]);
+        }
+    }
+    let mut q = start;
+    let mut err = vec![0.0f32; n];
+    let mut mag = vec![0.0f32; n];
+    let inside = |q: [f32; 2]| q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= w - 1.0 && q[1] <= h - 1.0;
+    let residuals = |q: [f32; 2], err: &mut [f32], mag: &mut [f32]| {
+        for i in 0..n {
+            err[i] = iimg.sample(q[0] + offs[i][0], q[1] + offs[i][1]) - tmpl[i];
+            mag[i] = err[i].abs();
+        }
+    };
+    for _ in 0..20 {
+        if !inside(q) {
+            return None;
+        }
+        residuals(q, &mut err, &mut mag);
+        let mid = n / 2;
+        mag.select_nth_unstable_by(mid, f32::total_cmp);
+        // Tukey's biweight with c = 4.685 σ, σ from the median absolute residual.
+        let c = 4.685 * (1.4826 * mag[mid]).max(0.01);
+        let (mut hxx, mut hxy, mut hyy, mut bx, mut by) = (0.0f32, 0.0, 0.0, 0.0, 0.0);
+        for i in 0..n {
+            let u = err[i] / c;
+            if u.abs() >= 1.0 {
+                continue;
+            }
+            let wt = (1.0 - u * u).powi(2);
+            let [gx, gy] = grad[i];
+            hxx += wt * gx * gx;
+            hxy += wt * gx * gy;
+            hyy += wt * gy * gy;
+            bx += wt * gx * err[i];
+            by += wt * gy * err[i];
+        }
+        let det = hxx * hyy - hxy * hxy;
+        if !(det.is_finite() && det > 1e-9) {
+            return None;
+        }
+        let ex = (hyy * bx - hxy * by) / det;
+        let ey = (hxx * by - hxy * bx) / det;
+        if !(ex.is_finite() && ey.is_finite()) {
+            return None;
+        }
+        q = [q[0] - ex, q[1] - ey];
+        if ex * ex + ey * ey < 1e-4 {
+            break;
+        }
+    }
+    if !inside(q) {
+        return None;
+    }
+    residuals(q, &mut err, &mut mag);
+    let support = mag.iter().filter(|&&e| e < KEY_MATCH_RESIDUAL).count();
+    Some((q, support as f32 / n as f32))
+}
+
+/// Intensity residual (0..1) under which a key-template pixel matches.
+const KEY_MATCH_RESIDUAL: f32 = 0.03;
 
 /// Joint indices with every parent before its children (iterative).
 fn parent_first_order(topology: &Topology) -> Vec<usize> {
@@ -528,6 +655,29 @@ mod tests {
             .frames
             .iter()
             .all(|f| f.confidence.as_ref().is_some_and(|c| c.len() == 21)));
+    }
+
+    #[test]
+    fn key_template_drift_correction_keeps_overlapped_wrists_on_track() {
+        // YMCA rotates the forearms fast; each wrist marker is half covered by
+        // its hand's marker, so chained frame-to-frame tracking drifts and loses it.
+        let (frames, poses) = puppet::clip(puppet::Motion::Ymca, 60, 320, 240, 25.0);
+        let truth: Vec<Vec<[f32; 2]>> = poses.iter().map(|p| p.to_vec()).collect();
+        let mut src = MemorySource::new(frames, 25.0).unwrap();
+        let init = SkeletonFrame::from_points(&truth[0]);
+        let mut run = |drift_correction: bool| {
+            let params = TrackParams {
+                drift_correction,
+                ..TrackParams::default()
+            };
+            let r = track(&mut src, &human21(), &init, &params, &NoProgress).unwrap();
+            (mean_end_point_error(&r.sequence, &truth), r.failures)
+        };
+        let (off, fail_off) = run(false);
+        let (on, fail_on) = run(true);
+        println!("YMCA 60 frames EPE {off:.3} px ({fail_off} failures) -> {on:.3} px ({fail_on})");
+        assert!(on < 0.75 * off && on < 0.7, "EPE {off} -> {on}");
+        assert!(fail_on < fail_off);
     }
 
     #[test]
