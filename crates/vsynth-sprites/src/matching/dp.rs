@@ -363,6 +363,8 @@ pub fn solve(
             let body = |(c, (((nv, nr), nd), lk)): RowChunk<'_>| {
                 let mut evals = 0u64;
                 let mut lbuf = vec![f32::INFINITY; nb];
+                // The best predecessor of the previous state (a hint for the next).
+                let mut hint = usize::MAX;
                 for o in 0..nv.len() {
                     let j = c * chunk + o;
                     let w = cost_i[j];
@@ -428,6 +430,11 @@ pub fn solve(
                                     pmin_dn,
                                     row_block_min: &block_min[j * nb..(j + 1) * nb],
                                     own_block: bj,
+                                    hint: if hint == usize::MAX {
+                                        hint
+                                    } else {
+                                        hint / BLOCK
+                                    },
                                 };
                                 evals += block_search(&search, &mut lbuf, &mut best, &mut bk);
                             }
@@ -468,6 +475,7 @@ pub fn solve(
                     }
                     nv[o] = best + w;
                     lk[o] = bk as u32;
+                    hint = bk;
                     if bk == j {
                         nr[o] = run[j].saturating_add(1);
                         nd[o] = dir[j];

@@ -167,16 +167,19 @@ pub struct BlockSearch<'a> {
     pub row_block_min: &'a [f32],
     /// The block holding `j` (already scanned by the caller).
     pub own_block: usize,
+    /// A block to scan first (e.g. the one holding the best predecessor of
+    /// `j − 1`, usually near `j`'s); `usize::MAX` for none.
+    pub hint: usize,
 }
 
 /// Exact `min_k (Prev'[k] + C(S_j, S_k))` over every block but `own_block`,
 /// improving `(best, bk)` in place: a block is scanned only if its lower bound
-/// `min Prev' + min C` beats the best so far, the most promising block first.
+/// `min Prev' + min C` beats the best so far: the hinted block first, then the
+/// one with the lowest bound, then the rest in order.
 /// `lbuf` is scratch of at least the block count. Returns the number of
 /// `(j, k)` pairs evaluated (block bounds excluded).
 ///
-/// Ties keep the earlier candidate in scan order (the best-bound block, then
-/// ascending `k`), the same for every implementation.
+/// Ties keep the earlier candidate in scan order, the same for every implementation.
 #[inline]
 pub fn block_search(a: &BlockSearch<'_>, lbuf: &mut [f32], best: &mut f32, bk: &mut usize) -> u64 {
     #[cfg(target_arch = "x86_64")]
@@ -246,6 +249,10 @@ fn block_search_generic(
             *bk = lo + position_of_sum(pr, r, v);
         }
     };
+    if a.hint < nb && lbuf[a.hint] < *best {
+        scan(a.hint, best, bk);
+        lbuf[a.hint] = f32::INFINITY;
+    }
     let (mut fb, mut fl) = (usize::MAX, f32::INFINITY);
     for (b, &l) in lbuf[..nb].iter().enumerate() {
         if l < fl {
@@ -288,12 +295,15 @@ unsafe fn block_search_avx2(
     }
     let nb = block_bounds(a, lbuf);
     let lbuf = &mut lbuf[..nb];
+    let s = a.row.len();
     let mut evals = 0u64;
+    let (up, dn, row) = (a.prev_up.as_ptr(), a.prev_dn.as_ptr(), a.row.as_ptr());
     let mut scan = |b: usize, best: &mut f32, bk: &mut usize| {
-        let (lo, pr, r) = block_slices(a, b);
-        evals += pr.len() as u64;
-        if pr.len() == BLOCK {
-            let (pp, rp) = (pr.as_ptr(), r.as_ptr());
+        let lo = b * BLOCK;
+        if lo + BLOCK <= s {
+            evals += BLOCK as u64;
+            let pp = if b < a.own_block { up } else { dn }.add(lo);
+            let rp = row.add(lo);
             let v0 = _mm256_add_ps(_mm256_loadu_ps(pp), _mm256_loadu_ps(rp));
             let v1 = _mm256_add_ps(_mm256_loadu_ps(pp.add(8)), _mm256_loadu_ps(rp.add(8)));
             let m = _mm256_min_ps(v0, v1);
@@ -306,6 +316,8 @@ unsafe fn block_search_avx2(
                 *bk = lo + (e0 | (e1 << 8)).trailing_zeros() as usize;
             }
         } else {
+            let (lo, pr, r) = block_slices(a, b);
+            evals += pr.len() as u64;
             let v = min_sum(pr, r);
             if v < *best {
                 *best = v;
@@ -313,7 +325,11 @@ unsafe fn block_search_avx2(
             }
         }
     };
-    // The most promising block first, so `best` drops early.
+    if a.hint < nb && lbuf[a.hint] < *best {
+        scan(a.hint, best, bk);
+        lbuf[a.hint] = f32::INFINITY;
+    }
+    // Then the most promising block, so `best` drops early.
     let lp = lbuf.as_ptr();
     let full = nb / 8 * 8;
     let mut acc = _mm256_set1_ps(f32::INFINITY);
@@ -327,10 +343,22 @@ unsafe fn block_search_avx2(
         fl = if l < fl { l } else { fl };
     }
     if fl < *best {
-        if let Some(fb) = lbuf.iter().position(|&l| l == fl) {
-            scan(fb, best, bk);
-            lbuf[fb] = f32::INFINITY;
+        let fv = _mm256_set1_ps(fl);
+        let mut fb = usize::MAX;
+        let mut i = 0;
+        while i < full {
+            let e = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(_mm256_loadu_ps(lp.add(i)), fv));
+            if e != 0 {
+                fb = i + e.trailing_zeros() as usize;
+                break;
+            }
+            i += 8;
         }
+        if fb == usize::MAX {
+            fb = full + lbuf[full..].iter().position(|&l| l == fl).unwrap_or(0);
+        }
+        scan(fb, best, bk);
+        lbuf[fb] = f32::INFINITY;
     }
     let lp = lbuf.as_ptr();
     let mut base = 0;
@@ -415,6 +443,7 @@ mod tests {
                     pmin_dn: &pmin_dn,
                     row_block_min: &row_block_min,
                     own_block: j / BLOCK,
+                    hint: [usize::MAX, 0, nb - 1, nb][j % 4],
                 };
                 let (lo, hi) = (j / BLOCK * BLOCK, ((j / BLOCK + 1) * BLOCK).min(s));
                 let mut want = (f32::INFINITY, usize::MAX);
