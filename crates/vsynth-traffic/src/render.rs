@@ -6,15 +6,26 @@
 //! with the mask; finally occluder pixels are restored from the occlusion map.
 //! Only the regions touched by vehicles are recomputed per frame, so memory is
 //! bounded by one frame buffer and the per-vehicle sprites of that frame.
+//!
+//! Reconstructions are cached per vehicle and integer model frame together with the
+//! soft mask of their polygon (interpolating two masks equals rasterising the
+//! interpolated polygon to well within a level: the vertices move a fraction of a
+//! sprite pixel between frames). A sprite is resampled to its window separably with
+//! the Catmull–Rom kernel (along x once per sprite row, along y while compositing
+//! each image row, all rows in parallel, vehicles in depth order per row); bilinear
+//! interpolation blurred the large, near vehicles by up to half a pixel.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vsynth_core::geometry::{polygon_area, polygon_bounds, Point};
 use vsynth_core::{Frame, Progress};
 
+use crate::annotation::Rect;
 use crate::extract::WindowMap;
+use crate::extract::SHADOW_MAX;
 use crate::follow::{AgentState, FollowParams, Simulation};
-use crate::model::{split_vector, Appearance};
+use crate::masks::soft_mask;
+use crate::model::VehicleModel;
 use crate::scenario::{Rng, Scenario};
 use crate::scene::Scene;
 use crate::truth::{FrameTruth, ObjectTruth};
@@ -56,8 +67,8 @@ pub struct SynthSummary {
 /// Pixel rectangle `[x0, y0, x1, y1)` clipped to the image.
 type PixRect = [usize; 4];
 
-fn window_pixels(app: &Appearance, w: usize, h: usize) -> Option<PixRect> {
-    let r = app.window;
+fn window_pixels(window: &Rect, w: usize, h: usize) -> Option<PixRect> {
+    let r = window;
     let x0 = (r.x0 + 0.5).floor().max(0.0) as usize;
     let y0 = (r.y0 + 0.5).floor().max(0.0) as usize;
     let x1 = ((r.x1 + 0.5).ceil().max(0.0) as usize).min(w);
@@ -65,78 +76,304 @@ fn window_pixels(app: &Appearance, w: usize, h: usize) -> Option<PixRect> {
     (x1 > x0 && y1 > y0).then_some([x0, y0, x1, y1])
 }
 
-/// Composite one vehicle into the float frame buffer and label its mask pixels
-/// (rows in parallel; bilinear weights precomputed per column and row).
-fn paste(
-    buf: &mut [f32],
-    label: &mut [u32],
-    w: usize,
-    app: &Appearance,
-    rect: PixRect,
-    id: u32,
-    fl: &[bool],
-) {
-    let (sw, sh) = (app.mask.width, app.mask.height);
-    let map = WindowMap {
-        window: app.window,
-        w: sw,
-        h: sh,
-    };
-    let axis = |n: usize, s: f64| -> Option<(usize, usize, f32)> {
-        if s < -0.5 || s > n as f64 - 0.5 {
-            return None;
-        }
-        let c = s.clamp(0.0, (n - 1) as f64);
-        let i0 = c.floor() as usize;
-        Some((i0, (i0 + 1).min(n - 1), (c - i0 as f64) as f32))
-    };
-    let cols: Vec<Option<(usize, usize, f32)>> = (rect[0]..rect[2])
-        .map(|x| axis(sw, map.to_sprite(x as f64, 0.0).0))
-        .collect();
-    let planes = [
-        &app.sprite[0].data,
-        &app.sprite[1].data,
-        &app.sprite[2].data,
-        &app.shadow[0].data,
-        &app.shadow[1].data,
-        &app.shadow[2].data,
-    ];
-    let mask = &app.mask.data;
-    buf.par_chunks_mut(3 * w)
-        .zip(label.par_chunks_mut(w))
-        .enumerate()
-        .skip(rect[1])
-        .take(rect[3] - rect[1])
-        .for_each(|(y, (brow, lrow))| {
-            let Some((j0, j1, fy)) = axis(sh, map.to_sprite(0.0, y as f64).1) else {
-                return;
-            };
-            let (r0, r1) = (j0 * sw, j1 * sw);
-            for (ci, col) in cols.iter().enumerate() {
-                let Some((i0, i1, fx)) = *col else { continue };
-                let x = rect[0] + ci;
-                if !fl[y * w + x] {
+/// Catmull–Rom kernel (support ±2).
+#[inline]
+fn catmull_rom(x: f64) -> f64 {
+    let x = x.abs();
+    if x < 1.0 {
+        (1.5 * x - 2.5) * x * x + 1.0
+    } else if x < 2.0 {
+        ((-0.5 * x + 2.5) * x - 4.0) * x + 2.0
+    } else {
+        0.0
+    }
+}
+
+/// Resampling weights along one axis: for every output pixel of `out0..out1`, a
+/// contiguous run of source indices (`start`, `len`) and their weights, or `len == 0`
+/// when the pixel lies outside the sprite (beyond half a sprite pixel of its border).
+/// The Catmull–Rom kernel interpolates (sharper than bilinear, which blurs by up to half
+/// a pixel wherever the sample falls between sprite pixels); the border is replicated.
+struct Axis {
+    start: Vec<u32>,
+    len: Vec<u32>,
+    offset: Vec<u32>,
+    weights: Vec<f32>,
+    /// When the sprite has at least 4 pixels along the axis: per output pixel the first of
+    /// 4 source indices and their weights (runs shortened at the border are padded).
+    four: Option<Vec<(u32, [f32; 4])>>,
+}
+
+impl Axis {
+    fn new(n: usize, w0: f64, w1: f64, out0: usize, out1: usize) -> Axis {
+        let per = n as f64 / (w1 - w0).max(1e-9);
+        // No widening when the window is smaller than the sprite: the sprite holds the
+        // source window upsampled (already filtered by the camera at the window's size,
+        // which is the size it is drawn at), so interpolating it is what reproduces the
+        // observed pixels; a minification prefilter would blur them a second time.
+        let radius = 2.0;
+        let cap = out1.saturating_sub(out0);
+        let mut ax = Axis {
+            start: Vec::with_capacity(cap),
+            len: Vec::with_capacity(cap),
+            offset: Vec::with_capacity(cap),
+            weights: Vec::with_capacity(4 * cap),
+            four: None,
+        };
+        let last = n as i64 - 1;
+        for o in out0..out1 {
+            let s = (o as f64 - w0) * per - 0.5;
+            ax.offset.push(ax.weights.len() as u32);
+            if s < -0.5 || s > n as f64 - 0.5 || n == 0 {
+                ax.start.push(0);
+                ax.len.push(0);
+                continue;
+            }
+            let lo = (s - radius).floor() as i64 + 1;
+            let hi = (s + radius).ceil() as i64 - 1;
+            let (a, b) = (lo.clamp(0, last), hi.clamp(0, last));
+            let base = ax.weights.len();
+            ax.weights.resize(base + (b - a + 1) as usize, 0.0);
+            let mut sum = 0.0;
+            for i in lo..=hi {
+                let wgt = catmull_rom(i as f64 - s);
+                if wgt == 0.0 {
                     continue;
                 }
-                let (w00, w10, w01, w11) = (
-                    (1.0 - fx) * (1.0 - fy),
-                    fx * (1.0 - fy),
-                    (1.0 - fx) * fy,
-                    fx * fy,
-                );
-                let g = |d: &[f32]| {
-                    d[r0 + i0] * w00 + d[r0 + i1] * w10 + d[r1 + i0] * w01 + d[r1 + i1] * w11
-                };
-                let m = g(mask).clamp(0.0, 1.0);
-                let px = &mut brow[3 * x..3 * x + 3];
-                for c in 0..3 {
-                    px[c] = m * g(planes[c]) + (1.0 - m) * px[c] * g(planes[3 + c]);
-                }
-                if m >= 0.5 {
-                    lrow[x] = id;
+                let j = i.clamp(0, last);
+                ax.weights[base + (j - a) as usize] += wgt as f32;
+                sum += wgt;
+            }
+            if sum.abs() > 1e-12 {
+                let inv = (1.0 / sum) as f32;
+                for v in &mut ax.weights[base..] {
+                    *v *= inv;
                 }
             }
-        });
+            ax.start.push(a as u32);
+            ax.len.push((b - a + 1) as u32);
+        }
+        if n >= 4 {
+            let four = (0..cap)
+                .map(|i| {
+                    let (st, wts) = ax.taps(i);
+                    let s4 = st.min(n - 4);
+                    let mut w4 = [0f32; 4];
+                    for (k, wt) in wts.iter().enumerate() {
+                        w4[st + k - s4] = *wt;
+                    }
+                    (s4 as u32, w4)
+                })
+                .collect();
+            ax.four = Some(four);
+        }
+        ax
+    }
+
+    #[inline]
+    fn taps(&self, i: usize) -> (usize, &[f32]) {
+        let o = self.offset[i] as usize;
+        (
+            self.start[i] as usize,
+            &self.weights[o..o + self.len[i] as usize],
+        )
+    }
+}
+
+thread_local! {
+    /// Scratch buffer for the interpolated sprite pixels of one vehicle.
+    static PX: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Number of planes resampled per vehicle: soft mask, sprite R, G, B and the grey shadow map.
+const NP: usize = 5;
+/// Values a sprite pixel is stored with (the planes padded for vector arithmetic).
+const NS: usize = 8;
+
+/// A reconstruction at an integer model frame (eq. 2.3), ready for blending: the polygon
+/// vertices (vector layout) and, per sprite pixel, the soft mask of that polygon, the
+/// clamped RGB sprite and the clamped grey shadow map, interleaved (`NP` values a pixel).
+struct Keyed {
+    vertices: Vec<f32>,
+    pixels: Vec<f32>,
+}
+
+fn keyed(m: &VehicleModel, y: &[f32]) -> Keyed {
+    let (sw, sh) = (m.sprite_width, m.sprite_height);
+    let nv = m.n_vertices;
+    let vertices = y[..2 * nv].to_vec();
+    let mask = soft_mask(&sprite_polygon(m, &vertices), sw, sh, m.mask_softness);
+    let wh = sw * sh;
+    let off = 2 * nv;
+    let mut pixels = vec![0f32; NS * wh];
+    for (i, px) in pixels.chunks_exact_mut(NS).enumerate() {
+        px[0] = mask.data[i].clamp(0.0, 1.0);
+        px[1] = y[off + i].clamp(0.0, 1.0);
+        px[2] = y[off + wh + i].clamp(0.0, 1.0);
+        px[3] = y[off + 2 * wh + i].clamp(0.0, 1.0);
+        px[4] = y[off + 3 * wh + i].clamp(0.0, SHADOW_MAX);
+    }
+    Keyed { vertices, pixels }
+}
+
+/// Mask polygon (sprite pixel coordinates) from the vertex part of an appearance vector.
+fn sprite_polygon(m: &VehicleModel, v: &[f32]) -> Vec<Point> {
+    let c = [
+        (m.sprite_width as f64 - 1.0) / 2.0,
+        (m.sprite_height as f64 - 1.0) / 2.0,
+    ];
+    (0..m.n_vertices)
+        .map(|i| {
+            [
+                c[0] + (v[2 * i] / m.vertex_scale) as f64,
+                c[1] + (v[2 * i + 1] / m.vertex_scale) as f64,
+            ]
+        })
+        .collect()
+}
+
+/// One vehicle of a frame, ready to composite: its appearance at the fractional model time
+/// resampled horizontally to the window's columns; rows are resampled while compositing.
+struct Patch {
+    window: Rect,
+    polygon: Vec<Point>,
+    sprite_w: usize,
+    sprite_h: usize,
+    rect: Option<PixRect>,
+    /// Rows resampled along x: for each sprite row and rect column, `NP` values.
+    rows: Vec<f32>,
+    ry: Option<Axis>,
+}
+
+/// The patch of a vehicle at fractional model time: the reconstructions `a`, `b` of the
+/// neighbouring integer frames interpolated with weight `f` (eq. 2.4; reconstruction is
+/// linear in the coefficients, so this is the appearance of the interpolated coefficients,
+/// with the soft masks of the two polygons interpolated likewise), placed in `window`.
+fn make_patch(
+    m: &VehicleModel,
+    (a, b, f): (&Keyed, &Keyed, f32),
+    window: Rect,
+    (w, h): (usize, usize),
+    px: &mut Vec<f32>,
+    mut rows: Vec<f32>,
+) -> Patch {
+    let (sw, sh) = (m.sprite_width, m.sprite_height);
+    let vertices: Vec<f32> = a
+        .vertices
+        .iter()
+        .zip(&b.vertices)
+        .map(|(p, q)| p + (q - p) * f)
+        .collect();
+    let rect = window_pixels(&window, w, h);
+    let mut patch = Patch {
+        window,
+        polygon: sprite_polygon(m, &vertices),
+        sprite_w: sw,
+        sprite_h: sh,
+        rect,
+        rows: Vec::new(),
+        ry: None,
+    };
+    let Some(r) = rect else {
+        patch.rows = rows;
+        return patch;
+    };
+    px.clear();
+    px.extend(a.pixels.iter().zip(&b.pixels).map(|(p, q)| p + (q - p) * f));
+    let rx = Axis::new(sw, window.x0, window.x1, r[0], r[2]);
+    let ry = Axis::new(sh, window.y0, window.y1, r[1], r[3]);
+    let rw = r[2] - r[0];
+    rows.clear();
+    rows.reserve(NP * sh * rw);
+    for j in 0..sh {
+        let srow = &px[j * sw * NS..(j + 1) * sw * NS];
+        if let Some(four) = &rx.four {
+            for (i, (s4, w4)) in four.iter().enumerate() {
+                let mut acc = [0f32; NS];
+                if rx.len[i] == 0 {
+                    acc[0] = f32::NAN;
+                } else {
+                    let o = *s4 as usize * NS;
+                    let src = &srow[o..o + 4 * NS];
+                    for k in 0..4 {
+                        for p in 0..NS {
+                            acc[p] += w4[k] * src[k * NS + p];
+                        }
+                    }
+                }
+                rows.extend_from_slice(&acc[..NP]);
+            }
+            continue;
+        }
+        for i in 0..rw {
+            let (st, wts) = rx.taps(i);
+            let mut acc = [0f32; NS];
+            if wts.is_empty() {
+                acc[0] = f32::NAN;
+            }
+            for (wt, s) in wts.iter().zip(srow[st * NS..].chunks_exact(NS)) {
+                for p in 0..NS {
+                    acc[p] += wt * s[p];
+                }
+            }
+            rows.extend_from_slice(&acc[..NP]);
+        }
+    }
+    patch.rows = rows;
+    patch.ry = Some(ry);
+    patch
+}
+
+/// Composite the patches (far to near) over image row `y`: `mask·sprite + (1−mask)·frame·shadow`
+/// (eq. 2.4 pasting with the soft mask and the shadow map), labelling pixels where the
+/// mask is at least ½. Static (occluder) pixels are left alone.
+fn composite_row(
+    brow: &mut [f32],
+    lrow: &mut [u32],
+    y: usize,
+    patches: &[(u32, &Patch)],
+    fl: &[bool],
+    tmp: &mut Vec<f32>,
+) {
+    let w = lrow.len();
+    for &(id, p) in patches {
+        let (Some(r), Some(ry)) = (p.rect, p.ry.as_ref()) else {
+            continue;
+        };
+        if y < r[1] || y >= r[3] {
+            continue;
+        }
+        let (st, wts) = ry.taps(y - r[1]);
+        if wts.is_empty() {
+            continue;
+        }
+        let rw = r[2] - r[0];
+        let n = NP * rw;
+        tmp.clear();
+        tmp.extend(p.rows[st * n..(st + 1) * n].iter().map(|v| wts[0] * v));
+        for (k, wt) in wts.iter().enumerate().skip(1) {
+            let src = &p.rows[(st + k) * n..(st + k + 1) * n];
+            for (o, v) in tmp.iter_mut().zip(src) {
+                *o += wt * v;
+            }
+        }
+        let flrow = &fl[y * w..(y + 1) * w];
+        for (i, q) in tmp.chunks_exact(NP).enumerate() {
+            let x = r[0] + i;
+            if !flrow[x] || q[0].is_nan() {
+                continue;
+            }
+            let m = q[0].clamp(0.0, 1.0);
+            let d = (1.0 - m) * q[4].clamp(0.0, SHADOW_MAX);
+            let px = &mut brow[3 * x..3 * x + 3];
+            px[0] = m * q[1].clamp(0.0, 1.0) + d * px[0];
+            px[1] = m * q[2].clamp(0.0, 1.0) + d * px[1];
+            px[2] = m * q[3].clamp(0.0, 1.0) + d * px[2];
+            if m >= 0.5 {
+                lrow[x] = id;
+            }
+        }
+    }
 }
 
 /// Per image row, the merged column intervals covered by `rects`.
@@ -233,7 +470,8 @@ where
     let mut dirty: Vec<PixRect> = Vec::new();
     let mut rng = Rng::new(scenario.seed);
     let mut shown = vec![false; scenario.instances.len()];
-    let mut cache: std::collections::HashMap<(usize, i64), Vec<f32>> =
+    let mut pool: Vec<Vec<f32>> = Vec::new();
+    let mut cache: std::collections::HashMap<(usize, i64), Keyed> =
         std::collections::HashMap::new();
     let n = scenario.frame_count();
     let prof = std::env::var_os("VSYNTH_TRAFFIC_PROFILE").is_some();
@@ -263,27 +501,39 @@ where
             .copied()
             .filter(|k| !cache.contains_key(k))
             .collect();
-        let fresh: Vec<((usize, i64), Vec<f32>)> = missing
+        let fresh: Vec<((usize, i64), Keyed)> = missing
             .into_par_iter()
-            .map(|(v, t)| ((v, t), decoded[v].vector_at(t as f64)))
+            .map(|(v, t)| {
+                let y = decoded[v].vector_at(t as f64);
+                ((v, t), keyed(&scene.vehicles[v], &y))
+            })
             .collect();
         cache.extend(fresh);
-        let mut apps: Vec<(AgentState, Appearance)> = states
+        while pool.len() < states.len() {
+            pool.push(Vec::new());
+        }
+        let bufs: Vec<Vec<f32>> = pool.drain(..states.len()).collect();
+        let mut apps: Vec<(AgentState, Patch)> = states
             .into_par_iter()
-            .map(|st| {
+            .zip(bufs)
+            .map(|(st, rows)| {
                 let m = &scene.vehicles[st.vehicle];
                 let tau = st.tau.clamp(m.first_frame as f64, m.last_frame as f64);
                 let t0 = tau.floor() as i64;
                 let t1 = (t0 + 1).min(m.last_frame);
                 let f = (tau - t0 as f64) as f32;
                 let (a, b) = (&cache[&(st.vehicle, t0)], &cache[&(st.vehicle, t1)]);
-                let y: Vec<f32> = a
-                    .iter()
-                    .zip(b.iter())
-                    .map(|(p, q)| p + (q - p) * f)
-                    .collect();
-                let app = split_vector(m, &y, m.trajectory.at(st.tau));
-                (st, app)
+                let patch = PX.with(|px| {
+                    make_patch(
+                        m,
+                        (a, b, f),
+                        m.trajectory.at(st.tau),
+                        (w, h),
+                        &mut px.borrow_mut(),
+                        rows,
+                    )
+                });
+                (st, patch)
             })
             .collect();
         let t_c = std::time::Instant::now();
@@ -308,23 +558,23 @@ where
                 });
             dirty.clear();
         }
-        let mut rects: Vec<Option<PixRect>> = Vec::with_capacity(apps.len());
-        for (s, app) in &apps {
-            let r = window_pixels(app, w, h);
-            if let Some(r) = r {
-                paste(
-                    &mut buf,
-                    &mut label,
-                    w,
-                    app,
-                    r,
-                    s.instance as u32 + 1,
-                    &occ.fluctuating,
-                );
-                dirty.push(r);
-            }
-            rects.push(r);
-        }
+        let order: Vec<(u32, &Patch)> = apps
+            .iter()
+            .map(|(s, p)| (s.instance as u32 + 1, p))
+            .collect();
+        dirty.extend(apps.iter().filter_map(|(_, p)| p.rect));
+        let y0 = dirty.iter().map(|r| r[1]).min().unwrap_or(0);
+        let y1 = dirty.iter().map(|r| r[3]).max().unwrap_or(0);
+        let fl = &occ.fluctuating;
+        buf.par_chunks_mut(3 * w)
+            .zip(label.par_chunks_mut(w))
+            .enumerate()
+            .skip(y0)
+            .take(y1.saturating_sub(y0))
+            .for_each_init(Vec::new, |tmp, (y, (brow, lrow))| {
+                composite_row(brow, lrow, y, &order, fl, tmp);
+            });
+        let rects: Vec<Option<PixRect>> = apps.iter().map(|(_, p)| p.rect).collect();
         // Static pixels (occluders) were never composited; touched pixels are quantised once
         // per row over the union of this frame's windows.
         let noisy = params.noise_sigma > 0.0;
@@ -336,7 +586,8 @@ where
                 .for_each(|((brow, orow), sp)| {
                     for &(a, b) in sp {
                         for i in 3 * a..3 * b {
-                            orow[i] = (brow[i] * 255.0).round().clamp(0.0, 255.0) as u8;
+                            // Round half up (values are non-negative once clamped): as `round`.
+                            orow[i] = ((brow[i] * 255.0).clamp(0.0, 255.0) + 0.5) as u8;
                         }
                     }
                 });
@@ -370,8 +621,8 @@ where
             }
             let map = WindowMap {
                 window: app.window,
-                w: app.mask.width,
-                h: app.mask.height,
+                w: app.sprite_w,
+                h: app.sprite_h,
             };
             let poly: Vec<Point> = app
                 .polygon
@@ -427,6 +678,7 @@ where
             acc[3] += (t_e - t_d).as_secs_f64();
         }
         sink(f, &frame, &truth)?;
+        pool.extend(apps.into_iter().map(|(_, p)| p.rows));
         progress.report("synthesis", (f + 1) as f64 / n.max(1) as f64, "");
     }
     if prof {
@@ -443,4 +695,40 @@ where
         instances_shown: shown.iter().filter(|s| **s).count(),
         seconds: started.elapsed().as_secs_f64(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resampling_weights_sum_to_one_and_interpolate_at_sprite_pixel_centres() {
+        // A window of the sprite's own size: output pixel i samples sprite pixel i exactly.
+        let ax = Axis::new(10, 20.5, 30.5, 18, 33);
+        let four = ax.four.as_ref().unwrap();
+        for (i, o) in (18..33).enumerate() {
+            let inside = (21..=30).contains(&o);
+            assert_eq!(ax.len[i] > 0, inside, "pixel {o}");
+            if !inside {
+                continue;
+            }
+            let (s4, w4) = four[i];
+            let sum: f32 = w4.iter().sum();
+            assert!((sum - 1.0).abs() < 1e-5);
+            let j = o - 21;
+            for (k, wt) in w4.iter().enumerate() {
+                let expect = if s4 as usize + k == j { 1.0 } else { 0.0 };
+                assert!((wt - expect).abs() < 1e-6, "pixel {o} tap {k}: {wt}");
+            }
+        }
+        // Magnified 3×: a linear ramp is reproduced (Catmull–Rom is exact on lines).
+        let ax = Axis::new(8, 0.0, 24.0, 0, 24);
+        let ramp: Vec<f32> = (0..8).map(|i| i as f32).collect();
+        for o in 6..18 {
+            let (st, wts) = ax.taps(o);
+            let v: f32 = wts.iter().enumerate().map(|(k, w)| w * ramp[st + k]).sum();
+            let s = (o as f32) / 3.0 - 0.5;
+            assert!((v - s).abs() < 1e-4, "{o}: {v} vs {s}");
+        }
+    }
 }
