@@ -181,7 +181,7 @@ impl Axis {
 }
 
 thread_local! {
-    /// Scratch buffer for the interpolated sprite pixels of one vehicle.
+    /// Scratch buffer for one interpolated sprite row.
     static PX: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
@@ -278,15 +278,22 @@ fn make_patch(
         patch.rows = rows;
         return patch;
     };
-    px.clear();
-    px.extend(a.pixels.iter().zip(&b.pixels).map(|(p, q)| p + (q - p) * f));
     let rx = Axis::new(sw, window.x0, window.x1, r[0], r[2]);
     let ry = Axis::new(sh, window.y0, window.y1, r[1], r[3]);
     let rw = r[2] - r[0];
     rows.clear();
     rows.reserve(NP * sh * rw);
     for j in 0..sh {
-        let srow = &px[j * sw * NS..(j + 1) * sw * NS];
+        // Interpolate one sprite row at a time (it stays in cache for the taps).
+        let o = j * sw * NS;
+        px.clear();
+        px.extend(
+            a.pixels[o..o + sw * NS]
+                .iter()
+                .zip(&b.pixels[o..o + sw * NS])
+                .map(|(p, q)| p + (q - p) * f),
+        );
+        let srow = &px[..];
         if let Some(four) = &rx.four {
             for (i, (s4, w4)) in four.iter().enumerate() {
                 let mut acc = [0f32; NS];
