@@ -5,11 +5,11 @@
 set -euo pipefail
 PORT=${1:-55433}
 BUCKET=${2:-vsynth-test}
-if ! command -v moto_server >/dev/null 2>&1; then
+if ! python3 -c "import moto.server, flask" >/dev/null 2>&1; then
   python3 -m pip install --quiet 'moto[server]>=5,<6' >&2
 fi
 if ! curl -fs "http://127.0.0.1:$PORT/" >/dev/null 2>&1; then
-  nohup moto_server -H 127.0.0.1 -p "$PORT" >/tmp/vsynth-moto.log 2>&1 &
+  nohup python3 -m moto.server -H 127.0.0.1 -p "$PORT" >/tmp/vsynth-moto.log 2>&1 &
   for _ in $(seq 1 100); do
     curl -fs "http://127.0.0.1:$PORT/" >/dev/null 2>&1 && break
     sleep 0.1

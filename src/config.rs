@@ -82,7 +82,11 @@ pub struct RunArgs {
     pub tenant_max_active: i64,
     /// Wall-clock limit of one attempt of a job kind, as `kind=seconds`
     /// (repeatable; e.g. `--max-runtime traffic.analyze=900`). Each kind has a default.
-    #[arg(long = "max-runtime", env = "VSYNTH_MAX_RUNTIME", value_delimiter = ',')]
+    #[arg(
+        long = "max-runtime",
+        env = "VSYNTH_MAX_RUNTIME",
+        value_delimiter = ','
+    )]
     pub max_runtime: Vec<String>,
     /// Memory a worker may give one job, in MiB (default: 80 % of RAM). Jobs
     /// estimated to need more are refused at submission.

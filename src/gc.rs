@@ -22,13 +22,12 @@ pub struct GcReport {
 
 /// Blob hashes referenced by assets, job outputs and unfinished jobs' inputs.
 pub async fn referenced(db: &Db) -> Result<HashSet<String>, sqlx::Error> {
-    let mut refs: HashSet<String> = sqlx::query_scalar(
-        "SELECT sha256 FROM assets UNION SELECT sha256 FROM job_outputs",
-    )
-    .fetch_all(db)
-    .await?
-    .into_iter()
-    .collect();
+    let mut refs: HashSet<String> =
+        sqlx::query_scalar("SELECT sha256 FROM assets UNION SELECT sha256 FROM job_outputs")
+            .fetch_all(db)
+            .await?
+            .into_iter()
+            .collect();
     let inputs: Vec<String> =
         sqlx::query_scalar("SELECT inputs FROM jobs WHERE status IN ('queued', 'running')")
             .fetch_all(db)

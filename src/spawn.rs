@@ -212,3 +212,65 @@ impl Drop for WorkerProcess {
         self.kill();
     }
 }
+
+/// A scale-out deployment on one machine, for tests and benches: PostgreSQL
+/// database `db_url` (created on first use), shared `storage`, one API-only
+/// process and any number of `vsynth worker` processes, each with its own
+/// data dir under `root`.
+pub struct ClusterSpec {
+    pub root: PathBuf,
+    pub db_url: String,
+    pub storage: String,
+    /// Flags every process gets (database, storage, and the caller's extras).
+    pub args: Vec<String>,
+}
+
+impl ClusterSpec {
+    /// A fresh database on the server of `admin_url` and fresh storage: the
+    /// `VSYNTH_TEST_STORAGE` bucket when set, else a folder under `root`.
+    pub fn new(root: &Path, admin_url: &str, extra: &[&str]) -> Self {
+        let tag = uuid::Uuid::new_v4().simple().to_string();
+        let db_url = with_database(admin_url, &format!("vsynth_scale_{tag}"));
+        let storage = match std::env::var("VSYNTH_TEST_STORAGE") {
+            Ok(s) if !s.is_empty() => format!("{}/scale_{tag}", s.trim_end_matches('/')),
+            _ => format!("file://{}", root.join("shared").display()),
+        };
+        let mut args = vec![
+            "--database-url".to_string(),
+            db_url.clone(),
+            "--storage".to_string(),
+            storage.clone(),
+        ];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        Self {
+            root: root.to_path_buf(),
+            db_url,
+            storage,
+            args,
+        }
+    }
+
+    /// The API-only process (`serve --no-worker`).
+    pub fn start_api(&self, exe: &Path) -> std::io::Result<ServerProcess> {
+        self.start_api_n(exe, 0)
+    }
+
+    /// API-only process number `n` (each has its own data dir).
+    pub fn start_api_n(&self, exe: &Path, n: usize) -> std::io::Result<ServerProcess> {
+        let mut args: Vec<&str> = self.args.iter().map(String::as_str).collect();
+        args.push("--no-worker");
+        let dir = if n == 0 {
+            self.root.join("api")
+        } else {
+            self.root.join(format!("api{n}"))
+        };
+        ServerProcess::start(exe, &dir, &args)
+    }
+
+    /// Worker number `n` with one job thread.
+    pub fn start_worker(&self, exe: &Path, n: usize) -> std::io::Result<WorkerProcess> {
+        let mut args: Vec<&str> = self.args.iter().map(String::as_str).collect();
+        args.extend(["--workers", "1"]);
+        WorkerProcess::start(exe, &self.root.join(format!("worker{n}")), &args)
+    }
+}

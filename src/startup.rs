@@ -158,12 +158,16 @@ impl Application {
             );
         }
         let listener = match settings.bind {
-            Some(addr) => Some(TcpListener::bind(addr).await.map_err(|source| {
-                StartupError::Bind {
-                    addr: addr.to_string(),
-                    source,
-                }
-            })?),
+            Some(addr) => {
+                Some(
+                    TcpListener::bind(addr)
+                        .await
+                        .map_err(|source| StartupError::Bind {
+                            addr: addr.to_string(),
+                            source,
+                        })?,
+                )
+            }
             None => None,
         };
         let port = match &listener {

@@ -103,31 +103,97 @@ impl BlobStore {
             Err(object_store::Error::NotFound { .. }) => {}
             Err(e) => return Err(object_error(e)),
         }
-        let mut file = tokio::fs::File::open(self.path(sha)).await?;
-        let upload = remote
-            .store
-            .put_multipart(&key)
-            .await
-            .map_err(object_error)?;
-        let mut w = WriteMultipart::new_with_chunk_size(upload, 8 << 20);
-        let mut buf = vec![0u8; 1 << 20];
-        loop {
-            let n = match file.read(&mut buf).await {
-                Ok(n) => n,
-                Err(e) => {
-                    let _ = w.abort().await;
-                    return Err(e);
-                }
-            };
-            if n == 0 {
-                break;
+        put_file(remote.store.as_ref(), &key, &self.path(sha)).await
+    }
+
+    fn upload_part_key(remote: &Remote, upload: &str, offset: i64) -> ObjectPath {
+        let p = if remote.prefix.is_empty() {
+            String::new()
+        } else {
+            format!("{}/", remote.prefix)
+        };
+        ObjectPath::from(format!("{p}uploads/{upload}/{offset:020}"))
+    }
+
+    /// Store the bytes a resumable-upload PATCH received at `offset` as a part
+    /// in the shared store (any API process may take the next PATCH).
+    pub async fn put_upload_part(
+        &self,
+        upload: &str,
+        offset: i64,
+        path: &Path,
+    ) -> std::io::Result<()> {
+        let Some(remote) = &self.remote else {
+            return Ok(());
+        };
+        put_file(
+            remote.store.as_ref(),
+            &Self::upload_part_key(remote, upload, offset),
+            path,
+        )
+        .await
+    }
+
+    /// Concatenate the parts of upload `upload` (0..length, following their
+    /// offsets) into the local file `dst`; then delete the parts.
+    pub async fn assemble_upload(
+        &self,
+        upload: &str,
+        length: i64,
+        dst: &Path,
+    ) -> std::io::Result<()> {
+        let Some(remote) = &self.remote else {
+            return Ok(());
+        };
+        let mut out = tokio::fs::File::create(dst).await?;
+        let mut offset = 0i64;
+        while offset < length {
+            let got = remote
+                .store
+                .get(&Self::upload_part_key(remote, upload, offset))
+                .await
+                .map_err(object_error)?;
+            let mut stream = got.into_stream();
+            let start = offset;
+            while let Some(chunk) = stream.next().await {
+                let chunk = chunk.map_err(object_error)?;
+                offset += chunk.len() as i64;
+                out.write_all(&chunk).await?;
             }
-            if let Err(e) = w.wait_for_capacity(4).await {
-                return Err(object_error(e));
+            if offset == start {
+                return Err(std::io::Error::other(format!(
+                    "upload part at {start} is empty"
+                )));
             }
-            w.write(&buf[..n]);
         }
-        w.finish().await.map_err(object_error)?;
+        out.flush().await?;
+        if offset != length {
+            return Err(std::io::Error::other(format!(
+                "upload parts add up to {offset} bytes, not {length}"
+            )));
+        }
+        self.remove_upload_parts(upload).await
+    }
+
+    /// Delete every stored part of upload `upload`.
+    pub async fn remove_upload_parts(&self, upload: &str) -> std::io::Result<()> {
+        let Some(remote) = &self.remote else {
+            return Ok(());
+        };
+        let dir = Self::upload_part_key(remote, upload, 0);
+        let prefix = ObjectPath::from(dir.as_ref().rsplit_once('/').map(|(d, _)| d).unwrap_or(""));
+        let mut listing = remote.store.list(Some(&prefix));
+        let mut keys = Vec::new();
+        while let Some(meta) = listing.next().await {
+            keys.push(meta.map_err(object_error)?.location);
+        }
+        drop(listing);
+        for k in keys {
+            match remote.store.delete(&k).await {
+                Ok(()) | Err(object_store::Error::NotFound { .. }) => {}
+                Err(e) => return Err(object_error(e)),
+            }
+        }
         Ok(())
     }
 
@@ -309,6 +375,33 @@ impl BlobStore {
     pub fn cache_dir(&self, sha: &str) -> PathBuf {
         self.root.join("cache").join(sha)
     }
+}
+
+/// Upload a local file to `key`, streamed in 8 MiB multipart chunks (at most
+/// 4 in flight); a failed upload is aborted so no partial object appears.
+async fn put_file(store: &dyn ObjectStore, key: &ObjectPath, path: &Path) -> std::io::Result<()> {
+    let mut file = tokio::fs::File::open(path).await?;
+    let upload = store.put_multipart(key).await.map_err(object_error)?;
+    let mut w = WriteMultipart::new_with_chunk_size(upload, 8 << 20);
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = match file.read(&mut buf).await {
+            Ok(n) => n,
+            Err(e) => {
+                let _ = w.abort().await;
+                return Err(e);
+            }
+        };
+        if n == 0 {
+            break;
+        }
+        if let Err(e) = w.wait_for_capacity(4).await {
+            return Err(object_error(e));
+        }
+        w.write(&buf[..n]);
+    }
+    w.finish().await.map_err(object_error)?;
+    Ok(())
 }
 
 /// Milliseconds between a Unix-epoch timestamp and `now`.

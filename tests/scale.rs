@@ -12,23 +12,22 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use serde_json::{json, Value};
-use vsynth::spawn::{with_database, ServerProcess, WorkerProcess};
+use vsynth::spawn::{ClusterSpec, WorkerProcess};
 use vsynth_core::video::OutputFormat;
 
 struct Cluster {
     api: TestServer,
-    db_url: String,
-    storage: String,
+    spec: ClusterSpec,
     workers: Vec<WorkerProcess>,
-    next_worker: usize,
-    worker_args: Vec<String>,
 }
 
 fn postgres() -> Option<String> {
     match std::env::var("VSYNTH_TEST_DATABASE_URL") {
         Ok(u) if !u.is_empty() => Some(u),
         _ => {
-            eprintln!("skipped: set VSYNTH_TEST_DATABASE_URL (scripts/pg.sh) to run the scale-out tests");
+            eprintln!(
+                "skipped: set VSYNTH_TEST_DATABASE_URL (scripts/pg.sh) to run the scale-out tests"
+            );
             None
         }
     }
@@ -37,37 +36,17 @@ fn postgres() -> Option<String> {
 impl Cluster {
     fn start(admin_url: &str, workers: usize, extra: &[&str]) -> Self {
         let dir = tempfile::tempdir().unwrap();
-        let tag = uuid::Uuid::new_v4().simple().to_string();
-        let db_url = with_database(admin_url, &format!("vsynth_scale_{tag}"));
-        let storage = match std::env::var("VSYNTH_TEST_STORAGE") {
-            Ok(s) if !s.is_empty() => format!("{}/scale_{tag}", s.trim_end_matches('/')),
-            _ => format!("file://{}", dir.path().join("shared").display()),
-        };
-        let mut shared: Vec<String> = vec![
-            "--database-url".into(),
-            db_url.clone(),
-            "--storage".into(),
-            storage.clone(),
-        ];
-        shared.extend(extra.iter().map(|s| s.to_string()));
-        let mut api_args: Vec<&str> = shared.iter().map(String::as_str).collect();
-        api_args.push("--no-worker");
-        let server = ServerProcess::start(&exe(), &dir.path().join("api"), &api_args)
-            .expect("api process starts");
+        let spec = ClusterSpec::new(dir.path(), admin_url, extra);
+        let server = spec.start_api(&exe()).expect("api process starts");
         let api = TestServer {
             server,
             dir,
             client: reqwest::Client::new(),
         };
-        let mut worker_args = shared;
-        worker_args.extend(["--workers".to_string(), "1".to_string()]);
         let mut c = Self {
             api,
-            db_url,
-            storage,
+            spec,
             workers: Vec::new(),
-            next_worker: 0,
-            worker_args,
         };
         for _ in 0..workers {
             c.add_worker();
@@ -76,25 +55,21 @@ impl Cluster {
     }
 
     fn add_worker(&mut self) {
-        let dir = self
-            .api
-            .dir
-            .path()
-            .join(format!("worker{}", self.next_worker));
-        self.next_worker += 1;
-        let args: Vec<&str> = self.worker_args.iter().map(String::as_str).collect();
-        self.workers
-            .push(WorkerProcess::start(&exe(), &dir, &args).expect("worker starts"));
+        let n = self.workers.len();
+        let w = self.spec.start_worker(&exe(), n).expect("worker starts");
+        self.workers.push(w);
     }
 
     async fn db(&self) -> vsynth::db::Db {
-        vsynth::db::connect_with(&self.db_url, 2).await.unwrap()
+        vsynth::db::connect_with(&self.spec.db_url, 2)
+            .await
+            .unwrap()
     }
 
     async fn blobs(&self) -> vsynth::storage::BlobStore {
         vsynth::storage::BlobStore::open_with(
             &self.api.dir.path().join("inspect"),
-            Some(&self.storage),
+            Some(&self.spec.storage),
         )
         .unwrap()
     }
@@ -121,7 +96,8 @@ fn count(jobs: &BTreeMap<String, Value>, status: &str) -> usize {
 }
 
 #[tokio::test]
-async fn sixty_jobs_on_three_workers_survive_a_killed_worker_and_dropped_connections_exactly_once() {
+async fn sixty_jobs_on_three_workers_survive_a_killed_worker_and_dropped_connections_exactly_once()
+{
     let Some(admin) = postgres() else { return };
     let mut c = Cluster::start(&admin, 3, &["--lease-secs", "3"]);
     let t = &c.api;
@@ -181,7 +157,9 @@ async fn sixty_jobs_on_three_workers_survive_a_killed_worker_and_dropped_connect
         let s = statuses(t, &ids).await;
         let done = s
             .values()
-            .filter(|j| ["succeeded", "failed", "canceled"].contains(&j["status"].as_str().unwrap_or("")))
+            .filter(|j| {
+                ["succeeded", "failed", "canceled"].contains(&j["status"].as_str().unwrap_or(""))
+            })
             .count();
         if done == ids.len() {
             break s;
@@ -190,7 +168,10 @@ async fn sixty_jobs_on_three_workers_survive_a_killed_worker_and_dropped_connect
         tokio::time::sleep(Duration::from_millis(250)).await;
     };
     assert_eq!(count(&finished, "succeeded"), 60, "{finished:?}");
-    let attempts: i64 = finished.values().map(|j| j["attempts"].as_i64().unwrap()).sum();
+    let attempts: i64 = finished
+        .values()
+        .map(|j| j["attempts"].as_i64().unwrap())
+        .sum();
     eprintln!("60 jobs succeeded in {attempts} attempts");
     assert!(attempts > 60, "the killed worker's job was retried");
     let mut shas = HashSet::new();
@@ -211,18 +192,33 @@ async fn sixty_jobs_on_three_workers_survive_a_killed_worker_and_dropped_connect
         .zip(truth.pixels())
         .filter(|(a, b)| a.0.iter().zip(b.0.iter()).any(|(x, y)| x.abs_diff(*y) > 12))
         .count();
-    assert!(bad * 100 < (got.width() * got.height()) as usize, "{bad} pixels off");
+    assert!(
+        bad * 100 < (got.width() * got.height()) as usize,
+        "{bad} pixels off"
+    );
 
     // No orphans: what is stored is exactly what the database refers to.
     let db = c.db().await;
     let blobs = c.blobs().await;
-    let stored: HashSet<String> = blobs.list().await.unwrap().into_iter().map(|(s, _)| s).collect();
+    let stored: HashSet<String> = blobs
+        .list()
+        .await
+        .unwrap()
+        .into_iter()
+        .map(|(s, _)| s)
+        .collect();
     let referenced = vsynth::gc::referenced(&db).await.unwrap();
     let orphans: Vec<_> = stored.difference(&referenced).collect();
     eprintln!("{} blobs stored, {} orphaned", stored.len(), orphans.len());
     let report = vsynth::gc::sweep(&db, &blobs, 0).await.unwrap();
     assert_eq!(report.deleted, orphans.len());
-    let after: HashSet<String> = blobs.list().await.unwrap().into_iter().map(|(s, _)| s).collect();
+    let after: HashSet<String> = blobs
+        .list()
+        .await
+        .unwrap()
+        .into_iter()
+        .map(|(s, _)| s)
+        .collect();
     assert_eq!(after, referenced);
     assert!(referenced.contains(asset["sha256"].as_str().unwrap()));
 }
@@ -235,19 +231,28 @@ async fn cancel_reaches_a_job_running_in_another_process_within_two_seconds() {
     let t = &c.api;
     let (_, asset) = t.upload_scene(160, 120, 60, OutputFormat::Y4m).await;
     let (_, job) = t
-        .submit(json!({"kind": "media.transcode", "inputs": {"video": asset["id"]},
-                       "params": {"format": "zip", "width": 1920}}))
+        .submit(
+            json!({"kind": "media.transcode", "inputs": {"video": asset["id"]},
+                       "params": {"format": "zip", "width": 1920}}),
+        )
         .await;
     let id = job["id"].as_str().unwrap();
     t.wait_running(id, Duration::from_secs(60)).await;
     let start = Instant::now();
-    let r = t.post(&format!("/v1/jobs/{id}/cancel")).send().await.unwrap();
+    let r = t
+        .post(&format!("/v1/jobs/{id}/cancel"))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 202);
     let job = t.wait_done(id, Duration::from_secs(30)).await;
     let took = start.elapsed();
     eprintln!("cancel across processes took {took:?}");
     assert_eq!(job["status"], "canceled", "{job}");
-    assert!(took < Duration::from_secs(5), "cancel took {took:?}: heartbeat, not NOTIFY");
+    assert!(
+        took < Duration::from_secs(5),
+        "cancel took {took:?}: heartbeat, not NOTIFY"
+    );
 }
 
 #[tokio::test]
@@ -257,7 +262,10 @@ async fn a_worker_on_another_machine_fetches_inputs_and_publishes_outputs_throug
     let t = &c.api;
     let (_, asset) = t.upload_scene(64, 48, 9, OutputFormat::Zip).await;
     let job = t
-        .run_ok(median_job(asset["id"].as_str().unwrap()), Duration::from_secs(60))
+        .run_ok(
+            median_job(asset["id"].as_str().unwrap()),
+            Duration::from_secs(60),
+        )
         .await;
     // The API process never ran the job: its bytes came from the shared store.
     let url = output_url(&job, "background");
@@ -271,6 +279,63 @@ async fn a_worker_on_another_machine_fetches_inputs_and_publishes_outputs_throug
     assert_eq!(&r.bytes().await.unwrap()[..], b"\x89PNG\r\n\x1a\n");
     let worker_cache = c.workers[0].data_dir.join("blobs");
     assert!(dir_has_files(&worker_cache), "the worker fetched the input");
+
+    // A resumable upload whose PATCHes go to two different API processes.
+    let other = c.spec.start_api_n(&exe(), 1).expect("second api process");
+    let clip = t.dir.path().join("clip.zip");
+    let bytes = std::fs::read(&clip).unwrap();
+    let r = t
+        .post("/v1/uploads")
+        .header("tus-resumable", "1.0.0")
+        .header("upload-length", bytes.len().to_string())
+        .header(
+            "upload-metadata",
+            format!(
+                "filename {},filetype {}",
+                b64("clip.zip"),
+                b64("application/zip")
+            ),
+        )
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let loc = r.headers()["location"].to_str().unwrap().to_string();
+    let half = bytes.len() / 2;
+    for (base, from, to) in [
+        (t.server.base_url.clone(), 0, half),
+        (other.base_url.clone(), half, bytes.len()),
+    ] {
+        let r = t
+            .client
+            .patch(format!("{base}{loc}"))
+            .header("authorization", t.auth())
+            .header("tus-resumable", "1.0.0")
+            .header("upload-offset", from.to_string())
+            .header("content-type", "application/offset+octet-stream")
+            .body(bytes[from..to].to_vec())
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 204, "{}", r.text().await.unwrap());
+        if to == bytes.len() {
+            let aid = r.headers()["vsynth-asset-id"].to_str().unwrap().to_string();
+            let a: Value = t
+                .get(&format!("/v1/assets/{aid}"))
+                .send()
+                .await
+                .unwrap()
+                .json()
+                .await
+                .unwrap();
+            assert_eq!(a["sha256"], asset["sha256"], "{a}");
+        }
+    }
+}
+
+fn b64(s: &str) -> String {
+    use base64::Engine;
+    base64::engine::general_purpose::STANDARD.encode(s)
 }
 
 fn dir_has_files(p: &Path) -> bool {

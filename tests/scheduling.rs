@@ -69,12 +69,18 @@ async fn a_tenant_with_one_job_is_served_before_another_tenants_backlog() {
             assert!(std::time::Instant::now() < deadline, "{v}");
         }
     };
-    eprintln!("lone created {} started {}", lone_job["created_at"], lone_job["started_at"]);
+    eprintln!(
+        "lone created {} started {}",
+        lone_job["created_at"], lone_job["started_at"]
+    );
     let mut started_before = 0;
     for id in &backlog {
         let j = t.wait_done(id, Duration::from_secs(120)).await;
         assert_eq!(j["status"], "succeeded", "{j}");
-        eprintln!("busy {} started {} finished {}", id, j["started_at"], j["finished_at"]);
+        eprintln!(
+            "busy {} started {} finished {}",
+            id, j["started_at"], j["finished_at"]
+        );
         if j["started_at"].as_str() < lone_job["started_at"].as_str() {
             started_before += 1;
         }
@@ -114,7 +120,14 @@ async fn a_tenant_over_its_active_job_quota_gets_429_and_a_job_over_the_memory_b
     assert_eq!(problem_type(&p), "job-too-large");
     assert_eq!(p["field"], "inputs.video");
     assert!(p["detail"].as_str().unwrap().contains("MiB"), "{p}");
-    let listed: Value = t.get("/v1/jobs").send().await.unwrap().json().await.unwrap();
+    let listed: Value = t
+        .get("/v1/jobs")
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     assert_eq!(listed["jobs"].as_array().unwrap().len(), 2, "{listed}");
 }
 
@@ -132,6 +145,9 @@ async fn a_job_running_past_its_kinds_maximum_runtime_fails_as_timed_out() {
     assert!(job["outputs"].as_array().unwrap().is_empty());
     // Other kinds keep their own limits: a median job still succeeds.
     let (_, small) = t.upload_scene(32, 32, 5, OutputFormat::Y4m).await;
-    t.run_ok(median_job(small["id"].as_str().unwrap()), Duration::from_secs(60))
-        .await;
+    t.run_ok(
+        median_job(small["id"].as_str().unwrap()),
+        Duration::from_secs(60),
+    )
+    .await;
 }

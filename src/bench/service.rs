@@ -213,5 +213,117 @@ pub async fn run(quick: bool) -> BenchResult {
             .send()
             .await;
     }
+    drop(server);
+    // Scale-out: the same small-job workload on 1 API + 3 worker processes over
+    // PostgreSQL, against one SQLite process with 3 job threads as the baseline.
+    let admin = std::env::var("VSYNTH_BENCH_DATABASE_URL")
+        .or_else(|_| std::env::var("VSYNTH_TEST_DATABASE_URL"))
+        .ok()
+        .filter(|u| !u.is_empty());
+    let jobs = if quick { 30 } else { 90 };
+    let single = ServerProcess::start(&exe, &dir.path().join("single"), &["--workers", "3"])?;
+    let (rate, p99) = small_job_throughput(&client, &single, dir.path(), jobs).await?;
+    m.insert("jobs_per_s_sqlite_3_threads".into(), rate);
+    m.insert("status_p99_ms_sqlite_3_threads".into(), p99);
+    drop(single);
+    if let Some(admin) = admin {
+        let spec = crate::spawn::ClusterSpec::new(&dir.path().join("cluster"), &admin, &[]);
+        let api = spec.start_api(&exe)?;
+        let _workers = (0..3)
+            .map(|n| spec.start_worker(&exe, n))
+            .collect::<std::io::Result<Vec<_>>>()?;
+        let (rate, p99) = small_job_throughput(&client, &api, dir.path(), jobs).await?;
+        m.insert("jobs_per_s_postgres_3_workers".into(), rate);
+        m.insert("status_p99_ms_postgres_3_workers".into(), p99);
+    }
     Ok(m)
+}
+
+/// Submit `jobs` small median jobs and time them to completion while 32
+/// clients poll job status; returns (jobs per second, status p99 in ms).
+async fn small_job_throughput(
+    client: &reqwest::Client,
+    server: &ServerProcess,
+    dir: &std::path::Path,
+    jobs: usize,
+) -> Result<(f64, f64), Box<dyn std::error::Error + Send + Sync>> {
+    let auth = format!("Bearer {}", server.key);
+    let video = dir.join("small.y4m");
+    if !video.exists() {
+        let mut scene = ShapesScene::new(&ShapesParams {
+            width: 160,
+            height: 120,
+            frames: 30,
+            ..ShapesParams::default()
+        });
+        crate::demo::write_y4m(&mut scene, &video, &MediaLimits::default())?;
+    }
+    let asset: Value = client
+        .post(server.url("/v1/assets"))
+        .header("authorization", &auth)
+        .header("content-type", "video/x-yuv4mpeg")
+        .body(tokio::fs::read(&video).await?)
+        .send()
+        .await?
+        .error_for_status()?
+        .json()
+        .await?;
+    let start = Instant::now();
+    let mut ids = Vec::new();
+    for _ in 0..jobs {
+        let r: Value = client
+            .post(server.url("/v1/jobs"))
+            .header("authorization", &auth)
+            .json(&json!({"kind": "background.median", "inputs": {"video": asset["id"]}}))
+            .send()
+            .await?
+            .json()
+            .await?;
+        ids.push(r["id"].as_str().unwrap_or_default().to_string());
+    }
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let latencies = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let mut pollers = tokio::task::JoinSet::new();
+    for c in 0..32 {
+        let (client, auth, lat, stop) = (
+            client.clone(),
+            auth.clone(),
+            latencies.clone(),
+            stop.clone(),
+        );
+        let url = server.url(&format!("/v1/jobs/{}", ids[c % ids.len()]));
+        pollers.spawn(async move {
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let t = Instant::now();
+                let ok = client.get(&url).header("authorization", &auth).send().await;
+                if matches!(ok, Ok(r) if r.status().is_success()) {
+                    if let Ok(mut l) = lat.lock() {
+                        l.push(t.elapsed().as_secs_f64() * 1000.0);
+                    }
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        });
+    }
+    let deadline = Instant::now() + Duration::from_secs(600);
+    loop {
+        let page: Value = client
+            .get(server.url("/v1/jobs?status=succeeded&kind=background.median&limit=200"))
+            .header("authorization", &auth)
+            .send()
+            .await?
+            .json()
+            .await?;
+        let done = page["jobs"].as_array().map(|j| j.len()).unwrap_or(0);
+        if done >= jobs || Instant::now() > deadline {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    while pollers.join_next().await.is_some() {}
+    let mut l = latencies.lock().map(|l| l.clone()).unwrap_or_default();
+    l.sort_by(|a, b| a.total_cmp(b));
+    Ok((jobs as f64 / elapsed, percentile(&l, 0.99)))
 }

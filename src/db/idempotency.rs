@@ -65,10 +65,12 @@ pub async fn complete(
 
 /// Forget a reservation whose request failed validation, so the key can be reused.
 pub async fn release(db: &Db, tenant_id: &str, key: &str) -> Result<(), sqlx::Error> {
-    sqlx::query("DELETE FROM idempotency_keys WHERE tenant_id = $1 AND key = $2 AND job_id IS NULL")
-        .bind(tenant_id)
-        .bind(key)
-        .execute(db)
-        .await?;
+    sqlx::query(
+        "DELETE FROM idempotency_keys WHERE tenant_id = $1 AND key = $2 AND job_id IS NULL",
+    )
+    .bind(tenant_id)
+    .bind(key)
+    .execute(db)
+    .await?;
     Ok(())
 }

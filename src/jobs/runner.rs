@@ -241,7 +241,9 @@ pub async fn collect_garbage(state: AppState) {
     loop {
         tokio::time::sleep(every).await;
         match crate::gc::sweep(&state.db, &state.blobs, every.as_secs()).await {
-            Ok(r) if r.deleted > 0 => tracing::info!(deleted = r.deleted, "collected orphaned blobs"),
+            Ok(r) if r.deleted > 0 => {
+                tracing::info!(deleted = r.deleted, "collected orphaned blobs")
+            }
             Ok(_) => {}
             Err(e) => tracing::warn!(error = %e, "blob garbage collection failed"),
         }

@@ -73,10 +73,10 @@ pub async fn deliver_forever(state: AppState) {
             crate::db::skip_locked(&state.db)
         );
         let due: Vec<(i64, String, String, i64)> = sqlx::query_as(&sql)
-        .bind(now_ms())
-        .fetch_all(&state.db)
-        .await
-        .unwrap_or_default();
+            .bind(now_ms())
+            .fetch_all(&state.db)
+            .await
+            .unwrap_or_default();
         for (id, url, payload, attempts) in due {
             let (state, client) = (state.clone(), client.clone());
             tokio::spawn(

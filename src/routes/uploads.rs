@@ -286,13 +286,26 @@ async fn upload_patch(
     if row.asset_id.is_some() {
         return Err(ApiError::Conflict("the upload is already complete".into()));
     }
-    let path = state.blobs.upload_path(&id);
-    let mut file = tokio::fs::OpenOptions::new()
-        .append(true)
-        .open(&path)
-        .await?;
+    // With shared storage each PATCH's bytes become one part object, so the
+    // next PATCH may land on any API process; locally they append to one file.
+    let shared = state.blobs.is_shared();
+    let path = if shared {
+        state.blobs.temp_path("tus-part")
+    } else {
+        state.blobs.upload_path(&id)
+    };
+    let mut file = if shared {
+        tokio::fs::File::create(&path).await?
+    } else {
+        tokio::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .await?
+    };
     // Never trust the file past the stored offset: a previous PATCH may have died mid-write.
-    file.set_len(offset as u64).await?;
+    if !shared {
+        file.set_len(offset as u64).await?;
+    }
     let mut written = offset;
     let mut stream = body.into_data_stream();
     let mut interrupted = None;
@@ -320,6 +333,15 @@ async fn upload_patch(
     file.flush().await?;
     file.sync_data().await?;
     drop(file);
+    if shared {
+        let stored = if written > offset {
+            state.blobs.put_upload_part(&id, offset, &path).await
+        } else {
+            Ok(())
+        };
+        let _ = tokio::fs::remove_file(&path).await;
+        stored?;
+    }
     if !uploads::advance(&state.db, &id, offset, written).await? {
         return Err(ApiError::Conflict(
             "a concurrent PATCH moved the offset".into(),
@@ -337,7 +359,14 @@ async fn upload_patch(
         )?
         .0;
         let tmp = state.blobs.temp_path("tus");
-        tokio::fs::rename(&path, &tmp).await?;
+        if shared {
+            if let Err(e) = state.blobs.assemble_upload(&id, row.length, &tmp).await {
+                let _ = tokio::fs::remove_file(&tmp).await;
+                return Err(e.into());
+            }
+        } else {
+            tokio::fs::rename(&path, &tmp).await?;
+        }
         let media_type = row
             .media_type
             .clone()
@@ -381,6 +410,9 @@ async fn upload_delete(
     let _row = load(&state, &tenant, &id).await?;
     uploads::delete(&state.db, &id).await?;
     let _ = tokio::fs::remove_file(state.blobs.upload_path(&id)).await;
+    if let Err(e) = state.blobs.remove_upload_parts(&id).await {
+        tracing::warn!(error = %e, upload = %id, "removing upload parts failed");
+    }
     let mut resp = StatusCode::NO_CONTENT.into_response();
     tus_headers(&mut resp);
     Ok(resp)
