@@ -248,7 +248,10 @@ async fn job_response(state: &AppState, row: &JobRow, status: StatusCode) -> Api
         (status = 200, body = Job, description = "Finished within Prefer: wait, or an idempotent replay"),
         (status = 409, body = Problem, content_type = "application/problem+json"),
         (status = 415, body = Problem, content_type = "application/problem+json"),
-        (status = 422, body = Problem, content_type = "application/problem+json")
+        (status = 422, body = Problem, content_type = "application/problem+json",
+            description = "Invalid kind, inputs or params, or `job-too-large`: estimated memory above a worker's budget"),
+        (status = 429, body = Problem, content_type = "application/problem+json",
+            description = "The tenant has `--tenant-max-active` jobs queued or running")
     ), security(("bearer" = [])))]
 async fn create_job(
     State(state): State<AppState>,
