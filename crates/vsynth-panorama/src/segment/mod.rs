@@ -12,9 +12,12 @@
 //! exceeds `dynamic_kappa` (eq. 4.23); κ does not depend on the label's frame.
 
 pub mod chi2;
+pub mod modes;
+pub mod smooth;
 
 use crate::background::{Lattice, Mosaic};
 use crate::error::PanoramaError;
+use modes::ModeParams;
 use rayon::prelude::*;
 use vsynth_core::geometry::{close, open, BinaryMask};
 use vsynth_core::progress::{checkpoint, Progress};
@@ -30,12 +33,25 @@ pub struct SegmentParams {
     /// Upper bound of σ in 0..255 units, so an actor present in most frames
     /// (which inflates the MAD) is still detected.
     pub max_sigma: f32,
-    /// Radius of the morphological opening (removes specks).
+    /// Weight `λ` of the colour-edge-aware Potts term of the MRF clean-up
+    /// ([`smooth`]); 0 = morphological opening and closing instead.
+    pub smoothness: f32,
+    /// BP iterations of the MRF clean-up.
+    pub smooth_iterations: usize,
+    /// Radius of the morphological opening (removes specks) when `smoothness` is 0.
     pub open_radius: usize,
-    /// Radius of the closing that follows (fills holes).
+    /// Radius of the closing that follows (fills holes) when `smoothness` is 0.
     pub close_radius: usize,
     /// κ threshold of eq. 4.23 in (0..255 units)²: labels above it are dynamic.
     pub dynamic_kappa: f32,
+    /// Dynamic background model ([`modes`]): a colour seen at a pixel in at
+    /// least this many separate runs is background (0 = the thesis' X84 rule
+    /// against the static background alone).
+    pub mode_runs: usize,
+    /// Observations without a match that end a run of a colour mode.
+    pub mode_gap: usize,
+    /// Colour modes kept per pixel at most.
+    pub mode_codewords: usize,
 }
 
 impl Default for SegmentParams {
@@ -44,9 +60,14 @@ impl Default for SegmentParams {
             confidence: 0.999,
             min_sigma: 4.0,
             max_sigma: 12.0,
+            smoothness: 1.5,
+            smooth_iterations: 15,
             open_radius: 1,
             close_radius: 2,
             dynamic_kappa: 36.0,
+            mode_runs: 3,
+            mode_gap: 3,
+            mode_codewords: 8,
         }
     }
 }
@@ -131,48 +152,87 @@ fn validate(
     Ok(())
 }
 
-/// Per-pixel, per-channel MAD against the background (eq. 4.19), row by row.
-fn mad_map(mosaic: &Mosaic, bg: &Frame) -> Vec<[f32; 3]> {
+/// Recurring colour modes of every mosaic pixel, compressed row storage:
+/// the modes of pixel `i` are `modes[offsets[i]..offsets[i + 1]]`.
+struct PixelModes {
+    offsets: Vec<u32>,
+    modes: Vec<[u8; 3]>,
+}
+
+impl PixelModes {
+    fn at(&self, i: usize) -> &[[u8; 3]] {
+        &self.modes[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+}
+
+/// Per-pixel, per-channel MAD against the background (eq. 4.19) and the
+/// recurring colour modes ([`modes`]), row by row.
+fn mad_map(mosaic: &Mosaic, bg: &Frame, mp: &ModeParams) -> (Vec<[f32; 3]>, PixelModes) {
     let w = mosaic.width;
     let bgr = bg.as_raw();
-    let rows: Vec<Vec<[f32; 3]>> = (0..mosaic.height)
+    let rows: Vec<(Vec<[f32; 3]>, Vec<u32>, Vec<[u8; 3]>)> = (0..mosaic.height)
         .into_par_iter()
         .map(|y| {
-            let mut diffs: Vec<[Vec<u8>; 3]> = (0..w)
-                .map(|_| [Vec::new(), Vec::new(), Vec::new()])
-                .collect();
+            let mut samples: Vec<Vec<[u8; 3]>> = vec![Vec::new(); w];
             for wf in mosaic.frames.iter().flatten() {
                 if y < wf.y0 || y >= wf.y0 + wf.height {
                     continue;
                 }
                 for x in wf.x0..wf.x0 + wf.width {
                     if let Some(p) = wf.get(x, y) {
-                        for c in 0..3 {
-                            diffs[x][c].push(
-                                (p[c] as i16 - bgr[3 * (y * w + x) + c] as i16).unsigned_abs()
-                                    as u8,
-                            );
-                        }
+                        samples[x].push(p);
                     }
                 }
             }
-            diffs
-                .into_iter()
-                .map(|mut d| {
-                    let mut out = [0f32; 3];
+            let mut mads = Vec::with_capacity(w);
+            let mut counts = Vec::with_capacity(w);
+            let mut modes = Vec::new();
+            let mut d: Vec<u8> = Vec::new();
+            for (x, v) in samples.iter().enumerate() {
+                let b = [
+                    bgr[3 * (y * w + x)],
+                    bgr[3 * (y * w + x) + 1],
+                    bgr[3 * (y * w + x) + 2],
+                ];
+                let mut out = [0f32; 3];
+                if !v.is_empty() {
                     for c in 0..3 {
-                        let v = &mut d[c];
-                        if !v.is_empty() {
-                            let k = v.len() / 2;
-                            out[c] = *v.select_nth_unstable(k).1 as f32;
-                        }
+                        d.clear();
+                        d.extend(
+                            v.iter()
+                                .map(|p| (p[c] as i16 - b[c] as i16).unsigned_abs() as u8),
+                        );
+                        let k = d.len() / 2;
+                        out[c] = *d.select_nth_unstable(k).1 as f32;
                     }
-                    out
-                })
-                .collect()
+                }
+                mads.push(out);
+                let m = modes::recurring_modes(v, b, mp);
+                counts.push(m.len() as u32);
+                modes.extend(m);
+            }
+            (mads, counts, modes)
         })
         .collect();
-    rows.into_iter().flatten().collect()
+    let mut mad = Vec::with_capacity(w * mosaic.height);
+    let mut offsets = Vec::with_capacity(w * mosaic.height + 1);
+    offsets.push(0u32);
+    let mut all = Vec::new();
+    for (m, c, v) in rows {
+        mad.extend(m);
+        for n in c {
+            let last = offsets.last().copied().unwrap_or(0);
+            offsets.push(last + n);
+        }
+        all.extend(v);
+    }
+    (
+        mad,
+        PixelModes {
+            offsets,
+            modes: all,
+        },
+    )
 }
 
 /// Segment every warped frame against the static background (thesis §4.3.4).
@@ -186,10 +246,33 @@ pub fn segment(
     validate(mosaic, background, lattice, params)?;
     let threshold = chi2::chi2_3_inv(params.confidence);
     progress.report("segment", 0.0, "median absolute deviations");
-    let mad = mad_map(mosaic, background);
+    let mode_params = ModeParams {
+        min_runs: params.mode_runs,
+        gap: params.mode_gap,
+        codewords: params.mode_codewords,
+        radius_sq: (threshold as f32) * params.min_sigma * params.min_sigma,
+    };
+    let (mad, pixel_modes) = mad_map(mosaic, background, &mode_params);
     checkpoint(progress)?;
     let w = mosaic.width;
     let bgr = background.as_raw();
+    let mad_mean: Vec<f32> = mad.iter().map(|m| (m[0] + m[1] + m[2]) / 3.0).collect();
+    // Labels whose κ (eq. 4.23) marks them dynamic; only there the recurring
+    // colour modes count as background.
+    let dynamic_nodes: Vec<bool> = (0..lattice.len())
+        .map(|n| {
+            let win = lattice.window(n);
+            let mut s = 0f64;
+            for y in win.y0..win.y1 {
+                for x in win.x0..win.x1 {
+                    s += mad_mean[y * w + x] as f64;
+                }
+            }
+            let kappa = (s / win.area() as f64).powi(2);
+            kappa > params.dynamic_kappa as f64
+        })
+        .collect();
+
     let sigma = |i: usize, c: usize| (1.4826 * mad[i][c]).clamp(params.min_sigma, params.max_sigma);
     let mut masks = Vec::with_capacity(mosaic.frames.len());
     for (k, f) in mosaic.frames.iter().enumerate() {
@@ -205,51 +288,65 @@ pub fn segment(
             masks.push(None);
             continue;
         };
-        let data: Vec<bool> = (0..wf.width * wf.height)
+        let stat: Vec<Option<f32>> = (0..wf.width * wf.height)
             .into_par_iter()
             .map(|j| {
                 let (x, y) = (wf.x0 + j % wf.width, wf.y0 + j / wf.width);
-                let Some(p) = wf.get(x, y) else { return false };
+                let p = wf.get(x, y)?;
                 let i = y * w + x;
-                let s: f32 = (0..3)
-                    .map(|c| {
-                        let d = (p[c] as f32 - bgr[3 * i + c] as f32) / sigma(i, c);
-                        d * d
-                    })
-                    .sum();
-                s as f64 > threshold
+                let dist = |q: [f32; 3]| -> f32 {
+                    (0..3)
+                        .map(|c| {
+                            let d = (p[c] as f32 - q[c]) / sigma(i, c);
+                            d * d
+                        })
+                        .sum()
+                };
+                let bgp = [
+                    bgr[3 * i] as f32,
+                    bgr[3 * i + 1] as f32,
+                    bgr[3 * i + 2] as f32,
+                ];
+                let mut s = dist(bgp);
+                if dynamic_nodes[lattice.owner(x, y)] {
+                    for m in pixel_modes.at(i) {
+                        s = s.min(dist(m.map(|v| v as f32)));
+                    }
+                }
+                Some(s)
             })
             .collect();
-        let raw = BinaryMask {
-            width: wf.width,
-            height: wf.height,
-            data,
+        let mut m = if params.smoothness > 0.0 {
+            smooth::smooth_mask(
+                wf.width,
+                wf.height,
+                &stat,
+                &wf.rgb,
+                threshold as f32,
+                params.smoothness,
+                params.smooth_iterations,
+            )?
+        } else {
+            let raw = BinaryMask {
+                width: wf.width,
+                height: wf.height,
+                data: stat
+                    .iter()
+                    .map(|s| s.is_some_and(|s| s as f64 > threshold))
+                    .collect(),
+            };
+            close(&open(&raw, params.open_radius), params.close_radius)
         };
-        let mut m = close(&open(&raw, params.open_radius), params.close_radius);
         // The closing may grow into invalid pixels; keep the mask inside B_i.
         for (v, &ok) in m.data.iter_mut().zip(&wf.valid) {
             *v &= ok;
         }
         masks.push(Some(m));
     }
-    let mad: Vec<f32> = mad.iter().map(|m| (m[0] + m[1] + m[2]) / 3.0).collect();
-    let dynamic_nodes = (0..lattice.len())
-        .map(|n| {
-            let win = lattice.window(n);
-            let mut s = 0f64;
-            for y in win.y0..win.y1 {
-                for x in win.x0..win.x1 {
-                    s += mad[y * w + x] as f64;
-                }
-            }
-            let kappa = (s / win.area() as f64).powi(2);
-            kappa > params.dynamic_kappa as f64
-        })
-        .collect();
     progress.report("segment", 1.0, "done");
     Ok(SegmentResult {
         masks,
-        mad,
+        mad: mad_mean,
         dynamic_nodes,
         threshold,
     })
