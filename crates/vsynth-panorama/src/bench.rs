@@ -2,14 +2,18 @@
 //! (`vsynth_scenes::camera`): static-background PSNR against the truth next
 //! to temporal median and mean baselines (whole mosaic and where the actor
 //! lingers), foreground F1, augmented-video PSNR in revealed regions, stage
-//! timings and peak memory. Registration uses the scene's truth homographies.
+//! timings and peak memory. Every stage after registration runs on the
+//! *registered* homographies (`register::register`), whose error against the
+//! scene's truth is reported as `reg_rms_px`.
 
-use crate::augment::{augment_panorama, AugmentParams};
+use crate::augment::{augment, augment_panorama, AugmentParams};
 use crate::background::{
     build_mosaic, build_mosaic_from_source, estimate_background, BackgroundParams, Mosaic,
     MosaicParams,
 };
 use crate::error::PanoramaError;
+use crate::register::bench::registration_error;
+use crate::register::{register, register_frames, RegisterParams};
 use crate::segment::{segment, SegmentParams};
 use nalgebra::Matrix3;
 use rayon::prelude::*;
@@ -25,6 +29,10 @@ pub struct PanoramaBench {
     pub quick: bool,
     /// Where the homographies came from.
     pub registration: String,
+    /// RMS error of the registered homographies against the truth (reference pixels).
+    pub reg_rms_px: f64,
+    /// Frames the registration could not link.
+    pub unlinked: usize,
     pub frames: usize,
     pub frame_size: (u32, u32),
     pub mosaic_size: (usize, usize),
@@ -41,13 +49,17 @@ pub struct PanoramaBench {
     pub fg_f1: f64,
     /// Augmented frames vs truth background where the frame does not see (static parts).
     pub augment_psnr_db: f64,
+    pub register_s: f64,
     pub mosaic_s: f64,
     pub background_s: f64,
     pub segment_s: f64,
     pub augment_s: f64,
-    /// End-to-end (mosaic + background + segment + augment) at 250 frames of
-    /// 1280×720; `None` in the quick variant.
+    /// End-to-end (register + mosaic + background + segment + augmented
+    /// video through the virtual camera) at 250 frames of 1280×720; `None`
+    /// in the quick variant.
     pub end_to_end_s_250f_720p: Option<f64>,
+    /// Stage breakdown and registration error of that run.
+    pub end_to_end: Option<EndToEnd>,
     pub peak_rss_mb: f64,
 }
 
@@ -63,6 +75,20 @@ pub fn peak_rss_mb() -> f64 {
             })
         })
         .map_or(0.0, |kb| kb / 1024.0)
+}
+
+/// CPU seconds (user + system, all threads) used by this process so far;
+/// under a shared load, stage CPU times are steadier than wall times.
+pub fn cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            let rest = s.rsplit(')').next()?.to_string();
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+            Some(ticks / 100.0)
+        })
+        .unwrap_or(0.0)
 }
 
 fn psnr(sum_sq: f64, n: usize) -> f64 {
@@ -146,7 +172,11 @@ fn quality(quick: bool, frames: usize, w: u32, h: u32) -> Result<PanoramaBench, 
         ..CameraSceneParams::default()
     };
     let scene = render(&sp)?;
-    let hs: Vec<Option<Matrix3<f64>>> = scene.homographies.iter().map(|h| Some(*h)).collect();
+    let t = Instant::now();
+    let reg = register_frames(&scene.frames, &RegisterParams::default(), &NoProgress)?;
+    let register_s = t.elapsed().as_secs_f64();
+    let (reg_rms_px, _) = registration_error(&reg.homographies, &scene.homographies, w, h);
+    let hs = reg.homographies.clone();
     let t = Instant::now();
     let m = build_mosaic(&scene.frames, &hs, &MosaicParams::default(), &NoProgress)?;
     let mosaic_s = t.elapsed().as_secs_f64();
@@ -245,7 +275,9 @@ fn quality(quick: bool, frames: usize, w: u32, h: u32) -> Result<PanoramaBench, 
     }
     Ok(PanoramaBench {
         quick,
-        registration: "truth homographies from vsynth_scenes::camera".into(),
+        registration: "register::register_frames (default params) on the rendered frames".into(),
+        reg_rms_px,
+        unlinked: reg.unlinked.len(),
         frames,
         frame_size: (w, h),
         mosaic_size: (m.width, m.height),
@@ -258,17 +290,43 @@ fn quality(quick: bool, frames: usize, w: u32, h: u32) -> Result<PanoramaBench, 
         linger_pixels: counts[1],
         fg_f1,
         augment_psnr_db: psnr(aug_sq, aug_n),
+        register_s,
         mosaic_s,
         background_s,
         segment_s,
         augment_s,
         end_to_end_s_250f_720p: None,
+        end_to_end: None,
         peak_rss_mb: peak_rss_mb(),
     })
 }
 
-/// End-to-end seconds for `frames` frames of `w × h`, rendering frames lazily.
-pub fn end_to_end_seconds(frames: usize, w: u32, h: u32) -> Result<f64, PanoramaError> {
+/// Stage timings (seconds) of one end-to-end run.
+#[derive(Debug, Clone, Serialize)]
+pub struct EndToEnd {
+    pub frames: usize,
+    pub frame_size: (u32, u32),
+    pub total_s: f64,
+    /// Registration, frames rendered lazily by the simulator (the stand-in for decoding).
+    pub register_s: f64,
+    /// Mosaic warp, frames rendered again (each job decodes the video).
+    pub mosaic_s: f64,
+    pub background_s: f64,
+    pub segment_s: f64,
+    /// Dynamic background, compositing and the virtual-camera output video.
+    pub augment_s: f64,
+    /// CPU seconds (all threads) per stage, in the order register, mosaic,
+    /// background, segment, augment.
+    pub cpu_s: [f64; 5],
+    /// Registration error of this run against the truth.
+    pub reg_rms_px: f64,
+    pub unlinked: usize,
+    pub mosaic_size: (usize, usize),
+}
+
+/// End-to-end run on `frames` frames of `w × h` rendered lazily: the
+/// registration's homographies feed every later stage, as in the service.
+pub fn end_to_end(frames: usize, w: u32, h: u32) -> Result<EndToEnd, PanoramaError> {
     let sp = CameraSceneParams {
         width: w,
         height: h,
@@ -276,11 +334,33 @@ pub fn end_to_end_seconds(frames: usize, w: u32, h: u32) -> Result<f64, Panorama
         ..CameraSceneParams::default()
     };
     let world = Arc::new(CameraWorld::new(&sp)?);
-    let hs: Vec<Option<Matrix3<f64>>> = world.homographies().iter().map(|h| Some(*h)).collect();
-    let mut src = world.source();
+    let t0 = Instant::now();
+    let mut cpu = [0f64; 5];
+    let mut c = cpu_seconds();
+    let mut lap = |k: usize| {
+        let now = cpu_seconds();
+        cpu[k] = now - c;
+        c = now;
+    };
     let t = Instant::now();
-    let m = build_mosaic_from_source(&mut src, &hs, &MosaicParams::default(), &NoProgress)?;
+    let reg = register(&mut world.source(), &RegisterParams::default(), &NoProgress)?;
+    let register_s = t.elapsed().as_secs_f64();
+    lap(0);
+    let (reg_rms_px, _) = registration_error(&reg.homographies, world.homographies(), w, h);
+    let t = Instant::now();
+    let m = build_mosaic_from_source(
+        &mut world.source(),
+        &reg.homographies,
+        &MosaicParams::default(),
+        &NoProgress,
+    )?;
+    let mosaic_s = t.elapsed().as_secs_f64();
+    lap(1);
+    let t = Instant::now();
     let bg = estimate_background(&m, &BackgroundParams::default(), &NoProgress)?;
+    let background_s = t.elapsed().as_secs_f64();
+    lap(2);
+    let t = Instant::now();
     let seg = segment(
         &m,
         &bg.image,
@@ -288,13 +368,27 @@ pub fn end_to_end_seconds(frames: usize, w: u32, h: u32) -> Result<f64, Panorama
         &SegmentParams::default(),
         &NoProgress,
     )?;
-    let pano = augment_panorama(&m, &bg, &seg, &AugmentParams::default(), &NoProgress)?;
-    // Render every augmented mosaic frame once (the output stage), dropping each.
-    for t in 0..frames {
-        let f = pano.panorama_frame(t);
-        std::hint::black_box(&f);
-    }
-    Ok(t.elapsed().as_secs_f64())
+    let segment_s = t.elapsed().as_secs_f64();
+    lap(3);
+    let t = Instant::now();
+    let out = augment(&m, &bg, &seg, &AugmentParams::default(), &NoProgress)?;
+    std::hint::black_box(&out.frames);
+    let augment_s = t.elapsed().as_secs_f64();
+    lap(4);
+    Ok(EndToEnd {
+        frames,
+        frame_size: (w, h),
+        total_s: t0.elapsed().as_secs_f64(),
+        register_s,
+        mosaic_s,
+        background_s,
+        segment_s,
+        augment_s,
+        cpu_s: cpu,
+        reg_rms_px,
+        unlinked: reg.unlinked.len(),
+        mosaic_size: (m.width, m.height),
+    })
 }
 
 /// Run the panorama bench; `quick` uses a small scene and skips the 720p run.
@@ -305,7 +399,9 @@ pub fn bench(quick: bool) -> Result<PanoramaBench, PanoramaError> {
         quality(false, 120, 320, 180)?
     };
     if !quick {
-        b.end_to_end_s_250f_720p = Some(end_to_end_seconds(250, 1280, 720)?);
+        let e = end_to_end(250, 1280, 720)?;
+        b.end_to_end_s_250f_720p = Some(e.total_s);
+        b.end_to_end = Some(e);
         b.peak_rss_mb = peak_rss_mb();
     }
     Ok(b)
@@ -319,10 +415,26 @@ mod tests {
         println!("{}", serde_json::to_string(&b).unwrap());
         assert!(b.bg_psnr_db > b.median_psnr_db - 0.5, "{b:?}");
         assert!(b.fg_f1 > 0.5, "{b:?}");
+        assert!(b.reg_rms_px < 1.0 && b.unlinked == 0, "{b:?}");
         assert!(b.augment_psnr_db > 20.0, "{b:?}");
     }
 
     /// The full bench (release): `cargo test --release -p vsynth-panorama full_bench -- --ignored --nocapture`.
+    /// One end-to-end run by hand, sized by `E2E=frames,width,height`
+    /// (default 250,1280,720): `cargo test --release -p vsynth-panorama end_to_end_by_hand -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn end_to_end_by_hand() {
+        let v: Vec<usize> = std::env::var("E2E")
+            .unwrap_or_else(|_| "250,1280,720".into())
+            .split(',')
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        let e = super::end_to_end(v[0], v[1] as u32, v[2] as u32).unwrap();
+        println!("{}", serde_json::to_string_pretty(&e).unwrap());
+        println!("peak_rss_mb {}", super::peak_rss_mb());
+    }
+
     #[test]
     #[ignore]
     fn full_bench() {
@@ -373,9 +485,13 @@ mod diagnose {
             smooth_iterations: env("FG_ITERS", dp.smooth_iterations),
             ..dp
         };
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_seconds());
         let seg = segment(&m, &bg.image, &bg.lattice, &sp, &NoProgress).unwrap();
-        println!("segment {:.2}s", t.elapsed().as_secs_f64());
+        println!(
+            "segment {:.2}s wall, {:.2}s cpu",
+            t.elapsed().as_secs_f64(),
+            cpu_seconds() - c
+        );
         // fp: [edge, dynamic, other]; fn: [edge, interior]
         let mut fp = [0usize; 3];
         let mut fneg = [0usize; 2];

@@ -165,74 +165,105 @@ impl PixelModes {
     }
 }
 
-/// Per-pixel, per-channel MAD against the background (eq. 4.19) and the
-/// recurring colour modes ([`modes`]), row by row.
-fn mad_map(mosaic: &Mosaic, bg: &Frame, mp: &ModeParams) -> (Vec<[f32; 3]>, PixelModes) {
+/// Per-pixel, per-channel MAD against the background (eq. 4.19), row by row.
+fn mad_map(mosaic: &Mosaic, bg: &Frame) -> Vec<[f32; 3]> {
     let w = mosaic.width;
     let bgr = bg.as_raw();
-    let rows: Vec<(Vec<[f32; 3]>, Vec<u32>, Vec<[u8; 3]>)> = (0..mosaic.height)
+    let rows: Vec<Vec<[f32; 3]>> = (0..mosaic.height)
         .into_par_iter()
         .map(|y| {
-            let mut samples: Vec<Vec<[u8; 3]>> = vec![Vec::new(); w];
+            let mut diffs: Vec<[Vec<u8>; 3]> = (0..w)
+                .map(|_| [Vec::new(), Vec::new(), Vec::new()])
+                .collect();
             for wf in mosaic.frames.iter().flatten() {
                 if y < wf.y0 || y >= wf.y0 + wf.height {
                     continue;
                 }
                 for x in wf.x0..wf.x0 + wf.width {
                     if let Some(p) = wf.get(x, y) {
-                        samples[x].push(p);
+                        for c in 0..3 {
+                            diffs[x][c].push(
+                                (p[c] as i16 - bgr[3 * (y * w + x) + c] as i16).unsigned_abs()
+                                    as u8,
+                            );
+                        }
                     }
                 }
             }
-            let mut mads = Vec::with_capacity(w);
-            let mut counts = Vec::with_capacity(w);
-            let mut modes = Vec::new();
-            let mut d: Vec<u8> = Vec::new();
-            for (x, v) in samples.iter().enumerate() {
-                let b = [
-                    bgr[3 * (y * w + x)],
-                    bgr[3 * (y * w + x) + 1],
-                    bgr[3 * (y * w + x) + 2],
-                ];
-                let mut out = [0f32; 3];
-                if !v.is_empty() {
+            diffs
+                .into_iter()
+                .map(|mut d| {
+                    let mut out = [0f32; 3];
                     for c in 0..3 {
-                        d.clear();
-                        d.extend(
-                            v.iter()
-                                .map(|p| (p[c] as i16 - b[c] as i16).unsigned_abs() as u8),
-                        );
-                        let k = d.len() / 2;
-                        out[c] = *d.select_nth_unstable(k).1 as f32;
+                        let v = &mut d[c];
+                        if !v.is_empty() {
+                            let k = v.len() / 2;
+                            out[c] = *v.select_nth_unstable(k).1 as f32;
+                        }
+                    }
+                    out
+                })
+                .collect()
+        })
+        .collect();
+    rows.into_iter().flatten().collect()
+}
+
+/// Recurring colour modes ([`modes`]) of the mosaic pixels for which
+/// `eligible(x, y)`; other pixels get none.
+fn modes_map(
+    mosaic: &Mosaic,
+    bg: &Frame,
+    mp: &ModeParams,
+    eligible: &(dyn Fn(usize, usize) -> bool + Sync),
+) -> PixelModes {
+    let w = mosaic.width;
+    let bgr = bg.as_raw();
+    let rows: Vec<(Vec<u32>, Vec<[u8; 3]>)> = (0..mosaic.height)
+        .into_par_iter()
+        .map(|y| {
+            let want: Vec<bool> = (0..w).map(|x| mp.min_runs > 0 && eligible(x, y)).collect();
+            if !want.iter().any(|&v| v) {
+                return (vec![0; w], Vec::new());
+            }
+            let mut samples: Vec<Vec<[u8; 3]>> = vec![Vec::new(); w];
+            for wf in mosaic.frames.iter().flatten() {
+                if y < wf.y0 || y >= wf.y0 + wf.height {
+                    continue;
+                }
+                for x in wf.x0..wf.x0 + wf.width {
+                    if want[x] {
+                        if let Some(p) = wf.get(x, y) {
+                            samples[x].push(p);
+                        }
                     }
                 }
-                mads.push(out);
-                let m = modes::recurring_modes(v, b, mp);
+            }
+            let mut counts = Vec::with_capacity(w);
+            let mut modes = Vec::new();
+            for (x, v) in samples.iter().enumerate() {
+                let i = 3 * (y * w + x);
+                let m = modes::recurring_modes(v, [bgr[i], bgr[i + 1], bgr[i + 2]], mp);
                 counts.push(m.len() as u32);
                 modes.extend(m);
             }
-            (mads, counts, modes)
+            (counts, modes)
         })
         .collect();
-    let mut mad = Vec::with_capacity(w * mosaic.height);
     let mut offsets = Vec::with_capacity(w * mosaic.height + 1);
     offsets.push(0u32);
     let mut all = Vec::new();
-    for (m, c, v) in rows {
-        mad.extend(m);
+    for (c, v) in rows {
         for n in c {
             let last = offsets.last().copied().unwrap_or(0);
             offsets.push(last + n);
         }
         all.extend(v);
     }
-    (
-        mad,
-        PixelModes {
-            offsets,
-            modes: all,
-        },
-    )
+    PixelModes {
+        offsets,
+        modes: all,
+    }
 }
 
 /// Segment every warped frame against the static background (thesis §4.3.4).
@@ -252,7 +283,7 @@ pub fn segment(
         codewords: params.mode_codewords,
         radius_sq: (threshold as f32) * params.min_sigma * params.min_sigma,
     };
-    let (mad, pixel_modes) = mad_map(mosaic, background, &mode_params);
+    let mad = mad_map(mosaic, background);
     checkpoint(progress)?;
     let w = mosaic.width;
     let bgr = background.as_raw();
@@ -273,6 +304,9 @@ pub fn segment(
         })
         .collect();
 
+    let pixel_modes = modes_map(mosaic, background, &mode_params, &|x, y| {
+        dynamic_nodes[lattice.owner(x, y)]
+    });
     let sigma = |i: usize, c: usize| (1.4826 * mad[i][c]).clamp(params.min_sigma, params.max_sigma);
     let mut masks = Vec::with_capacity(mosaic.frames.len());
     for (k, f) in mosaic.frames.iter().enumerate() {

@@ -8,17 +8,17 @@
 //! pixel decides as the X84 rule does, and no pixel is more than one unit
 //! sure). Neighbours `p, q` with different labels pay
 //! `λ·exp(−‖I_p − I_q‖² / (2⟨‖ΔI‖²⟩))`: cuts along colour edges of the frame
-//! are cheap, cuts through uniform colour are expensive. Only the boxes
-//! around candidate pixels (`s > τ/2`, grown by a margin) are solved; the
-//! rest is background.
+//! are cheap, cuts through uniform colour are expensive. Only the pixels
+//! the X84 rule flags (`s > τ`), grown by a margin, are nodes; the rest is
+//! background.
 
 use crate::error::PanoramaError;
-use vsynth_core::geometry::{connected_components, dilate, BinaryMask};
+use vsynth_core::geometry::{dilate, BinaryMask};
 use vsynth_core::mrf::{solve, BpParams, Graph, Potentials, Schedule};
 use vsynth_core::NoProgress;
 
 /// Margin (pixels) around candidate components solved by the MRF.
-const MARGIN: usize = 3;
+const MARGIN: usize = 2;
 
 /// Share of the Potts weight paid even across a strong colour edge, so that
 /// specks on texture still cost their boundary.
@@ -62,53 +62,81 @@ pub fn smooth_mask(
         height,
         data: stat
             .iter()
-            .map(|s| s.is_some_and(|s| s > 0.5 * threshold))
+            .map(|s| s.is_some_and(|s| s > threshold))
             .collect(),
     };
     if cand.count() == 0 {
         return Ok(out);
     }
-    let (_, comps) = connected_components(&dilate(&cand, MARGIN), true);
-    let diff2 = |a: usize, b: usize| -> f32 {
+    // One graph over the candidates grown by the margin; pixels outside are
+    // background, so their Potts cost moves into the unary of their neighbours.
+    let region = dilate(&cand, MARGIN);
+    let mut node_of = vec![u32::MAX; width * height];
+    let mut pixels = Vec::new();
+    for (j, &r) in region.data.iter().enumerate() {
+        if r {
+            node_of[j] = pixels.len() as u32;
+            pixels.push(j);
+        }
+    }
+    let diff2 = |a: usize, b: usize| -> f64 {
         (0..3)
-            .map(|c| (rgb[3 * a + c] as f32 - rgb[3 * b + c] as f32).powi(2))
+            .map(|c| (rgb[3 * a + c] as f64 - rgb[3 * b + c] as f64).powi(2))
             .sum()
     };
+    // ⟨‖ΔI‖²⟩ over the right/down neighbour pairs inside the region.
+    let (mut sum, mut count) = (0f64, 0usize);
+    let mut edges = Vec::with_capacity(2 * pixels.len());
+    for (n, &j) in pixels.iter().enumerate() {
+        let (x, y) = (j % width, j / width);
+        for (ok, k) in [(x + 1 < width, j + 1), (y + 1 < height, j + width)] {
+            if ok && node_of[k] != u32::MAX {
+                edges.push((n, node_of[k] as usize));
+                sum += diff2(j, k);
+                count += 1;
+            }
+        }
+    }
+    let mean = (sum / count.max(1) as f64).max(1.0);
+    let weight = |a: usize, b: usize| -> f32 {
+        (lambda as f64 * (FLOOR + (1.0 - FLOOR) * (-diff2(a, b) / (2.0 * mean)).exp())) as f32
+    };
+    let mut unary: Vec<[f32; 2]> = pixels
+        .iter()
+        .map(|&j| match stat[j] {
+            Some(s) => [(s / threshold).min(2.0), 1.0],
+            None => [0.0, 1e6],
+        })
+        .collect();
+    for (n, &j) in pixels.iter().enumerate() {
+        let (x, y) = (j % width, j / width);
+        let around = [
+            (x > 0, j.wrapping_sub(1)),
+            (x + 1 < width, j + 1),
+            (y > 0, j.wrapping_sub(width)),
+            (y + 1 < height, j + width),
+        ];
+        for (ok, k) in around {
+            if ok && node_of[k] == u32::MAX {
+                unary[n][1] += weight(j, k);
+            }
+        }
+    }
+    let weights = edges
+        .iter()
+        .map(|&(a, b)| weight(pixels[a], pixels[b]))
+        .collect();
+    let graph = Graph::new(vec![2; pixels.len()], edges).map_err(vsynth_core::CoreError::from)?;
     let bp = BpParams {
         max_iterations: iterations.max(1),
         schedule: Schedule::Coloured,
         ..BpParams::default()
     };
-    for comp in comps {
-        let (x0, y0, x1, y1) = comp.bbox;
-        let (bw, bh) = (x1 - x0 + 1, y1 - y0 + 1);
-        let idx = |x: usize, y: usize| (y0 + y) * width + x0 + x;
-        let graph = Graph::grid_2d(bw, bh, |_, _| 2).map_err(vsynth_core::CoreError::from)?;
-        let mut unary = Vec::with_capacity(bw * bh);
-        for y in 0..bh {
-            for x in 0..bw {
-                unary.push(match stat[idx(x, y)] {
-                    Some(s) => [(s / threshold).min(2.0), 1.0],
-                    None => [0.0, 1e6],
-                });
-            }
-        }
-        let mut d2 = Vec::with_capacity(graph.edge_count());
-        for &(a, b) in graph.edges() {
-            let (pa, pb) = (idx(a % bw, a / bw), idx(b % bw, b / bw));
-            d2.push(diff2(pa, pb));
-        }
-        let mean = (d2.iter().map(|&d| d as f64).sum::<f64>() / d2.len().max(1) as f64).max(1.0);
-        let weights = d2
-            .iter()
-            .map(|&d| lambda * (FLOOR + (1.0 - FLOOR) * (-(d as f64) / (2.0 * mean)).exp()) as f32)
-            .collect();
-        let pot = MaskPotentials { unary, weights };
-        let sol = solve(&graph, &pot, &bp, &NoProgress).map_err(vsynth_core::CoreError::from)?;
-        for (n, &l) in sol.labels.iter().enumerate() {
-            if l == 1 {
-                out.set(x0 + n % bw, y0 + n / bw, true);
-            }
+    let pot = MaskPotentials { unary, weights };
+    let sol = solve(&graph, &pot, &bp, &NoProgress).map_err(vsynth_core::CoreError::from)?;
+    for (n, &l) in sol.labels.iter().enumerate() {
+        if l == 1 {
+            out.data[pixels[n]] = true;
         }
     }
     Ok(out)
