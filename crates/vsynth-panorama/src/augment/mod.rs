@@ -65,6 +65,14 @@ pub struct AugmentParams {
     pub blend_cell: usize,
     /// Weight of the temporal edges of the 3D membrane solve.
     pub temporal_weight: f32,
+    /// Synthetic motion blur of the pixels that do not come from the
+    /// original frame, as the shutter fraction of the frame interval (0 = off,
+    /// ≤ 1): the fill is averaged along the trail the original camera's
+    /// motion (frames `t − 1 → t + 1`) sweeps over the mosaic, so it blurs
+    /// like the filmed pixels next to it.
+    pub motion_blur: f64,
+    /// Samples along the blur trail.
+    pub blur_samples: usize,
 }
 
 impl Default for AugmentParams {
@@ -88,6 +96,8 @@ impl Default for AugmentParams {
             },
             blend_cell: 8,
             temporal_weight: 4.0,
+            motion_blur: 0.0,
+            blur_samples: 7,
         }
     }
 }
@@ -169,6 +179,62 @@ impl AugmentedPanorama<'_> {
         let f = self.fill(t, x, y)?;
         let c = self.correction_at(t, x, y);
         Some([0, 1, 2].map(|k| (f[k] + c[k]).round().clamp(0.0, 255.0) as u8))
+    }
+
+    /// True when frame `t` itself sees mosaic pixel `(x, y)`.
+    pub fn from_frame(&self, t: usize, x: usize, y: usize) -> bool {
+        self.mosaic
+            .frames
+            .get(t)
+            .and_then(|f| f.as_ref())
+            .is_some_and(|f| f.get(x, y).is_some())
+    }
+
+    /// [`Self::pixel`] at the nearest mosaic pixel of `(u, v)`, or `None`
+    /// outside the mosaic / in a gap.
+    fn pixel_at(&self, t: usize, u: f64, v: f64) -> Option<[u8; 3]> {
+        let (u, v) = (u.round(), v.round());
+        if u < 0.0 || v < 0.0 || u as usize >= self.mosaic.width || v as usize >= self.mosaic.height
+        {
+            return None;
+        }
+        self.pixel(t, u as usize, v as usize)
+    }
+
+    /// Colour of mosaic point `(u, v)` at time `t`; pixels not seen by frame
+    /// `t` are averaged over `samples` points of the trail `(u, v) + s·d`,
+    /// `s ∈ [−½, ½]` (the motion blur of [`AugmentParams::motion_blur`]).
+    pub fn blurred_pixel(
+        &self,
+        t: usize,
+        u: f64,
+        v: f64,
+        d: (f64, f64),
+        samples: usize,
+    ) -> Option<[u8; 3]> {
+        let (ur, vr) = (u.round(), v.round());
+        let inside = ur >= 0.0
+            && vr >= 0.0
+            && (ur as usize) < self.mosaic.width
+            && (vr as usize) < self.mosaic.height;
+        if !inside || self.from_frame(t, ur as usize, vr as usize) || samples < 2 {
+            return self.pixel_at(t, u, v);
+        }
+        let mut acc = [0f32; 3];
+        let mut n = 0usize;
+        for k in 0..samples {
+            let s = k as f64 / (samples - 1) as f64 - 0.5;
+            if let Some(p) = self.pixel_at(t, u + s * d.0, v + s * d.1) {
+                for c in 0..3 {
+                    acc[c] += p[c] as f32;
+                }
+                n += 1;
+            }
+        }
+        if n == 0 {
+            return self.pixel_at(t, u, v);
+        }
+        Some(acc.map(|a| (a / n as f32).round().clamp(0.0, 255.0) as u8))
     }
 
     /// The whole augmented mosaic frame `t` (black in gaps).
@@ -391,6 +457,13 @@ pub fn augment(
         });
     };
     let (fw, fh) = first.frame_size;
+    if !(params.motion_blur.is_finite() && (0.0..=1.0).contains(&params.motion_blur)) {
+        return Err(PanoramaError::invalid(
+            "motion_blur",
+            "a shutter fraction in [0, 1]",
+            params.motion_blur,
+        ));
+    }
     if !(params.zoom.is_finite() && params.zoom > 0.05 && params.zoom <= 20.0) {
         return Err(PanoramaError::invalid(
             "zoom",
@@ -532,23 +605,49 @@ pub fn augment(
                 (ref_to_mosaic * o2r, f, false)
             }
         };
+        // Mosaic → mosaic motion of the original camera from t to t ± 1.
+        let motion = |dt: isize| -> Option<Matrix3<f64>> {
+            let j = t.checked_add_signed(dt)?;
+            let now = mosaic.frames[t].as_ref()?;
+            let other = mosaic.frames.get(j)?.as_ref()?;
+            Some(other.to_frame.try_inverse()? * now.to_frame)
+        };
+        let blur = if params.motion_blur > 0.0 {
+            match (motion(-1), motion(1)) {
+                (Some(a), Some(b)) => Some((a, b, 0.5)),
+                (None, Some(b)) => Some((Matrix3::identity(), b, 1.0)),
+                (Some(a), None) => Some((a, Matrix3::identity(), 1.0)),
+                (None, None) => None,
+            }
+        } else {
+            None
+        };
         let mut img = Frame::new(ow, oh);
         img.as_mut()
             .par_chunks_mut(3 * ow as usize)
             .enumerate()
             .for_each(|(y, row)| {
                 for x in 0..ow as usize {
-                    if let Some((u, v)) = apply(&o2m, x as f64, y as f64) {
-                        let (u, v) = (u.round(), v.round());
-                        if u >= 0.0
-                            && v >= 0.0
-                            && (u as usize) < mosaic.width
-                            && (v as usize) < mosaic.height
-                        {
-                            if let Some(p) = pano.pixel(t, u as usize, v as usize) {
-                                row[3 * x..3 * x + 3].copy_from_slice(&p);
+                    let Some((u, v)) = apply(&o2m, x as f64, y as f64) else {
+                        continue;
+                    };
+                    let p = match &blur {
+                        Some((back, fwd, per_frame)) => {
+                            // Trail over the shutter: (fwd(m) − back(m)) spans
+                            // 2 frames (1 when one side is missing).
+                            let d = apply(back, u, v).zip(apply(fwd, u, v)).map(|(a, b)| {
+                                let k = params.motion_blur * per_frame;
+                                ((b.0 - a.0) * k, (b.1 - a.1) * k)
+                            });
+                            match d {
+                                Some(d) => pano.blurred_pixel(t, u, v, d, params.blur_samples),
+                                None => pano.pixel_at(t, u, v),
                             }
                         }
+                        None => pano.pixel_at(t, u, v),
+                    };
+                    if let Some(p) = p {
+                        row[3 * x..3 * x + 3].copy_from_slice(&p);
                     }
                 }
             });
@@ -571,6 +670,7 @@ mod tests {
     use crate::background::tests::{lingering_scene, small_params};
     use crate::background::{build_mosaic, estimate_background, MosaicParams};
     use crate::segment::{segment, SegmentParams};
+    use nalgebra::Matrix3;
     use vsynth_core::NoProgress;
 
     #[test]
@@ -623,6 +723,117 @@ mod tests {
             .sum::<f64>()
             / 40.0;
         assert!(lift > 5.0, "fill next to the bright frame lifted by {lift}");
+    }
+
+    #[test]
+    fn motion_blur_smears_only_the_fill_and_only_along_the_camera_motion() {
+        // A world of vertical stripes (top half) and horizontal stripes (bottom
+        // half); frames of 48×40 pan right by 4 px per frame.
+        let n = 16;
+        let world = Frame::from_fn(48 + 4 * (n as u32 - 1), 40, |x, y| {
+            let on = if y < 20 {
+                (x / 6) % 2 == 0
+            } else {
+                (y / 3) % 2 == 0
+            };
+            let v = if on { 200 } else { 40 };
+            image::Rgb([v, v, v])
+        });
+        let frames: Vec<Frame> = (0..n)
+            .map(|t| Frame::from_fn(48, 40, |x, y| *world.get_pixel(x + 4 * t as u32, y)))
+            .collect();
+        let hs: Vec<_> = (0..n)
+            .map(|t| {
+                Some(Matrix3::new(
+                    1.0,
+                    0.0,
+                    4.0 * t as f64,
+                    0.0,
+                    1.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    1.0,
+                ))
+            })
+            .collect();
+        let m = build_mosaic(&frames, &hs, &MosaicParams::default(), &NoProgress).unwrap();
+        let bg = estimate_background(&m, &small_params(), &NoProgress).unwrap();
+        let seg = segment(
+            &m,
+            &bg.image,
+            &bg.lattice,
+            &SegmentParams::default(),
+            &NoProgress,
+        )
+        .unwrap();
+        let base = AugmentParams {
+            zoom: 0.6,
+            blend_cell: 0,
+            ..AugmentParams::default()
+        };
+        let sharp = augment(&m, &bg, &seg, &base, &NoProgress).unwrap();
+        let blurred = augment(
+            &m,
+            &bg,
+            &seg,
+            &AugmentParams {
+                motion_blur: 1.0,
+                ..base.clone()
+            },
+            &NoProgress,
+        )
+        .unwrap();
+        let (mut changed, mut eh, mut ev) = (0usize, [0f64; 2], [0f64; 2]);
+        for t in 2..n - 2 {
+            let (a, b) = (&sharp.frames[t], &blurred.frames[t]);
+            for y in 0..a.height() - 1 {
+                for x in 0..a.width() - 1 {
+                    if a.get_pixel(x, y) != b.get_pixel(x, y) {
+                        changed += 1;
+                    }
+                    for (k, img) in [a, b].iter().enumerate() {
+                        let g = |x: u32, y: u32| img.get_pixel(x, y)[0] as f64;
+                        eh[k] += (g(x + 1, y) - g(x, y)).powi(2);
+                        ev[k] += (g(x, y + 1) - g(x, y)).powi(2);
+                    }
+                }
+            }
+        }
+        assert!(changed > 500, "{changed} pixels blurred");
+        // The camera pans in x: vertical edges are smeared, horizontal ones kept.
+        let (rh, rv) = (eh[1] / eh[0], ev[1] / ev[0]);
+        assert!(
+            rh < 0.85 && rv > 0.97,
+            "gradient energy ratios x {rh} y {rv}"
+        );
+        // Pixels the frame itself sees are never blurred; the fill is.
+        let pano = augment_panorama(&m, &bg, &seg, &base, &NoProgress).unwrap();
+        let (mut own, mut fill_changed) = (0, 0);
+        for y in 0..m.height {
+            for x in 0..m.width {
+                let p = pano.blurred_pixel(8, x as f64, y as f64, (4.0, 0.0), 7);
+                if pano.from_frame(8, x, y) {
+                    own += 1;
+                    assert_eq!(p, pano.pixel(8, x, y), "({x}, {y})");
+                } else if p != pano.pixel(8, x, y) {
+                    fill_changed += 1;
+                }
+            }
+        }
+        assert!(own == 48 * 40 && fill_changed > 500, "{own} {fill_changed}");
+        let e = augment(
+            &m,
+            &bg,
+            &seg,
+            &AugmentParams {
+                motion_blur: 1.5,
+                ..base
+            },
+            &NoProgress,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("motion_blur"), "{e}");
     }
 
     #[test]

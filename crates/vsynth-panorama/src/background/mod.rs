@@ -15,6 +15,7 @@ pub mod cluster;
 pub(crate) mod composite;
 pub mod lattice;
 pub mod mosaic;
+pub mod projection;
 pub(crate) mod steps;
 
 pub use lattice::{Lattice, Window};
