@@ -92,12 +92,25 @@ async fn a_panning_video_registers_to_the_true_homographies() {
     let stage = |kind: &str, params: Value| json!({"kind": kind, "inputs": {"video": video, "registration": reg_id}, "params": params});
     let bg = t
         .run_ok(
-            stage("panorama.background", json!({})),
+            stage("panorama.background", json!({"projection": "cylindrical"})),
             Duration::from_secs(600),
         )
         .await;
     let pano = t.output(&bg, "background").await.bytes().await.unwrap();
     assert!(image::load_from_memory(&pano).unwrap().width() > 320);
+    // The cylindrical panorama: columns linear in yaw at the reference resolution.
+    let cyl = t.output(&bg, "projected").await.bytes().await.unwrap();
+    let cyl = image::load_from_memory(&cyl).unwrap();
+    let bg_summary: Value = t.output(&bg, "summary").await.json().await.unwrap();
+    let pr = &bg_summary["projected"];
+    assert_eq!(pr["projection"], "cylindrical", "{bg_summary}");
+    assert_eq!(pr["width"].as_u64().unwrap(), cyl.width() as u64);
+    let focal = 0.9 * 320.0; // CameraSceneParams::focal_factor × width
+    let ppr = pr["pixels_per_radian"].as_f64().unwrap();
+    assert!((ppr / focal - 1.0).abs() < 0.05, "{pr}");
+    // The pan spans ±15° plus the field of view: the width covers that yaw range.
+    let yaw_span = cyl.width() as f64 / ppr;
+    assert!(yaw_span > 2.0 * (160.0f64 / focal).atan(), "{pr}");
 
     let seg = t
         .run_ok(
@@ -127,7 +140,7 @@ async fn a_panning_video_registers_to_the_true_homographies() {
         .run_ok(
             stage(
                 "panorama.augment",
-                json!({"zoom": 0.8, "keyframes": [{"frame": 0, "pan_deg": 0.0, "tilt_deg": 0.0, "roll_deg": 0.0},
+                json!({"zoom": 0.8, "motion_blur": 0.5, "keyframes": [{"frame": 0, "pan_deg": 0.0, "tilt_deg": 0.0, "roll_deg": 0.0},
                                                   {"frame": 39, "pan_deg": 8.0, "tilt_deg": 0.0, "roll_deg": 0.0}]}),
             ),
             Duration::from_secs(900),
@@ -166,6 +179,19 @@ async fn a_panning_video_registers_to_the_true_homographies() {
         .await;
     assert_eq!(status, 422, "{p}");
     assert_eq!(p["field"], "params.keyframes[1]");
+    let (status, p) = t
+        .submit(stage("panorama.augment", json!({"motion_blur": 2.0})))
+        .await;
+    assert_eq!(status, 422, "{p}");
+    assert_eq!(p["field"], "params.motion_blur");
+    let (status, p) = t
+        .submit(stage(
+            "panorama.segment",
+            json!({"background": {"projection": "spherical"}}),
+        ))
+        .await;
+    assert_eq!(status, 422, "{p}");
+    assert_eq!(p["field"], "params.background.projection");
 }
 
 #[tokio::test]

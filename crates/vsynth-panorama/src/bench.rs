@@ -15,7 +15,6 @@ use crate::error::PanoramaError;
 use crate::register::bench::registration_error;
 use crate::register::{register, register_frames, RegisterParams};
 use crate::segment::{segment, SegmentParams};
-use nalgebra::Matrix3;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::Arc;
@@ -420,6 +419,15 @@ mod tests {
     }
 
     /// The full bench (release): `cargo test --release -p vsynth-panorama full_bench -- --ignored --nocapture`.
+    /// The quality half of the full bench (120 frames of 320×180, registered):
+    /// `cargo test --release -p vsynth-panorama quality_by_hand -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn quality_by_hand() {
+        let b = super::quality(false, 120, 320, 180).unwrap();
+        println!("{}", serde_json::to_string_pretty(&b).unwrap());
+    }
+
     /// One end-to-end run by hand, sized by `E2E=frames,width,height`
     /// (default 250,1280,720): `cargo test --release -p vsynth-panorama end_to_end_by_hand -- --ignored --nocapture`.
     #[test]
@@ -446,6 +454,7 @@ mod tests {
 #[cfg(test)]
 mod diagnose {
     use super::*;
+    use nalgebra::Matrix3;
     use vsynth_core::geometry::{dilate, erode};
 
     /// Per-category foreground errors (by hand):

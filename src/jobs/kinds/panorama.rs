@@ -17,6 +17,9 @@ use vsynth_core::Frame;
 use vsynth_panorama::augment::camera::Keyframe;
 use vsynth_panorama::augment::pipeline::{run_pipeline, PipelineParams};
 use vsynth_panorama::augment::AugmentParams;
+use vsynth_panorama::background::projection::{
+    project, project_background, ProjectedPanorama, Projection, ProjectionParams,
+};
 use vsynth_panorama::background::{
     build_mosaic_from_source, estimate_background, BackgroundParams, BackgroundResult, Mosaic,
     MosaicParams,
@@ -303,6 +306,13 @@ pub struct BackgroundJobParams {
     pub patch_size: Option<usize>,
     /// Weight of the persistence prior (0 = the thesis' eq. 4.12 alone).
     pub persistence_weight: Option<f32>,
+    /// Also output the static background as a `cylindrical` or `spherical`
+    /// panorama (PNG output `projected`; columns linear in yaw).
+    /// `panorama.background` and `panorama.augment` only.
+    pub projection: Option<Projection>,
+    /// Pixels per radian of the projected panorama as a multiple of the
+    /// reference focal length (default 1; capped so no side exceeds 8192).
+    pub projection_scale: Option<f64>,
 }
 
 impl BackgroundJobParams {
@@ -324,7 +334,24 @@ impl BackgroundJobParams {
                 ));
             }
         }
+        if let Some(sc) = self.projection_scale {
+            if !(sc.is_finite() && sc > 0.0 && sc <= 8.0) {
+                return Err(ApiError::validation(
+                    format!("{prefix}.projection_scale"),
+                    format!("must be in (0, 8], got {sc}"),
+                ));
+            }
+        }
         Ok(())
+    }
+
+    fn projection_params(&self) -> Option<ProjectionParams> {
+        let d = ProjectionParams::default();
+        self.projection.map(|projection| ProjectionParams {
+            projection,
+            scale: self.projection_scale.unwrap_or(d.scale),
+            ..d
+        })
     }
 
     fn params(&self) -> BackgroundParams {
@@ -375,6 +402,13 @@ impl JobKind for Background {
             "coverage",
             &mask_frame(Some(&bg.coverage), m.width as u32, m.height as u32),
         )?;
+        let projected = match p.projection_params() {
+            Some(pp) => Some(project_background(&m, &bg, &pp).map_err(failure)?),
+            None => None,
+        };
+        if let Some(pr) = &projected {
+            ctx.add_png_output("projected", &pr.image)?;
+        }
         ctx.add_json_output(
             "summary",
             &serde_json::json!({
@@ -382,16 +416,30 @@ impl JobKind for Background {
                 "registered_frames": m.registered(),
                 "nodes": bg.lattice.nx * bg.lattice.ny,
                 "energies": [bg.energies.0, bg.energies.1],
+                "projected": projected.as_ref().map(projection_summary),
             }),
         )
     }
+}
+
+/// Where the projected panorama's pixels point.
+fn projection_summary(p: &ProjectedPanorama) -> Value {
+    serde_json::json!({
+        "projection": p.projection,
+        "width": p.image.width(),
+        "height": p.image.height(),
+        "yaw0_deg": p.yaw0.to_degrees(),
+        "v0": p.v0,
+        "pixels_per_radian": p.pixels_per_radian,
+        "reference_focal": p.reference_focal,
+    })
 }
 
 /// Params of `panorama.segment`.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentJobParams {
-    /// Confidence of the X84 rule's χ²₃ threshold (default 0.99).
+    /// Confidence of the X84 rule's χ²₃ threshold (default 0.999).
     pub confidence: Option<f64>,
     pub background: BackgroundJobParams,
 }
@@ -415,6 +463,12 @@ impl JobKind for Segment {
     ) -> Result<Value, ApiError> {
         let p: SegmentJobParams = parse_params(params)?;
         p.background.check("params.background")?;
+        if p.background.projection.is_some() {
+            return Err(ApiError::validation(
+                "params.background.projection",
+                "only panorama.background and panorama.augment output a projected panorama",
+            ));
+        }
         if let Some(c) = p.confidence {
             if !(c > 0.5 && c < 1.0) {
                 return Err(ApiError::validation(
@@ -495,6 +549,10 @@ pub struct AugmentJobParams {
     /// Output size (0 = the input's).
     pub output_width: u32,
     pub output_height: u32,
+    /// Motion blur of the pixels that do not come from the original frame:
+    /// shutter fraction of the frame interval along the original camera's
+    /// motion (0 = off, ≤ 1).
+    pub motion_blur: f64,
     pub background: BackgroundJobParams,
 }
 
@@ -507,6 +565,7 @@ impl Default for AugmentJobParams {
             smoothing: None,
             output_width: 0,
             output_height: 0,
+            motion_blur: d.motion_blur,
             background: BackgroundJobParams::default(),
         }
     }
@@ -553,6 +612,15 @@ impl JobKind for Augment {
                 ));
             }
         }
+        if !(p.motion_blur.is_finite() && (0.0..=1.0).contains(&p.motion_blur)) {
+            return Err(ApiError::validation(
+                "params.motion_blur",
+                format!(
+                    "must be a shutter fraction in [0, 1], got {}",
+                    p.motion_blur
+                ),
+            ));
+        }
         if p.output_width > 4096 || p.output_height > 4096 {
             return Err(ApiError::validation(
                 "params.output_width",
@@ -576,6 +644,7 @@ impl JobKind for Augment {
                 smoothing: p.smoothing.unwrap_or(d.smoothing),
                 output_width: p.output_width,
                 output_height: p.output_height,
+                motion_blur: p.motion_blur,
                 ..d
             },
             ..PipelineParams::default()
@@ -593,6 +662,23 @@ impl JobKind for Augment {
         }
         video.finish(ctx)?;
         ctx.add_png_output("panorama", &out.background)?;
+        let projected = match p.background.projection_params() {
+            Some(pp) => Some(
+                project(
+                    &out.background,
+                    &out.coverage,
+                    out.origin,
+                    out.augmented.calibration.reference_focal,
+                    out.augmented.calibration.center,
+                    &pp,
+                )
+                .map_err(failure)?,
+            ),
+            None => None,
+        };
+        if let Some(pr) = &projected {
+            ctx.add_png_output("projected", &pr.image)?;
+        }
         let a = &out.augmented;
         ctx.add_json_output(
             "summary",
@@ -602,6 +688,7 @@ impl JobKind for Augment {
                 "actors_in_view_fraction": a.actors_in_view.iter().filter(|v| **v).count() as f64 / a.actors_in_view.len().max(1) as f64,
                 "focal": a.focal,
                 "dynamic_fraction": out.dynamic_fraction,
+                "projected": projected.as_ref().map(projection_summary),
             }),
         )
     }
