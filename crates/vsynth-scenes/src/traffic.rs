@@ -7,6 +7,14 @@
 //! perspective), cast soft shadows sideways on the road, and pass under a
 //! bridge and behind a lamp post. Sensor noise is seeded per frame and pixel.
 //!
+//! Sensor model: each pixel integrates the scene over its area with
+//! `supersampling`² stratified samples (an n-rooks pattern: every sample has its
+//! own sub-pixel column and row, so an edge moving across the pixel changes its
+//! value in `supersampling`² steps instead of `supersampling`), then a Gaussian
+//! optical point-spread of `psf_sigma_px` (lens + demosaicing) blurs the whole
+//! image — road, shadows, vehicles and occluders alike — before the sensor noise
+//! is added and the values are quantised to 8 bits.
+//!
 //! The scene renders any arrangement of vehicles ([`PlacedVehicle`]: kind,
 //! lane, distance) exactly, returning per vehicle its silhouette polygon,
 //! visible box, visible fraction and instance mask. It has no dependency on
@@ -14,6 +22,7 @@
 //! distances ([`ScriptTrack`]).
 
 use image::Rgb;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vsynth_core::geometry::{convex_hull, point_in_polygon, polygon_area, polygon_bounds, Point};
 use vsynth_core::Frame;
@@ -52,6 +61,20 @@ pub struct TrafficSceneConfig {
     pub noise_sigma: f64,
     pub occluders: Vec<Occluder>,
     pub seed: u64,
+    /// Samples per pixel axis (n×n stratified samples per pixel, n ≥ 1).
+    #[serde(default = "default_supersampling")]
+    pub supersampling: u32,
+    /// Std-dev in pixels of the Gaussian optical point-spread (0 = none).
+    #[serde(default = "default_psf_sigma")]
+    pub psf_sigma_px: f64,
+}
+
+fn default_supersampling() -> u32 {
+    4
+}
+
+fn default_psf_sigma() -> f64 {
+    0.5
 }
 
 impl Default for TrafficSceneConfig {
@@ -84,6 +107,8 @@ impl TrafficSceneConfig {
                 },
             ],
             seed: 1,
+            supersampling: default_supersampling(),
+            psf_sigma_px: default_psf_sigma(),
         }
     }
 }
@@ -163,8 +188,80 @@ pub struct ScriptTrack {
 /// The rendered road and its projection.
 pub struct TrafficScene {
     pub config: TrafficSceneConfig,
+    /// The background as the scene radiance (before the point-spread).
+    sharp: Vec<[f64; 3]>,
+    /// `sharp` through the point-spread, quantised.
     background: Frame,
     occluder: Vec<bool>,
+    /// Sub-pixel sample offsets from the pixel centre.
+    samples: Vec<(f64, f64)>,
+    /// Normalised point-spread taps `-r..=r`.
+    psf: Vec<f64>,
+}
+
+/// n×n stratified sub-pixel offsets in `(-0.5, 0.5)²` with distinct columns and rows
+/// (n-rooks): sample (i, j) sits in cell (i, j) of the n×n grid, at sub-cell (j, i).
+fn sample_pattern(n: u32) -> Vec<(f64, f64)> {
+    let n = n.max(1) as usize;
+    let nf = n as f64;
+    let mut out = Vec::with_capacity(n * n);
+    for j in 0..n {
+        for i in 0..n {
+            let sx = (i as f64 + (j as f64 + 0.5) / nf) / nf - 0.5;
+            let sy = (j as f64 + (i as f64 + 0.5) / nf) / nf - 0.5;
+            out.push((sx, sy));
+        }
+    }
+    out
+}
+
+/// Normalised Gaussian taps of std-dev `sigma` pixels over `-r..=r`, `r = ⌈3σ⌉` ([1] when σ ≤ 0).
+fn psf_taps(sigma: f64) -> Vec<f64> {
+    if !(sigma.is_finite() && sigma > 0.0) {
+        return vec![1.0];
+    }
+    let r = (3.0 * sigma).ceil() as i64;
+    let taps: Vec<f64> = (-r..=r)
+        .map(|k| (-(k * k) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let sum: f64 = taps.iter().sum();
+    taps.into_iter().map(|t| t / sum).collect()
+}
+
+/// Separable convolution of a `w`×`h` image (row order) with `taps`, edges replicated.
+fn convolve(img: &[[f64; 3]], w: usize, h: usize, taps: &[f64]) -> Vec<[f64; 3]> {
+    if taps.len() <= 1 || w == 0 || h == 0 {
+        return img.to_vec();
+    }
+    let r = (taps.len() / 2) as i64;
+    let mut tmp = vec![[0.0; 3]; w * h];
+    for y in 0..h {
+        let row = &img[y * w..(y + 1) * w];
+        for x in 0..w {
+            let mut acc = [0.0; 3];
+            for (k, t) in taps.iter().enumerate() {
+                let xx = (x as i64 + k as i64 - r).clamp(0, w as i64 - 1) as usize;
+                for c in 0..3 {
+                    acc[c] += t * row[xx][c];
+                }
+            }
+            tmp[y * w + x] = acc;
+        }
+    }
+    let mut out = vec![[0.0; 3]; w * h];
+    for y in 0..h {
+        for (k, t) in taps.iter().enumerate() {
+            let yy = (y as i64 + k as i64 - r).clamp(0, h as i64 - 1) as usize;
+            let src = &tmp[yy * w..(yy + 1) * w];
+            let dst = &mut out[y * w..(y + 1) * w];
+            for (d, s) in dst.iter_mut().zip(src) {
+                for c in 0..3 {
+                    d[c] += t * s[c];
+                }
+            }
+        }
+    }
+    out
 }
 
 fn hash64(mut x: u64) -> u64 {
@@ -197,16 +294,24 @@ fn value_noise(seed: u64, x: f64, y: f64) -> f64 {
 
 impl TrafficScene {
     pub fn new(config: TrafficSceneConfig) -> Self {
+        let (w, h) = (config.width.max(1), config.height.max(1));
         let mut s = Self {
-            background: Frame::new(config.width.max(1), config.height.max(1)),
-            occluder: vec![false; (config.width.max(1) * config.height.max(1)) as usize],
+            sharp: vec![[0.0; 3]; (w * h) as usize],
+            background: Frame::new(w, h),
+            occluder: vec![false; (w * h) as usize],
+            samples: sample_pattern(config.supersampling),
+            psf: psf_taps(config.psf_sigma_px),
             config,
         };
         s.paint_background();
+        let blurred = convolve(&s.sharp, w as usize, h as usize, &s.psf);
+        for (p, q) in s.background.pixels_mut().zip(&blurred) {
+            *p = Rgb(q.map(|v| v.round().clamp(0.0, 255.0) as u8));
+        }
         s
     }
 
-    /// The clean background (no vehicles, no noise, occluders included).
+    /// The clean background (no vehicles, no noise, occluders included), as the sensor sees it.
     pub fn background(&self) -> &Frame {
         &self.background
     }
@@ -310,49 +415,57 @@ impl TrafficScene {
         [x0, y0, x1, y1]
     }
 
+    /// Paint the background radiance into `sharp`: sky, road and verges integrated over each
+    /// pixel with the sample pattern, then the occluders (whole pixels, flagged in `occluder`).
     fn paint_background(&mut self) {
         let c = self.config.clone();
         let (w, h) = (c.width as usize, c.height as usize);
         let hor = self.horizon_px();
         let road_w = c.lanes as f64 * c.lane_width_m;
-        for y in 0..h {
-            for x in 0..w {
-                let (xf, yf) = (x as f64, y as f64);
-                let col: [f64; 3] = if yf <= hor + 0.5 {
-                    let t = yf / hor.max(1.0);
-                    [150.0 + 40.0 * t, 180.0 + 30.0 * t, 220.0]
+        let mut sharp = std::mem::take(&mut self.sharp);
+        let colour = |xf: f64, yf: f64| -> [f64; 3] {
+            if yf <= hor + 0.5 {
+                let t = yf / hor.max(1.0);
+                [150.0 + 40.0 * t, 180.0 + 30.0 * t, 220.0]
+            } else {
+                let z = self.ground_z_at_row(yf);
+                let u = c.camera_lateral_m + (xf - self.cx()) * z / c.focal_px;
+                let n = value_noise(c.seed ^ 0xA5, u * 2.0, z * 0.5);
+                if u < -0.3 || u > road_w + 0.3 {
+                    let g = 0.75 + 0.35 * value_noise(c.seed ^ 0x17, u * 0.7, z * 0.3);
+                    [70.0 * g, 120.0 * g, 55.0 * g]
                 } else {
-                    let z = self.ground_z_at_row(yf);
-                    let u = c.camera_lateral_m + (xf - self.cx()) * z / c.focal_px;
-                    let n = value_noise(c.seed ^ 0xA5, u * 2.0, z * 0.5);
-                    if u < -0.3 || u > road_w + 0.3 {
-                        let g = 0.75 + 0.35 * value_noise(c.seed ^ 0x17, u * 0.7, z * 0.3);
-                        [70.0 * g, 120.0 * g, 55.0 * g]
-                    } else {
-                        let mut v = 95.0 + 25.0 * n;
-                        // Edge lines and dashed lane markings.
-                        let edge = u.abs() < 0.12 || (u - road_w).abs() < 0.12;
-                        let mut lane_mark = false;
-                        for k in 1..c.lanes {
-                            if (u - k as f64 * c.lane_width_m).abs() < 0.08
-                                && (z / 3.0).rem_euclid(3.0) < 1.2
-                            {
-                                lane_mark = true;
-                            }
+                    let mut v = 95.0 + 25.0 * n;
+                    // Edge lines and dashed lane markings.
+                    let edge = u.abs() < 0.12 || (u - road_w).abs() < 0.12;
+                    let mut lane_mark = false;
+                    for k in 1..c.lanes {
+                        if (u - k as f64 * c.lane_width_m).abs() < 0.08
+                            && (z / 3.0).rem_euclid(3.0) < 1.2
+                        {
+                            lane_mark = true;
                         }
-                        if edge || lane_mark {
-                            v = 210.0;
-                        }
-                        [v, v, v * 1.02]
                     }
-                };
-                self.background.put_pixel(
-                    x as u32,
-                    y as u32,
-                    Rgb([col[0] as u8, col[1] as u8, col[2].min(255.0) as u8]),
-                );
+                    if edge || lane_mark {
+                        v = 210.0;
+                    }
+                    [v, v, (v * 1.02).min(255.0)]
+                }
             }
-        }
+        };
+        let ns = self.samples.len() as f64;
+        sharp.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+            for (x, out) in row.iter_mut().enumerate() {
+                let mut acc = [0.0; 3];
+                for &(sx, sy) in &self.samples {
+                    let col = colour(x as f64 + sx, y as f64 + sy);
+                    for k in 0..3 {
+                        acc[k] += col[k];
+                    }
+                }
+                *out = acc.map(|a| a / ns);
+            }
+        });
         for occ in &c.occluders {
             for y in 0..h {
                 for x in 0..w {
@@ -374,15 +487,12 @@ impl TrafficScene {
                         let n = value_noise(c.seed ^ 0x33, xf * 0.4, yf * 0.4);
                         let v = (120.0 + 40.0 * n) * shade;
                         self.occluder[y * w + x] = true;
-                        self.background.put_pixel(
-                            x as u32,
-                            y as u32,
-                            Rgb([v as u8, (v * 0.97) as u8, (v * 0.92) as u8]),
-                        );
+                        sharp[y * w + x] = [v, v * 0.97, v * 0.92];
                     }
                 }
             }
         }
+        self.sharp = sharp;
     }
 
     /// Colour of the vehicle surface seen at image point (x, y), or None when outside.
@@ -492,13 +602,10 @@ impl TrafficScene {
     ) -> (Frame, Vec<VehicleTruth>) {
         let c = &self.config;
         let (w, h) = (c.width as usize, c.height as usize);
-        let mut img: Vec<[f64; 3]> = self
-            .background
-            .pixels()
-            .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
-            .collect();
+        let mut img = self.sharp.clone();
         let mut label = vec![u32::MAX; w * h];
         let truths = self.composite(vehicles, [0, 0, w, h], &mut img, &mut label);
+        let img = convolve(&img, w, h, &self.psf);
         let mut per: Vec<Vec<u32>> = vec![Vec::new(); vehicles.len()];
         for (i, l) in label.iter().enumerate() {
             if *l != u32::MAX {
@@ -553,10 +660,11 @@ impl TrafficScene {
         (out, result)
     }
 
-    /// The noise-free pixels of `vehicles` with their shadows, only over the box they touch:
-    /// `Some(([x0, y0, x1, y1), rgb8 rows))`, None when nothing is inside the image. Identical
-    /// to the same box of [`TrafficScene::render`] without noise, at a cost proportional to
-    /// the box (for long clips where vehicles cover a small part of big frames).
+    /// The noise-free pixels of `vehicles` with their shadows, only over the box they touch
+    /// (grown by the point-spread radius): `Some(([x0, y0, x1, y1), rgb8 rows))`, None when
+    /// nothing is inside the image. Identical to the same box of [`TrafficScene::render`]
+    /// without noise, and outside it that render is the background, at a cost proportional
+    /// to the box (for long clips where vehicles cover a small part of big frames).
     pub fn render_patch(&self, vehicles: &[PlacedVehicle]) -> Option<([usize; 4], Vec<u8>)> {
         let c = &self.config;
         let (w, h) = (c.width as usize, c.height as usize);
@@ -577,22 +685,35 @@ impl TrafficScene {
         if x1 <= x0 || y1 <= y0 {
             return None;
         }
-        let rw = x1 - x0;
-        let bg = self.background.as_raw();
-        let mut img: Vec<[f64; 3]> = Vec::with_capacity(rw * (y1 - y0));
-        for y in y0..y1 {
-            for x in x0..x1 {
-                let o = 3 * (y * w + x);
-                img.push([bg[o] as f64, bg[o + 1] as f64, bg[o + 2] as f64]);
-            }
+        // The point-spread changes the pixels within `r` of the drawn box, and those read
+        // the radiance within `2r` (edges replicated only at the image border, as in `render`).
+        let r = self.psf.len() / 2;
+        let grow = |d: usize| {
+            (
+                x0.saturating_sub(d),
+                y0.saturating_sub(d),
+                (x1 + d).min(w),
+                (y1 + d).min(h),
+            )
+        };
+        let (ox0, oy0, ox1, oy1) = grow(r);
+        let (ix0, iy0, ix1, iy1) = grow(2 * r);
+        let iw = ix1 - ix0;
+        let mut img: Vec<[f64; 3]> = Vec::with_capacity(iw * (iy1 - iy0));
+        for y in iy0..iy1 {
+            img.extend_from_slice(&self.sharp[y * w + ix0..y * w + ix1]);
         }
         let mut label = vec![u32::MAX; img.len()];
-        self.composite(vehicles, [x0, y0, x1, y1], &mut img, &mut label);
-        let rgb = img
-            .iter()
-            .flat_map(|q| q.map(|v| v.round().clamp(0.0, 255.0) as u8))
-            .collect();
-        Some(([x0, y0, x1, y1], rgb))
+        self.composite(vehicles, [ix0, iy0, ix1, iy1], &mut img, &mut label);
+        let img = convolve(&img, iw, iy1 - iy0, &self.psf);
+        let mut rgb = Vec::with_capacity(3 * (ox1 - ox0) * (oy1 - oy0));
+        for y in oy0..oy1 {
+            let row = (y - iy0) * iw;
+            for q in &img[row + ox0 - ix0..row + ox1 - ix0] {
+                rgb.extend(q.map(|v| v.round().clamp(0.0, 255.0) as u8));
+            }
+        }
+        Some(([ox0, oy0, ox1, oy1], rgb))
     }
 
     /// Shadow polygons of a vehicle: sun directions spread around the nominal one (soft shadows).
@@ -622,6 +743,9 @@ impl TrafficScene {
             let (x0, y0, x1, y1) = clip_box(b, w, c.height as usize);
             (x0.max(rx0), y0.max(ry0), x1.min(rx1), y1.min(ry1))
         };
+        let ns = self.samples.len() as f64;
+        // Shadow coverage: samples × sun directions.
+        let shadow_total = ns * 4.0;
         let mut order: Vec<usize> = (0..vehicles.len()).collect();
         order.sort_by(|&a, &b| vehicles[b].z_m.total_cmp(&vehicles[a].z_m));
         for &vi in &order {
@@ -637,11 +761,20 @@ impl TrafficScene {
                     if self.occluder[y * w + x] {
                         continue;
                     }
+                    let (xf, yf) = (x as f64, y as f64);
+                    // Far from every boundary, all samples fall on the side of the centre.
+                    let uniform = std::iter::once(&hull)
+                        .chain(&polys)
+                        .all(|p| far_from_boundary(p, xf, yf));
                     let mut cov = 0.0;
-                    for sy in 0..2 {
-                        for sx in 0..2 {
-                            let px = x as f64 - 0.25 + 0.5 * sx as f64;
-                            let py = y as f64 - 0.25 + 0.5 * sy as f64;
+                    if uniform {
+                        if !point_in_polygon(&hull, xf, yf) {
+                            let k = polys.iter().filter(|p| point_in_polygon(p, xf, yf)).count();
+                            cov = k as f64 * ns;
+                        }
+                    } else {
+                        for &(sx, sy) in &self.samples {
+                            let (px, py) = (x as f64 + sx, y as f64 + sy);
                             if point_in_polygon(&hull, px, py) {
                                 continue;
                             }
@@ -653,7 +786,7 @@ impl TrafficScene {
                         }
                     }
                     if cov > 0.0 {
-                        let f = 1.0 - c.shadow_strength * cov / 16.0;
+                        let f = 1.0 - c.shadow_strength * cov / shadow_total;
                         let q = &mut img[(y - ry0) * rw + x - rx0];
                         for ch in q.iter_mut() {
                             *ch *= f;
@@ -672,25 +805,30 @@ impl TrafficScene {
             let (bx0, by0, bx1, by1) = clip(b);
             for y in by0..by1 {
                 for x in bx0..bx1 {
+                    let (xf, yf) = (x as f64, y as f64);
+                    if far_from_boundary(&faces.hull, xf, yf)
+                        && !point_in_polygon(&faces.hull, xf, yf)
+                    {
+                        // The whole pixel is outside the silhouette.
+                        continue;
+                    }
                     let mut acc = [0.0; 3];
                     let mut n = 0.0;
-                    for sy in 0..2 {
-                        for sx in 0..2 {
-                            let px = x as f64 - 0.25 + 0.5 * sx as f64;
-                            let py = y as f64 - 0.25 + 0.5 * sy as f64;
-                            if let Some(col) = self.vehicle_color(v, &faces, px, py) {
-                                for k in 0..3 {
-                                    acc[k] += col[k];
-                                }
-                                n += 1.0;
+                    for &(sx, sy) in &self.samples {
+                        if let Some(col) =
+                            self.vehicle_color(v, &faces, x as f64 + sx, y as f64 + sy)
+                        {
+                            for k in 0..3 {
+                                acc[k] += col[k];
                             }
+                            n += 1.0;
                         }
                     }
                     let centre_in = point_in_polygon(&faces.hull, x as f64, y as f64);
                     let i = (y - ry0) * rw + x - rx0;
                     if n > 0.0 && !self.occluder[y * w + x] {
                         let q = &mut img[i];
-                        let a = n / 4.0;
+                        let a = n / ns;
                         for k in 0..3 {
                             q[k] = q[k] * (1.0 - a) + acc[k] / n * a;
                         }
@@ -736,6 +874,30 @@ struct Faces {
     front: Vec<Point>,
     roof: Vec<Point>,
     sides: Vec<Vec<Point>>,
+}
+
+/// True when the point is farther than the pixel's half-diagonal (plus a margin) from every
+/// edge of `poly`: then every sample of the pixel lies on the same side as its centre.
+fn far_from_boundary(poly: &[Point], x: f64, y: f64) -> bool {
+    const R2: f64 = 0.75 * 0.75;
+    let n = poly.len();
+    let mut j = n.wrapping_sub(1);
+    for i in 0..n {
+        let (a, b) = (poly[j], poly[i]);
+        j = i;
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l2 = dx * dx + dy * dy;
+        let t = if l2 > 0.0 {
+            (((x - a[0]) * dx + (y - a[1]) * dy) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (ex, ey) = (a[0] + t * dx - x, a[1] + t * dy - y);
+        if ex * ex + ey * ey <= R2 {
+            return false;
+        }
+    }
+    true
 }
 
 fn bounds_union(polys: &[Vec<Point>]) -> Option<(f64, f64, f64, f64)> {
@@ -857,6 +1019,55 @@ mod tests {
             }
         }
         assert!(s.render_patch(&[]).is_none());
+    }
+
+    #[test]
+    fn the_sample_pattern_has_one_sample_per_sub_column_and_sub_row() {
+        for n in 1..=5u32 {
+            let p = sample_pattern(n);
+            assert_eq!(p.len(), (n * n) as usize);
+            let m = (n * n) as f64;
+            let mut cols: Vec<i64> = p.iter().map(|s| ((s.0 + 0.5) * m).floor() as i64).collect();
+            let mut rows: Vec<i64> = p.iter().map(|s| ((s.1 + 0.5) * m).floor() as i64).collect();
+            cols.sort();
+            rows.sort();
+            let all: Vec<i64> = (0..(n * n) as i64).collect();
+            assert_eq!(cols, all);
+            assert_eq!(rows, all);
+        }
+        let t = psf_taps(0.5);
+        assert_eq!(t.len(), 5);
+        assert!((t.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        assert_eq!(psf_taps(0.0), vec![1.0]);
+    }
+
+    #[test]
+    fn an_edge_moving_by_sub_pixel_steps_changes_the_pixels_smoothly() {
+        // A car approaching in steps of about 1/20 pixel of image motion: the pixel values
+        // around its front edge take many levels, not the few of a coarse sampling.
+        let levels = |cfg: TrafficSceneConfig| {
+            let s = TrafficScene::new(cfg);
+            let bottom = |z: f64| s.project(s.lane_u(1), 0.0, z)[1];
+            let dz = 0.05 / (bottom(19.0) - bottom(20.0));
+            let y = bottom(20.0).round() as u32;
+            let x = s.project(s.lane_u(1), 0.0, 20.0)[0].round() as u32;
+            let mut out: Vec<u8> = (0..20)
+                .map(|i| {
+                    let v = car(20.0 - dz * i as f64, 1);
+                    s.render(&[v], 0, false).0.get_pixel(x, y)[0]
+                })
+                .collect();
+            out.dedup();
+            out
+        };
+        let fine = levels(TrafficSceneConfig::default());
+        assert!(fine.len() >= 8, "{fine:?}");
+        let coarse = levels(TrafficSceneConfig {
+            supersampling: 1,
+            psf_sigma_px: 0.0,
+            ..TrafficSceneConfig::default()
+        });
+        assert!(coarse.len() <= 3, "{coarse:?}");
     }
 
     #[test]

@@ -2,9 +2,11 @@
 //! next to a ceiling for any synthesis that interpolates observed frames: per vehicle and
 //! frame, the noise-free truth renders of the two neighbouring integer model frames,
 //! cross-faded at the fractional model time and drawn into the window at that time
-//! (Catmull–Rom), compared with the truth at the fractional time. The truth is rendered
-//! with 2×2 supersampling, so its edges change by quantised steps at sub-pixel shifts that
-//! no interpolation reproduces. `cargo run --release -p vsynth-traffic --example resynth_ceiling`
+//! (Catmull–Rom), compared with the truth at the fractional time. With the scene's former
+//! sensor model (2×2 regular supersampling, no point-spread) the truth's edges changed by
+//! quantised steps at sub-pixel shifts that no interpolation reproduces (bench 28.2 dB,
+//! ceiling 28.8 dB); with 4×4 n-rooks samples and a σ = 0.5 px point-spread the bench gives
+//! 34.2 dB and the ceiling 37.7 dB. `cargo run --release -p vsynth-traffic --example resynth_ceiling`
 use vsynth_core::imgproc::Plane;
 use vsynth_core::NoProgress;
 use vsynth_scenes::traffic::PlacedVehicle;
