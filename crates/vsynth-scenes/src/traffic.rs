@@ -602,10 +602,22 @@ impl TrafficScene {
     ) -> (Frame, Vec<VehicleTruth>) {
         let c = &self.config;
         let (w, h) = (c.width as usize, c.height as usize);
-        let mut img = self.sharp.clone();
+        let mut img: Vec<[f64; 3]> = self
+            .background
+            .pixels()
+            .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+            .collect();
         let mut label = vec![u32::MAX; w * h];
-        let truths = self.composite(vehicles, [0, 0, w, h], &mut img, &mut label);
-        let img = convolve(&img, w, h, &self.psf);
+        // Only the box the vehicles touch differs from the (blurred) background.
+        let (region, pixels, labels, truths) = self.draw(vehicles);
+        if let Some([x0, y0, x1, y1]) = region {
+            let rw = x1 - x0;
+            for y in y0..y1 {
+                let (o, r) = (y * w + x0, (y - y0) * rw);
+                img[o..o + rw].copy_from_slice(&pixels[r..r + rw]);
+                label[o..o + rw].copy_from_slice(&labels[r..r + rw]);
+            }
+        }
         let mut per: Vec<Vec<u32>> = vec![Vec::new(); vehicles.len()];
         for (i, l) in label.iter().enumerate() {
             if *l != u32::MAX {
@@ -666,6 +678,28 @@ impl TrafficScene {
     /// without noise, and outside it that render is the background, at a cost proportional
     /// to the box (for long clips where vehicles cover a small part of big frames).
     pub fn render_patch(&self, vehicles: &[PlacedVehicle]) -> Option<([usize; 4], Vec<u8>)> {
+        let (region, pixels, _, _) = self.draw(vehicles);
+        let rgb = pixels
+            .iter()
+            .flat_map(|q| q.map(|v| v.round().clamp(0.0, 255.0) as u8))
+            .collect();
+        region.map(|b| (b, rgb))
+    }
+
+    /// Draw `vehicles` and their shadows over the radiance of the box they touch, apply the
+    /// point-spread and return the box grown by its radius (None when nothing is inside the
+    /// image), its pixels before quantisation and vehicle labels (row order, indices into
+    /// `vehicles`, `u32::MAX` elsewhere) and [`TrafficScene::composite`]'s silhouettes.
+    #[allow(clippy::type_complexity)]
+    fn draw(
+        &self,
+        vehicles: &[PlacedVehicle],
+    ) -> (
+        Option<[usize; 4]>,
+        Vec<[f64; 3]>,
+        Vec<u32>,
+        Vec<(usize, Vec<Point>)>,
+    ) {
         let c = &self.config;
         let (w, h) = (c.width as usize, c.height as usize);
         let mut bb: Option<(usize, usize, usize, usize)> = None;
@@ -681,12 +715,14 @@ impl TrafficScene {
                 Some(o) => (o.0.min(r.0), o.1.min(r.1), o.2.max(r.2), o.3.max(r.3)),
             });
         }
-        let (x0, y0, x1, y1) = bb?;
-        if x1 <= x0 || y1 <= y0 {
-            return None;
-        }
+        let Some((x0, y0, x1, y1)) = bb.filter(|b| b.2 > b.0 && b.3 > b.1) else {
+            // Nothing inside the image: the silhouettes only.
+            let truths = self.composite(vehicles, [0, 0, 0, 0], &mut [], &mut []);
+            return (None, Vec::new(), Vec::new(), truths);
+        };
         // The point-spread changes the pixels within `r` of the drawn box, and those read
-        // the radiance within `2r` (edges replicated only at the image border, as in `render`).
+        // the radiance within `2r` (edges replicated only at the image border, as for the
+        // background).
         let r = self.psf.len() / 2;
         let grow = |d: usize| {
             (
@@ -704,16 +740,17 @@ impl TrafficScene {
             img.extend_from_slice(&self.sharp[y * w + ix0..y * w + ix1]);
         }
         let mut label = vec![u32::MAX; img.len()];
-        self.composite(vehicles, [ix0, iy0, ix1, iy1], &mut img, &mut label);
+        let truths = self.composite(vehicles, [ix0, iy0, ix1, iy1], &mut img, &mut label);
         let img = convolve(&img, iw, iy1 - iy0, &self.psf);
-        let mut rgb = Vec::with_capacity(3 * (ox1 - ox0) * (oy1 - oy0));
+        let ow = ox1 - ox0;
+        let mut pixels = Vec::with_capacity(ow * (oy1 - oy0));
+        let mut labels = Vec::with_capacity(ow * (oy1 - oy0));
         for y in oy0..oy1 {
-            let row = (y - iy0) * iw;
-            for q in &img[row + ox0 - ix0..row + ox1 - ix0] {
-                rgb.extend(q.map(|v| v.round().clamp(0.0, 255.0) as u8));
-            }
+            let row = (y - iy0) * iw + ox0 - ix0;
+            pixels.extend_from_slice(&img[row..row + ow]);
+            labels.extend_from_slice(&label[row..row + ow]);
         }
-        Some(([ox0, oy0, ox1, oy1], rgb))
+        (Some([ox0, oy0, ox1, oy1]), pixels, labels, truths)
     }
 
     /// Shadow polygons of a vehicle: sun directions spread around the nominal one (soft shadows).
