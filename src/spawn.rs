@@ -61,25 +61,32 @@ pub fn with_database(url: &str, name: &str) -> String {
     out
 }
 
+/// `exe <subcommand> --data-dir <dir>` with piped stdout (the caller reads the
+/// start-up line), inherited stderr and a quiet log filter unless set.
+fn vsynth_command(exe: &Path, subcommand: &str, data_dir: &Path) -> Command {
+    let mut c = Command::new(exe);
+    c.arg(subcommand)
+        .arg("--data-dir")
+        .arg(data_dir)
+        .env(
+            "VSYNTH_LOG",
+            std::env::var("VSYNTH_LOG").unwrap_or_else(|_| "warn".into()),
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .stdin(Stdio::null());
+    c
+}
+
 impl ServerProcess {
     /// Start `exe serve` on 127.0.0.1:0 with `data_dir`; waits until it listens.
     pub fn start(exe: &Path, data_dir: &Path, extra_args: &[&str]) -> std::io::Result<Self> {
-        let mut child = Command::new(exe)
-            .arg("serve")
+        let mut child = vsynth_command(exe, "serve", data_dir)
             .arg("--bind")
             .arg("127.0.0.1:0")
-            .arg("--data-dir")
-            .arg(data_dir)
             .args(backend_args(data_dir, extra_args))
             .args(extra_args)
             .env("VSYNTH_BOOTSTRAP_KEY", TEST_KEY)
-            .env(
-                "VSYNTH_LOG",
-                std::env::var("VSYNTH_LOG").unwrap_or_else(|_| "warn".into()),
-            )
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .stdin(Stdio::null())
             .spawn()?;
         let stdout = child
             .stdout
@@ -160,19 +167,7 @@ pub struct WorkerProcess {
 impl WorkerProcess {
     /// Start `exe worker --data-dir data_dir <args>`; waits until it runs.
     pub fn start(exe: &Path, data_dir: &Path, args: &[&str]) -> std::io::Result<Self> {
-        let mut child = Command::new(exe)
-            .arg("worker")
-            .arg("--data-dir")
-            .arg(data_dir)
-            .args(args)
-            .env(
-                "VSYNTH_LOG",
-                std::env::var("VSYNTH_LOG").unwrap_or_else(|_| "warn".into()),
-            )
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .stdin(Stdio::null())
-            .spawn()?;
+        let mut child = vsynth_command(exe, "worker", data_dir).args(args).spawn()?;
         let stdout = child
             .stdout
             .take()
