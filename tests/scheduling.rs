@@ -25,15 +25,7 @@ async fn a_tenant_with_one_job_is_served_before_another_tenants_backlog() {
     let aid = asset["id"].as_str().unwrap();
     // The lone tenant needs its own asset (assets are per tenant).
     let path = t.dir.path().join("clip.y4m");
-    let r = t
-        .client
-        .post(t.url("/v1/assets"))
-        .header("authorization", format!("Bearer {lone}"))
-        .header("content-type", "video/x-yuv4mpeg")
-        .body(std::fs::read(&path).unwrap())
-        .send()
-        .await
-        .unwrap();
+    let r = t.upload_as(&lone, &path, "video/x-yuv4mpeg").await;
     assert_eq!(r.status(), 201);
     let lone_asset: Value = r.json().await.unwrap();
 
@@ -49,26 +41,11 @@ async fn a_tenant_with_one_job_is_served_before_another_tenants_backlog() {
     assert_eq!(s, 202, "{j}");
     let lone_id = j["id"].as_str().unwrap().to_string();
 
-    let lone_job = {
-        // Wait as the lone tenant.
-        let deadline = std::time::Instant::now() + Duration::from_secs(120);
-        loop {
-            let v: Value = t
-                .client
-                .get(t.url(&format!("/v1/jobs/{lone_id}?wait=5")))
-                .header("authorization", format!("Bearer {lone}"))
-                .send()
-                .await
-                .unwrap()
-                .json()
-                .await
-                .unwrap();
-            if v["status"] == "succeeded" {
-                break v;
-            }
-            assert!(std::time::Instant::now() < deadline, "{v}");
-        }
-    };
+    // Wait as the lone tenant.
+    let lone_job = t
+        .wait_done_as(&lone, &lone_id, Duration::from_secs(120))
+        .await;
+    assert_eq!(lone_job["status"], "succeeded", "{lone_job}");
     eprintln!(
         "lone created {} started {}",
         lone_job["created_at"], lone_job["started_at"]

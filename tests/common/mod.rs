@@ -64,8 +64,16 @@ impl TestServer {
     }
 
     pub async fn upload(&self, path: &Path, content_type: &str) -> reqwest::Response {
+        let key = self.server.key.clone();
+        self.upload_as(&key, path, content_type).await
+    }
+
+    /// [`Self::upload`] as the tenant of `key`.
+    pub async fn upload_as(&self, key: &str, path: &Path, content_type: &str) -> reqwest::Response {
         let bytes = std::fs::read(path).expect("read fixture");
-        self.post("/v1/assets")
+        self.client
+            .post(self.url("/v1/assets"))
+            .header("authorization", format!("Bearer {key}"))
             .header("content-type", content_type)
             .body(bytes)
             .send()
@@ -94,10 +102,18 @@ impl TestServer {
 
     /// Poll until the job is terminal (long-polling), or panic after `timeout`.
     pub async fn wait_done(&self, id: &str, timeout: Duration) -> Value {
+        let key = self.server.key.clone();
+        self.wait_done_as(&key, id, timeout).await
+    }
+
+    /// [`Self::wait_done`] as the tenant of `key`.
+    pub async fn wait_done_as(&self, key: &str, id: &str, timeout: Duration) -> Value {
         let deadline = Instant::now() + timeout;
         loop {
             let job: Value = self
-                .get(&format!("/v1/jobs/{id}?wait=5"))
+                .client
+                .get(self.url(&format!("/v1/jobs/{id}?wait=5")))
+                .header("authorization", format!("Bearer {key}"))
                 .send()
                 .await
                 .expect("get job")
