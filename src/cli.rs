@@ -64,6 +64,9 @@ pub enum Command {
         /// traffic: also the 10-minute 1080p analysis (`long_*` metrics; minutes).
         #[arg(long)]
         long: bool,
+        /// service: length of the load test in seconds (default 600; `--quick` 20).
+        #[arg(long)]
+        load_secs: Option<u64>,
     },
     /// Print the OpenAPI document generated from the code.
     Openapi,
@@ -206,8 +209,9 @@ async fn run(cli: Cli) -> CliResult {
             json,
             quick,
             long,
+            load_secs,
         } => {
-            let metrics = crate::bench::run(&suite, quick, long).await?;
+            let metrics = crate::bench::run(&suite, quick, long, load_secs).await?;
             let doc = serde_json::json!({"suite": suite, "metrics": metrics});
             if json {
                 println!("{doc}");

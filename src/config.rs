@@ -43,6 +43,27 @@ pub struct ServeArgs {
     /// Serve the API only; jobs run in `vsynth worker` processes (PostgreSQL).
     #[arg(long, env = "VSYNTH_NO_WORKER")]
     pub no_worker: bool,
+    /// Origins allowed to call the API from a browser (CORS), comma-separated,
+    /// or `*`; default: none (CORS off, only same-origin pages such as the studio).
+    #[arg(
+        long = "cors-origin",
+        env = "VSYNTH_CORS_ORIGINS",
+        value_delimiter = ','
+    )]
+    pub cors_origins: Vec<String>,
+    /// Largest total size of a request's headers (431 beyond).
+    #[arg(long, env = "VSYNTH_MAX_HEADER_BYTES", default_value_t = 16 << 10)]
+    pub max_header_bytes: usize,
+    /// Longest request URI (414 beyond).
+    #[arg(long, env = "VSYNTH_MAX_URI_BYTES", default_value_t = 8 << 10)]
+    pub max_uri_bytes: usize,
+    /// Bytes one tenant may store in assets and pending uploads (0: no limit); more is a 507.
+    #[arg(long, env = "VSYNTH_TENANT_MAX_STORAGE_BYTES", default_value_t = 0)]
+    pub tenant_max_storage_bytes: u64,
+    /// New uploads (assets and tus creations) one tenant may start per minute
+    /// and API process (0: no limit); more is a 429 with Retry-After.
+    #[arg(long, env = "VSYNTH_TENANT_UPLOADS_PER_MINUTE", default_value_t = 0)]
+    pub tenant_uploads_per_minute: u32,
 }
 
 /// Flags shared by `vsynth serve` and `vsynth worker`.
@@ -92,6 +113,10 @@ pub struct RunArgs {
     /// estimated to need more are refused at submission.
     #[arg(long, env = "VSYNTH_MEMORY_BUDGET_MB")]
     pub memory_budget_mb: Option<u64>,
+    /// Fault injection for tests: pause this long between storing a job's
+    /// output blobs and committing them, so a kill can land in between.
+    #[arg(long, hide = true, default_value_t = 0)]
+    pub fault_publish_delay_ms: u64,
 }
 
 /// Resolved settings the running service uses.
@@ -116,6 +141,14 @@ pub struct Settings {
     /// Per-kind overrides of [`crate::jobs::JobKind::max_runtime`].
     pub max_runtime: HashMap<String, Duration>,
     pub memory_budget_bytes: u64,
+    /// CORS origins (empty: off).
+    pub cors_origins: Vec<String>,
+    pub max_header_bytes: usize,
+    pub max_uri_bytes: usize,
+    pub tenant_max_storage_bytes: u64,
+    pub tenant_uploads_per_minute: u32,
+    /// See `RunArgs::fault_publish_delay_ms` (zero in production).
+    pub fault_publish_delay: Duration,
 }
 
 impl Settings {
@@ -123,6 +156,21 @@ impl Settings {
         let mut s = Self::from_run_args(&a.run)?;
         s.bind = Some(a.bind);
         s.run_worker = !a.no_worker;
+        s.cors_origins = a
+            .cors_origins
+            .iter()
+            .map(|o| o.trim().to_string())
+            .filter(|o| !o.is_empty())
+            .collect();
+        for o in &s.cors_origins {
+            if o != "*" && axum::http::HeaderValue::from_str(o).is_err() {
+                return Err(format!("--cors-origin {o:?} is not a valid origin"));
+            }
+        }
+        s.max_header_bytes = a.max_header_bytes.max(1024);
+        s.max_uri_bytes = a.max_uri_bytes.max(256);
+        s.tenant_max_storage_bytes = a.tenant_max_storage_bytes;
+        s.tenant_uploads_per_minute = a.tenant_uploads_per_minute;
         Ok(s)
     }
 
@@ -164,6 +212,12 @@ impl Settings {
                 .memory_budget_mb
                 .map(|m| m << 20)
                 .unwrap_or_else(default_memory_budget),
+            cors_origins: Vec::new(),
+            max_header_bytes: 16 << 10,
+            max_uri_bytes: 8 << 10,
+            tenant_max_storage_bytes: 0,
+            tenant_uploads_per_minute: 0,
+            fault_publish_delay: Duration::from_millis(a.fault_publish_delay_ms),
         })
     }
 }

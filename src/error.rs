@@ -60,6 +60,16 @@ pub enum ApiError {
     JobTooLarge { detail: String, field: String },
     #[error("{0}")]
     TooManyRequests(String),
+    /// Like `TooManyRequests`, with a `Retry-After` hint.
+    #[error("{detail}")]
+    RateLimited {
+        detail: String,
+        retry_after_secs: u64,
+    },
+    #[error("request headers exceed the limit of {limit} bytes")]
+    HeadersTooLarge { limit: usize },
+    #[error("the request URI exceeds the limit of {limit} bytes")]
+    UriTooLong { limit: usize },
     #[error("internal error")]
     Internal(#[source] anyhow_lite::Error),
 }
@@ -144,11 +154,17 @@ impl ApiError {
                 "job-too-large",
                 "Job too large for the workers",
             ),
-            TooManyRequests(_) => (
+            TooManyRequests(_) | RateLimited { .. } => (
                 StatusCode::TOO_MANY_REQUESTS,
                 "too-many-requests",
                 "Too many requests",
             ),
+            HeadersTooLarge { .. } => (
+                StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE,
+                "headers-too-large",
+                "Request headers too large",
+            ),
+            UriTooLong { .. } => (StatusCode::URI_TOO_LONG, "uri-too-long", "URI too long"),
             Internal(_) => (
                 StatusCode::INTERNAL_SERVER_ERROR,
                 "internal",
@@ -202,7 +218,7 @@ impl From<sqlx::Error> for ApiError {
 
 impl From<std::io::Error> for ApiError {
     fn from(e: std::io::Error) -> Self {
-        if e.raw_os_error() == Some(libc::ENOSPC) {
+        if matches!(e.raw_os_error(), Some(libc::ENOSPC) | Some(libc::EDQUOT)) {
             return ApiError::InsufficientStorage("the data directory is full".into());
         }
         ApiError::internal(e)
@@ -225,6 +241,13 @@ impl IntoResponse for ApiError {
         if matches!(self, ApiError::Unauthorized) {
             resp.headers_mut()
                 .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        }
+        if let ApiError::RateLimited {
+            retry_after_secs, ..
+        } = &self
+        {
+            resp.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(*retry_after_secs));
         }
         resp
     }

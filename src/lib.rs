@@ -18,6 +18,7 @@ pub mod local;
 pub mod media;
 pub mod metrics;
 pub mod notify;
+pub mod quota;
 pub mod routes;
 pub mod serve_file;
 pub mod spawn;

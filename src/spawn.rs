@@ -143,6 +143,11 @@ impl ServerProcess {
         format!("{}{path}", self.base_url)
     }
 
+    /// The server's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
     /// SIGKILL the server (no graceful shutdown) and reap it.
     pub fn kill(&mut self) {
         let _ = self.child.kill();

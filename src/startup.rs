@@ -199,6 +199,7 @@ impl Application {
                 uuid::Uuid::new_v4().simple()
             )),
             notify: notify_tx,
+            upload_rate: Arc::default(),
         };
         if let Some(rx) = notify_rx {
             crate::notify::start(&state, rx);

@@ -31,6 +31,8 @@ pub struct AppState {
     pub worker_id: Arc<String>,
     /// With PostgreSQL: signals for the other processes (see [`crate::notify`]).
     pub notify: Option<mpsc::UnboundedSender<crate::notify::Outgoing>>,
+    /// Per-tenant token buckets of new uploads.
+    pub upload_rate: Arc<crate::quota::UploadRate>,
 }
 
 impl AppState {

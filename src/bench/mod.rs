@@ -7,8 +7,8 @@ use std::time::Instant;
 
 type BenchResult = Result<BTreeMap<String, f64>, Box<dyn std::error::Error + Send + Sync>>;
 
-pub async fn run(suite: &str, quick: bool, long: bool) -> BenchResult {
-    let mut metrics = run_suite(suite, quick).await?;
+pub async fn run(suite: &str, quick: bool, long: bool, load_secs: Option<u64>) -> BenchResult {
+    let mut metrics = run_suite(suite, quick, load_secs).await?;
     if long && suite == "traffic" {
         let m = tokio::task::spawn_blocking(move || {
             vsynth_traffic::bench::long_analysis_metrics(quick)
@@ -39,10 +39,10 @@ fn peak_rss_mb() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-async fn run_suite(suite: &str, quick: bool) -> BenchResult {
+async fn run_suite(suite: &str, quick: bool, load_secs: Option<u64>) -> BenchResult {
     match suite {
         "media" => tokio::task::spawn_blocking(move || media(quick)).await?,
-        "service" => service::run(quick).await,
+        "service" => service::run(quick, load_secs).await,
         "traffic" => {
             tokio::task::spawn_blocking(move || {
                 vsynth_traffic::bench_metrics(quick).map_err(Into::into)
@@ -184,4 +184,5 @@ fn numpy_median_seconds(w: u32, h: u32, n: u32) -> Option<f64> {
     String::from_utf8_lossy(&out.stdout).trim().parse().ok()
 }
 
+pub mod load;
 pub mod service;

@@ -1,5 +1,6 @@
-//! Suite `service`: job acceptance rate, status latency under 64 concurrent
-//! pollers while every worker thread is busy with CPU jobs, upload throughput.
+//! Suite `service`: upload throughput, job acceptance rate, the load test
+//! (see [`super::load`]: 200 pollers, 20 uploaders, all workers busy), cancel
+//! latency, and small-job throughput on SQLite and (if configured) PostgreSQL.
 //! The server is a real child process on loopback.
 
 use std::collections::BTreeMap;
@@ -24,7 +25,7 @@ async fn running_here(client: &reqwest::Client, server: &ServerProcess) -> f64 {
         .unwrap_or(0.0)
 }
 
-pub async fn run(quick: bool) -> BenchResult {
+pub async fn run(quick: bool, load_secs: Option<u64>) -> BenchResult {
     let dir = tempfile::tempdir()?;
     let exe = std::env::current_exe()?;
     let workers = crate::config::default_workers();
@@ -104,9 +105,25 @@ pub async fn run(quick: bool) -> BenchResult {
         total as f64 / t.elapsed().as_secs_f64(),
     );
 
-    // Saturate the workers with CPU jobs, then poll one job from 64 clients.
+    // The load test: 200 pollers, 20 uploaders, CPU jobs on every worker.
+    let spec = super::load::LoadSpec {
+        duration: Duration::from_secs(load_secs.unwrap_or(if quick { 20 } else { 600 })),
+        ..super::load::LoadSpec::default()
+    };
+    let small = dir.path().join("upload.y4m");
+    let mut scene = ShapesScene::new(&ShapesParams {
+        width: 320,
+        height: 240,
+        frames: 10,
+        ..ShapesParams::default()
+    });
+    crate::demo::write_y4m(&mut scene, &small, &MediaLimits::default())?;
+    let upload = Arc::new(tokio::fs::read(&small).await?);
+    m.extend(super::load::run(&server, &spec, &asset_id, upload, workers).await?);
+
+    // Cancel latency, with every worker busy again.
     let mut job_ids = Vec::new();
-    for _ in 0..(workers * 30) {
+    for _ in 0..(workers + 2) {
         let r: Value = client
             .post(server.url("/v1/jobs"))
             .header("authorization", &auth)
@@ -118,58 +135,9 @@ pub async fn run(quick: bool) -> BenchResult {
         job_ids.push(r["id"].as_str().unwrap_or_default().to_string());
     }
     let deadline = Instant::now() + Duration::from_secs(120);
-    let mut busy = 0.0;
-    while Instant::now() < deadline {
-        busy = running_here(&client, &server).await;
-        if busy >= workers as f64 {
-            break;
-        }
+    while Instant::now() < deadline && running_here(&client, &server).await < workers as f64 {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    m.insert("busy_workers_before_poll".into(), busy);
-    let target = job_ids.first().cloned().unwrap_or_default();
-    let per_client = if quick { 50 } else { 200 };
-    let latencies = Arc::new(std::sync::Mutex::new(Vec::new()));
-    let mut tasks = tokio::task::JoinSet::new();
-    for _ in 0..64 {
-        let (client, auth, url, lat) = (
-            client.clone(),
-            auth.clone(),
-            server.url(&format!("/v1/jobs/{target}")),
-            latencies.clone(),
-        );
-        tasks.spawn(async move {
-            for _ in 0..per_client {
-                let t = Instant::now();
-                let ok = client
-                    .get(&url)
-                    .header("authorization", &auth)
-                    .send()
-                    .await
-                    .map(|r| r.status().is_success());
-                if let Ok(true) = ok {
-                    if let Ok(mut l) = lat.lock() {
-                        l.push(t.elapsed().as_secs_f64() * 1000.0);
-                    }
-                }
-            }
-        });
-    }
-    let t = Instant::now();
-    while tasks.join_next().await.is_some() {}
-    let poll_s = t.elapsed().as_secs_f64();
-    let mut lat = latencies.lock().map(|l| l.clone()).unwrap_or_default();
-    lat.sort_by(|a, b| a.total_cmp(b));
-    m.insert("status_requests".into(), lat.len() as f64);
-    m.insert("status_requests_per_s".into(), lat.len() as f64 / poll_s);
-    m.insert("status_p50_ms".into(), percentile(&lat, 0.50));
-    m.insert("status_p99_ms".into(), percentile(&lat, 0.99));
-    m.insert("status_p999_ms".into(), percentile(&lat, 0.999));
-    // The measurement only counts if the workers were still saturated at its end.
-    m.insert(
-        "busy_workers_after_poll".into(),
-        running_here(&client, &server).await,
-    );
     // Cancel latency: from the cancel request to the job being reported canceled.
     let mut cancel_ms = Vec::new();
     for id in &job_ids {

@@ -62,7 +62,7 @@ pub async fn create(
     .bind(&tenant_id)
     .bind(name)
     .bind(hash_key(&secret))
-    .bind(secret.chars().take(12).collect::<String>())
+    .bind(prefix_of(&secret))
     .bind(now)
     .execute(&mut *tx)
     .await?;
@@ -74,19 +74,35 @@ pub async fn create(
     })
 }
 
-/// The tenant of a valid, unrevoked key. The lookup is by hash, so the secret
-/// itself is never compared byte by byte.
+/// The printed, non-secret part of a key: its first 12 characters.
+fn prefix_of(secret: &str) -> String {
+    secret.chars().take(12).collect()
+}
+
+/// The tenant of a valid, unrevoked key. Candidates are found by the key's
+/// public prefix; the stored SHA-256 is then compared in constant time, so
+/// neither the database index nor the comparison leaks how much of a guess
+/// matched. Every request reads the database: a revoked key fails at once.
 pub async fn authenticate(db: &Db, secret: &str) -> Result<Option<Tenant>, sqlx::Error> {
+    use subtle::ConstantTimeEq;
     if secret.is_empty() || secret.len() > 256 {
         return Ok(None);
     }
-    let row: Option<(String, String)> = sqlx::query_as(
-        "SELECT id, tenant_id FROM api_keys WHERE key_hash = $1 AND revoked_at IS NULL",
+    let rows: Vec<(String, String, String)> = sqlx::query_as(
+        "SELECT id, tenant_id, key_hash FROM api_keys WHERE prefix = $1 AND revoked_at IS NULL",
     )
-    .bind(hash_key(secret))
-    .fetch_optional(db)
+    .bind(prefix_of(secret))
+    .fetch_all(db)
     .await?;
-    Ok(row.map(|(key_id, tenant_id)| Tenant { tenant_id, key_id }))
+    let presented = hash_key(secret);
+    let mut found = None;
+    for (key_id, tenant_id, stored) in rows {
+        // Visit every candidate, so timing does not depend on which one matched.
+        if bool::from(stored.as_bytes().ct_eq(presented.as_bytes())) {
+            found = Some(Tenant { tenant_id, key_id });
+        }
+    }
+    Ok(found)
 }
 
 pub async fn count(db: &Db) -> Result<i64, sqlx::Error> {

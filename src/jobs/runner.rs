@@ -322,6 +322,9 @@ async fn publish(
         })
         .await
         .map_err(|e| JobFailure::Internal(e.to_string()))??;
+    if !state.settings.fault_publish_delay.is_zero() {
+        tokio::time::sleep(state.settings.fault_publish_delay).await;
+    }
     // Blobs reach the shared store before the rows naming them are committed.
     for o in &published {
         state

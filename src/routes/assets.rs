@@ -55,22 +55,31 @@ async fn create_asset(
         .and_then(|v| v.to_str().ok())
         .unwrap_or("");
     let (class, media_type) = media::classify(ct)?;
+    state
+        .upload_rate
+        .take(&tenant.tenant_id, state.settings.tenant_uploads_per_minute)?;
     let limit = state.settings.max_upload_bytes;
-    if let Some(len) = headers
+    let declared = headers
         .get(header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.parse::<u64>().ok())
-    {
+        .and_then(|v| v.parse::<u64>().ok());
+    if let Some(len) = declared {
         if len > limit {
             drain_small_excess(body, len.saturating_sub(limit)).await;
             return Err(ApiError::PayloadTooLarge { limit });
         }
     }
+    let headroom = crate::quota::storage_headroom(&state, &tenant.tenant_id, declared).await?;
     let tmp = state.blobs.temp_path("upload");
-    let sha = match stream_to_file(body, &tmp, limit).await {
+    let sha = match stream_to_file(body, &tmp, limit.min(headroom)).await {
         Ok((sha, _)) => sha,
         Err(e) => {
             let _ = tokio::fs::remove_file(&tmp).await;
+            // A chunked body that outgrew the quota rather than the size limit.
+            if matches!(e, ApiError::PayloadTooLarge { .. }) && headroom < limit {
+                let quota = state.settings.tenant_max_storage_bytes;
+                return Err(crate::quota::quota_exceeded(quota, quota - headroom));
+            }
             return Err(e);
         }
     };

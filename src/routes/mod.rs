@@ -1,6 +1,7 @@
 //! HTTP routes, one module per resource, assembled with their OpenAPI docs.
 
 pub mod assets;
+pub mod guard;
 pub mod health;
 pub mod jobs;
 pub mod outputs;
@@ -10,7 +11,7 @@ pub mod uploads;
 use std::time::Instant;
 
 use axum::extract::{MatchedPath, Request, State};
-use axum::http::{header, HeaderValue, StatusCode};
+use axum::http::{header, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use axum::Router;
@@ -28,7 +29,7 @@ use crate::state::AppState;
         description = "Video-based animation job service: upload videos and annotations, queue synthesis jobs, watch progress, fetch outputs. Every `/v1` route needs `Authorization: Bearer <key>`; errors are RFC 9457 problem+json.",
         version = "0.1.0"
     ),
-    modifiers(&BearerAuth),
+    modifiers(&BearerAuth, &CommonResponses),
     components(schemas(crate::error::Problem)),
     tags(
         (name = "assets", description = "Uploaded videos, images and documents"),
@@ -53,6 +54,85 @@ impl Modify for BearerAuth {
     }
 }
 
+/// Responses every operation can give, documented once instead of on each
+/// route: 401 on authenticated routes, 422 for malformed path/query values,
+/// the limits of the hardening layer (414, 429, 431, 503) and 500. The tus
+/// version header only has one valid value.
+struct CommonResponses;
+
+impl Modify for CommonResponses {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::path::{Operation, ParameterIn};
+        use utoipa::openapi::{ContentBuilder, Ref, ResponseBuilder};
+        let problem = |desc: &str| {
+            ResponseBuilder::new()
+                .description(desc)
+                .content(
+                    "application/problem+json",
+                    ContentBuilder::new()
+                        .schema(Some(Ref::from_schema_name("Problem")))
+                        .build(),
+                )
+                .build()
+        };
+        let add = |op: &mut Operation, code: &str, desc: &str| {
+            op.responses
+                .responses
+                .entry(code.to_string())
+                .or_insert_with(|| problem(desc).into());
+        };
+        for (path, item) in openapi.paths.paths.iter_mut() {
+            let ops = [
+                &mut item.get,
+                &mut item.post,
+                &mut item.put,
+                &mut item.patch,
+                &mut item.delete,
+                &mut item.head,
+                &mut item.options,
+            ];
+            for op in ops.into_iter().flatten() {
+                if op.security.is_some() {
+                    add(op, "401", "Missing, invalid or revoked API key");
+                }
+                let params = op.parameters.get_or_insert_with(Vec::new);
+                let has_args = params
+                    .iter()
+                    .any(|p| matches!(p.parameter_in, ParameterIn::Path | ParameterIn::Query))
+                    || op.request_body.is_some();
+                for p in params.iter_mut() {
+                    if p.name.eq_ignore_ascii_case("Tus-Resumable") {
+                        p.schema = Some(
+                            utoipa::openapi::ObjectBuilder::new()
+                                .schema_type(utoipa::openapi::schema::Type::String)
+                                .enum_values(Some(["1.0.0"]))
+                                .into(),
+                        );
+                    }
+                }
+                if params.is_empty() {
+                    op.parameters = None;
+                }
+                if has_args || path.starts_with("/v1/uploads") {
+                    add(op, "422", "A malformed path, query or header value");
+                }
+                if path.starts_with("/v1/uploads") {
+                    add(op, "412", "Missing or unsupported Tus-Resumable");
+                }
+                add(op, "414", "Request URI too long");
+                add(
+                    op,
+                    "429",
+                    "Rate limit or tenant quota reached; see Retry-After",
+                );
+                add(op, "431", "Request headers too large");
+                add(op, "500", "Internal error (logged; the body is opaque)");
+                add(op, "503", "Database or storage unavailable; retry");
+            }
+        }
+    }
+}
+
 /// All documented routes.
 pub fn api() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
@@ -73,7 +153,8 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
 pub fn app(state: AppState) -> Router {
     let (router, spec) = api().split_for_parts();
     let spec_json = spec.to_pretty_json().unwrap_or_default();
-    router
+    let cors = guard::cors(&state.settings);
+    let router = router
         .route(
             "/openapi.json",
             axum::routing::get(move || async move {
@@ -88,8 +169,16 @@ pub fn app(state: AppState) -> Router {
         .layer(axum::extract::DefaultBodyLimit::max(
             state.settings.max_json_bytes,
         ))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            guard::limits,
+        ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
-        .with_state(state)
+        .with_state(state);
+    match cors {
+        Some(layer) => router.layer(layer),
+        None => router,
+    }
 }
 
 /// Record latency per route and give axum's bare 405s a problem body.
@@ -111,10 +200,6 @@ async fn observe(State(state): State<AppState>, req: Request, next: Next) -> Res
             resp.headers_mut().insert(header::ALLOW, a);
         }
     }
-    resp.headers_mut().insert(
-        "x-content-type-options",
-        HeaderValue::from_static("nosniff"),
-    );
     state.metrics.observe_http(
         &route,
         resp.status().as_u16(),

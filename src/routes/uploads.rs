@@ -147,6 +147,10 @@ async fn create_upload(
             limit: state.settings.max_upload_bytes,
         });
     }
+    crate::quota::storage_headroom(&state, &tenant.tenant_id, Some(length as u64)).await?;
+    state
+        .upload_rate
+        .take(&tenant.tenant_id, state.settings.tenant_uploads_per_minute)?;
     let meta = parse_metadata(header_str(&headers, "upload-metadata").unwrap_or(""))?;
     let get = |k: &str| {
         meta.iter()

@@ -1,0 +1,533 @@
+//! Fault injection through the real server: SIGKILL at random points during
+//! uploads (plain and resumable), during jobs and during output publication,
+//! many times over one data dir; a full disk during an upload; a hanging or
+//! failing webhook receiver; a locked database. Every round checks that
+//! acknowledged data is intact, nothing is duplicated and the service works.
+//!
+//! Rounds and seed: `VSYNTH_FAULT_ROUNDS` (default 12), `VSYNTH_FAULT_SEED`.
+
+mod common;
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use common::{median_job, problem_type, TestServer};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde_json::{json, Value};
+use sha2::{Digest, Sha256};
+use vsynth_core::video::OutputFormat;
+
+fn env_or(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn sha_file(path: &Path) -> String {
+    hex::encode(Sha256::digest(std::fs::read(path).unwrap()))
+}
+
+/// A request body that trickles `bytes` out in 64 KiB chunks, so a kill can
+/// land in the middle of it.
+fn trickle(bytes: Vec<u8>) -> reqwest::Body {
+    let chunks: Vec<Vec<u8>> = bytes.chunks(64 << 10).map(|c| c.to_vec()).collect();
+    let stream = futures_util::stream::iter(chunks).then(|c| async move {
+        tokio::time::sleep(Duration::from_millis(2)).await;
+        Ok::<_, std::io::Error>(c)
+    });
+    reqwest::Body::wrap_stream(stream)
+}
+
+use futures_util::StreamExt;
+
+/// Every listed asset's blob on disk hashes to its recorded sha256.
+async fn assert_assets_intact(t: &TestServer) -> Vec<Value> {
+    let page: Value = t
+        .get("/v1/assets?limit=200")
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let assets = page["assets"].as_array().unwrap().clone();
+    for a in &assets {
+        let sha = a["sha256"].as_str().unwrap();
+        let blob = t.server.data_dir.join("blobs").join(&sha[..2]).join(sha);
+        assert_eq!(sha_file(&blob), sha, "asset {} is corrupt on disk", a["id"]);
+    }
+    assets
+}
+
+async fn upload_round(
+    t: &mut TestServer,
+    rng: &mut StdRng,
+    file: &Path,
+    tus: bool,
+) -> &'static str {
+    let bytes = std::fs::read(file).unwrap();
+    let full_sha = sha_file(file);
+    let kill_after = Duration::from_millis(rng.gen_range(20..700));
+    if !tus {
+        let before: HashSet<String> = assert_assets_intact(t)
+            .await
+            .iter()
+            .map(|a| a["id"].as_str().unwrap().to_string())
+            .collect();
+        let req = t
+            .post("/v1/assets")
+            .header("content-type", "video/x-yuv4mpeg")
+            .body(trickle(bytes.clone()))
+            .send();
+        let task = tokio::spawn(req);
+        tokio::time::sleep(kill_after).await;
+        t.restart(&["--workers", "1"]);
+        let reply = task.await.unwrap();
+        let assets = assert_assets_intact(t).await;
+        // Whatever appeared is the whole file (the reply may have been lost
+        // after the commit), never a prefix of it.
+        for a in assets
+            .iter()
+            .filter(|a| !before.contains(a["id"].as_str().unwrap()))
+        {
+            assert_eq!(a["sha256"], full_sha.as_str(), "partial asset {a}");
+        }
+        match reply {
+            Ok(r) if r.status() == 201 => {
+                let a: Value = r.json().await.unwrap();
+                assert!(
+                    assets.iter().any(|x| x["id"] == a["id"]),
+                    "acknowledged asset {} lost",
+                    a["id"]
+                );
+                "upload: acknowledged before the kill, kept"
+            }
+            _ => "upload: interrupted, no partial asset",
+        }
+    } else {
+        let created = t
+            .post("/v1/uploads")
+            .header("tus-resumable", "1.0.0")
+            .header("upload-length", bytes.len().to_string())
+            .header(
+                "upload-metadata",
+                format!("filetype {}", base64_of("video/x-yuv4mpeg")),
+            )
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(created.status(), 201);
+        let loc = created.headers()["location"].to_str().unwrap().to_string();
+        let req = t
+            .client
+            .patch(t.url(&loc))
+            .header("authorization", t.auth())
+            .header("tus-resumable", "1.0.0")
+            .header("upload-offset", "0")
+            .header("content-type", "application/offset+octet-stream")
+            .body(trickle(bytes.clone()))
+            .send();
+        let task = tokio::spawn(req);
+        tokio::time::sleep(kill_after).await;
+        t.restart(&["--workers", "1"]);
+        let _ = task.await.unwrap();
+        // Resume from whatever offset survived; the result must be the exact file.
+        let head = t
+            .client
+            .head(t.url(&loc))
+            .header("authorization", t.auth())
+            .header("tus-resumable", "1.0.0")
+            .send()
+            .await
+            .unwrap();
+        let offset: usize = head.headers()["upload-offset"]
+            .to_str()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(offset <= bytes.len());
+        if offset < bytes.len() {
+            let r = t
+                .client
+                .patch(t.url(&loc))
+                .header("authorization", t.auth())
+                .header("tus-resumable", "1.0.0")
+                .header("upload-offset", offset.to_string())
+                .header("content-type", "application/offset+octet-stream")
+                .body(bytes[offset..].to_vec())
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), 204, "resume from {offset}");
+        }
+        let info = t
+            .client
+            .get(t.url(&loc))
+            .header("authorization", t.auth())
+            .header("tus-resumable", "1.0.0")
+            .send()
+            .await
+            .unwrap();
+        let info: Value = info.json().await.unwrap();
+        let asset_id = info["asset_id"]
+            .as_str()
+            .expect("finished upload names its asset");
+        let assets = assert_assets_intact(t).await;
+        let a = assets.iter().find(|a| a["id"] == asset_id).unwrap();
+        assert_eq!(a["sha256"], full_sha.as_str(), "resumed upload differs");
+        if offset == bytes.len() {
+            "tus: completed before the kill, kept"
+        } else {
+            "tus: interrupted, resumed to the exact file"
+        }
+    }
+}
+
+fn base64_of(s: &str) -> String {
+    use base64::Engine;
+    base64::engine::general_purpose::STANDARD.encode(s)
+}
+
+/// Kill while a job runs (`publish` false) or while its outputs are being
+/// published (`publish` true: the server pauses there, see the fault flag).
+async fn job_round(
+    t: &mut TestServer,
+    rng: &mut StdRng,
+    asset: &str,
+    publish: bool,
+    jobs: &mut Vec<String>,
+) -> &'static str {
+    let (status, job) = t.submit(median_job(asset)).await;
+    assert_eq!(status, 202, "{job}");
+    let id = job["id"].as_str().unwrap().to_string();
+    jobs.push(id.clone());
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let outcome = loop {
+        let j: Value = t
+            .get(&format!("/v1/jobs/{id}"))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let frac = j["progress"]["fraction"].as_f64().unwrap_or(0.0);
+        if j["status"] == "succeeded" {
+            break if publish {
+                "publish: job finished before the kill"
+            } else {
+                "job: finished before the kill"
+            };
+        }
+        if j["status"] == "running" {
+            if publish && frac >= 0.999 {
+                tokio::time::sleep(Duration::from_millis(rng.gen_range(0..350))).await;
+                break "publish: killed while publishing";
+            }
+            if !publish && frac > 0.0 {
+                tokio::time::sleep(Duration::from_millis(rng.gen_range(0..150))).await;
+                break "job: killed while running";
+            }
+        }
+        assert!(Instant::now() < deadline, "job {id} stuck: {j}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    };
+    t.restart(&["--workers", "1", "--fault-publish-delay-ms", "400"]);
+    assert_assets_intact(t).await;
+    outcome
+}
+
+#[tokio::test]
+async fn killing_the_server_at_random_points_loses_and_duplicates_nothing() {
+    let rounds = env_or("VSYNTH_FAULT_ROUNDS", 12);
+    let seed = env_or("VSYNTH_FAULT_SEED", 20261212);
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut t = TestServer::start_with(&["--workers", "1", "--fault-publish-delay-ms", "400"]);
+    let (_, base) = t.upload_scene(320, 240, 60, OutputFormat::Y4m).await;
+    let base_id = base["id"].as_str().unwrap().to_string();
+    // A bigger file for the upload rounds, so kills land mid-body.
+    let big = t.dir.path().join("big.y4m");
+    common::write_video(
+        &mut common::shapes_scene(640, 480, 40),
+        &big,
+        OutputFormat::Y4m,
+    );
+    let mut jobs = Vec::new();
+    let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
+    for round in 0..rounds {
+        let what = match round % 4 {
+            0 => upload_round(&mut t, &mut rng, &big, false).await,
+            1 => upload_round(&mut t, &mut rng, &big, true).await,
+            2 => job_round(&mut t, &mut rng, &base_id, false, &mut jobs).await,
+            _ => job_round(&mut t, &mut rng, &base_id, true, &mut jobs).await,
+        };
+        *counts.entry(what).or_default() += 1;
+    }
+    // Every job ends succeeded, with one set of outputs, identical across
+    // attempts and jobs (same input, same params), and intact on disk.
+    let mut shas = HashSet::new();
+    let mut attempts = 0;
+    for id in &jobs {
+        let j = t.wait_done(id, Duration::from_secs(300)).await;
+        assert_eq!(j["status"], "succeeded", "{j}");
+        attempts += j["attempts"].as_i64().unwrap();
+        let outs = j["outputs"].as_array().unwrap();
+        let names: HashSet<_> = outs.iter().map(|o| o["name"].as_str().unwrap()).collect();
+        assert_eq!(names.len(), outs.len(), "duplicated outputs: {j}");
+        for o in outs {
+            let sha = o["sha256"].as_str().unwrap();
+            let blob = t.server.data_dir.join("blobs").join(&sha[..2]).join(sha);
+            assert_eq!(sha_file(&blob), sha, "output {} of {id} corrupt", o["name"]);
+            if o["name"] == "background" {
+                shas.insert(sha.to_string());
+            }
+        }
+    }
+    assert!(
+        shas.len() <= 1,
+        "the same job gave different backgrounds: {shas:?}"
+    );
+    // Blobs of killed publications are orphans at most; gc removes exactly those.
+    t.server.kill();
+    let out = std::process::Command::new(common::exe())
+        .args(["gc", "--grace-secs", "0", "--data-dir"])
+        .arg(&t.server.data_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = String::from_utf8_lossy(&out.stdout).to_string();
+    t.restart(&["--workers", "1"]);
+    assert_assets_intact(&t).await;
+    for id in &jobs {
+        let j = t.wait_done(id, Duration::from_secs(10)).await;
+        for o in j["outputs"].as_array().unwrap() {
+            let r = t.output(&j, o["name"].as_str().unwrap()).await;
+            assert_eq!(r.status(), 200, "output gone after gc: {j}");
+        }
+    }
+    println!(
+        "fault rounds: {rounds} (seed {seed}); outcomes: {counts:?}; job attempts: {attempts} for {} jobs; gc: {report}",
+        jobs.len()
+    );
+}
+
+#[tokio::test]
+async fn a_full_disk_during_an_upload_is_a_507_and_leaves_no_partial_asset() {
+    let dir = tempfile::tempdir().unwrap();
+    let mnt = dir.path().join("small");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=24m", "tmpfs"])
+        .arg(&mnt)
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if !mounted {
+        eprintln!("skipping: cannot mount a tmpfs here (needs root)");
+        return;
+    }
+    struct Unmount(std::path::PathBuf);
+    impl Drop for Unmount {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("umount")
+                .arg("-l")
+                .arg(&self.0)
+                .status();
+        }
+    }
+    let _guard = Unmount(mnt.clone());
+    let data = mnt.join("data");
+    let server = vsynth::spawn::ServerProcess::start(&common::exe(), &data, &["--workers", "1"])
+        .expect("server starts");
+    let client = reqwest::Client::new();
+    let auth = format!("Bearer {}", server.key);
+    let small = dir.path().join("small.y4m");
+    common::write_video(
+        &mut common::shapes_scene(64, 48, 5),
+        &small,
+        OutputFormat::Y4m,
+    );
+    let huge = vec![7u8; 40 << 20];
+    let before = assets_of(&client, &server, &auth).await.len();
+    let r = client
+        .post(server.url("/v1/assets"))
+        .header("authorization", &auth)
+        .header("content-type", "video/x-yuv4mpeg")
+        .body(huge)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 507);
+    let body: Value = r.json().await.unwrap();
+    assert_eq!(problem_type(&body), "insufficient-storage", "{body}");
+    // No partial asset, no leftover temporary, and the space is back.
+    assert_eq!(assets_of(&client, &server, &auth).await.len(), before);
+    let tmp: Vec<_> = std::fs::read_dir(data.join("tmp"))
+        .map(|d| d.collect())
+        .unwrap_or_default();
+    assert!(tmp.is_empty(), "{tmp:?}");
+    let ok = client
+        .post(server.url("/v1/assets"))
+        .header("authorization", &auth)
+        .header("content-type", "video/x-yuv4mpeg")
+        .body(std::fs::read(&small).unwrap())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(
+        ok.status(),
+        201,
+        "the server works again once space is free"
+    );
+    drop(server);
+}
+
+async fn assets_of(
+    client: &reqwest::Client,
+    server: &vsynth::spawn::ServerProcess,
+    auth: &str,
+) -> Vec<Value> {
+    let page: Value = client
+        .get(server.url("/v1/assets?limit=200"))
+        .header("authorization", auth)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    page["assets"].as_array().unwrap().clone()
+}
+
+#[tokio::test]
+async fn a_hanging_webhook_receiver_blocks_neither_workers_nor_other_deliveries() {
+    // One receiver never answers; another answers 500 twice, then 200.
+    let hang = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let hang_port = hang.local_addr().unwrap().port();
+    let held = Arc::new(AtomicUsize::new(0));
+    tokio::spawn({
+        let held = held.clone();
+        async move {
+            let mut conns = Vec::new();
+            while let Ok((s, _)) = hang.accept().await {
+                held.fetch_add(1, Ordering::SeqCst);
+                conns.push(s); // keep it open, never reply
+            }
+        }
+    });
+    let flaky = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let flaky_port = flaky.local_addr().unwrap().port();
+    let calls = Arc::new(AtomicUsize::new(0));
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<Instant>(4);
+    let app = axum::Router::new().route(
+        "/hook",
+        axum::routing::post({
+            let calls = calls.clone();
+            move || {
+                let n = calls.fetch_add(1, Ordering::SeqCst);
+                let tx = tx.clone();
+                async move {
+                    if n < 2 {
+                        return axum::http::StatusCode::INTERNAL_SERVER_ERROR;
+                    }
+                    let _ = tx.send(Instant::now()).await;
+                    axum::http::StatusCode::OK
+                }
+            }
+        }),
+    );
+    tokio::spawn(async move { axum::serve(flaky, app).await.unwrap() });
+
+    let t = TestServer::start_with(&["--workers", "1"]);
+    let (_, asset) = t.upload_scene(32, 32, 5, OutputFormat::Zip).await;
+    let aid = asset["id"].as_str().unwrap();
+    let mut hung = median_job(aid);
+    hung["webhook"] = json!(format!("http://127.0.0.1:{hang_port}/hook"));
+    let (_, hung) = t.submit(hung).await;
+    t.wait_done(hung["id"].as_str().unwrap(), Duration::from_secs(60))
+        .await;
+    // While that delivery hangs, later jobs still run and their hooks arrive
+    // after two failures (backoff 1 s, 2 s).
+    let start = Instant::now();
+    let mut flaky_job = median_job(aid);
+    flaky_job["webhook"] = json!(format!("http://127.0.0.1:{flaky_port}/hook"));
+    let (_, fj) = t.submit(flaky_job).await;
+    let done = t
+        .wait_done(fj["id"].as_str().unwrap(), Duration::from_secs(60))
+        .await;
+    assert_eq!(done["status"], "succeeded");
+    let arrived = tokio::time::timeout(Duration::from_secs(30), rx.recv())
+        .await
+        .expect("the flaky receiver's hook arrives")
+        .unwrap();
+    assert_eq!(calls.load(Ordering::SeqCst), 3);
+    let waited = arrived - start;
+    assert!(
+        waited >= Duration::from_secs(2),
+        "retries back off (first retry after 1 s, second after 2 s): {waited:?}"
+    );
+    assert!(
+        held.load(Ordering::SeqCst) >= 1,
+        "the hanging receiver was called"
+    );
+}
+
+#[tokio::test]
+async fn a_locked_database_gives_503_or_waits_and_never_a_500() {
+    let t = TestServer::start_with(&["--workers", "1"]);
+    let (_, asset) = t.upload_scene(32, 32, 5, OutputFormat::Zip).await;
+    let aid = asset["id"].as_str().unwrap().to_string();
+    // Another process takes an exclusive lock on the SQLite file for 3 s.
+    let db = t.server.data_dir.join("vsynth.db");
+    if std::env::var("VSYNTH_TEST_DATABASE_URL").is_ok_and(|u| !u.is_empty()) {
+        eprintln!("skipping: the SQLite lock test needs the embedded database");
+        return;
+    }
+    let url = format!("sqlite://{}", db.display());
+    let locker = tokio::spawn(async move {
+        use sqlx::Connection;
+        let mut c = sqlx::SqliteConnection::connect(&url).await.unwrap();
+        sqlx::query("BEGIN EXCLUSIVE")
+            .execute(&mut c)
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_secs(3)).await;
+        sqlx::query("COMMIT").execute(&mut c).await.unwrap();
+    });
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let mut statuses: BTreeMap<u16, usize> = BTreeMap::new();
+    let mut submitted = Vec::new();
+    for _ in 0..6 {
+        let r = t
+            .post("/v1/jobs")
+            .json(&median_job(&aid))
+            .send()
+            .await
+            .unwrap();
+        let s = r.status().as_u16();
+        *statuses.entry(s).or_default() += 1;
+        let body: Value = r.json().await.unwrap();
+        match s {
+            202 => submitted.push(body["id"].as_str().unwrap().to_string()),
+            503 => assert_eq!(problem_type(&body), "unavailable", "{body}"),
+            other => panic!("unexpected {other} while the database is locked: {body}"),
+        }
+    }
+    locker.await.unwrap();
+    for id in &submitted {
+        let j = t.wait_done(id, Duration::from_secs(60)).await;
+        assert_eq!(j["status"], "succeeded", "{j}");
+    }
+    let (status, _) = t.submit(median_job(&aid)).await;
+    assert_eq!(status, 202, "works again after the lock: {statuses:?}");
+    println!("while locked: {statuses:?}");
+}
