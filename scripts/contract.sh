@@ -2,6 +2,12 @@
 # Contract test: schemathesis (PyPI) against a real `vsynth serve` on loopback,
 # every operation of openapi/openapi.json with a valid key, stateful links
 # where the spec has them. Bounded by --max-time. Exit status is schemathesis'.
+# Checks: all but positive_data_acceptance and negative_data_rejection, which
+# assume the schema captures every semantic rule (it cannot say "this body is
+# a decodable video" or "this kind needs a video input"); no 5xx, conforming
+# status codes, content types, headers and bodies are what must hold.
+# missing_required_header is off too: tus 1.0 requires 412 for a missing
+# Tus-Resumable (the only required headers the spec declares are tus ones).
 #
 #   scripts/contract.sh [seconds] [vsynth-binary]
 set -euo pipefail
@@ -24,9 +30,11 @@ url=$(grep -o 'http://[0-9.:]*' "$work/out.log" | head -1)
 key=$(cat "$work/data/bootstrap-key")
 echo "== schemathesis against $url for ${secs}s"
 set +e
+PYTHONPATH="scripts${PYTHONPATH:+:$PYTHONPATH}" SCHEMATHESIS_HOOKS=schemathesis_hooks \
 schemathesis run openapi/openapi.json --url "$url" \
   -H "Authorization: Bearer $key" \
   --checks all \
+  --exclude-checks positive_data_acceptance,negative_data_rejection,missing_required_header \
   --max-time "$secs" \
   --request-timeout 30 \
   --suppress-health-check all \

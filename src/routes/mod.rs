@@ -29,7 +29,7 @@ use crate::state::AppState;
         description = "Video-based animation job service: upload videos and annotations, queue synthesis jobs, watch progress, fetch outputs. Every `/v1` route needs `Authorization: Bearer <key>`; errors are RFC 9457 problem+json.",
         version = "0.1.0"
     ),
-    modifiers(&BearerAuth, &CommonResponses),
+    modifiers(&BearerAuth),
     components(schemas(crate::error::Problem)),
     tags(
         (name = "assets", description = "Uploaded videos, images and documents"),
@@ -113,6 +113,9 @@ impl Modify for CommonResponses {
                 if params.is_empty() {
                     op.parameters = None;
                 }
+                if path.contains('{') {
+                    add(op, "404", "No such resource for this tenant");
+                }
                 if has_args || path.starts_with("/v1/uploads") {
                     add(op, "422", "A malformed path, query or header value");
                 }
@@ -144,14 +147,22 @@ pub fn api() -> OpenApiRouter<AppState> {
         .merge(traffic::router())
 }
 
+/// The routes and their OpenAPI document (common responses added once all
+/// routes are merged).
+fn routes_and_spec() -> (Router<AppState>, utoipa::openapi::OpenApi) {
+    let (router, mut spec) = api().split_for_parts();
+    CommonResponses.modify(&mut spec);
+    (router, spec)
+}
+
 /// The OpenAPI document generated from the code.
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    api().split_for_parts().1
+    routes_and_spec().1
 }
 
 /// The complete application router.
 pub fn app(state: AppState) -> Router {
-    let (router, spec) = api().split_for_parts();
+    let (router, spec) = routes_and_spec();
     let spec_json = spec.to_pretty_json().unwrap_or_default();
     let cors = guard::cors(&state.settings);
     let router = router
