@@ -1,6 +1,10 @@
 //! Exact vs pruned DP timing: `dpbench T S candidates [pruned-only]` (env `STATES` = beam states).
 //! `DP=exact`, `DP=pruned` or `DP=none` runs only that solve (for instruction counts:
-//! subtract a `DP=none` run under callgrind).
+//! subtract a `DP=none` run under callgrind). `SEED=n` shifts the source/target
+//! performances (default source 1, target 3 as in `vsynth bench sprites`);
+//! `CACHE=dir` stores the cost matrices there and reloads them on later runs;
+//! `REPS=n` runs n back-to-back exact/pruned pairs and prints per-pair ratios
+//! and their median.
 use vsynth_core::NoProgress;
 use vsynth_sprites::matching::*;
 /// CPU seconds (user + system) of this process so far (Linux).
@@ -22,11 +26,11 @@ fn main() {
     let pruned_only = std::env::args().nth(4).is_some();
     let only = std::env::var("DP").ok();
     let (t, s, k) = (a[0], a[1], a[2]);
-    let cp = CostParams::default();
-    let sf = sequence_features(&vsynth_sprites::bench::puppet_performance(s, 1), &cp);
-    let tf = sequence_features(&vsynth_sprites::bench::puppet_performance(t, 3), &cp);
-    let mc = cost_matrix(&tf, &sf, &cp, 1.0);
-    let sc = cost_matrix(&sf, &sf, &cp, 1.0);
+    let seed: u32 = std::env::var("SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    let (mc, sc) = matrices(t, s, seed);
     let p = dp::DpProblem {
         match_cost: &mc,
         source_cost: &sc,
@@ -43,6 +47,37 @@ fn main() {
         },
         ..DpParams::default()
     };
+    if let Some(reps) = std::env::var("REPS").ok().and_then(|v| v.parse::<usize>().ok()) {
+        let mut ratios = Vec::new();
+        let (mut tes, mut tps) = (Vec::new(), Vec::new());
+        for r in 0..reps {
+            let t0 = std::time::Instant::now();
+            let e = dp::solve(&p, &DpParams::default(), &NoProgress).unwrap();
+            let te = t0.elapsed().as_secs_f64();
+            let t0 = std::time::Instant::now();
+            let q = dp::solve(&p, &pruned, &NoProgress).unwrap();
+            let tp = t0.elapsed().as_secs_f64();
+            println!(
+                "pair {r}: exact {te:.3}s pruned {tp:.4}s speedup {:.1} cost ratio {:.5}",
+                te / tp,
+                q.total_cost / e.total_cost
+            );
+            ratios.push(te / tp);
+            tes.push(te);
+            tps.push(tp);
+        }
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        println!(
+            "median of {reps}: exact {:.3}s pruned {:.4}s paired speedup {:.1}",
+            med(&mut tes),
+            med(&mut tps),
+            med(&mut ratios)
+        );
+        return;
+    }
     match only.as_deref() {
         Some("none") => return,
         Some("exact") => {
@@ -84,4 +119,43 @@ fn main() {
     let q = dp::solve(&p, &pruned, &NoProgress).unwrap();
     let tp = t0.elapsed().as_secs_f64();
     println!("exact {te:.3}s work {:.4} cost {:.3} | pruned {tp:.3}s work {:.5} cost {:.3} ratio {:.4} speedup {:.1}", e.work_fraction, e.total_cost, q.work_fraction, q.total_cost, q.total_cost / e.total_cost, te / tp);
+}
+
+/// The bench's cost matrices (source seed 1 + seed, target seed 3 + seed),
+/// cached as raw little-endian f32 under `$CACHE` when set.
+fn matrices(t: usize, s: usize, seed: u32) -> (CostMatrix, CostMatrix) {
+    let cache = std::env::var("CACHE").ok().map(std::path::PathBuf::from);
+    let name = |w: &str| format!("{w}_T{t}_S{s}_seed{seed}.f32");
+    let load = |path: &std::path::Path, rows: usize, cols: usize| -> Option<CostMatrix> {
+        let b = std::fs::read(path).ok()?;
+        (b.len() == rows * cols * 4).then(|| CostMatrix {
+            rows,
+            cols,
+            data: b
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect(),
+        })
+    };
+    if let Some(dir) = &cache {
+        if let (Some(mc), Some(sc)) = (
+            load(&dir.join(name("mc")), t, s),
+            load(&dir.join(name("sc")), s, s),
+        ) {
+            return (mc, sc);
+        }
+    }
+    let cp = CostParams::default();
+    let sf = sequence_features(&vsynth_sprites::bench::puppet_performance(s, 1 + seed), &cp);
+    let tf = sequence_features(&vsynth_sprites::bench::puppet_performance(t, 3 + seed), &cp);
+    let mc = cost_matrix(&tf, &sf, &cp, 1.0);
+    let sc = cost_matrix(&sf, &sf, &cp, 1.0);
+    if let Some(dir) = &cache {
+        let _ = std::fs::create_dir_all(dir);
+        for (w, m) in [("mc", &mc), ("sc", &sc)] {
+            let bytes: Vec<u8> = m.data.iter().flat_map(|v| v.to_le_bytes()).collect();
+            let _ = std::fs::write(dir.join(name(w)), bytes);
+        }
+    }
+    (mc, sc)
 }
