@@ -22,6 +22,7 @@
 
 use rayon::prelude::*;
 
+use super::beam::{self, BeamBuffers, BeamTables, KNN, NEAR};
 use super::cost::CostMatrix;
 use super::scan::{block_search, min_update, row_min, row_min_with_jump, BlockSearch, BLOCK};
 use crate::SpritesError;
@@ -212,8 +213,13 @@ pub fn solve(
     } else {
         Vec::new()
     };
-    // Per j: the neighbours j±NEAR and the KNN most similar frames with their costs.
-    let local: Vec<(u32, f32)> = if symmetric {
+    let beam_states = match params.mode {
+        DpMode::Pruned { states, .. } if states > 0 && states < s && symmetric => states,
+        _ => 0,
+    };
+    // Per j: the neighbours j±NEAR and the KNN most similar frames with their
+    // costs (a beam has its own tables).
+    let local: Vec<(u32, f32)> = if symmetric && beam_states == 0 {
         (0..s)
             .into_par_iter()
             .flat_map_iter(|j| {
@@ -229,9 +235,11 @@ pub fn solve(
         Vec::new()
     };
     let work = std::sync::atomic::AtomicU64::new(0);
-    let mut beam = false;
-    let mut active = vec![false; s];
-    let mut order: Vec<u32> = Vec::new();
+    let tables = (beam_states > 0).then(|| BeamTables::new(sc, &knn));
+    let mut beam_buf = tables.as_ref().map(BeamBuffers::new);
+    // The best matches of the next STATE_BATCH target frames (computed together in parallel).
+    let mut batch: Vec<Vec<u32>> = Vec::new();
+    let mut batch_start = 0usize;
     let mut pmin_up = vec![f32::INFINITY; nb];
     let mut pmin_dn = vec![f32::INFINITY; nb];
     for i in 1..t {
@@ -239,7 +247,89 @@ pub fn solve(
             crate::checkpoint(progress)?;
             progress.report("matching", i as f64 / t as f64, "dynamic programming");
         }
-        let cost_i = row_for(i);
+        let cost_i: std::borrow::Cow<'_, [f32]> = if problem.rules.is_none() && lock_of[i].is_none() {
+            std::borrow::Cow::Borrowed(mc.row(i))
+        } else {
+            std::borrow::Cow::Owned(row_for(i))
+        };
+        let cost_i = &cost_i[..];
+        let rule = problem.rules.map(|r| r[i]);
+        let same_block = problem
+            .rules
+            .is_some_and(|r| r[i - 1].lo == r[i].lo && r[i - 1].hi == r[i].hi);
+        let (rep_scale, jump) = match rule {
+            Some(q) => (
+                q.repeat_scale,
+                if same_block && q.jump_weight > 0.0 {
+                    Some((q.free_jump, q.jump_weight))
+                } else {
+                    None
+                },
+            ),
+            None => (1.0, None),
+        };
+        if let (Some(tabs), Some(buf), true) = (&tables, &mut beam_buf, jump.is_none()) {
+            // A beam row: work proportional to the beam, not to S.
+            if i >= batch_start + batch.len() {
+                batch_start = i;
+                let n = STATE_BATCH_ROWS.min(t - i);
+                batch.resize_with(n, Vec::new);
+                batch.truncate(n);
+                batch.par_iter_mut().enumerate().for_each_init(
+                    || (Vec::new(), Vec::new()),
+                    |(keys, sample), (o, out)| {
+                        let r = i + o;
+                        if problem.rules.is_none() && lock_of[r].is_none() {
+                            beam::best_states(mc.row(r), beam_states, keys, sample, out);
+                        } else {
+                            beam::best_states(&row_for(r), beam_states, keys, sample, out);
+                        }
+                    },
+                );
+            }
+            let candidates = match params.mode {
+                DpMode::Pruned { candidates, .. } => candidates,
+                DpMode::Exact => unreachable!(),
+            };
+            let evals = beam::row(
+                tabs,
+                sc,
+                &beam::PrevRow {
+                    value: &prev,
+                    run: &run,
+                    dir: &dir,
+                },
+                &beam::RowParams {
+                    cost: cost_i,
+                    states: &batch[i - batch_start],
+                    candidates,
+                    repeat: alpha * rep_scale,
+                    beta,
+                },
+                buf,
+                beam::NextRow {
+                    value: &mut next,
+                    run: &mut next_run,
+                    dir: &mut next_dir,
+                    link: &mut linkback[(i - 1) * s..i * s],
+                },
+            )
+            .ok_or_else(|| {
+                SpritesError::invalid(
+                    "locks/rules",
+                    "a feasible frame order",
+                    format!("no reachable source frame at target {}", i - 1),
+                )
+            })?;
+            work.fetch_add(evals, std::sync::atomic::Ordering::Relaxed);
+            std::mem::swap(&mut prev, &mut next);
+            std::mem::swap(&mut run, &mut next_run);
+            std::mem::swap(&mut dir, &mut next_dir);
+            continue;
+        }
+        if let Some(buf) = &mut beam_buf {
+            buf.prev_valid = false;
+        }
         for k in 0..s {
             prev_up[k] = prev[k] + if dir[k] < 0 { beta } else { 0.0 };
             prev_dn[k] = prev[k] + if dir[k] > 0 { beta } else { 0.0 };
@@ -268,22 +358,7 @@ pub fn solve(
                 format!("no reachable source frame at target {}", i - 1),
             ));
         }
-        let rule = problem.rules.map(|r| r[i]);
-        let same_block = problem
-            .rules
-            .is_some_and(|r| r[i - 1].lo == r[i].lo && r[i - 1].hi == r[i].hi);
-        let (rep_scale, jump) = match rule {
-            Some(q) => (
-                q.repeat_scale,
-                if same_block && q.jump_weight > 0.0 {
-                    Some((q.free_jump, q.jump_weight))
-                } else {
-                    None
-                },
-            ),
-            None => (1.0, None),
-        };
-        if let DpMode::Pruned { candidates, states } = params.mode {
+        if let DpMode::Pruned { candidates, .. } = params.mode {
             cand.clear();
             cand.extend(plo..phi);
             let kk = candidates.min(cand.len());
@@ -292,34 +367,11 @@ pub fn solve(
                 cand.truncate(kk);
             }
             cand.sort_unstable();
-            beam = states > 0 && states < s && symmetric && jump.is_none();
-            if beam {
-                // States of this row: the best matches of target i and the
-                // continuations of the candidate predecessors.
-                active.iter_mut().for_each(|a| *a = false);
-                order.clear();
-                order.extend((0..s as u32).filter(|&j| cost_i[j as usize].is_finite()));
-                if states < order.len() {
-                    order.select_nth_unstable_by(states, |&a, &b| {
-                        cost_i[a as usize].total_cmp(&cost_i[b as usize])
-                    });
-                    order.truncate(states);
-                }
-                for &j in order.iter() {
-                    active[j as usize] = true;
-                }
-                for &k in cand.iter() {
-                    for a in active.iter_mut().take((k + NEAR + 1).min(s)).skip(k) {
-                        *a = true;
-                    }
-                }
-            }
             if symmetric && jump.is_none() {
                 // Best over the candidates k for every j, reading the rows
-                // M[k][·] = M[·][k] contiguously (vectorised). A beam only
-                // needs its active states: chunks without one are skipped.
-                let chunk = if beam { BEAM_CHUNK } else { 256 };
-                let (cand, prev_up, prev_dn, active) = (&cand, &prev_up, &prev_dn, &active);
+                // M[k][·] = M[·][k] contiguously (vectorised).
+                let chunk = 256;
+                let (cand, prev_up, prev_dn) = (&cand, &prev_up, &prev_dn);
                 gbest
                     .par_chunks_mut(chunk)
                     .zip(gk.par_chunks_mut(chunk))
@@ -328,9 +380,6 @@ pub fn solve(
                         let j0 = c * chunk;
                         gb.iter_mut().for_each(|v| *v = f32::INFINITY);
                         let j1 = j0 + gb.len();
-                        if beam && !active[j0..j1].iter().any(|&a| a) {
-                            return;
-                        }
                         for &k in cand.iter() {
                             let row = &sc.row(k)[j0..j1];
                             // j < k: a downward step from k (prev_dn); j > k: upward (prev_up).
@@ -358,7 +407,6 @@ pub fn solve(
                 (&prev, &run, &dir, &prev_up, &prev_dn, &cand);
             let (pmin_up, pmin_dn, block_min, knn) = (&pmin_up, &pmin_dn, &block_min, &knn);
             let (gbest, gk, local, diag) = (&gbest, &gk, &local, &diag);
-            let (beam, active) = (beam, &active);
             let chunk = 64;
             let body = |(c, (((nv, nr), nd), lk)): RowChunk<'_>| {
                 let mut evals = 0u64;
@@ -368,7 +416,7 @@ pub fn solve(
                 for o in 0..nv.len() {
                     let j = c * chunk + o;
                     let w = cost_i[j];
-                    if !w.is_finite() || (beam && !active[j]) {
+                    if !w.is_finite() {
                         nv[o] = f32::INFINITY;
                         nr[o] = 1;
                         nd[o] = 0;
@@ -486,23 +534,12 @@ pub fn solve(
                 }
                 work.fetch_add(evals, std::sync::atomic::Ordering::Relaxed);
             };
-            if beam {
-                // A beam row is ~10⁵ operations: large chunks keep the fork-join cheap.
-                next.par_chunks_mut(chunk)
-                    .zip(next_run.par_chunks_mut(chunk))
-                    .zip(next_dir.par_chunks_mut(chunk))
-                    .zip(link.par_chunks_mut(chunk))
-                    .enumerate()
-                    .with_min_len(BEAM_MIN_CHUNKS)
-                    .for_each(body);
-            } else {
-                next.par_chunks_mut(chunk)
-                    .zip(next_run.par_chunks_mut(chunk))
-                    .zip(next_dir.par_chunks_mut(chunk))
-                    .zip(link.par_chunks_mut(chunk))
-                    .enumerate()
-                    .for_each(body);
-            }
+            next.par_chunks_mut(chunk)
+                .zip(next_run.par_chunks_mut(chunk))
+                .zip(next_dir.par_chunks_mut(chunk))
+                .zip(link.par_chunks_mut(chunk))
+                .enumerate()
+                .for_each(body);
         }
         std::mem::swap(&mut prev, &mut next);
         std::mem::swap(&mut run, &mut next_run);
@@ -567,15 +604,9 @@ type RowChunk<'a> = (
     ),
 );
 
-/// Chunks of 64 states per rayon task in a beam row.
-const BEAM_MIN_CHUNKS: usize = 16;
-/// States per chunk of the beam's candidate-row scan (chunks without an active state are skipped).
-const BEAM_CHUNK: usize = 64;
+/// Target rows whose best matches a beam selects together.
+const STATE_BATCH_ROWS: usize = beam::STATE_BATCH;
 
-/// Most similar source frames per source frame offered to the pruned mode.
-const KNN: usize = 4;
-/// Source frames on either side of `j` always offered to the pruned mode.
-const NEAR: usize = 3;
 /// Per-j precomputed candidates of the pruned mode.
 const LOCAL: usize = 2 * NEAR + KNN;
 
@@ -585,15 +616,29 @@ fn nearest_sources(sc: &CostMatrix) -> Vec<u32> {
     out.par_chunks_mut(KNN).enumerate().for_each(|(j, o)| {
         // One pass keeping the KNN smallest in a sorted array: far cheaper
         // than an indirect selection over the whole row.
+        // Chunks of 64 whose (vectorised) minimum cannot enter are skipped.
         let mut best = [(f32::INFINITY, j as u32); KNN];
-        for (k, &v) in sc.row(j).iter().enumerate() {
-            if v < best[KNN - 1].0 && k != j {
-                let mut p = KNN - 1;
-                while p > 0 && best[p - 1].0 > v {
-                    best[p] = best[p - 1];
-                    p -= 1;
+        for (c, chunk) in sc.row(j).chunks(64).enumerate() {
+            let mut acc = [f32::INFINITY; 8];
+            for part in chunk.chunks(8) {
+                for (a, &v) in acc.iter_mut().zip(part) {
+                    *a = if v < *a { v } else { *a };
                 }
-                best[p] = (v, k as u32);
+            }
+            let m = acc.iter().fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
+            if m >= best[KNN - 1].0 {
+                continue;
+            }
+            for (o, &v) in chunk.iter().enumerate() {
+                let k = c * 64 + o;
+                if v < best[KNN - 1].0 && k != j {
+                    let mut p = KNN - 1;
+                    while p > 0 && best[p - 1].0 > v {
+                        best[p] = best[p - 1];
+                        p -= 1;
+                    }
+                    best[p] = (v, k as u32);
+                }
             }
         }
         for (slot, b) in o.iter_mut().zip(best) {

@@ -2,6 +2,7 @@
 //! dynamic program of Table 3.1 ([`dp`]) and the block refinement of
 //! §3.3.2.1 ([`refine`]). [`match_skeletons`] runs the whole pipeline.
 
+mod beam;
 pub mod cost;
 pub mod dp;
 pub mod plot;
