@@ -269,6 +269,15 @@ pub(super) fn row(
             .for_each(|(w, (((nv, nr), nd), lk))| {
                 let word = bits[w];
                 let mut evals = 0u64;
+                if word == 0 {
+                    nv.fill(f32::INFINITY);
+                    nr.fill(1);
+                    nd.fill(0);
+                    for (l, lk) in lk.iter_mut().enumerate() {
+                        *lk = (w * 64 + l) as u32;
+                    }
+                    return;
+                }
                 for (b, (((nv, nr), nd), lk)) in nv
                     .chunks_mut(LANES)
                     .zip(nr.chunks_mut(LANES))
@@ -278,16 +287,11 @@ pub(super) fn row(
                 {
                     let j0 = w * 64 + b * LANES;
                     let mask = (word >> (b * LANES)) as u8;
-                    if mask == 0 {
-                        nv.fill(f32::INFINITY);
-                        nr.fill(1);
-                        nd.fill(0);
-                        for (l, lk) in lk.iter_mut().enumerate() {
-                            *lk = (j0 + l) as u32;
-                        }
-                        continue;
-                    }
-                    let (g, gi) = ctx.block(j0);
+                    let (g, gi) = if mask == 0 {
+                        ([f32::INFINITY; LANES], [0; LANES])
+                    } else {
+                        ctx.block(j0)
+                    };
                     for l in 0..nv.len() {
                         let j = j0 + l;
                         let wc = rp.cost[j];
@@ -702,7 +706,30 @@ fn below(row: &[f32], thr: f32, keys: &mut Vec<u64>) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn below_avx2(row: &[f32], thr: f32, keys: &mut Vec<u64>) {
-    below_generic(row, thr, keys)
+    use std::arch::x86_64::*;
+    let n = row.len() / LANES * LANES;
+    let t = _mm256_set1_ps(thr);
+    let inf = _mm256_set1_ps(f32::INFINITY);
+    let abs = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
+    for c in (0..n).step_by(LANES) {
+        // SAFETY: c + 8 <= row.len().
+        let v = _mm256_loadu_ps(row.as_ptr().add(c));
+        let ok = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_LE_OQ>(v, t),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(v, abs), inf),
+        );
+        let mut m = _mm256_movemask_ps(ok) as u32;
+        while m != 0 {
+            let j = c + m.trailing_zeros() as usize;
+            m &= m - 1;
+            keys.push(((ord_key(row[j]) as u64) << 32) | j as u64);
+        }
+    }
+    for (j, &v) in row.iter().enumerate().skip(n) {
+        if v <= thr && v.is_finite() {
+            keys.push(((ord_key(v) as u64) << 32) | j as u64);
+        }
+    }
 }
 
 #[inline(always)]
