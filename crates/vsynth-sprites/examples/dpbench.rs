@@ -47,7 +47,10 @@ fn main() {
         },
         ..DpParams::default()
     };
-    if let Some(reps) = std::env::var("REPS").ok().and_then(|v| v.parse::<usize>().ok()) {
+    if let Some(reps) = std::env::var("REPS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    {
         let mut ratios = Vec::new();
         let (mut tes, mut tps) = (Vec::new(), Vec::new());
         for r in 0..reps {

@@ -425,7 +425,12 @@ impl Ctx<'_> {
                 // coff = k·S with k < S: the 8 floats at k·S + j0 are in the matrix.
                 let row = _mm256_loadu_ps(base.add(*self.coff.get_unchecked(c)));
                 let v = _mm256_add_ps(_mm256_set1_ps(*p.get_unchecked(c)), row);
-                take(gv, gk, v, _mm256_set1_epi32(*self.ck.get_unchecked(c) as i32));
+                take(
+                    gv,
+                    gk,
+                    v,
+                    _mm256_set1_epi32(*self.ck.get_unchecked(c) as i32),
+                );
             }
         };
         uniform(&mut gv, &mut gk, 0..lo, self.cpu);
@@ -548,7 +553,11 @@ impl Ctx<'_> {
         gi: &mut [u32; LANES],
     ) {
         use std::arch::x86_64::*;
-        let (ck, coff, p) = (&self.ck[range.clone()], &self.coff[range.clone()], &p[range]);
+        let (ck, coff, p) = (
+            &self.ck[range.clone()],
+            &self.coff[range.clone()],
+            &p[range],
+        );
         let n = ck.len().min(coff.len()).min(p.len());
         let s = self.tabs.s;
         assert!(j0 + LANES <= s && self.data.len() >= s * s);

@@ -247,7 +247,8 @@ pub fn solve(
             crate::checkpoint(progress)?;
             progress.report("matching", i as f64 / t as f64, "dynamic programming");
         }
-        let cost_i: std::borrow::Cow<'_, [f32]> = if problem.rules.is_none() && lock_of[i].is_none() {
+        let cost_i: std::borrow::Cow<'_, [f32]> = if problem.rules.is_none() && lock_of[i].is_none()
+        {
             std::borrow::Cow::Borrowed(mc.row(i))
         } else {
             std::borrow::Cow::Owned(row_for(i))
@@ -625,7 +626,9 @@ fn nearest_sources(sc: &CostMatrix) -> Vec<u32> {
                     *a = if v < *a { v } else { *a };
                 }
             }
-            let m = acc.iter().fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
+            let m = acc
+                .iter()
+                .fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
             if m >= best[KNN - 1].0 {
                 continue;
             }
@@ -1025,6 +1028,167 @@ mod tests {
             b.work_fraction,
             e.work_fraction
         );
+    }
+
+    /// The beam rows of the pruned mode written out naively, row at a time:
+    /// the K best `Prev` as candidates (by increasing k), the `states` best
+    /// matches plus the candidates' successors as states, then per state the
+    /// repetition, the candidates, `j±3` and the 4 most similar frames.
+    #[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+    fn naive_beam(
+        mc: &CostMatrix,
+        sc: &CostMatrix,
+        params: &DpParams,
+        k_cand: usize,
+        states: usize,
+        rules: Option<&[StepRule]>,
+        locks: &[(usize, usize)],
+    ) -> (f64, Vec<usize>) {
+        let (t, s) = (mc.rows, mc.cols);
+        let (alpha, beta) = (params.repeat_weight, params.fluctuation_weight);
+        let row_for = |i: usize| -> Vec<f32> {
+            let mut row = mc.row(i).to_vec();
+            if let Some(r) = rules {
+                for (j, v) in row.iter_mut().enumerate() {
+                    if j < r[i].lo || j >= r[i].hi {
+                        *v = f32::INFINITY;
+                    }
+                }
+            }
+            if let Some(&(_, si)) = locks.iter().find(|l| l.0 == i) {
+                for (j, v) in row.iter_mut().enumerate() {
+                    if j != si {
+                        *v = f32::INFINITY;
+                    }
+                }
+            }
+            row
+        };
+        let knn: Vec<Vec<usize>> = (0..s)
+            .map(|j| {
+                let mut o: Vec<usize> = (0..s).filter(|&k| k != j).collect();
+                o.sort_by(|&a, &b| sc.get(j, a).total_cmp(&sc.get(j, b)).then(a.cmp(&b)));
+                o.truncate(4);
+                o
+            })
+            .collect();
+        let mut prev = row_for(0);
+        let mut run = vec![1u32; s];
+        let mut dir = vec![0i8; s];
+        let mut link = vec![vec![0usize; s]; t];
+        for i in 1..t {
+            let cost = row_for(i);
+            let rep = rules.map_or(1.0, |r| r[i].repeat_scale);
+            let mut cand: Vec<usize> = (0..s).filter(|&k| prev[k].is_finite()).collect();
+            cand.sort_by(|&a, &b| prev[a].total_cmp(&prev[b]).then(a.cmp(&b)));
+            cand.truncate(k_cand);
+            cand.sort_unstable();
+            let mut best_m: Vec<usize> = (0..s).filter(|&j| cost[j].is_finite()).collect();
+            best_m.sort_by(|&a, &b| cost[a].total_cmp(&cost[b]).then(a.cmp(&b)));
+            best_m.truncate(states);
+            let mut active = vec![false; s];
+            for &j in &best_m {
+                active[j] = true;
+            }
+            for &k in &cand {
+                for j in k..(k + 4).min(s) {
+                    active[j] = true;
+                }
+            }
+            let pu = |k: usize| prev[k] + if dir[k] < 0 { beta } else { 0.0 };
+            let pd = |k: usize| prev[k] + if dir[k] > 0 { beta } else { 0.0 };
+            let mut next = vec![f32::INFINITY; s];
+            let mut nrun = vec![1u32; s];
+            let mut ndir = vec![0i8; s];
+            for j in 0..s {
+                link[i][j] = j;
+                if !active[j] || !cost[j].is_finite() {
+                    continue;
+                }
+                let mut best = prev[j] + sc.get(j, j) + alpha * rep * run[j] as f32;
+                let mut bk = j;
+                let near = (j.saturating_sub(3)..(j + 4).min(s)).filter(|&k| k != j);
+                let tries = cand
+                    .iter()
+                    .copied()
+                    .filter(|&k| k != j)
+                    .chain(near)
+                    .chain(knn[j].iter().copied());
+                for k in tries {
+                    let p = if k < j { pu(k) } else { pd(k) };
+                    let v = p + sc.get(j, k);
+                    if v < best {
+                        best = v;
+                        bk = k;
+                    }
+                }
+                next[j] = best + cost[j];
+                link[i][j] = bk;
+                (nrun[j], ndir[j]) = if bk == j {
+                    (run[j].saturating_add(1), dir[j])
+                } else {
+                    (1, if bk < j { 1 } else { -1 })
+                };
+            }
+            (prev, run, dir) = (next, nrun, ndir);
+        }
+        let mut j = 0;
+        for (k, &v) in prev.iter().enumerate() {
+            if v < prev[j] {
+                j = k;
+            }
+        }
+        let total = prev[j] as f64;
+        let mut chosen = vec![j; t];
+        for i in (1..t).rev() {
+            j = link[i][j];
+            chosen[i - 1] = j;
+        }
+        (total, chosen)
+    }
+
+    #[test]
+    fn beam_rows_match_a_naive_beam_with_partial_blocks_rules_and_locks() {
+        for (s, t, k, states) in [
+            (403usize, 60usize, 25usize, 40usize),
+            (133, 30, 7, 20),
+            (70, 20, 200, 9),
+        ] {
+            let src: Vec<f32> = (0..s)
+                .map(|j| (j as f32 * 0.07).sin() * 4.0 + (j as f32 * 0.31).cos())
+                .collect();
+            let tgt: Vec<f32> = (0..t).map(|i| (i as f32 * 0.11).sin() * 4.5).collect();
+            let (mc, sc) = problem(&src, &tgt);
+            let rules: Vec<StepRule> = (0..t)
+                .map(|i| StepRule {
+                    lo: if i % 7 < 3 { 0 } else { s / 5 },
+                    hi: if i % 5 == 0 { s } else { s - s / 4 },
+                    repeat_scale: if i % 3 == 0 { 0.5 } else { 1.0 },
+                    free_jump: 0.0,
+                    jump_weight: 0.0,
+                })
+                .collect();
+            let locks = [(t / 2, s / 3), (t / 2 + 1, s / 3 + 2)];
+            let params = DpParams {
+                mode: DpMode::Pruned {
+                    candidates: k,
+                    states,
+                },
+                ..DpParams::default()
+            };
+            for (rl, lk) in [(None, &[][..]), (Some(&rules[..]), &locks[..])] {
+                let p = DpProblem {
+                    match_cost: &mc,
+                    source_cost: &sc,
+                    locks: lk,
+                    rules: rl,
+                };
+                let r = solve(&p, &params, &NoProgress).unwrap();
+                let (total, chosen) = naive_beam(&mc, &sc, &params, k, states, rl, lk);
+                assert_eq!(r.total_cost, total, "S={s} rules={}", rl.is_some());
+                assert_eq!(r.chosen, chosen, "S={s} rules={}", rl.is_some());
+            }
+        }
     }
 
     #[test]
