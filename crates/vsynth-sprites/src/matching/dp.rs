@@ -18,7 +18,10 @@
 //! at a time into a bit mask, a block tested as two AVX2 vectors without a
 //! horizontal reduction unless it improves); worst case O(T·S²). The pruned
 //! mode scans only the top-K predecessors by `Prev` plus `j±3` and similar
-//! frames, O(T·S·K), reading candidate rows contiguously.
+//! frames, O(T·S·K), reading candidate rows contiguously. With a beam
+//! (`states > 0`, symmetric costs) a row is solved by the `beam` module in
+//! time proportional to its few hundred states instead of S: bit-set states,
+//! 8 states per AVX2 block, best matches selected for 64 target rows at once.
 
 use rayon::prelude::*;
 
