@@ -225,8 +225,11 @@ async fn job_round(
             };
         }
         if j["status"] == "running" {
-            if publish && frac >= 0.999 {
-                tokio::time::sleep(Duration::from_millis(rng.gen_range(0..350))).await;
+            // The server pauses 400 ms between storing the output blobs and
+            // committing them (fault flag) and drops a marker file there.
+            let marker = t.server.data_dir.join(format!("fault-publishing-{id}"));
+            if publish && marker.exists() {
+                tokio::time::sleep(Duration::from_millis(rng.gen_range(0..300))).await;
                 break "publish: killed while publishing";
             }
             if !publish && frac > 0.0 {

@@ -323,6 +323,12 @@ async fn publish(
         .await
         .map_err(|e| JobFailure::Internal(e.to_string()))??;
     if !state.settings.fault_publish_delay.is_zero() {
+        // Tell the fault test where we are, then give it time to kill us.
+        let marker = state
+            .settings
+            .data_dir
+            .join(format!("fault-publishing-{}", job.id));
+        let _ = tokio::fs::write(&marker, b"").await;
         tokio::time::sleep(state.settings.fault_publish_delay).await;
     }
     // Blobs reach the shared store before the rows naming them are committed.
