@@ -3,7 +3,8 @@
 //! subtract a `DP=none` run under callgrind). `SEED=n` shifts the source/target
 //! performances (default source 1, target 3 as in `vsynth bench sprites`);
 //! `CACHE=dir` stores the cost matrices there and reloads them on later runs;
-//! `REPS=n` runs n back-to-back exact/pruned pairs and prints per-pair ratios
+//! `REVERSE=1` reverses the target (the same objective on reversed paths;
+//! a backward beam). `REPS=n` runs n back-to-back exact/pruned pairs and prints per-pair ratios
 //! and their median.
 use vsynth_core::NoProgress;
 use vsynth_sprites::matching::*;
@@ -30,7 +31,12 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(0);
-    let (mc, sc) = matrices(t, s, seed);
+    let (mut mc, sc) = matrices(t, s, seed);
+    if std::env::var("REVERSE").is_ok() {
+        // Target frames in reverse order (the same objective on reversed paths).
+        let rows: Vec<f32> = (0..t).rev().flat_map(|i| mc.row(i).to_vec()).collect();
+        mc.data = rows;
+    }
     let p = dp::DpProblem {
         match_cost: &mc,
         source_cost: &sc,
