@@ -27,10 +27,11 @@
 //!   `width × height` pixels and contains every frame's footprint.
 //! * Masks are `vsynth_core::geometry::BinaryMask` (a pixel is set when its
 //!   centre is covered).
-//! * With `radial_k1 ≠ 0` the frames are rendered through a radial lens:
-//!   the homographies act on *undistorted* coordinates
-//!   `x_u = c + (x_d - c)(1 + k1 r²)`, `r = |x_d - c| / (½·diagonal)`, where
-//!   `x_d` is the pixel in the delivered frame.
+//! * With `radial_k1 ≠ 0` or `radial_k2 ≠ 0` the frames are rendered through
+//!   a radial lens: the homographies act on *undistorted* coordinates
+//!   `x_u = c + (x_d - c)(1 + k1 r² + k2 r⁴)`, `r = |x_d - c| / (½·diagonal)`,
+//!   where `x_d` is the pixel in the delivered frame and `c` the frame centre
+//!   ([`CameraSceneParams::undistort`]). Masks are in delivered-frame pixels.
 //!
 //! # Content
 //! The world is a seeded procedural texture with many corners (blocks with
@@ -104,8 +105,10 @@ pub struct CameraSceneParams {
     pub motion_blur: f64,
     /// Standard deviation of additive sensor noise in 8-bit levels (0..=50).
     pub noise_sigma: f64,
-    /// Radial distortion coefficient (see the module docs; |k1| ≤ 0.3).
+    /// Radial distortion coefficient of r² (see the module docs; |k1| ≤ 0.3).
     pub radial_k1: f64,
+    /// Radial distortion coefficient of r⁴ (see the module docs; |k2| ≤ 0.3).
+    pub radial_k2: f64,
 }
 
 impl Default for CameraSceneParams {
@@ -129,6 +132,7 @@ impl Default for CameraSceneParams {
             motion_blur: 0.0,
             noise_sigma: 1.5,
             radial_k1: 0.0,
+            radial_k2: 0.0,
         }
     }
 }
@@ -152,7 +156,7 @@ impl CameraSceneParams {
                 self.reference,
             ));
         }
-        let ranges: [(&str, f64, f64, f64); 11] = [
+        let ranges: [(&str, f64, f64, f64); 12] = [
             ("fps", self.fps, 1e-3, 1000.0),
             ("focal_factor", self.focal_factor, 0.2, 10.0),
             ("pan_deg", self.pan_deg, 0.0, 40.0),
@@ -164,6 +168,7 @@ impl CameraSceneParams {
             ("motion_blur", self.motion_blur, 0.0, 1.0),
             ("noise_sigma", self.noise_sigma, 0.0, 50.0),
             ("radial_k1", self.radial_k1, -0.3, 0.3),
+            ("radial_k2", self.radial_k2, -0.3, 0.3),
         ];
         for (name, v, lo, hi) in ranges {
             if !(v.is_finite() && v >= lo && v <= hi) {
@@ -172,6 +177,18 @@ impl CameraSceneParams {
         }
         if self.actors > 16 {
             return Err(CoreError::invalid("actors", "0..=16", self.actors));
+        }
+        // The lens must map the frame one-to-one: r(1 + k1 r² + k2 r⁴) increasing up to the corners.
+        let monotone = (0..=20).all(|k| {
+            let r2 = (k as f64 / 20.0).powi(2);
+            1.0 + 3.0 * self.radial_k1 * r2 + 5.0 * self.radial_k2 * r2 * r2 > 0.2
+        });
+        if !monotone {
+            return Err(CoreError::invalid(
+                "radial_k2",
+                "a lens that is one-to-one over the frame (1 + 3·k1·r² + 5·k2·r⁴ > 0.2 for r ≤ 1)",
+                format!("k1 = {}, k2 = {}", self.radial_k1, self.radial_k2),
+            ));
         }
         // The whole footprint must stay in front of the reference camera.
         let half_fov = (0.5 * self.width as f64 / (self.focal_factor * self.width as f64))
@@ -192,6 +209,24 @@ impl CameraSceneParams {
             ));
         }
         Ok(())
+    }
+}
+
+impl CameraSceneParams {
+    /// Delivered (distorted) frame pixel → undistorted pixel, on which the
+    /// homographies act: `c + (x_d − c)(1 + k1 r² + k2 r⁴)` with `c` the frame
+    /// centre and `r = |x_d − c| / (½·diagonal)` (the identity without a lens).
+    pub fn undistort(&self, p: [f64; 2]) -> [f64; 2] {
+        if self.radial_k1 == 0.0 && self.radial_k2 == 0.0 {
+            return p;
+        }
+        let (w, h) = (self.width as f64, self.height as f64);
+        let c = [(w - 1.0) / 2.0, (h - 1.0) / 2.0];
+        let half_diag = 0.5 * (w * w + h * h).sqrt();
+        let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+        let r2 = (dx * dx + dy * dy) / (half_diag * half_diag);
+        let s = 1.0 + self.radial_k1 * r2 + self.radial_k2 * r2 * r2;
+        [c[0] + dx * s, c[1] + dy * s]
     }
 }
 
@@ -385,13 +420,15 @@ impl CameraWorld {
             .map(|c| frame_to_reference(&rref, c))
             .collect::<Result<_, _>>()?;
 
-        // Extent of the world seen by any frame, in texel (angular) coordinates.
+        // Extent of the world seen by any frame, in texel (angular) coordinates
+        // (corners through the lens: with k > 0 they reach further out).
         let corners = [
             [0.0, 0.0],
             [w - 1.0, 0.0],
             [0.0, h - 1.0],
             [w - 1.0, h - 1.0],
-        ];
+        ]
+        .map(|c| p.undistort(c));
         let (mut umin, mut vmin, mut umax, mut vmax) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
         for c in &cams {
             let m = c.r.transpose() * c.k.try_inverse().unwrap_or_else(Matrix3::identity);
@@ -675,9 +712,6 @@ impl CameraWorld {
             .iter()
             .map(|&t| self.actors.iter().map(|a| a.position(t)).collect())
             .collect();
-        let centre = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
-        let half_diag = 0.5 * ((w * w + h * h) as f64).sqrt();
-        let k1 = p.radial_k1;
         let sigma = if full { p.noise_sigma as f32 } else { 0.0 };
         let seed = (p.seed as u32).wrapping_mul(0x27d4_eb2f) ^ (i as u32).wrapping_mul(0x1656_67b1);
         let mut buf = vec![0u8; w * h * 3];
@@ -687,13 +721,7 @@ impl CameraWorld {
             .enumerate()
             .for_each(|(y, (row, mrow))| {
                 for x in 0..w {
-                    let (mut xu, mut yu) = (x as f64, y as f64);
-                    if k1 != 0.0 {
-                        let (dx, dy) = (xu - centre[0], yu - centre[1]);
-                        let s = 1.0 + k1 * (dx * dx + dy * dy) / (half_diag * half_diag);
-                        xu = centre[0] + dx * s;
-                        yu = centre[1] + dy * s;
-                    }
+                    let [xu, yu] = p.undistort([x as f64, y as f64]);
                     let q = Vector3::new(xu, yu, 1.0);
                     let mut acc = [0.0f32; 3];
                     let mut fg = false;
@@ -735,12 +763,15 @@ impl CameraWorld {
     fn build_mosaic_truth(&mut self) -> Result<(), CoreError> {
         let p = &self.params;
         let (w, h) = (p.width as f64, p.height as f64);
+        // With a lens the footprint's sides are slightly curved; the quad of the
+        // undistorted corners stands in for it.
         let corners = [
             [0.0, 0.0],
             [w - 1.0, 0.0],
             [w - 1.0, h - 1.0],
             [0.0, h - 1.0],
-        ];
+        ]
+        .map(|c| p.undistort(c));
         let quads: Vec<[[f64; 2]; 4]> = self
             .homographies
             .iter()
@@ -1178,6 +1209,84 @@ mod tests {
         assert_eq!(src.info().frame_count, 24);
         assert_eq!(src.frame(3).unwrap(), world.frame(3).unwrap());
         assert!(src.frame(24).is_err());
+    }
+
+    #[test]
+    fn a_distorted_frame_matches_the_reference_through_the_undistortion() {
+        // Both frames through the same lens: frame 5's pixel x_d sits at
+        // reference pixel H_5·u(x_d); the reference shows it at u⁻¹ of that,
+        // found here by searching the delivered pixels of frame 0.
+        let p = CameraSceneParams {
+            radial_k1: 0.15,
+            radial_k2: -0.05,
+            dynamic: false,
+            actors: 0,
+            ..small()
+        };
+        let world = CameraWorld::new(&p).unwrap();
+        let (f0, f5) = (world.frame(0).unwrap(), world.frame(5).unwrap());
+        let h = world.homography(5).unwrap();
+        // Undistorted position of every delivered pixel of frame 0.
+        let u0: Vec<[f64; 2]> = (0..96 * 160)
+            .map(|k| p.undistort([(k % 160) as f64, (k / 160) as f64]))
+            .collect();
+        let (mut with_lens, mut without, mut n) = (0.0, 0.0, 0);
+        for y in (12..84).step_by(6) {
+            for x in (12..148).step_by(6) {
+                let a = f5.get_pixel(x, y)[1] as f64;
+                let score = |q: [f64; 2]| -> Option<f64> {
+                    let k = u0
+                        .iter()
+                        .enumerate()
+                        .min_by(|(_, s), (_, t)| {
+                            let ds = (s[0] - q[0]).powi(2) + (s[1] - q[1]).powi(2);
+                            let dt = (t[0] - q[0]).powi(2) + (t[1] - q[1]).powi(2);
+                            ds.total_cmp(&dt)
+                        })
+                        .map(|(k, _)| k)?;
+                    let s = u0[k];
+                    ((s[0] - q[0]).hypot(s[1] - q[1]) < 1.0).then(|| {
+                        (f0.get_pixel((k % 160) as u32, (k / 160) as u32)[1] as f64 - a).abs()
+                    })
+                };
+                let lens = score(apply(&h, p.undistort([x as f64, y as f64])));
+                let naive = apply(&h, [x as f64, y as f64]);
+                let plain =
+                    (naive[0] >= 0.0 && naive[1] >= 0.0 && naive[0] <= 159.0 && naive[1] <= 95.0)
+                        .then(|| {
+                            (f0.get_pixel(naive[0].round() as u32, naive[1].round() as u32)[1]
+                                as f64
+                                - a)
+                                .abs()
+                        });
+                if let (Some(l), Some(q)) = (lens, plain) {
+                    with_lens += l;
+                    without += q;
+                    n += 1;
+                }
+            }
+        }
+        assert!(n > 100, "{n}");
+        let (with_lens, without) = (with_lens / n as f64, without / n as f64);
+        assert!(
+            with_lens < 12.0,
+            "mean abs diff through the lens {with_lens}"
+        );
+        assert!(
+            with_lens < 0.7 * without,
+            "{with_lens} vs {without} ignoring the lens"
+        );
+        assert_eq!(p.undistort([79.5, 47.5]), [79.5, 47.5]);
+        // A lens folding the frame over itself is rejected.
+        let bad = CameraSceneParams {
+            radial_k1: -0.3,
+            radial_k2: -0.3,
+            ..small()
+        };
+        assert!(CameraWorld::new(&bad)
+            .unwrap_err()
+            .to_string()
+            .contains("radial_k2"));
     }
 
     #[test]
