@@ -195,6 +195,50 @@ async fn a_panning_video_registers_to_the_true_homographies() {
 }
 
 #[tokio::test]
+async fn a_video_through_a_lens_registers_with_its_radial_distortion_estimated() {
+    let t = TestServer::start();
+    let s = render(&CameraSceneParams {
+        width: 320,
+        height: 180,
+        frames: 24,
+        pan_deg: 15.0,
+        tilt_deg: 4.0,
+        loops: 0.5,
+        actors: 1,
+        radial_k1: 0.1,
+        ..CameraSceneParams::default()
+    })
+    .unwrap();
+    let video = upload(&t, &s, "lens").await;
+    let (status, p) = t
+        .submit(json!({"kind": "panorama.register", "inputs": {"video": video}, "params": {"radial_distortion": 3}}))
+        .await;
+    assert_eq!(status, 422, "{p}");
+    assert_eq!(p["field"], "params.radial_distortion");
+    let job = t
+        .run_ok(
+            json!({"kind": "panorama.register", "inputs": {"video": video}, "params": {"radial_distortion": 1, "preview_width": 400}}),
+            Duration::from_secs(600),
+        )
+        .await;
+    let reg: Value = t.output(&job, "registration").await.json().await.unwrap();
+    let k1 = reg["lens"]["k1"].as_f64().unwrap();
+    eprintln!("panorama.register with radial_distortion 1: k1 {k1:.4} (truth 0.1)");
+    assert!((k1 - 0.1).abs() < 0.02, "{}", reg["lens"]);
+    assert_eq!(reg["lens"]["k2"].as_f64(), Some(0.0));
+    assert!((reg["lens"]["radius"].as_f64().unwrap() - 0.5 * 320f64.hypot(180.0)).abs() < 1e-9);
+    // A later stage reads the lens with the homographies.
+    let bg = t
+        .run_ok(
+            json!({"kind": "panorama.background", "inputs": {"video": video, "registration": job["id"]}, "params": {"patch_size": 32}}),
+            Duration::from_secs(600),
+        )
+        .await;
+    let pano = t.output(&bg, "background").await.bytes().await.unwrap();
+    assert!(image::load_from_memory(&pano).unwrap().width() > 320);
+}
+
+#[tokio::test]
 async fn a_single_frame_or_a_bad_reference_is_a_problem() {
     let t = TestServer::start();
     let s = scene(3);

@@ -59,6 +59,13 @@ pub struct PanoramaBench {
     pub end_to_end_s_250f_720p: Option<f64>,
     /// Stage breakdown and registration error of that run.
     pub end_to_end: Option<EndToEnd>,
+    /// Registration of a loop through a radial lens (`k1 = 0.1`; 48 frames
+    /// of 320×180, quick: 32): error in undistorted reference pixels
+    /// without (`_k0`) and with (`_k1`) `radial_distortion: 1`.
+    pub reg_rms_px_distorted_k0: f64,
+    pub reg_rms_px_distorted_k1: f64,
+    pub radial_k1_truth: f64,
+    pub radial_k1_estimate: f64,
     pub peak_rss_mb: f64,
 }
 
@@ -296,6 +303,10 @@ fn quality(quick: bool, frames: usize, w: u32, h: u32) -> Result<PanoramaBench, 
         augment_s,
         end_to_end_s_250f_720p: None,
         end_to_end: None,
+        reg_rms_px_distorted_k0: 0.0,
+        reg_rms_px_distorted_k1: 0.0,
+        radial_k1_truth: 0.0,
+        radial_k1_estimate: 0.0,
         peak_rss_mb: peak_rss_mb(),
     })
 }
@@ -397,6 +408,15 @@ pub fn bench(quick: bool) -> Result<PanoramaBench, PanoramaError> {
     } else {
         quality(false, 120, 320, 180)?
     };
+    let d = crate::register::bench::distorted_accuracy(&crate::register::bench::distorted_scene(
+        if quick { 32 } else { 48 },
+        320,
+        180,
+    ))?;
+    b.reg_rms_px_distorted_k0 = d.reg_rms_px_k0;
+    b.reg_rms_px_distorted_k1 = d.reg_rms_px_k1;
+    b.radial_k1_truth = d.k1_truth;
+    b.radial_k1_estimate = d.k1_estimate;
     if !quick {
         let e = end_to_end(250, 1280, 720)?;
         b.end_to_end_s_250f_720p = Some(e.total_s);
@@ -416,6 +436,10 @@ mod tests {
         assert!(b.fg_f1 > 0.5, "{b:?}");
         assert!(b.reg_rms_px < 1.0 && b.unlinked == 0, "{b:?}");
         assert!(b.augment_psnr_db > 20.0, "{b:?}");
+        // Through a lens, estimating k1 recovers it and the registration.
+        assert!((b.radial_k1_estimate - b.radial_k1_truth).abs() < 0.015, "{b:?}");
+        assert!(b.reg_rms_px_distorted_k1 < 1.0, "{b:?}");
+        assert!(b.reg_rms_px_distorted_k1 < 0.2 * b.reg_rms_px_distorted_k0, "{b:?}");
     }
 
     /// The full bench (release): `cargo test --release -p vsynth-panorama full_bench -- --ignored --nocapture`.

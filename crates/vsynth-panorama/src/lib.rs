@@ -12,6 +12,11 @@
 //!    chains stages 2–4 for a `FrameSource` plus homographies.
 //! 5. [`bench`] — measured goals on the procedural camera scene.
 //!
+//! [`lens::RadialDistortion`]: optional radial lens distortion estimated by
+//! the registration (`RegisterParams::radial_distortion`); homographies act
+//! on undistorted pixels and the mosaic warp ([`background::MosaicParams::lens`])
+//! undoes the lens for every later stage.
+//!
 //! All entry points take a `&dyn vsynth_core::Progress` and return
 //! [`PanoramaError`] on bad input; none panics.
 
@@ -19,6 +24,7 @@ pub mod augment;
 pub mod background;
 pub mod bench;
 pub mod error;
+pub mod lens;
 pub mod register;
 pub mod segment;
 

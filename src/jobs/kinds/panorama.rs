@@ -24,6 +24,7 @@ use vsynth_panorama::background::{
     build_mosaic_from_source, estimate_background, BackgroundParams, BackgroundResult, Mosaic,
     MosaicParams,
 };
+use vsynth_panorama::lens::RadialDistortion;
 use vsynth_panorama::register::{register, render_mosaic_preview, render_topology, RegisterParams};
 use vsynth_panorama::segment::{segment, SegmentParams};
 use vsynth_panorama::PanoramaError;
@@ -48,12 +49,18 @@ pub(crate) fn failure(e: PanoramaError) -> JobFailure {
 }
 
 /// The registration document: per-frame homographies (row-major, frame pixel
-/// → reference pixel; `null` for unlinked frames) and the topology graph.
+/// → reference pixel; `null` for unlinked frames), the lens and the
+/// topology graph.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RegistrationDoc {
     pub reference: usize,
     pub frame_size: (u32, u32),
     pub homographies: Vec<Option<[[f64; 3]; 3]>>,
+    /// Radial lens distortion `{k1, k2, center, radius}` (all zero without
+    /// `radial_distortion`); the homographies act on pixels undistorted by it
+    /// (`vsynth_panorama::lens`). Missing in older documents = no lens.
+    #[serde(default)]
+    pub lens: RadialDistortion,
     /// The tree solution before bundle adjustment.
     pub tree_homographies: Vec<Option<[[f64; 3]; 3]>>,
     pub bounds: vsynth_panorama::register::MosaicBounds,
@@ -79,6 +86,7 @@ impl RegistrationDoc {
             reference: r.reference,
             frame_size: r.frame_size,
             homographies: conv(&r.homographies),
+            lens: r.lens,
             tree_homographies: conv(&r.tree_homographies),
             bounds: r.bounds,
             edges: r.edges.clone(),
@@ -102,6 +110,14 @@ impl RegistrationDoc {
                 })
             })
             .collect()
+    }
+
+    /// Mosaic parameters that warp through the registration's lens.
+    pub fn mosaic_params(&self) -> MosaicParams {
+        MosaicParams {
+            lens: self.lens,
+            ..MosaicParams::default()
+        }
     }
 
     /// Read the `registration` input of a later stage.
@@ -130,6 +146,9 @@ pub struct RegisterJobParams {
     pub max_corners: Option<usize>,
     /// Half-width of the sliding window of §4.3.2.2, frames.
     pub window: Option<usize>,
+    /// Radial lens distortion coefficients to estimate (§4.2.1.4): 0 = none
+    /// (default), 1 = `k1`, 2 = `k1` and `k2`; output in `registration.lens`.
+    pub radial_distortion: usize,
     /// Width of the mosaic preview and topology drawing.
     pub preview_width: u32,
 }
@@ -143,6 +162,7 @@ impl Default for RegisterJobParams {
             bundle_adjust: d.bundle_adjust,
             max_corners: None,
             window: None,
+            radial_distortion: d.radial_distortion,
             preview_width: 1600,
         }
     }
@@ -186,6 +206,21 @@ impl JobKind for Register {
                 ));
             }
         }
+        if p.radial_distortion > 2 {
+            return Err(ApiError::validation(
+                "params.radial_distortion",
+                format!(
+                    "must be 0 (off), 1 (k1) or 2 (k1 and k2), got {}",
+                    p.radial_distortion
+                ),
+            ));
+        }
+        if p.radial_distortion > 0 && !p.bundle_adjust {
+            return Err(ApiError::validation(
+                "params.radial_distortion",
+                "the lens is estimated in the bundle adjustment: needs bundle_adjust",
+            ));
+        }
         if !(64..=8192).contains(&p.preview_width) {
             return Err(ApiError::validation(
                 "params.preview_width",
@@ -203,6 +238,7 @@ impl JobKind for Register {
             bundle_adjust: p.bundle_adjust,
             max_corners: p.max_corners.unwrap_or(d.max_corners),
             window: p.window.unwrap_or(d.window),
+            radial_distortion: p.radial_distortion,
             ..d
         };
         let mut src = ctx.open_video("video")?;
@@ -257,6 +293,15 @@ fn check_stage_inputs(inputs: &BTreeMap<String, InputFile>) -> Result<(), ApiErr
             ),
         ));
     }
+    if !doc.lens.is_identity() && !doc.lens.is_plausible() {
+        return Err(ApiError::validation(
+            "inputs.registration",
+            format!(
+                "the registration's lens (k1 = {}, k2 = {}) is not a plausible radial distortion",
+                doc.lens.k1, doc.lens.k2
+            ),
+        ));
+    }
     if doc.homographies.iter().flatten().count() < 2 {
         return Err(ApiError::validation(
             "inputs.registration",
@@ -285,11 +330,12 @@ fn mosaic_and_background(
     src: &mut dyn vsynth_core::video::FrameSource,
     params: &BackgroundParams,
 ) -> Result<(Mosaic, BackgroundResult), JobFailure> {
-    let hs = RegistrationDoc::load(ctx)?.matrices();
+    let doc = RegistrationDoc::load(ctx)?;
+    let hs = doc.matrices();
     let m = build_mosaic_from_source(
         src,
         &hs,
-        &MosaicParams::default(),
+        &doc.mosaic_params(),
         &SubProgress::new(ctx.progress, 0.0, 0.3),
     )
     .map_err(failure)?;
@@ -632,7 +678,8 @@ impl JobKind for Augment {
     }
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let p: AugmentJobParams = ctx.params()?;
-        let hs = RegistrationDoc::load(ctx)?.matrices();
+        let doc = RegistrationDoc::load(ctx)?;
+        let hs = doc.matrices();
         let mut src = ctx.open_video("video")?;
         let info = src.info().clone();
         let d = AugmentParams::default();
@@ -647,6 +694,7 @@ impl JobKind for Augment {
                 motion_blur: p.motion_blur,
                 ..d
             },
+            mosaic: doc.mosaic_params(),
             ..PipelineParams::default()
         };
         let out = run_pipeline(src.as_mut(), &hs, &params, ctx.progress).map_err(failure)?;

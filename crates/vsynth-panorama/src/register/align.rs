@@ -11,7 +11,7 @@ use super::{EdgeKind, RegisterParams};
 use crate::PanoramaError;
 
 /// A measured link, frame `from` → frame `to` (working coordinates).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(crate) struct WorkEdge {
     pub from: usize,
     pub to: usize,
@@ -200,7 +200,7 @@ pub(crate) fn relink(
                 edges.push(WorkEdge {
                     from: *i,
                     to: *j,
-                    fit: *fit,
+                    fit: fit.clone(),
                     kind: EdgeKind::Relinked,
                 });
                 newly.push(*i);
@@ -215,7 +215,7 @@ pub(crate) fn relink(
         // Nobody passed: take the single most confident attempt (Table 4.1, 4b).
         let best = results
             .iter()
-            .filter_map(|(i, _, b)| b.map(|(j, f)| (*i, j, f)))
+            .filter_map(|(i, _, b)| b.as_ref().map(|(j, f)| (*i, *j, f.clone())))
             .filter(|(_, _, f)| f.inliers >= params.min_link_inliers)
             .max_by_key(|(_, _, f)| f.inliers);
         if let Some((i, j, fit)) = best {

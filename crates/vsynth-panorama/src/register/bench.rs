@@ -14,6 +14,7 @@ use vsynth_core::{Frame, NoProgress};
 use vsynth_scenes::camera::{CameraSceneParams, CameraWorld};
 
 use super::{register, register_frames, RegisterParams, Registration};
+use crate::lens::RadialDistortion;
 use crate::PanoramaError;
 
 /// Registration error of one run against the truth.
@@ -63,6 +64,22 @@ pub fn registration_error(
     w: u32,
     h: u32,
 ) -> (f64, f64) {
+    let id = RadialDistortion::default();
+    registration_error_with_lens(est, &id, truth, &id, w, h)
+}
+
+/// [`registration_error`] for frames seen through a lens, in undistorted
+/// reference pixels: each delivered grid pixel `p` of frame `i` should land
+/// at `π(H_true,i · u_true(p))`; the estimate puts it at
+/// `π(H_est,i · u_est(p))`. Returns the RMS and the worst frame's RMS.
+pub fn registration_error_with_lens(
+    est: &[Option<Matrix3<f64>>],
+    est_lens: &RadialDistortion,
+    truth: &[Matrix3<f64>],
+    truth_lens: &RadialDistortion,
+    w: u32,
+    h: u32,
+) -> (f64, f64) {
     let (mut sum, mut n, mut worst) = (0.0, 0usize, 0.0f64);
     for (e, t) in est.iter().zip(truth) {
         let Some(e) = e else { continue };
@@ -73,7 +90,10 @@ pub fn registration_error(
                     (w - 1) as f64 * gx as f64 / 9.0,
                     (h - 1) as f64 * gy as f64 / 9.0,
                 ];
-                let (a, b) = (apply(e, p), apply(t, p));
+                let (a, b) = (
+                    apply(e, est_lens.undistort(p)),
+                    apply(t, truth_lens.undistort(p)),
+                );
                 let d2 = (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
                 fs += d2;
                 fnum += 1;
@@ -131,6 +151,86 @@ pub fn synthetic_accuracy(
     let reg = register_frames(&frames, params, &NoProgress)?;
     let secs = t1.elapsed().as_secs_f64();
     Ok((accuracy(&reg, world.homographies(), secs), render_s))
+}
+
+/// Registration of a loop seen through a known radial lens, without and
+/// with `k1` estimation (`radial_distortion` 0 and 1).
+#[derive(Debug, Clone, Serialize)]
+pub struct DistortedAccuracy {
+    pub frames: usize,
+    pub width: u32,
+    pub height: u32,
+    pub k1_truth: f64,
+    /// Estimated `k1` with `radial_distortion: 1`.
+    pub k1_estimate: f64,
+    /// RMS error in undistorted reference pixels
+    /// ([`registration_error_with_lens`]) without lens estimation.
+    pub reg_rms_px_k0: f64,
+    /// The same with `k1` estimated.
+    pub reg_rms_px_k1: f64,
+    /// Registration wall time per frame, ms, without and with the lens.
+    pub ms_per_frame_k0: f64,
+    pub ms_per_frame_k1: f64,
+    pub unlinked_k1: usize,
+}
+
+/// Register `scene` (its `radial_k1`, `radial_k2` are the truth) with
+/// `radial_distortion` 0 and 1 and score both in undistorted coordinates.
+pub fn distorted_accuracy(scene: &CameraSceneParams) -> Result<DistortedAccuracy, PanoramaError> {
+    let world = CameraWorld::new(scene)?;
+    let frames: Vec<Frame> = {
+        use rayon::prelude::*;
+        (0..scene.frames)
+            .into_par_iter()
+            .map(|i| world.frame(i))
+            .collect::<Result<_, _>>()?
+    };
+    let (w, h) = (scene.width, scene.height);
+    let truth = RadialDistortion::new(scene.radial_k1, scene.radial_k2, w, h);
+    let run = |k: usize| -> Result<(Registration, f64, f64), PanoramaError> {
+        let params = RegisterParams {
+            radial_distortion: k,
+            ..RegisterParams::default()
+        };
+        let t = Instant::now();
+        let reg = register_frames(&frames, &params, &NoProgress)?;
+        let ms = 1000.0 * t.elapsed().as_secs_f64() / frames.len().max(1) as f64;
+        let (rms, _) = registration_error_with_lens(
+            &reg.homographies,
+            &reg.lens,
+            world.homographies(),
+            &truth,
+            w,
+            h,
+        );
+        Ok((reg, rms, ms))
+    };
+    let (_, rms0, ms0) = run(0)?;
+    let (reg1, rms1, ms1) = run(1)?;
+    Ok(DistortedAccuracy {
+        frames: scene.frames,
+        width: w,
+        height: h,
+        k1_truth: scene.radial_k1,
+        k1_estimate: reg1.lens.k1,
+        reg_rms_px_k0: rms0,
+        reg_rms_px_k1: rms1,
+        ms_per_frame_k0: ms0,
+        ms_per_frame_k1: ms1,
+        unlinked_k1: reg1.unlinked.len(),
+    })
+}
+
+/// The distorted loop of the benches: the default path seen through `k1 = 0.1`
+/// (a frame corner moves by 10 % of the half diagonal).
+pub fn distorted_scene(frames: usize, width: u32, height: u32) -> CameraSceneParams {
+    CameraSceneParams {
+        width,
+        height,
+        frames,
+        radial_k1: 0.1,
+        ..CameraSceneParams::default()
+    }
 }
 
 /// The sample video, searched from the working directory upwards.

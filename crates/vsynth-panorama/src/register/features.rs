@@ -13,6 +13,7 @@ use vsynth_core::track::{shi_tomasi, track_points, CornerParams, LkParams, LkPyr
 use vsynth_core::video::FrameSource;
 
 use super::RegisterParams;
+use crate::lens::RadialDistortion;
 use crate::PanoramaError;
 
 /// One frame at working resolution: 8-bit luma and its corners.
@@ -28,10 +29,16 @@ pub(crate) struct FeatureStore {
     /// Working pixel = full pixel × `scale` (1 or a power of ½).
     pub scale: f64,
     pub frames: Vec<FrameFeatures>,
+    /// Lens in working coordinates: corners and tracks are undistorted
+    /// before RANSAC, so pair homographies act on undistorted pixels.
+    pub lens: RadialDistortion,
 }
 
+/// Inlier correspondences kept per link at most (for the lens estimation).
+pub(crate) const MAX_KEPT_MATCHES: usize = 48;
+
 /// A measured homography between two frames (working coordinates).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(crate) struct PairFit {
     /// Frame `i` → frame `j`.
     pub h: Matrix3<f64>,
@@ -40,6 +47,9 @@ pub(crate) struct PairFit {
     /// Corners offered to the tracker (predicted inside frame j).
     pub offered: usize,
     pub rms_px: f64,
+    /// Up to [`MAX_KEPT_MATCHES`] inlier correspondences (frame `i` point,
+    /// frame `j` point) in *distorted* working pixels, spread over the inliers.
+    pub matches: Vec<([f64; 2], [f64; 2])>,
 }
 
 impl FeatureStore {
@@ -94,6 +104,7 @@ impl FeatureStore {
             height: h,
             scale,
             frames,
+            lens: RadialDistortion::new(0.0, 0.0, info.width, info.height).scaled(scale),
         })
     }
 
@@ -125,10 +136,13 @@ impl FeatureStore {
     ) -> Option<PairFit> {
         let (w, h) = (self.width as f64, self.height as f64);
         let margin = 8.0;
+        let lens = &self.lens;
         let mut pts = Vec::new();
         let mut guesses = Vec::new();
         for &p in &self.frames[i].corners {
-            let q = apply(guess, [p[0] as f64, p[1] as f64]);
+            // `guess` acts on undistorted pixels; the tracker on delivered ones.
+            let q = apply(guess, lens.undistort([p[0] as f64, p[1] as f64]));
+            let Some(q) = lens.distort(q) else { continue };
             if q[0] >= margin
                 && q[1] >= margin
                 && q[0] <= w - 1.0 - margin
@@ -150,13 +164,22 @@ impl FeatureStore {
             ..LkParams::default()
         };
         let tracked = track_points(pyr_i, pyr_j, &pts, Some(&guesses), &lk).ok()?;
-        let corr: Vec<Correspondence> = pts
+        let raw: Vec<([f64; 2], [f64; 2])> = pts
             .iter()
             .zip(&tracked)
             .filter(|(_, t)| t.is_ok())
-            .map(|(p, t)| Correspondence {
-                src: [p[0] as f64, p[1] as f64],
-                dst: [t.position[0] as f64, t.position[1] as f64],
+            .map(|(p, t)| {
+                (
+                    [p[0] as f64, p[1] as f64],
+                    [t.position[0] as f64, t.position[1] as f64],
+                )
+            })
+            .collect();
+        let corr: Vec<Correspondence> = raw
+            .iter()
+            .map(|(a, b)| Correspondence {
+                src: lens.undistort(*a),
+                dst: lens.undistort(*b),
             })
             .collect();
         if corr.len() < params.min_inliers.max(8) {
@@ -171,12 +194,21 @@ impl FeatureStore {
             ..HomographyParams::default()
         };
         let fit = estimate_homography(&corr, &hp).ok()?;
+        let inl: Vec<([f64; 2], [f64; 2])> = raw
+            .iter()
+            .zip(&fit.inliers)
+            .filter(|(_, &ok)| ok)
+            .map(|(m, _)| *m)
+            .collect();
+        let stride = inl.len().div_ceil(MAX_KEPT_MATCHES).max(1);
+        let matches = inl.into_iter().step_by(stride).collect();
         Some(PairFit {
             h: fit.h,
             inliers: fit.inlier_count,
             tracked: corr.len(),
             offered: pts.len(),
             rms_px: fit.rms_error,
+            matches,
         })
     }
 }

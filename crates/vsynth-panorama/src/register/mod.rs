@@ -30,7 +30,22 @@
 //! Bad input: fewer than two frames is an error; frames that cannot be linked
 //! get `None` and are listed in [`Registration::unlinked`] with a warning;
 //! large residuals on accepted links (parallax or camera translation) add a
-//! warning. Radial distortion estimation is not implemented.
+//! warning.
+//!
+//! **Radial distortion** (optional, [`RegisterParams::radial_distortion`],
+//! §4.2.1.4, model in [`crate::lens`]): one or two coefficients shared by
+//! all frames are estimated jointly with the homographies by a
+//! correspondence-based bundle adjustment (the links' inlier matches are
+//! undistorted before the homographies; the coefficients are one global
+//! parameter block, starting from 0). When the estimate moves the frame
+//! corners by more than a quarter of a working pixel, steps 1–3 are run a
+//! second time with undistorted corners and tracks (so RANSAC keeps the
+//! peripheral matches a distorted homography fit had to reject), followed by
+//! the joint adjustment again. Implausible estimates (a coefficient beyond
+//! ±0.5 or a lens folding over within the frame) are rejected with a
+//! warning and the registration falls back to no distortion. The homographies
+//! then act on undistorted pixels ([`Registration::lens`]); later stages warp
+//! through the lens ([`crate::background::MosaicParams::lens`]).
 
 mod align;
 pub mod bench;
@@ -48,6 +63,7 @@ use vsynth_core::{CoreError, Frame};
 pub use bench::{bench, RegisterBench};
 pub use render::{encode_png, render_mosaic_preview, render_topology};
 
+use crate::lens::RadialDistortion;
 use crate::PanoramaError;
 
 /// Parameters of [`register`].
@@ -86,6 +102,10 @@ pub struct RegisterParams {
     pub parallax_warn_px: f64,
     /// Warn when the median fraction of tracked corners that are inliers is below this.
     pub parallax_min_inlier_ratio: f64,
+    /// Radial lens distortion coefficients to estimate (§4.2.1.4): 0 = off
+    /// (default; the frames are taken as undistorted), 1 = `k1`, 2 = `k1`
+    /// and `k2` of [`crate::lens::RadialDistortion`]. Needs `bundle_adjust`.
+    pub radial_distortion: usize,
 }
 
 impl Default for RegisterParams {
@@ -107,6 +127,7 @@ impl Default for RegisterParams {
             ba_iterations: 30,
             parallax_warn_px: 1.0,
             parallax_min_inlier_ratio: 0.6,
+            radial_distortion: 0,
         }
     }
 }
@@ -171,6 +192,20 @@ impl RegisterParams {
         if self.ba_grid < 2 || self.ba_grid > 20 {
             return Err(PanoramaError::invalid("ba_grid", "2..=20", self.ba_grid));
         }
+        if self.radial_distortion > 2 {
+            return Err(PanoramaError::invalid(
+                "radial_distortion",
+                "0 (off), 1 (k1) or 2 (k1 and k2)",
+                self.radial_distortion,
+            ));
+        }
+        if self.radial_distortion > 0 && !self.bundle_adjust {
+            return Err(PanoramaError::invalid(
+                "radial_distortion",
+                "0 when bundle_adjust is off (the lens is estimated in the adjustment)",
+                self.radial_distortion,
+            ));
+        }
         Ok(())
     }
 }
@@ -214,7 +249,9 @@ pub struct MosaicBounds {
     pub height: u32,
 }
 
-/// Bundle-adjustment summary (grid-point disagreement, full-resolution px).
+/// Bundle-adjustment summary: disagreement of the two routes to the
+/// reference (full-resolution px) over the grid points or, with lens
+/// estimation, over the links' inlier matches (last adjustment).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BundleReport {
     pub initial_rms_px: f64,
@@ -241,14 +278,25 @@ pub struct Registration {
     pub unlinked: Vec<usize>,
     pub warnings: Vec<String>,
     pub bundle: Option<BundleReport>,
+    /// The lens (full-resolution pixels); the identity unless
+    /// `radial_distortion > 0`. Every homography acts on pixels undistorted
+    /// by it.
+    pub lens: RadialDistortion,
 }
 
 impl Registration {
-    /// Frame `i` → mosaic pixels: `T(offset) H_i`.
+    /// Frame `i` → mosaic pixels: `T(offset) H_i`, acting on *undistorted*
+    /// frame pixels (see [`Registration::lens`], [`Registration::mosaic_point`]).
     pub fn mosaic_from_frame(&self, i: usize) -> Option<Matrix3<f64>> {
         let o = self.bounds.offset;
         let t = Matrix3::new(1.0, 0.0, o[0], 0.0, 1.0, o[1], 0.0, 0.0, 1.0);
         Some(t * self.homographies.get(i).copied().flatten()?)
+    }
+
+    /// Delivered pixel `p` of frame `i` → mosaic pixel (through the lens).
+    pub fn mosaic_point(&self, i: usize, p: [f64; 2]) -> Option<[f64; 2]> {
+        let q = apply(&self.mosaic_from_frame(i)?, self.lens.undistort(p));
+        (q[0].is_finite() && q[1].is_finite()).then_some(q)
     }
 }
 
@@ -332,38 +380,93 @@ pub fn register(
     }
     params.validate(n)?;
     let r = params.reference;
-    let store =
+    let mut store =
         features::FeatureStore::read(source, params, &SubProgress::new(progress, 0.0, 0.25))?;
-    let mut work_edges = Vec::new();
-    let seq = align::sequential(
+    let lensing = params.radial_distortion > 0;
+    // Progress: features 0–0.25, alignment to 0.85 (two passes with a lens), adjustment to 1.
+    let pass_end = if lensing { 0.55 } else { 0.85 };
+    let mut pass = align_pass(
         &store,
         params,
         r,
-        &SubProgress::new(progress, 0.25, 0.5),
-        &mut work_edges,
+        progress,
+        (0.25, pass_end),
     )?;
-    let seq_edges = work_edges.clone();
-    let tree = if params.relink {
-        align::relink(
-            &store,
-            params,
-            r,
-            &seq,
-            &seq_edges,
-            &SubProgress::new(progress, 0.5, 0.85),
-            &mut work_edges,
-        )?
-    } else {
-        seq.clone()
-    };
     let mut warnings = Vec::new();
+    let mut lens_work = store.lens;
+    let linked = |tree: &[Option<Matrix3<f64>>]| tree.iter().filter(|h| h.is_some()).count();
+    let mut adjusted: Option<(Vec<Option<Matrix3<f64>>>, BundleReport)> = None;
+    if lensing && linked(&pass.tree) >= 2 && !pass.edges.is_empty() {
+        let size = (store.width, store.height);
+        let first = bundle::bundle_adjust_lens(
+            &pass.tree,
+            &pass.edges,
+            r,
+            size,
+            store.lens,
+            params.radial_distortion,
+            params.ba_iterations,
+            &SubProgress::new(progress, 0.55, 0.6),
+        )?;
+        if !first.lens.is_plausible() {
+            warnings.push(format!(
+                "radial distortion estimate k1 = {:.4}, k2 = {:.4} is implausible (|k| > {} or a lens folding over) and was rejected; the frames are taken as undistorted",
+                first.lens.k1,
+                first.lens.k2,
+                crate::lens::MAX_COEFFICIENT
+            ));
+        } else {
+            let corner_shift = (first.lens.k1 + first.lens.k2).abs() * first.lens.radius;
+            let mut out = first;
+            if corner_shift > 0.25 {
+                // Match again through the estimated lens, then adjust jointly again.
+                store.lens = out.lens;
+                pass = align_pass(&store, params, r, progress, (0.6, 0.9))?;
+                if linked(&pass.tree) >= 2 && !pass.edges.is_empty() {
+                    let second = bundle::bundle_adjust_lens(
+                        &pass.tree,
+                        &pass.edges,
+                        r,
+                        size,
+                        out.lens,
+                        params.radial_distortion,
+                        params.ba_iterations,
+                        &SubProgress::new(progress, 0.9, 1.0),
+                    )?;
+                    if second.lens.is_plausible() {
+                        out = second;
+                    } else {
+                        warnings.push(format!(
+                            "radial distortion refinement k1 = {:.4}, k2 = {:.4} is implausible; keeping the first estimate",
+                            second.lens.k1, second.lens.k2
+                        ));
+                    }
+                }
+            }
+            lens_work = out.lens;
+            let rep = BundleReport {
+                initial_rms_px: out.initial_rms / store.scale,
+                final_rms_px: out.final_rms / store.scale,
+                iterations: out.iterations,
+            };
+            adjusted = Some((out.homographies, rep));
+        }
+    }
+    let AlignPass {
+        seq,
+        tree,
+        edges: work_edges,
+    } = pass;
     let unlinked: Vec<usize> = (0..n).filter(|&i| tree[i].is_none()).collect();
     if !unlinked.is_empty() {
-        warnings.push(format!(
-            "{} of {n} frames could not be linked to the reference and are left out: {:?}",
-            unlinked.len(),
-            unlinked
-        ));
+        warnings.insert(
+            0,
+            format!(
+                "{} of {n} frames could not be linked to the reference and are left out: {:?}",
+                unlinked.len(),
+                unlinked
+            ),
+        );
     }
     // Parents: the last accepted edge out of each frame that is in the final tree.
     let mut parents = vec![None; n];
@@ -374,25 +477,28 @@ pub fn register(
     }
     parallax_warnings(&work_edges, params, store.scale, &mut warnings);
     let linked = n - unlinked.len();
-    let (final_work, bundle) = if params.bundle_adjust && linked >= 2 && !work_edges.is_empty() {
-        let out = bundle::bundle_adjust(
-            &tree,
-            &work_edges,
-            r,
-            (store.width, store.height),
-            params.ba_grid,
-            params.ba_iterations,
-            &SubProgress::new(progress, 0.85, 1.0),
-        )?;
-        let rep = BundleReport {
-            initial_rms_px: out.initial_rms / store.scale,
-            final_rms_px: out.final_rms / store.scale,
-            iterations: out.iterations,
-        };
-        (out.homographies, Some(rep))
-    } else {
-        (tree.clone(), None)
+    let (final_work, bundle) = match adjusted {
+        Some((hs, rep)) => (hs, Some(rep)),
+        None if params.bundle_adjust && linked >= 2 && !work_edges.is_empty() => {
+            let out = bundle::bundle_adjust(
+                &tree,
+                &work_edges,
+                r,
+                (store.width, store.height),
+                params.ba_grid,
+                params.ba_iterations,
+                &SubProgress::new(progress, 0.85, 1.0),
+            )?;
+            let rep = BundleReport {
+                initial_rms_px: out.initial_rms / store.scale,
+                final_rms_px: out.final_rms / store.scale,
+                iterations: out.iterations,
+            };
+            (out.homographies, Some(rep))
+        }
+        None => (tree.clone(), None),
     };
+    let lens = RadialDistortion::new(lens_work.k1, lens_work.k2, info.width, info.height);
     let to_full = |v: &[Option<Matrix3<f64>>]| -> Vec<Option<Matrix3<f64>>> {
         v.iter()
             .map(|h| h.map(|h| scale_h(&h, store.scale)))
@@ -419,7 +525,7 @@ pub fn register(
             }
         })
         .collect();
-    let bounds = mosaic_bounds(&homographies, info.width, info.height)?;
+    let bounds = mosaic_bounds(&homographies, info.width, info.height, &lens)?;
     for w in &warnings {
         progress.warn(w);
     }
@@ -435,7 +541,49 @@ pub fn register(
         unlinked,
         warnings,
         bundle,
+        lens,
     })
+}
+
+/// The homographies of one run of steps 1–3 (working coordinates).
+struct AlignPass {
+    seq: Vec<Option<Matrix3<f64>>>,
+    tree: Vec<Option<Matrix3<f64>>>,
+    edges: Vec<align::WorkEdge>,
+}
+
+/// §4.3.2.2 then (unless `relink` is off) §4.3.2.3, with `store.lens`.
+fn align_pass(
+    store: &features::FeatureStore,
+    params: &RegisterParams,
+    r: usize,
+    progress: &dyn Progress,
+    span: (f64, f64),
+) -> Result<AlignPass, PanoramaError> {
+    let mid = span.0 + (span.1 - span.0) * 0.4;
+    let mut edges = Vec::new();
+    let seq = align::sequential(
+        store,
+        params,
+        r,
+        &SubProgress::new(progress, span.0, mid),
+        &mut edges,
+    )?;
+    let tree = if params.relink {
+        let seq_edges = edges.clone();
+        align::relink(
+            store,
+            params,
+            r,
+            &seq,
+            &seq_edges,
+            &SubProgress::new(progress, mid, span.1),
+            &mut edges,
+        )?
+    } else {
+        seq.clone()
+    };
+    Ok(AlignPass { seq, tree, edges })
 }
 
 /// Warn when accepted links fit a homography poorly: a large median inlier
@@ -454,9 +602,14 @@ fn parallax_warnings(
     if let Some(med) = median(edges.iter().map(|e| e.fit.rms_px).collect()) {
         if med > params.parallax_warn_px {
             warnings.push(format!(
-                "median link residual {:.2} px exceeds {:.2} px: parallax or camera translation; a homography model may not fit",
+                "median link residual {:.2} px exceeds {:.2} px: parallax or camera translation; a homography model may not fit{}",
                 med / scale,
-                params.parallax_warn_px / scale
+                params.parallax_warn_px / scale,
+                if params.radial_distortion == 0 {
+                    " (or lens distortion: try radial_distortion)"
+                } else {
+                    ""
+                }
             ));
         }
     }
@@ -484,21 +637,23 @@ fn parallax_warnings(
     }
 }
 
-/// Bounding box of all registered frame footprints in the reference plane.
+/// Bounding box of all registered frame footprints in the reference plane
+/// (frame borders undistorted by `lens`, then mapped by the homographies).
 pub fn mosaic_bounds(
     homographies: &[Option<Matrix3<f64>>],
     width: u32,
     height: u32,
+    lens: &RadialDistortion,
 ) -> Result<MosaicBounds, PanoramaError> {
     let (w, h) = (width as f64, height as f64);
+    let border: Vec<[f64; 2]> = lens
+        .border_points(w, h, 16)
+        .into_iter()
+        .map(|p| lens.undistort(p))
+        .collect();
     let (mut min, mut max) = ([f64::MAX; 2], [f64::MIN; 2]);
     for hm in homographies.iter().flatten() {
-        for c in [
-            [0.0, 0.0],
-            [w - 1.0, 0.0],
-            [w - 1.0, h - 1.0],
-            [0.0, h - 1.0],
-        ] {
+        for &c in &border {
             let q = apply(hm, c);
             if !(q[0].is_finite() && q[1].is_finite()) {
                 continue;
@@ -586,6 +741,84 @@ mod tests {
             .starts_with(&[0x89, b'P', b'N', b'G']));
     }
 
+    /// Register `frames` of a loop seen through the lens `k1`, with `coefficients` estimated;
+    /// returns the registration and its error in undistorted reference pixels.
+    fn lens_run(frames: usize, k1: f64, k2: f64, coefficients: usize) -> (Registration, f64) {
+        let p = CameraSceneParams {
+            radial_k1: k1,
+            radial_k2: k2,
+            ..small_scene(frames)
+        };
+        let (world, frames) = render(&p);
+        let params = RegisterParams {
+            radial_distortion: coefficients,
+            ..RegisterParams::default()
+        };
+        let t = std::time::Instant::now();
+        let reg = register_frames(&frames, &params, &NoProgress).unwrap();
+        let truth = RadialDistortion::new(k1, k2, 320, 180);
+        let (rms, worst) = bench::registration_error_with_lens(
+            &reg.homographies,
+            &reg.lens,
+            world.homographies(),
+            &truth,
+            320,
+            180,
+        );
+        eprintln!(
+            "k1, k2 truth {k1}, {k2}; coefficients {coefficients}: estimate k1 {:.4} k2 {:.4}, reg rms {rms:.3} worst {worst:.3} px, unlinked {:?}, {:.1} s, bundle {:?}, warnings {:?}",
+            reg.lens.k1,
+            reg.lens.k2,
+            reg.unlinked,
+            t.elapsed().as_secs_f64(),
+            reg.bundle,
+            reg.warnings
+        );
+        (reg, rms)
+    }
+
+    #[test]
+    fn a_distorted_loop_is_registered_far_better_when_k1_is_estimated_and_k1_is_recovered() {
+        let k1 = 0.1;
+        let (off, rms_off) = lens_run(48, k1, 0.0, 0);
+        let (on, rms_on) = lens_run(48, k1, 0.0, 1);
+        assert!(off.lens.is_identity());
+        assert!((on.lens.k1 - k1).abs() < 0.01, "k1 {} vs {k1}", on.lens.k1);
+        assert_eq!(on.lens.k2, 0.0);
+        assert!(on.unlinked.is_empty(), "{:?}", on.warnings);
+        assert!(rms_on < 0.5, "rms with the lens {rms_on}");
+        assert!(rms_on < 0.1 * rms_off, "{rms_on} vs {rms_off} without the lens");
+    }
+
+    #[test]
+    fn two_coefficients_recover_a_lens_with_an_r4_term() {
+        let (k1, k2) = (0.06, 0.05);
+        let (on, rms_on) = lens_run(48, k1, k2, 2);
+        let (one, rms_one) = lens_run(48, k1, k2, 1);
+        // k1 and k2 trade off against each other; the corner displacement
+        // (k1 + k2) and the mid-radius one (k1/4 + k2/16) are what matter.
+        let corner = on.lens.k1 + on.lens.k2;
+        let mid = on.lens.k1 / 4.0 + on.lens.k2 / 16.0;
+        assert!((corner - (k1 + k2)).abs() < 0.01, "{:?}", on.lens);
+        assert!((mid - (k1 / 4.0 + k2 / 16.0)).abs() < 0.004, "{:?}", on.lens);
+        assert!(rms_on < 0.5, "{rms_on}");
+        assert!(rms_on <= rms_one + 0.05, "{rms_on} vs {rms_one} with k1 only");
+        assert!(one.lens.k1 > 0.05, "{:?}", one.lens);
+    }
+
+    #[test]
+    fn on_an_undistorted_loop_the_lens_estimate_stays_near_zero_and_costs_no_accuracy() {
+        let (off, rms_off) = lens_run(48, 0.0, 0.0, 0);
+        let (on, rms_on) = lens_run(48, 0.0, 0.0, 1);
+        assert!(off.lens.is_identity());
+        assert!(on.lens.k1.abs() < 0.003, "{:?}", on.lens);
+        assert!(rms_on < rms_off + 0.03, "{rms_on} vs {rms_off}");
+        let (two, rms_two) = lens_run(48, 0.0, 0.0, 2);
+        assert!((two.lens.k1 + two.lens.k2).abs() < 0.003, "{:?}", two.lens);
+        assert!(two.lens.k1.abs() < 0.01 && two.lens.k2.abs() < 0.01, "{:?}", two.lens);
+        assert!(rms_two < rms_off + 0.1, "{rms_two} vs {rms_off}");
+    }
+
     #[test]
     fn an_unrelated_frame_is_reported_unlinked_and_the_rest_is_kept() {
         let p = CameraSceneParams {
@@ -625,8 +858,25 @@ mod tests {
             reference: 5,
             ..RegisterParams::default()
         };
-        let e = register_frames(&[f.clone(), f], &bad, &NoProgress).unwrap_err();
+        let e = register_frames(&[f.clone(), f.clone()], &bad, &NoProgress).unwrap_err();
         assert!(e.to_string().contains("reference"), "{e}");
+        for bad in [
+            RegisterParams {
+                radial_distortion: 3,
+                ..RegisterParams::default()
+            },
+            RegisterParams {
+                radial_distortion: 1,
+                bundle_adjust: false,
+                ..RegisterParams::default()
+            },
+        ] {
+            let e = register_frames(&[f.clone(), f.clone()], &bad, &NoProgress).unwrap_err();
+            assert!(
+                matches!(&e, PanoramaError::InvalidInput { field, .. } if field == "radial_distortion"),
+                "{e}"
+            );
+        }
     }
 
     #[test]

@@ -50,7 +50,7 @@ pub fn render_mosaic_preview(
         };
         let Some(inv) = m.try_inverse() else { continue };
         let frame = source.frame(i as u64)?;
-        let c = apply(&m, [(fw - 1.0) / 2.0, (fh - 1.0) / 2.0]);
+        let c = apply(&m, reg.lens.undistort([(fw - 1.0) / 2.0, (fh - 1.0) / 2.0]));
         out.par_chunks_mut(pw as usize * 3)
             .zip(best.par_chunks_mut(pw as usize))
             .enumerate()
@@ -64,7 +64,10 @@ pub fn render_mosaic_preview(
                     if v.z <= 0.0 {
                         continue;
                     }
-                    let (sx, sy) = (v.x / v.z, v.y / v.z);
+                    // Undistorted frame pixel → delivered pixel through the lens.
+                    let Some([sx, sy]) = reg.lens.distort([v.x / v.z, v.y / v.z]) else {
+                        continue;
+                    };
                     if sx < 0.0 || sy < 0.0 || sx > fw - 1.0 || sy > fh - 1.0 {
                         continue;
                     }
@@ -111,12 +114,13 @@ pub fn render_topology(reg: &Registration, background: Option<&Frame>, max_width
         _ => Frame::new(pw, ph),
     };
     let (fw, fh) = (reg.frame_size.0 as f64, reg.frame_size.1 as f64);
-    let corners = [
-        [0.0, 0.0],
-        [fw - 1.0, 0.0],
-        [fw - 1.0, fh - 1.0],
-        [0.0, fh - 1.0],
-    ];
+    // Frame outlines through the lens (curved sides when there is one).
+    let corners: Vec<[f64; 2]> = reg
+        .lens
+        .border_points(fw, fh, 8)
+        .into_iter()
+        .map(|p| reg.lens.undistort(p))
+        .collect();
     let centre = |i: usize| {
         preview_from_frame(reg, i, s).map(|m| apply(&m, [(fw - 1.0) / 2.0, (fh - 1.0) / 2.0]))
     };
@@ -126,14 +130,24 @@ pub fn render_topology(reg: &Registration, background: Option<&Frame>, max_width
         let Some(m) = preview_from_frame(reg, i, s) else {
             continue;
         };
-        let q = corners.map(|c| apply(&m, c));
+        let q: Vec<[f64; 2]> = corners.iter().map(|&c| apply(&m, c)).collect();
         let color = if i == reg.reference {
             [255, 40, 40]
         } else {
             [150, 150, 150]
         };
-        for k in 0..4 {
-            draw_line(&mut img, q[k], q[(k + 1) % 4], color);
+        // `border_points` interleaves the four sides: point k of a side is followed by point k + 4.
+        let sides = q.len() / 4;
+        for side in 0..4 {
+            for k in 0..sides {
+                let a = q[4 * k + side];
+                let b = if k + 1 < sides {
+                    q[4 * (k + 1) + side]
+                } else {
+                    q[(side + 1) % 4]
+                };
+                draw_line(&mut img, a, b, color);
+            }
         }
     }
     for e in &reg.edges {

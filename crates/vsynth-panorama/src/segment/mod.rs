@@ -94,7 +94,9 @@ impl SegmentResult {
         let from_frame = wf.to_frame.try_inverse()?;
         let (w, h) = (wf.frame_size.0 as usize, wf.frame_size.1 as usize);
         Some(BinaryMask::from_fn(w, h, |u, v| {
-            crate::background::mosaic::apply(&from_frame, u as f64, v as f64).is_some_and(
+            // Delivered pixel → undistorted (the homographies' domain) → mosaic.
+            let [u, v] = wf.lens.undistort([u as f64, v as f64]);
+            crate::background::mosaic::apply(&from_frame, u, v).is_some_and(
                 |(x, y)| {
                     let (x, y) = (x.round() - wf.x0 as f64, y.round() - wf.y0 as f64);
                     x >= 0.0
