@@ -437,9 +437,15 @@ mod tests {
         assert!(b.reg_rms_px < 1.0 && b.unlinked == 0, "{b:?}");
         assert!(b.augment_psnr_db > 20.0, "{b:?}");
         // Through a lens, estimating k1 recovers it and the registration.
-        assert!((b.radial_k1_estimate - b.radial_k1_truth).abs() < 0.015, "{b:?}");
+        assert!(
+            (b.radial_k1_estimate - b.radial_k1_truth).abs() < 0.015,
+            "{b:?}"
+        );
         assert!(b.reg_rms_px_distorted_k1 < 1.0, "{b:?}");
-        assert!(b.reg_rms_px_distorted_k1 < 0.2 * b.reg_rms_px_distorted_k0, "{b:?}");
+        assert!(
+            b.reg_rms_px_distorted_k1 < 0.2 * b.reg_rms_px_distorted_k0,
+            "{b:?}"
+        );
     }
 
     /// The full bench (release): `cargo test --release -p vsynth-panorama full_bench -- --ignored --nocapture`.

@@ -167,10 +167,19 @@ mod tests {
     #[test]
     fn distortion_inverts_the_undistortion_and_the_identity_is_exact() {
         let l = RadialDistortion::new(0.12, -0.04, 640, 360);
-        for p in [[0.0, 0.0], [639.0, 359.0], [320.0, 10.0], [319.5, 179.5], [50.0, 300.0]] {
+        for p in [
+            [0.0, 0.0],
+            [639.0, 359.0],
+            [320.0, 10.0],
+            [319.5, 179.5],
+            [50.0, 300.0],
+        ] {
             let u = l.undistort(p);
             let d = l.distort(u).unwrap();
-            assert!((d[0] - p[0]).abs() < 1e-6 && (d[1] - p[1]).abs() < 1e-6, "{p:?} {d:?}");
+            assert!(
+                (d[0] - p[0]).abs() < 1e-6 && (d[1] - p[1]).abs() < 1e-6,
+                "{p:?} {d:?}"
+            );
         }
         // The corner moves outward by k1 + k2 of the half diagonal.
         let u = l.undistort([0.0, 0.0]);

@@ -111,8 +111,12 @@ impl WarpedFrame {
         if self.lens.is_identity() {
             return true;
         }
-        (x0..x1).step_by(4).all(|x| inside(x, y0) && inside(x, y1 - 1))
-            && (y0..y1).step_by(4).all(|y| inside(x0, y) && inside(x1 - 1, y))
+        (x0..x1)
+            .step_by(4)
+            .all(|x| inside(x, y0) && inside(x, y1 - 1))
+            && (y0..y1)
+                .step_by(4)
+                .all(|y| inside(x0, y) && inside(x1 - 1, y))
     }
 }
 
@@ -468,8 +472,14 @@ mod tests {
         };
         let (with_lens, m) = error(lens);
         let (without, _) = error(RadialDistortion::default());
-        assert!(with_lens < 8.0, "mean abs error through the lens {with_lens}");
-        assert!(with_lens < 0.6 * without, "{with_lens} vs {without} ignoring the lens");
+        assert!(
+            with_lens < 8.0,
+            "mean abs error through the lens {with_lens}"
+        );
+        assert!(
+            with_lens < 0.6 * without,
+            "{with_lens} vs {without} ignoring the lens"
+        );
         // Mosaic ↔ delivered pixel round trip, and `covers` agrees with the pixels.
         let wf = m.frames[6].as_ref().unwrap();
         let (mx, my) = wf.mosaic_point(3.0, 5.0).unwrap();

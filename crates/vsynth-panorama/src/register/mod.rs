@@ -385,13 +385,7 @@ pub fn register(
     let lensing = params.radial_distortion > 0;
     // Progress: features 0–0.25, alignment to 0.85 (two passes with a lens), adjustment to 1.
     let pass_end = if lensing { 0.55 } else { 0.85 };
-    let mut pass = align_pass(
-        &store,
-        params,
-        r,
-        progress,
-        (0.25, pass_end),
-    )?;
+    let mut pass = align_pass(&store, params, r, progress, (0.25, pass_end))?;
     let mut warnings = Vec::new();
     let mut lens_work = store.lens;
     let linked = |tree: &[Option<Matrix3<f64>>]| tree.iter().filter(|h| h.is_some()).count();
@@ -787,7 +781,10 @@ mod tests {
         assert_eq!(on.lens.k2, 0.0);
         assert!(on.unlinked.is_empty(), "{:?}", on.warnings);
         assert!(rms_on < 0.5, "rms with the lens {rms_on}");
-        assert!(rms_on < 0.1 * rms_off, "{rms_on} vs {rms_off} without the lens");
+        assert!(
+            rms_on < 0.1 * rms_off,
+            "{rms_on} vs {rms_off} without the lens"
+        );
     }
 
     #[test]
@@ -800,9 +797,16 @@ mod tests {
         let corner = on.lens.k1 + on.lens.k2;
         let mid = on.lens.k1 / 4.0 + on.lens.k2 / 16.0;
         assert!((corner - (k1 + k2)).abs() < 0.01, "{:?}", on.lens);
-        assert!((mid - (k1 / 4.0 + k2 / 16.0)).abs() < 0.004, "{:?}", on.lens);
+        assert!(
+            (mid - (k1 / 4.0 + k2 / 16.0)).abs() < 0.004,
+            "{:?}",
+            on.lens
+        );
         assert!(rms_on < 0.5, "{rms_on}");
-        assert!(rms_on <= rms_one + 0.05, "{rms_on} vs {rms_one} with k1 only");
+        assert!(
+            rms_on <= rms_one + 0.05,
+            "{rms_on} vs {rms_one} with k1 only"
+        );
         assert!(one.lens.k1 > 0.05, "{:?}", one.lens);
     }
 
@@ -815,7 +819,11 @@ mod tests {
         assert!(rms_on < rms_off + 0.03, "{rms_on} vs {rms_off}");
         let (two, rms_two) = lens_run(48, 0.0, 0.0, 2);
         assert!((two.lens.k1 + two.lens.k2).abs() < 0.003, "{:?}", two.lens);
-        assert!(two.lens.k1.abs() < 0.01 && two.lens.k2.abs() < 0.01, "{:?}", two.lens);
+        assert!(
+            two.lens.k1.abs() < 0.01 && two.lens.k2.abs() < 0.01,
+            "{:?}",
+            two.lens
+        );
         assert!(rms_two < rms_off + 0.1, "{rms_two} vs {rms_off}");
     }
 

@@ -96,16 +96,14 @@ impl SegmentResult {
         Some(BinaryMask::from_fn(w, h, |u, v| {
             // Delivered pixel → undistorted (the homographies' domain) → mosaic.
             let [u, v] = wf.lens.undistort([u as f64, v as f64]);
-            crate::background::mosaic::apply(&from_frame, u, v).is_some_and(
-                |(x, y)| {
-                    let (x, y) = (x.round() - wf.x0 as f64, y.round() - wf.y0 as f64);
-                    x >= 0.0
-                        && y >= 0.0
-                        && (x as usize) < m.width
-                        && (y as usize) < m.height
-                        && m.get(x as usize, y as usize)
-                },
-            )
+            crate::background::mosaic::apply(&from_frame, u, v).is_some_and(|(x, y)| {
+                let (x, y) = (x.round() - wf.x0 as f64, y.round() - wf.y0 as f64);
+                x >= 0.0
+                    && y >= 0.0
+                    && (x as usize) < m.width
+                    && (y as usize) < m.height
+                    && m.get(x as usize, y as usize)
+            })
         }))
     }
 }
