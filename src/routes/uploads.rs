@@ -57,7 +57,7 @@ fn require_tus(h: &HeaderMap) -> ApiResult<()> {
 }
 
 /// Parse `Upload-Metadata: key base64value,key2 base64value2`.
-fn parse_metadata(v: &str) -> ApiResult<Vec<(String, String)>> {
+pub fn parse_metadata(v: &str) -> ApiResult<Vec<(String, String)>> {
     let mut out = Vec::new();
     for pair in v.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         let mut it = pair.splitn(2, ' ');

@@ -26,6 +26,9 @@ use crate::scene::{Road, Scene, SceneStats};
 use crate::trajectory::WindowTrajectory;
 use crate::{checkpoint, TrafficError};
 
+/// Most PCA components [`AnalyzeParams::components`] may ask for.
+pub const MAX_COMPONENTS: usize = 1000;
+
 /// Parameters of [`analyze`].
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -92,8 +95,33 @@ impl Default for AnalyzeParams {
 impl AnalyzeParams {
     /// Check the settings (the server calls this at submission).
     pub fn validate(&self) -> Result<(), TrafficError> {
-        if self.components == 0 {
-            return Err(TrafficError::invalid("components", "at least 1", 0));
+        if !(1..=MAX_COMPONENTS).contains(&self.components) {
+            return Err(TrafficError::invalid(
+                "components",
+                format!("1..={MAX_COMPONENTS}"),
+                self.components,
+            ));
+        }
+        // Upper bounds on the counts: each sizes an allocation or a loop.
+        for (name, v, max) in [
+            ("max_sprite_side", self.max_sprite_side as u64, 4096),
+            ("max_vertices", self.max_vertices as u64, 4096),
+            ("extend_frames", self.extend_frames, 1_000_000),
+            ("ar_max_order", self.ar_max_order as u64, 64),
+        ] {
+            if v > max {
+                return Err(TrafficError::invalid(name, format!("at most {max}"), v));
+            }
+        }
+        for (name, v) in [("horizon_y", self.horizon_y), ("focal_px", self.focal_px)] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v.abs() <= 1e6) {
+                    return Err(TrafficError::invalid(name, "a finite number of pixels", v));
+                }
+            }
+        }
+        if !(self.ar_slack.is_finite() && (0.0..=100.0).contains(&self.ar_slack)) {
+            return Err(TrafficError::invalid("ar_slack", "0..=100", self.ar_slack));
         }
         if let Some(e) = self.energy {
             if !(e > 0.0 && e <= 1.0) {
@@ -121,7 +149,7 @@ impl AnalyzeParams {
                 self.mask_softness,
             ));
         }
-        if !(self.vertex_scale > 0.0 && self.vertex_scale.is_finite()) {
+        if !(self.vertex_scale > 0.0 && self.vertex_scale <= 1e6) {
             return Err(TrafficError::invalid(
                 "vertex_scale",
                 "a positive number",
@@ -553,7 +581,8 @@ fn plan_vehicle(
     let id = v.id.clone().unwrap_or_else(|| format!("#{index}"));
     let kf = &v.keyframes;
     let first = kf[0].frame.saturating_sub(params.extend_frames) as i64;
-    let last = (kf[kf.len() - 1].frame + params.extend_frames).min(frame_count - 1) as i64;
+    let last =
+        (kf[kf.len() - 1].frame.saturating_add(params.extend_frames)).min(frame_count - 1) as i64;
     let keys: Vec<(f64, Rect)> = kf.iter().map(|k| (k.frame as f64, k.window)).collect();
     let traj =
         WindowTrajectory::fit(&keys, (first as f64, last as f64)).map_err(|(field, msg)| {

@@ -77,7 +77,8 @@ fn lsq(series: &[Option<f64>], p: usize, pmax: usize) -> Option<(ArModel, usize)
 /// Fit an AR model to a series with missing values, choosing the order in
 /// `1..=max_order` by SBC. None when there are too few complete windows.
 pub fn fit_ar(series: &[Option<f64>], max_order: usize) -> Option<ArModel> {
-    let mut pmax = max_order.max(1);
+    // An order beyond the series length has no sample: start from there.
+    let mut pmax = max_order.clamp(1, series.len().max(1));
     // Shrink the maximal order until there is a usable effective sample.
     while pmax > 1 && lsq(series, pmax, pmax).is_none_or(|(_, n)| n < 3 * (pmax + 1)) {
         pmax -= 1;

@@ -323,6 +323,45 @@ impl Default for PresetParams {
     }
 }
 
+/// Longest scenario a preset builds, in seconds.
+pub const MAX_PRESET_DURATION_S: f64 = 3600.0;
+/// Largest preset density: vehicles enter about every `2 / density` seconds
+/// per lane, so the instance count grows with duration × density.
+pub const MAX_PRESET_DENSITY: f64 = 100.0;
+
+impl PresetParams {
+    /// Check the ranges [`preset`] needs to build a bounded scenario.
+    pub fn validate(&self) -> Result<(), TrafficError> {
+        if !(self.duration_s.is_finite()
+            && self.duration_s > 0.0
+            && self.duration_s <= MAX_PRESET_DURATION_S)
+        {
+            return Err(TrafficError::invalid(
+                "duration_s",
+                format!("a number of seconds in (0, {MAX_PRESET_DURATION_S}]"),
+                self.duration_s,
+            ));
+        }
+        if !(self.density.is_finite() && self.density > 0.0 && self.density <= MAX_PRESET_DENSITY) {
+            return Err(TrafficError::invalid(
+                "density",
+                format!("a number in (0, {MAX_PRESET_DENSITY}]"),
+                self.density,
+            ));
+        }
+        if let Some(fps) = self.fps {
+            if !(fps.is_finite() && fps > 0.0 && fps <= 240.0) {
+                return Err(TrafficError::invalid(
+                    "fps",
+                    "a frame rate in (0, 240]",
+                    fps,
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Names accepted by [`preset`].
 pub const PRESETS: [&str; 4] = ["normal", "jam", "sudden_stop", "reverse"];
 
@@ -335,20 +374,7 @@ pub fn preset(scene: &Scene, name: &str, p: &PresetParams) -> Result<Scenario, T
             format!("{name:?}"),
         ));
     }
-    if !(p.duration_s.is_finite() && p.duration_s > 0.0) {
-        return Err(TrafficError::invalid(
-            "duration_s",
-            "a positive number of seconds",
-            p.duration_s,
-        ));
-    }
-    if !(p.density.is_finite() && p.density > 0.0) {
-        return Err(TrafficError::invalid(
-            "density",
-            "a positive number",
-            p.density,
-        ));
-    }
+    p.validate()?;
     if scene.vehicles.is_empty() {
         return Err(TrafficError::invalid(
             "scene.vehicles",
@@ -462,6 +488,26 @@ pub fn preset(scene: &Scene, name: &str, p: &PresetParams) -> Result<Scenario, T
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn preset_options_that_would_build_an_unbounded_scenario_are_refused() {
+        // Before: density 1e300 made `t += headway / density` a no-op, so the
+        // instance loop pushed until memory ran out; duration 1e300 likewise.
+        for (duration_s, density) in [(1e300, 1.0), (10.0, 1e300), (3601.0, 1.0), (10.0, 0.0)] {
+            let p = PresetParams {
+                duration_s,
+                density,
+                ..PresetParams::default()
+            };
+            assert!(p.validate().is_err(), "{duration_s} {density}");
+        }
+        let p = PresetParams {
+            fps: Some(f64::MAX),
+            ..PresetParams::default()
+        };
+        assert!(p.validate().is_err());
+        PresetParams::default().validate().unwrap();
+    }
 
     #[test]
     fn a_stop_and_go_profile_decelerates_holds_and_resumes() {

@@ -612,6 +612,15 @@ impl JobKind for Augment {
                 ));
             }
         }
+        if let Some(s) = p.smoothing {
+            let max = vsynth_panorama::augment::camera::MAX_SMOOTHING;
+            if !(s.is_finite() && (0.0..=max).contains(&s)) {
+                return Err(ApiError::validation(
+                    "params.smoothing",
+                    format!("must be a number of frames in [0, {max}], got {s}"),
+                ));
+            }
+        }
         if !(p.motion_blur.is_finite() && (0.0..=1.0).contains(&p.motion_blur)) {
             return Err(ApiError::validation(
                 "params.motion_blur",

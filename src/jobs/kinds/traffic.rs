@@ -284,6 +284,9 @@ impl JobKind for Synthesize {
         }
         match (&p.preset, &p.scenario) {
             (Some(name), None) => {
+                p.preset_options
+                    .validate()
+                    .map_err(|e| ApiError::validation("params.preset_options", e.to_string()))?;
                 if !vsynth_traffic::scenario::PRESETS.contains(&name.as_str()) {
                     return Err(ApiError::validation(
                         "params.preset",

@@ -6,7 +6,9 @@
 //! climbs with `..` makes the archive [`CoreError::Corrupt`] (we never
 //! extract, but such an archive is hostile). Every frame's declared size is
 //! read from its header at open time and checked against the limits and
-//! against the first frame before any pixels are decoded.
+//! against the first frame before any pixels are decoded; a ZIP entry whose
+//! declared uncompressed size exceeds what such a frame can need
+//! (a decompression bomb) is refused at open.
 
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -56,9 +58,9 @@ impl ArchiveSource {
         let mut zip = zip::ZipArchive::new(BufReader::new(File::open(path)?)).map_err(zip_err)?;
         let mut entries = Vec::new();
         for i in 0..zip.len() {
-            let (name, is_dir) = {
+            let (name, is_dir, declared) = {
                 let f = zip.by_index_raw(i).map_err(zip_err)?;
-                (f.name().to_owned(), f.is_dir())
+                (f.name().to_owned(), f.is_dir(), f.size())
             };
             check_name(&name)?;
             if is_dir || !is_frame_name(&name) {
@@ -71,6 +73,17 @@ impl ArchiveSource {
                 |n| prefix(zip.by_index(i).map_err(zip_err)?, n),
                 limits,
             )?;
+            // A decompression bomb declares its inflated size in the central
+            // directory: refuse it now rather than when a frame is read (which
+            // stops at the same bound whatever the directory claims).
+            let max = max_encoded_bytes(w, h);
+            if declared > max {
+                return Err(CoreError::LimitExceeded {
+                    what: format!("`{name}` uncompressed size for a {w}x{h} frame"),
+                    limit: max,
+                    got: declared,
+                });
+            }
             entries.push(Entry {
                 name,
                 loc: Locator::Zip(i),
@@ -218,6 +231,33 @@ fn tar_err(e: std::io::Error) -> CoreError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_zip_entry_inflating_far_beyond_its_frame_size_is_refused_at_open() {
+        // A valid 4x4 PNG followed by 64 MiB of zeros (~64 KB deflated):
+        // before, probing accepted it and every frame read inflated it.
+        let mut png = Vec::new();
+        image::RgbImage::new(4, 4)
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bomb.zip");
+        let mut z = zip::ZipWriter::new(File::create(&path).unwrap());
+        let opts = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated);
+        z.start_file("000.png", opts).unwrap();
+        std::io::Write::write_all(&mut z, &png).unwrap();
+        let zeros = vec![0u8; 1 << 20];
+        for _ in 0..64 {
+            std::io::Write::write_all(&mut z, &zeros).unwrap();
+        }
+        z.finish().unwrap();
+        assert!(std::fs::metadata(&path).unwrap().len() < 1 << 20);
+        let e = ArchiveSource::open_zip(&path, &MediaLimits::default())
+            .err()
+            .expect("refused");
+        assert!(matches!(e, CoreError::LimitExceeded { .. }), "{e}");
+    }
 
     #[test]
     fn unsafe_entry_names_are_rejected_and_metadata_is_not_a_frame() {

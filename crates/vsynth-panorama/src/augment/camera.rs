@@ -130,6 +130,10 @@ fn keyframe_rotation(k: &Keyframe) -> UnitQuaternion<f64> {
     )
 }
 
+/// Largest Gaussian smoothing of the camera path, in frames. The kernel spans
+/// ±3σ frames per output frame, so an unbounded σ is an unbounded loop.
+pub const MAX_SMOOTHING: f64 = 1000.0;
+
 /// The virtual rotation path (frame → reference, like [`CameraPose::rotation`]).
 ///
 /// Without keyframes the path is the original rotations smoothed with a
@@ -156,10 +160,10 @@ pub fn rotation_path(
             ));
         }
     }
-    if !(smoothing.is_finite() && smoothing >= 0.0) {
+    if !(smoothing.is_finite() && (0.0..=MAX_SMOOTHING).contains(&smoothing)) {
         return Err(PanoramaError::invalid(
             "smoothing",
-            "a finite value ≥ 0",
+            format!("a number of frames in [0, {MAX_SMOOTHING}]"),
             smoothing,
         ));
     }
@@ -263,6 +267,35 @@ mod tests {
             assert!((p.focal - f).abs() / f < 0.01, "{} vs {f}", p.focal);
             assert!(p.rotation.angle_to(r) < 0.01);
         }
+    }
+
+    #[test]
+    fn a_huge_smoothing_is_an_error_instead_of_a_kernel_of_billions_of_frames() {
+        // Before: σ = 1e300 passed the finiteness check and the ±3σ kernel
+        // loop never ended (and `d * d` overflowed).
+        let cal = Calibration {
+            reference_focal: 500.0,
+            center: (10.0, 10.0),
+            poses: vec![
+                Some(CameraPose {
+                    focal: 500.0,
+                    rotation: Rotation3::identity()
+                });
+                3
+            ],
+        };
+        for s in [
+            1e300,
+            1e10,
+            MAX_SMOOTHING + 1.0,
+            f64::INFINITY,
+            f64::NAN,
+            -1.0,
+        ] {
+            let e = rotation_path(&cal, &[], s).unwrap_err();
+            assert!(e.to_string().contains("smoothing"), "{s}: {e}");
+        }
+        assert_eq!(rotation_path(&cal, &[], MAX_SMOOTHING).unwrap().len(), 3);
     }
 
     #[test]

@@ -23,6 +23,10 @@ pub const MAX_ASF_BONES: usize = 10_000;
 pub const MAX_ASF_DEPTH: usize = 256;
 /// Most AMC frames accepted.
 pub const MAX_AMC_FRAMES: usize = 2_000_000;
+/// Most bone-frames (frames × bones) an AMC file may fill: every frame
+/// number line reserves a value slot per bone, so without this a file of
+/// bare frame numbers on a large skeleton would allocate without bound.
+pub const MAX_AMC_BONE_FRAMES: usize = 10_000_000;
 
 /// One ASF bone.
 #[derive(Debug, Clone)]
@@ -364,6 +368,14 @@ pub fn parse_amc_values(skel: &AsfSkeleton, text: &str) -> Result<Amc, SpritesEr
                     what: "AMC frames".into(),
                     limit: MAX_AMC_FRAMES as u64,
                     got: frames.len() as u64 + 1,
+                });
+            }
+            let slots = (frames.len() + 1).saturating_mul(skel.bones.len());
+            if slots > MAX_AMC_BONE_FRAMES {
+                return Err(SpritesError::LimitExceeded {
+                    what: "AMC bone-frames (frames × bones)".into(),
+                    limit: MAX_AMC_BONE_FRAMES as u64,
+                    got: slots as u64,
                 });
             }
             frames.push(vec![[0.0; 7]; skel.bones.len()]);

@@ -3,8 +3,9 @@
 //! Channels may come in any order and subset per joint; rotations are applied
 //! in the listed order (`R = R_first · R_second · R_third`, column vectors),
 //! translation is `OFFSET + position channels`. The parser is iterative with
-//! explicit limits ([`MAX_BVH_JOINTS`], [`MAX_BVH_DEPTH`]) so hostile files
-//! fail with an error instead of exhausting memory or the stack.
+//! explicit limits ([`MAX_BVH_JOINTS`], [`MAX_BVH_DEPTH`], [`MAX_BVH_FRAMES`],
+//! [`MAX_BVH_JOINT_FRAMES`], [`MAX_BVH_VALUES`]) so hostile files fail with
+//! an error instead of exhausting memory or the stack.
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
@@ -17,6 +18,10 @@ pub const MAX_BVH_JOINTS: usize = 10_000;
 pub const MAX_BVH_DEPTH: usize = 256;
 /// Most motion values (frames × channels) accepted.
 pub const MAX_BVH_VALUES: usize = 200_000_000;
+/// Most motion frames accepted (a rig without channels has frames of no values).
+pub const MAX_BVH_FRAMES: usize = 1_000_000;
+/// Most joint positions (frames × joints) forward kinematics may produce.
+pub const MAX_BVH_JOINT_FRAMES: usize = 20_000_000;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Channel {
@@ -274,6 +279,21 @@ pub fn parse(text: &str) -> Result<Bvh, SpritesError> {
             format!("Frame Time must be positive, got {frame_time}"),
         ));
     }
+    if frames > MAX_BVH_FRAMES {
+        return Err(SpritesError::LimitExceeded {
+            what: "BVH motion frames".into(),
+            limit: MAX_BVH_FRAMES as u64,
+            got: frames as u64,
+        });
+    }
+    let positions = frames.saturating_mul(joints.len());
+    if positions > MAX_BVH_JOINT_FRAMES {
+        return Err(SpritesError::LimitExceeded {
+            what: "BVH joint positions (frames × joints)".into(),
+            limit: MAX_BVH_JOINT_FRAMES as u64,
+            got: positions as u64,
+        });
+    }
     let total = frames.saturating_mul(n_channels);
     if total > MAX_BVH_VALUES {
         return Err(SpritesError::LimitExceeded {
@@ -282,7 +302,10 @@ pub fn parse(text: &str) -> Result<Bvh, SpritesError> {
             got: total as u64,
         });
     }
-    let mut motion = Vec::with_capacity(frames);
+    // Reserve no more than the values the file actually holds: the declared
+    // count is untrusted and a short file must fail fast, not allocate.
+    let remaining = tk.toks.len() - tk.pos;
+    let mut motion = Vec::with_capacity(frames.min(remaining / n_channels.max(1)));
     for _ in 0..frames {
         let mut row = Vec::with_capacity(n_channels);
         for _ in 0..n_channels {
