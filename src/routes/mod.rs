@@ -4,6 +4,7 @@ pub mod assets;
 pub mod health;
 pub mod jobs;
 pub mod outputs;
+pub mod studio;
 pub mod traffic;
 pub mod uploads;
 
@@ -83,6 +84,8 @@ pub fn app(state: AppState) -> Router {
                 )
             }),
         )
+        // The web studio (embedded browser client; not in the OpenAPI document).
+        .merge(studio::router())
         .fallback(|| async { ApiError::RouteNotFound })
         .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
         .layer(axum::extract::DefaultBodyLimit::max(

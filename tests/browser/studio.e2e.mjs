@@ -1,0 +1,226 @@
+// End-to-end test of the vsynth web studio in headless Chromium, driven by
+// playwright-core against a real `vsynth serve` (started by tests/studio.rs).
+//
+// Env: STUDIO_URL, STUDIO_KEY, TRAFFIC_CLIP, TRAFFIC_ANNOTATIONS (the exact
+// vehicle annotations, drawn here with the mouse), PUPPET_CLIP, PUPPET_JOINTS
+// (21 [x, y] of frame 0, clicked here), SCREENSHOT_DIR, CHROMIUM.
+//
+// Run by hand: node tests/browser/studio.e2e.mjs with those variables set.
+
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import path from 'node:path';
+import { chromium } from 'playwright-core';
+
+const env = (k, d) => {
+  const v = process.env[k] ?? d;
+  if (v === undefined) throw new Error(`${k} is not set`);
+  return v;
+};
+const BASE = env('STUDIO_URL').replace(/\/$/, '');
+const KEY = env('STUDIO_KEY');
+const SHOTS = env('SCREENSHOT_DIR', 'studio-screenshots');
+const vehicles = JSON.parse(fs.readFileSync(env('TRAFFIC_ANNOTATIONS'), 'utf8'));
+const joints = JSON.parse(fs.readFileSync(env('PUPPET_JOINTS'), 'utf8'));
+fs.mkdirSync(SHOTS, { recursive: true });
+
+const t0 = Date.now();
+const log = (...a) => console.log(`[${((Date.now() - t0) / 1000).toFixed(1)}s]`, ...a);
+
+const browser = await chromium.launch({
+  executablePath: env('CHROMIUM', '/usr/bin/chromium'),
+  headless: true,
+  args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+    '--disable-background-networking', '--disable-component-update', '--disable-sync', '--autoplay-policy=no-user-gesture-required'],
+});
+const page = await browser.newPage({ viewport: { width: 1280, height: 720 } });
+const pageErrors = [];
+page.on('pageerror', (e) => pageErrors.push(e));
+page.on('console', (m) => {
+  if (m.type() === 'error' || m.type() === 'warning') log(`console.${m.type()}:`, m.text());
+});
+let shotN = 0;
+async function shot(name, opts = {}) {
+  const file = path.join(SHOTS, `${String(++shotN).padStart(2, '0')}-${name}.png`);
+  await page.screenshot({ path: file, ...opts });
+  log('screenshot', file);
+}
+
+/** Page coordinates of image point p on a canvas. */
+async function toPage(canvas, p) {
+  const box = await canvas.boundingBox();
+  const size = await canvas.evaluate((c) => [c.width, c.height]);
+  return [box.x + ((p[0] + 0.5) / size[0]) * box.width, box.y + ((p[1] + 0.5) / size[1]) * box.height];
+}
+
+async function seek(root, n) {
+  const num = root.locator('.frame-view .frame-num').first();
+  await num.fill(String(n));
+  await num.press('Enter');
+  await num.dispatchEvent('change');
+  await root.locator(`.frame-canvas[data-frame="${n}"]`).first().waitFor({ timeout: 20000 });
+}
+
+let failed = false;
+try {
+  // ---------------------------------------------------------------- sign in
+  await page.goto(`${BASE}/`);
+  await page.getByLabel('API key').fill('vsk_wrong');
+  await page.getByRole('button', { name: 'Sign in', exact: true }).click();
+  await page.locator('#signin-error:not(:empty)').waitFor();
+  assert.match(await page.locator('#signin-error').textContent(), /key/i, 'a wrong key shows the problem text');
+  await page.getByLabel('API key').fill(KEY);
+  await page.getByRole('button', { name: 'Sign in', exact: true }).click();
+  await page.locator('body.authed').waitFor();
+  assert.equal(await page.evaluate(() => sessionStorage.getItem('vsynth.apiKey')), KEY, 'key kept in session storage');
+  await shot('signed-in');
+  log('signed in');
+
+  // ---------------------------------------------------------------- traffic
+  await page.getByRole('link', { name: 'Traffic' }).click();
+  const traffic = page.locator('#page-traffic');
+  await traffic.waitFor();
+  await traffic.getByLabel('Upload traffic video').setInputFiles(env('TRAFFIC_CLIP'));
+  const canvas = traffic.locator('.frame-canvas').first();
+  await traffic.locator('.frame-canvas[data-frame="0"]').first().waitFor({ timeout: 30000 });
+  log('traffic clip uploaded');
+
+  // An API error appears next to the control that caused it.
+  await traffic.getByRole('button', { name: /Run analysis/ }).click();
+  const analysisCard = traffic.locator('section', { has: page.getByRole('button', { name: /Run analysis/ }) });
+  await analysisCard.locator('.error:not(:empty)').first().waitFor({ timeout: 10000 });
+  assert.match(await analysisCard.locator('.error:not(:empty)').first().textContent(), /at least one vehicle/);
+
+  for (const [vi, v] of vehicles.entries()) {
+    await traffic.getByRole('button', { name: 'Add vehicle', exact: true }).click();
+    for (const k of v.keyframes) {
+      await seek(traffic, k.frame);
+      const a = await toPage(canvas, [k.window.x0, k.window.y0]);
+      const b = await toPage(canvas, [k.window.x1, k.window.y1]);
+      await page.mouse.move(a[0], a[1]);
+      await page.mouse.down();
+      await page.mouse.move((a[0] + b[0]) / 2, (a[1] + b[1]) / 2, { steps: 3 });
+      await page.mouse.move(b[0], b[1], { steps: 3 });
+      await page.mouse.up();
+      assert.equal(await canvas.getAttribute('data-tool'), 'mask', 'after a window the mask tool is active');
+      for (const p of k.mask) {
+        const q = await toPage(canvas, p);
+        await page.mouse.click(q[0], q[1]);
+      }
+      await traffic.getByRole('button', { name: 'Save keyframe' }).click();
+    }
+    log(`vehicle ${vi}: ${v.keyframes.length} keyframes drawn`);
+  }
+  const kfs = vehicles.reduce((n, v) => n + v.keyframes.length, 0);
+  assert.equal(await traffic.getAttribute('data-keyframes'), String(kfs));
+  await shot('traffic-annotated');
+
+  await traffic.getByRole('button', { name: /Run analysis/ }).click();
+  await page.waitForFunction(() => document.querySelector('#page-traffic').dataset.scene, null, { timeout: 120000 });
+  await traffic.locator('figure.result img').nth(1).waitFor({ timeout: 20000 });
+  await traffic.locator('table.vehicles img.sprite').first().waitFor({ timeout: 20000 });
+  assert.equal(await analysisCard.locator('.error:not(:empty)').count(), 0, 'no error after the analysis');
+  await traffic.locator('figure.result').first().scrollIntoViewIfNeeded();
+  await shot('traffic-analysis');
+  log('analysis done');
+
+  await traffic.getByLabel('Preset', { exact: true }).selectOption('sudden_stop');
+  await traffic.getByLabel('Duration (s)').fill('3');
+  await traffic.getByRole('button', { name: /Render/ }).click();
+  await page.waitForFunction(() => document.querySelector('#page-traffic').dataset.synth, null, { timeout: 120000 });
+  log('synthesis done');
+  const player = traffic.locator('.player').first();
+  const fallback = await player.getAttribute('data-fallback');
+  if (fallback) {
+    log(`note: frame-by-frame fallback: ${fallback}`);
+    await player.locator('.frame-canvas[data-frame="0"]').waitFor({ timeout: 20000 });
+  } else {
+    const video = player.locator('video');
+    await page.waitForFunction(() => {
+      const v = document.querySelector('#page-traffic .player video');
+      return v && v.readyState >= 2 && v.currentTime > 0.3 && !v.paused;
+    }, null, { timeout: 30000 });
+    const [w, d] = await video.evaluate((v) => [v.videoWidth, v.duration]);
+    assert.equal(w, 320, 'the video decodes at its size');
+    assert.ok(d > 2.5, `video duration ${d}`);
+    log(`video plays (duration ${d.toFixed(2)} s)`);
+  }
+  // Ground-truth boxes on the overlay canvas over the <video> (or on the frame canvas in fallback).
+  const boxed = await page.waitForFunction((fb) => {
+    const c = fb ? document.querySelector('#page-traffic .player .frame-canvas') : document.querySelector('#page-traffic .player canvas.overlay');
+    if (!c || !c.width || !(+c.dataset.boxes > 0)) return 0;
+    if (fb) return 1000;
+    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++;
+    return n > 40 ? n : 0;
+  }, !!fallback, { timeout: 30000, polling: 100 });
+  log(`overlay box pixels: ${await boxed.jsonValue()}`);
+  await player.scrollIntoViewIfNeeded();
+  await shot('traffic-synthesis');
+
+  // ---------------------------------------------------------------- sprites
+  await page.getByRole('link', { name: 'Sprites' }).click();
+  const sprites = page.locator('#page-sprites');
+  await sprites.waitFor();
+  await sprites.getByLabel('Upload sprite video').setInputFiles(env('PUPPET_CLIP'));
+  const sc = sprites.locator('.frame-canvas').first();
+  await sprites.locator('.frame-canvas[data-frame="0"]').first().waitFor({ timeout: 30000 });
+  await sc.scrollIntoViewIfNeeded();
+  for (const p of joints) {
+    const q = await toPage(sc, p);
+    await page.mouse.click(q[0], q[1]);
+  }
+  assert.equal(await sprites.getAttribute('data-placed'), '21', 'all joints placed');
+  await shot('sprites-joints');
+  log('21 joints placed');
+
+  await sprites.getByRole('button', { name: /^Track/ }).click();
+  await page.waitForFunction(() => document.querySelector('#page-sprites').dataset.tracked, null, { timeout: 120000 });
+  assert.equal(await sprites.getAttribute('data-tracked'), '24');
+  await seek(sprites, 12);
+  assert.equal(await sc.getAttribute('data-joints'), '21', 'the tracked skeleton is drawn on frame 12');
+  // The skeleton overlay is really on the canvas: bone colours (green/orange/yellow) near the pelvis.
+  const coloured = await sc.evaluate((c) => {
+    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let i = 0; i < d.length; i += 4) {
+      const [r, g, b] = [d[i], d[i + 1], d[i + 2]];
+      if ((r > 200 && g > 180 && b < 90) || (r < 90 && g > 170 && b < 130) || (r > 200 && g < 130 && b < 90)) n++;
+    }
+    return n;
+  });
+  assert.ok(coloured > 100, `skeleton pixels on the tracked frame: ${coloured}`);
+  await shot('sprites-tracked');
+  log(`tracked; skeleton pixels ${coloured}`);
+
+  // Correct a joint by dragging it on frame 12, then re-run the tracking from there.
+  const tracked12 = await page.evaluate(async (key) => {
+    const jobs = await (await fetch('/v1/jobs?kind=sprites.track&limit=1', { headers: { Authorization: `Bearer ${key}` } })).json();
+    const out = jobs.jobs[0].outputs.find((o) => o.name === 'skeletons');
+    const doc = await (await fetch(out.url, { headers: { Authorization: `Bearer ${key}` } })).json();
+    return doc.frames[12].joints;
+  }, KEY);
+  const from = await toPage(sc, tracked12[11]);
+  const to = await toPage(sc, [tracked12[11][0] + 4, tracked12[11][1] + 3]);
+  await page.mouse.move(from[0], from[1]);
+  await page.mouse.down();
+  await page.mouse.move(to[0], to[1], { steps: 4 });
+  await page.mouse.up();
+  await sprites.getByRole('button', { name: /Re-run tracking with 1 correction/ }).waitFor({ timeout: 5000 });
+  await sprites.getByRole('button', { name: /Re-run tracking with 1 correction/ }).click();
+  await page.waitForFunction(() => document.querySelector('#page-sprites').dataset.trackRuns === '2', null, { timeout: 120000 });
+  assert.equal(await sc.getAttribute('data-joints'), '21');
+  await shot('sprites-corrected');
+  log('re-tracked with a correction');
+
+  assert.deepEqual(pageErrors.map(String), [], 'no uncaught page errors');
+  log('studio e2e passed');
+} catch (e) {
+  failed = true;
+  console.error(e);
+  await shot('failure').catch(() => {});
+} finally {
+  await browser.close();
+}
+process.exit(failed ? 1 : 0);

@@ -1,0 +1,236 @@
+// The vsynth REST client used by the studio: Bearer key from session storage,
+// RFC 9457 problem+json errors, uploads with progress, SSE job events read
+// with fetch streaming (EventSource cannot send an Authorization header).
+
+const KEY = 'vsynth.apiKey';
+
+export function getKey() {
+  return sessionStorage.getItem(KEY) || '';
+}
+
+export function setKey(key) {
+  if (key) sessionStorage.setItem(KEY, key);
+  else sessionStorage.removeItem(KEY);
+}
+
+/** An API error carrying the problem document (`title`, `detail`, `field`, `status`, `type`). */
+export class ApiError extends Error {
+  constructor(problem) {
+    super(problem.detail || problem.title || 'request failed');
+    this.problem = problem;
+    this.status = problem.status || 0;
+    this.title = problem.title || 'Error';
+    this.detail = problem.detail || '';
+    this.field = problem.field || null;
+    this.type = problem.type || '';
+  }
+  /** The human text shown next to a control. */
+  get text() {
+    const t = this.title && this.detail && this.title !== this.detail ? `${this.title}: ${this.detail}` : (this.detail || this.title);
+    return this.field ? `${t} (field ${this.field})` : t;
+  }
+}
+
+/** Problem document of a failed response (or a synthesised one for non-problem bodies). */
+export async function problemOf(resp) {
+  let body = null;
+  try {
+    const text = await resp.text();
+    body = text ? JSON.parse(text) : null;
+  } catch {
+    body = null;
+  }
+  if (body && typeof body === 'object' && (body.title || body.detail)) {
+    return new ApiError({ status: resp.status, ...body });
+  }
+  return new ApiError({ status: resp.status, title: `HTTP ${resp.status}`, detail: resp.statusText || 'request failed' });
+}
+
+/** A failed job as an ApiError (its `error` is a problem without a title). */
+export function jobError(job) {
+  const e = job.error || {};
+  const kind = (e.type || '').split('/').pop() || job.status;
+  return new ApiError({
+    title: `Job ${job.status}`,
+    detail: e.detail || `the ${job.kind} job ${job.status}`,
+    field: e.field,
+    type: e.type || kind,
+  });
+}
+
+function authHeaders(extra = {}) {
+  const h = { ...extra };
+  const k = getKey();
+  if (k) h.Authorization = `Bearer ${k}`;
+  return h;
+}
+
+/** fetch with the key; throws ApiError on 4xx/5xx; returns the Response. */
+export async function request(path, { method = 'GET', json, body, headers = {}, signal } = {}) {
+  const h = authHeaders(headers);
+  let b = body;
+  if (json !== undefined) {
+    h['Content-Type'] = 'application/json';
+    b = JSON.stringify(json);
+  }
+  let resp;
+  try {
+    resp = await fetch(path, { method, headers: h, body: b, signal });
+  } catch (e) {
+    if (e.name === 'AbortError') throw e;
+    throw new ApiError({ title: 'Network error', detail: `could not reach the server (${e.message})` });
+  }
+  if (!resp.ok && resp.status !== 304) throw await problemOf(resp);
+  return resp;
+}
+
+export async function getJSON(path, opts) {
+  return (await request(path, opts)).json();
+}
+
+export async function postJSON(path, json, opts = {}) {
+  return (await request(path, { ...opts, method: 'POST', json })).json();
+}
+
+/** Submit a job; returns the job resource (202 queued). */
+export async function submitJob(body, { idempotencyKey } = {}) {
+  const headers = {};
+  if (idempotencyKey) headers['Idempotency-Key'] = idempotencyKey;
+  return postJSON('/v1/jobs', body, { headers });
+}
+
+/** An authenticated URL as a blob: URL (for <img>, <video>, canvas). */
+export async function blobURL(path, { signal } = {}) {
+  const resp = await request(path, { signal });
+  return URL.createObjectURL(await resp.blob());
+}
+
+/** An image (ImageBitmap) from an authenticated URL. */
+export async function fetchImage(path, { signal } = {}) {
+  const resp = await request(path, { signal });
+  return createImageBitmap(await resp.blob());
+}
+
+const TYPES = {
+  mp4: 'video/mp4', m4v: 'video/mp4', mov: 'video/quicktime', mkv: 'video/x-matroska', webm: 'video/webm',
+  avi: 'video/x-msvideo', y4m: 'video/x-yuv4mpeg', zip: 'application/zip', tar: 'application/x-tar',
+  png: 'image/png', jpg: 'image/jpeg', jpeg: 'image/jpeg', json: 'application/json',
+  bvh: 'text/plain', amc: 'text/plain', asf: 'text/plain', txt: 'text/plain', csv: 'text/csv',
+};
+
+/** The Content-Type the API wants for a file (by extension first; browsers guess poorly). */
+export function contentTypeOf(file) {
+  const ext = (file.name || '').split('.').pop().toLowerCase();
+  return TYPES[ext] || file.type || 'application/octet-stream';
+}
+
+/**
+ * Upload a File/Blob as a new asset with XMLHttpRequest (for upload progress).
+ * onProgress(fraction). Resolves to the asset; rejects with ApiError.
+ */
+export function uploadAsset(file, { onProgress, filename, contentType } = {}) {
+  return new Promise((resolve, reject) => {
+    const xhr = new XMLHttpRequest();
+    const name = filename || file.name || 'upload';
+    xhr.open('POST', `/v1/assets?filename=${encodeURIComponent(name)}`);
+    const k = getKey();
+    if (k) xhr.setRequestHeader('Authorization', `Bearer ${k}`);
+    xhr.setRequestHeader('Content-Type', contentType || contentTypeOf(file));
+    xhr.upload.onprogress = (e) => {
+      if (e.lengthComputable && onProgress) onProgress(e.loaded / e.total);
+    };
+    xhr.onload = () => {
+      let body = null;
+      try {
+        body = JSON.parse(xhr.responseText);
+      } catch {
+        body = null;
+      }
+      if (xhr.status === 201 && body) {
+        if (onProgress) onProgress(1);
+        resolve(body);
+      } else if (body && (body.title || body.detail)) {
+        reject(new ApiError({ status: xhr.status, ...body }));
+      } else {
+        reject(new ApiError({ status: xhr.status, title: `HTTP ${xhr.status}`, detail: 'the upload failed' }));
+      }
+    };
+    xhr.onerror = () => reject(new ApiError({ title: 'Network error', detail: 'the upload was interrupted' }));
+    xhr.send(file);
+  });
+}
+
+const TERMINAL = ['succeeded', 'failed', 'canceled'];
+export const isTerminal = (job) => TERMINAL.includes(job.status);
+
+/** Parse a text/event-stream body, calling onEvent({event, data, id}) per event. */
+async function readSSE(resp, onEvent, signal) {
+  const reader = resp.body.getReader();
+  const dec = new TextDecoder();
+  let buf = '';
+  for (;;) {
+    if (signal && signal.aborted) {
+      reader.cancel().catch(() => {});
+      return;
+    }
+    const { value, done } = await reader.read();
+    if (done) break;
+    buf += dec.decode(value, { stream: true });
+    let cut;
+    while ((cut = buf.search(/\r?\n\r?\n/)) >= 0) {
+      const raw = buf.slice(0, cut);
+      buf = buf.slice(cut).replace(/^\r?\n\r?\n/, '');
+      const ev = { event: 'message', data: '', id: null };
+      const data = [];
+      for (const line of raw.split(/\r?\n/)) {
+        if (!line || line.startsWith(':')) continue;
+        const i = line.indexOf(':');
+        const f = i < 0 ? line : line.slice(0, i);
+        const v = i < 0 ? '' : line.slice(i + 1).replace(/^ /, '');
+        if (f === 'event') ev.event = v;
+        else if (f === 'data') data.push(v);
+        else if (f === 'id') ev.id = v;
+      }
+      ev.data = data.join('\n');
+      if (data.length) onEvent(ev);
+    }
+  }
+}
+
+/**
+ * Follow a job until it is terminal: SSE (`/v1/jobs/{id}/events`) via fetch,
+ * falling back to long polls (`?wait=30`) if the stream breaks.
+ * onUpdate(job) on every change. Resolves to the final job.
+ */
+export async function watchJob(id, onUpdate, { signal } = {}) {
+  let last = null;
+  const see = (job) => {
+    last = job;
+    if (onUpdate) onUpdate(job);
+  };
+  try {
+    const resp = await request(`/v1/jobs/${id}/events`, { headers: { Accept: 'text/event-stream' }, signal });
+    await readSSE(resp, (ev) => {
+      if (ev.event !== 'job') return;
+      try {
+        see(JSON.parse(ev.data));
+      } catch {
+        /* ignore a malformed event */
+      }
+    }, signal);
+  } catch (e) {
+    if (e.name === 'AbortError') throw e;
+    if (e instanceof ApiError && e.status === 404) throw e;
+  }
+  while (!last || !isTerminal(last)) {
+    if (signal && signal.aborted) throw new DOMException('aborted', 'AbortError');
+    const job = await getJSON(`/v1/jobs/${id}?wait=30`, { signal });
+    see(job);
+  }
+  return last;
+}
+
+/** The URL of output `name` of a job resource (or null). */
+export function outputOf(job, name) {
+  return (job.outputs || []).find((o) => o.name === name) || null;
+}

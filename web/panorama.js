@@ -1,0 +1,170 @@
+// Augmented panoramic video (thesis ch. 4): upload a pan/tilt/zoom clip, run
+// panorama.register / background / segment / augment, view the topology
+// drawing and the panorama, set virtual-camera keyframes on a timeline,
+// render and play.
+
+import * as api from './api.js';
+import {
+  el, field, numberInput, errorSlot, showError, action, section, figure,
+  AssetPicker, FrameView, assetSource, Player, JobProgress, runJob,
+} from './ui.js';
+
+export function mount(root) {
+  const s = { asset: null, reg: null };
+  const view = new FrameView({ label: 'Panorama source frame' });
+  const picker = new AssetPicker({
+    label: 'Panning video', kind: 'video', accept: 'video/*,.y4m,.zip,.tar',
+    onChange: (a) => {
+      s.asset = a;
+      s.reg = null;
+      regState.textContent = 'Not registered yet.';
+      view.setSource(assetSource(a));
+      drawCamera();
+    },
+  });
+  const needReg = () => {
+    if (!s.asset) throw new Error('choose a video first');
+    if (!s.reg) throw new Error('run the registration first');
+    return { video: s.asset.id, registration: s.reg.id };
+  };
+
+  // register
+  const reference = numberInput(0, { min: 0, step: 1 });
+  const relink = el('input', { type: 'checkbox', checked: true });
+  const bundle = el('input', { type: 'checkbox', checked: true });
+  const previewWidth = numberInput(1200, { min: 64, max: 8192, step: 1 });
+  const regBtn = el('button', { type: 'button', class: 'primary' }, 'Register (panorama.register)');
+  const regProg = new JobProgress();
+  const regErr = errorSlot();
+  const regState = el('p', { class: 'hint', 'aria-live': 'polite' }, 'Not registered yet.');
+  const regOut = el('div', { class: 'figs' });
+  regBtn.addEventListener('click', () => action(regBtn, regErr, async () => {
+    if (!s.asset) throw new Error('choose a video first');
+    const job = await runJob({ kind: 'panorama.register', inputs: { video: s.asset.id },
+      params: { reference: +reference.value || 0, relink: relink.checked, bundle_adjust: bundle.checked, preview_width: +previewWidth.value || 1200 } }, regProg);
+    s.reg = job;
+    const doc = await api.getJSON(api.outputOf(job, 'registration').url);
+    regState.textContent = `Registered to frame ${doc.reference}; ${doc.unlinked.length} unlinked frame(s)${doc.warnings.length ? `; warnings: ${doc.warnings.join('; ')}` : ''}.`;
+    regOut.replaceChildren(figure('Topology (frame outlines and links)', api.outputOf(job, 'topology').url), figure('Mosaic', api.outputOf(job, 'mosaic').url));
+  }));
+
+  // background
+  const projection = el('select', {}, el('option', { value: '' }, 'reference plane'), el('option', { value: 'cylindrical' }, 'cylindrical'), el('option', { value: 'spherical' }, 'spherical'));
+  const bgBtn = el('button', { type: 'button' }, 'Static background (panorama.background)');
+  const bgProg = new JobProgress();
+  const bgErr = errorSlot();
+  const bgOut = el('div', { class: 'figs' });
+  const bgParams = () => (projection.value ? { projection: projection.value, projection_scale: 1 } : {});
+  bgBtn.addEventListener('click', () => action(bgBtn, bgErr, async () => {
+    const job = await runJob({ kind: 'panorama.background', inputs: needReg(), params: bgParams() }, bgProg);
+    bgOut.replaceChildren(...['background', 'projected', 'coverage'].filter((n) => api.outputOf(job, n)).map((n) => figure(n === 'background' ? 'Panorama (static background)' : n, api.outputOf(job, n).url)));
+  }));
+
+  // segment
+  const confidence = numberInput('', { min: 0.5, max: 0.9999, step: 0.01 });
+  confidence.placeholder = 'default';
+  const segBtn = el('button', { type: 'button' }, 'Segment actors (panorama.segment)');
+  const segProg = new JobProgress();
+  const segErr = errorSlot();
+  const segOut = el('div', { class: 'figs' });
+  const masks = new Player({ label: 'Foreground masks video' });
+  segBtn.addEventListener('click', () => action(segBtn, segErr, async () => {
+    const params = {};
+    if (confidence.value) params.confidence = +confidence.value;
+    const job = await runJob({ kind: 'panorama.segment', inputs: needReg(), params }, segProg);
+    segOut.replaceChildren(figure('Dynamic background (orange)', api.outputOf(job, 'labels').url));
+    await masks.load(job, 'masks');
+  }));
+
+  // augment: camera keyframes
+  const kfBody = el('tbody');
+  const addKf = (k = { frame: 0, pan_deg: 0, tilt_deg: 0, roll_deg: 0 }) => {
+    const ins = ['frame', 'pan_deg', 'tilt_deg', 'roll_deg'].map((n) => {
+      const i = numberInput(k[n], { step: n === 'frame' ? 1 : 0.5, min: n === 'frame' ? 0 : undefined });
+      i.dataset.name = n;
+      i.setAttribute('aria-label', n.replace('_deg', ' (°)'));
+      i.addEventListener('input', drawCamera);
+      return i;
+    });
+    const tr = el('tr', {}, ...ins.map((i) => el('td', {}, i)),
+      el('td', {}, el('button', { type: 'button', class: 'small', onclick: () => {
+        tr.remove();
+        drawCamera();
+      } }, 'Remove')));
+    kfBody.append(tr);
+    drawCamera();
+  };
+  const keyframes = () => [...kfBody.children].map((tr) => Object.fromEntries([...tr.querySelectorAll('input')].map((i) => [i.dataset.name, +i.value || 0])))
+    .sort((a, b) => a.frame - b.frame);
+  const kfTable = el('table', { class: 'vehicles keyframes-table' }, el('caption', {}, 'Camera keyframes (empty = the stabilised original path)'),
+    el('thead', {}, el('tr', {}, ...['Frame', 'Pan °', 'Tilt °', 'Roll °', ''].map((h) => el('th', { scope: 'col' }, h)))), kfBody);
+  const addKfBtn = el('button', { type: 'button' }, 'Add keyframe at the current frame');
+  addKfBtn.addEventListener('click', () => addKf({ frame: view.n, pan_deg: 0, tilt_deg: 0, roll_deg: 0 }));
+  const camCanvas = el('canvas', { class: 'timeline', width: 800, height: 90, role: 'img', 'aria-label': 'Camera path: pan (yellow) and tilt (blue) over frames' });
+  function drawCamera() {
+    const c = camCanvas;
+    const ctx = c.getContext('2d');
+    ctx.clearRect(0, 0, c.width, c.height);
+    const n = s.asset && s.asset.video ? s.asset.video.frame_count : 100;
+    const ks = keyframes();
+    const m = Math.max(10, ...ks.map((k) => Math.max(Math.abs(k.pan_deg), Math.abs(k.tilt_deg))));
+    const X = (f) => 10 + (f / Math.max(1, n - 1)) * (c.width - 20);
+    const Y = (d) => c.height / 2 - (d / m) * (c.height / 2 - 8);
+    ctx.fillStyle = '#2d3a57';
+    ctx.fillRect(10, c.height / 2, c.width - 20, 1);
+    for (const [key, col] of [['pan_deg', '#f2d13a'], ['tilt_deg', '#4aa8ff']]) {
+      ctx.strokeStyle = col;
+      ctx.fillStyle = col;
+      ctx.beginPath();
+      ks.forEach((k, i) => (i ? ctx.lineTo(X(k.frame), Y(k[key])) : ctx.moveTo(X(k.frame), Y(k[key]))));
+      ctx.stroke();
+      for (const k of ks) ctx.fillRect(X(k.frame) - 2, Y(k[key]) - 2, 4, 4);
+    }
+    ctx.fillStyle = '#9aa4b8';
+    ctx.font = '10px sans-serif';
+    ctx.fillText(`±${m}°`, 12, 10);
+    ctx.fillText(`frame ${n - 1}`, c.width - 60, c.height - 4);
+  }
+  const zoom = numberInput(0.7, { min: 0.1, max: 4, step: 0.05 });
+  const smoothing = numberInput('', { min: 0, step: 1 });
+  smoothing.placeholder = 'default';
+  const outW = numberInput(0, { min: 0, max: 8192, step: 2 });
+  const outH = numberInput(0, { min: 0, max: 8192, step: 2 });
+  const blur = numberInput(0, { min: 0, max: 1, step: 0.1 });
+  const augBtn = el('button', { type: 'button', class: 'primary' }, 'Render (panorama.augment)');
+  const augProg = new JobProgress();
+  const augErr = errorSlot();
+  const augOut = el('div', { class: 'figs' });
+  const player = new Player({ label: 'Augmented wide-angle video' });
+  augBtn.addEventListener('click', () => action(augBtn, augErr, async () => {
+    const params = { zoom: +zoom.value || 1, keyframes: keyframes(), output_width: +outW.value || 0, output_height: +outH.value || 0, motion_blur: +blur.value || 0 };
+    if (smoothing.value) params.smoothing = +smoothing.value;
+    const job = await runJob({ kind: 'panorama.augment', inputs: needReg(), params }, augProg);
+    augOut.replaceChildren(figure('Panorama used for filling', api.outputOf(job, 'panorama').url));
+    const sum = api.outputOf(job, 'summary');
+    if (sum) {
+      const d = await api.getJSON(sum.url);
+      augOut.append(el('pre', { class: 'meta' }, JSON.stringify(d, null, 1).slice(0, 2000)));
+    }
+    await player.load(job, 'video');
+  }));
+
+  root.append(el('h2', {}, 'Augmented panoramic video'),
+    el('div', { class: 'cols' },
+      section('1 · Video', picker.root, view.root),
+      section('2 · Registration',
+        el('div', { class: 'row' }, field('Reference frame', reference).wrap, field('Preview width', previewWidth).wrap),
+        el('div', { class: 'row' }, el('label', { class: 'check' }, relink, ' re-link loops'), el('label', { class: 'check' }, bundle, ' bundle adjustment')),
+        el('div', { class: 'row' }, regBtn), regProg.root, regErr, regState)),
+    section('Registration results', regOut),
+    el('div', { class: 'cols' },
+      section('3 · Background', el('div', { class: 'row' }, field('Projection', projection).wrap, bgBtn), bgProg.root, bgErr, bgOut),
+      section('4 · Segmentation', el('div', { class: 'row' }, field('X84 confidence', confidence).wrap, segBtn), segProg.root, segErr, segOut, masks.root)),
+    section('5 · Virtual camera and rendering',
+      kfTable, el('div', { class: 'row' }, addKfBtn), camCanvas,
+      el('div', { class: 'row' }, field('Zoom (< 1 widens)', zoom).wrap, field('Path smoothing (frames)', smoothing).wrap, field('Output width', outW, '0 = input').wrap,
+        field('Output height', outH).wrap, field('Motion blur', blur).wrap, augBtn),
+      augProg.root, augErr, augOut, player.root));
+  showError(regErr, null);
+  drawCamera();
+}

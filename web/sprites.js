@@ -1,0 +1,323 @@
+// Articulated video sprites (thesis §3.3): click the 21 joints on the first
+// frame, sprites.track, scrub the tracked skeleton, drag joints to correct
+// them on any frame and re-track, import a BVH/AMC target or draw target
+// poses, sprites.animate, and view the plot and result next to the targets.
+
+import * as api from './api.js';
+import {
+  el, field, numberInput, errorSlot, showError, action, status, section, figure,
+  AssetPicker, FrameView, assetSource, Player, JobProgress, runJob,
+} from './ui.js';
+import { NAMES, J, drawSkeleton, JointEditor, roundJoints, interpolatePoses } from './skeleton.js';
+
+export function mount(root) {
+  const s = {
+    asset: null,
+    initial: new Array(J).fill(null),
+    track: null, // the sprites.track job
+    tracked: null, // its skeletons document
+    corrections: [], // {frame, joint, position}
+    drag: null, // {frame, joint, position} while dragging
+    target: null, // a skeleton sequence document
+    keyposes: [],
+    editPose: null,
+  };
+
+  const jointsAt = (n) => {
+    if (!s.tracked || n === 0) return s.initial;
+    const f = s.tracked.frames[n];
+    const js = f ? f.joints.map((p) => p && [...p]) : new Array(J).fill(null);
+    for (const c of s.corrections) if (c.frame === n) js[c.joint] = c.position;
+    if (s.drag && s.drag.frame === n) js[s.drag.joint] = s.drag.position;
+    return js;
+  };
+  const confAt = (n) => (s.tracked && n > 0 && s.tracked.frames[n] ? s.tracked.frames[n].confidence : null);
+
+  const view = new FrameView({
+    label: 'Sprite frame',
+    overlay: (ctx, n, v) => {
+      drawSkeleton(ctx, jointsAt(n), { scale: v.scale, selected: editor.selected, confidence: confAt(n) });
+      const corr = s.corrections.filter((c) => c.frame === n);
+      ctx.save();
+      ctx.strokeStyle = '#fff';
+      ctx.lineWidth = 1.5 * v.scale;
+      for (const c of corr) ctx.strokeRect(c.position[0] - 5 * v.scale, c.position[1] - 5 * v.scale, 10 * v.scale, 10 * v.scale);
+      ctx.restore();
+      v.canvas.dataset.joints = String(jointsAt(n).filter(Boolean).length);
+    },
+  });
+  const editor = new JointEditor({
+    label: 'Joints (click to choose the next joint to place)',
+    getJoints: () => jointsAt(view.n),
+    setJoint: (j, p, { dragging } = {}) => {
+      const q = [Math.round(p[0] * 10) / 10, Math.round(p[1] * 10) / 10];
+      if (!s.tracked || view.n === 0) {
+        s.initial[j] = q;
+        if (!dragging) syncInitial();
+        return;
+      }
+      if (dragging) {
+        s.drag = { frame: view.n, joint: j, position: q };
+        return;
+      }
+      s.drag = null;
+      s.corrections = s.corrections.filter((c) => !(c.frame === view.n && c.joint === j));
+      s.corrections.push({ frame: view.n, joint: j, position: q });
+      s.corrections.sort((a, b) => a.frame - b.frame || a.joint - b.joint);
+      syncCorrections();
+    },
+    onChange: () => view.draw(),
+  });
+  view.pointer = editor.pointer(view);
+  view.onFrame = (n) => {
+    editor.refresh();
+    frameInfo.textContent = n === 0
+      ? 'Frame 0: place or move the initial joints.'
+      : s.tracked ? `Frame ${n}: drag a joint to correct it (red = low confidence); corrections restart the tracker there.` : `Frame ${n}: track first; joints are placed on frame 0.`;
+  };
+  const frameInfo = el('p', { class: 'hint', 'aria-live': 'polite' });
+
+  const picker = new AssetPicker({
+    label: 'Sprite video', kind: 'video', accept: 'video/*,.y4m,.zip,.tar',
+    onChange: async (a) => {
+      s.asset = a;
+      s.track = null;
+      s.tracked = null;
+      s.corrections = [];
+      syncCorrections();
+      await view.setSource(assetSource(a));
+      editor.refresh();
+    },
+  });
+
+  const initialJson = field('Initial joints (JSON, 21 [x, y])', el('textarea', { rows: 3, spellcheck: 'false', class: 'json' }));
+  const applyInitial = el('button', { type: 'button' }, 'Apply joints JSON');
+  const clearInitial = el('button', { type: 'button' }, 'Clear joints');
+  const initErr = errorSlot();
+  function syncInitial() {
+    initialJson.input.value = JSON.stringify(roundJoints(s.initial));
+    root.dataset.placed = String(s.initial.filter(Boolean).length);
+  }
+  applyInitial.addEventListener('click', () => {
+    showError(initErr, null);
+    try {
+      const v = JSON.parse(initialJson.input.value);
+      if (!Array.isArray(v) || v.length !== J) throw new Error(`expected ${J} [x, y] pairs`);
+      s.initial = v.map((p) => (p ? [+p[0], +p[1]] : null));
+      syncInitial();
+      editor.refresh();
+      view.draw();
+    } catch (e) {
+      showError(initErr, e);
+    }
+  });
+  clearInitial.addEventListener('click', () => {
+    s.initial = new Array(J).fill(null);
+    editor.select(0);
+    syncInitial();
+    view.draw();
+  });
+
+  // ------------------------------------------------------------ track
+  const maxFrames = numberInput('', { min: 2, step: 1 });
+  maxFrames.placeholder = 'all';
+  const trackBtn = el('button', { type: 'button', class: 'primary' }, 'Track (sprites.track)');
+  const trackProg = new JobProgress();
+  const trackErr = errorSlot();
+  const corrList = el('ul', { class: 'kf-list', 'aria-label': 'Corrections' });
+  const preview = new Player({ label: 'Tracking preview video' });
+  const trackInfo = el('p', { class: 'hint', 'aria-live': 'polite' });
+  function syncCorrections() {
+    corrList.replaceChildren(...s.corrections.map((c, i) => el('li', {}, `frame ${c.frame}: ${c.joint} ${NAMES[c.joint]} → (${c.position[0]}, ${c.position[1]}) `,
+      el('button', { type: 'button', class: 'small', onclick: () => view.seek(c.frame) }, 'Go to'),
+      el('button', { type: 'button', class: 'small', onclick: () => {
+        s.corrections.splice(i, 1);
+        syncCorrections();
+      } }, 'Delete'))));
+    trackBtn.textContent = s.corrections.length ? `Re-run tracking with ${s.corrections.length} correction(s)` : 'Track (sprites.track)';
+    view.draw();
+  }
+  trackBtn.addEventListener('click', () => action(trackBtn, trackErr, async () => {
+    if (!s.asset) throw new Error('choose a video first');
+    const missing = s.initial.findIndex((p) => !p);
+    if (missing >= 0) throw new Error(`place all 21 joints on frame 0 first (missing ${missing} ${NAMES[missing]})`);
+    const options = {};
+    if (s.corrections.length) options.corrections = s.corrections;
+    if (maxFrames.value) options.max_frames = +maxFrames.value;
+    const job = await runJob({ kind: 'sprites.track', inputs: { video: s.asset.id }, params: { initial: s.initial, options } }, trackProg);
+    s.track = job;
+    s.tracked = await api.getJSON(api.outputOf(job, 'skeletons').url);
+    const low = s.tracked.frames.reduce((n, f) => n + (f.confidence || []).filter((c) => c < 0.5).length, 0);
+    trackInfo.textContent = `Tracked ${s.tracked.frames.length} frames; ${low} joint-frames with low confidence (red).${job.warnings && job.warnings.length ? ` ${job.warnings.join(' ')}` : ''}`;
+    root.dataset.tracked = String(s.tracked.frames.length);
+    root.dataset.trackRuns = String(+(root.dataset.trackRuns || 0) + 1);
+    view.draw();
+    status('Tracking finished: scrub to check the skeleton, drag joints to correct drift');
+    preview.load(job, 'preview');
+  }));
+
+  // ------------------------------------------------------------ target
+  const fileSel = new AssetPicker({ label: 'Motion file (BVH, AMC, COCO/OpenPose JSON)', kind: 'document', accept: '.bvh,.amc,.json,text/plain' });
+  const asfSel = new AssetPicker({ label: 'ASF skeleton (for AMC)', kind: 'document', accept: '.asf,text/plain', optional: true });
+  const format = el('select', {}, ...['bvh', 'amc', 'coco17', 'openpose25', 'json'].map((f) => el('option', { value: f }, f)));
+  const yaw = numberInput(0, { step: 5 });
+  const importFps = numberInput('', { min: 1, max: 240, step: 1 });
+  importFps.placeholder = 'file';
+  const importBtn = el('button', { type: 'button' }, 'Import (skeleton.import)');
+  const importProg = new JobProgress();
+  const importErr = errorSlot();
+  importBtn.addEventListener('click', () => action(importBtn, importErr, async () => {
+    if (!fileSel.asset) throw new Error('choose or upload a motion file');
+    const inputs = { file: fileSel.asset.id };
+    if (asfSel.asset) inputs.asf = asfSel.asset.id;
+    const options = { camera: { yaw_deg: +yaw.value || 0 } };
+    if (importFps.value) options.fps = +importFps.value;
+    const job = await runJob({ kind: 'skeleton.import', inputs, params: { format: format.value, options } }, importProg);
+    setTarget(await api.getJSON(api.outputOf(job, 'skeletons').url), 'imported');
+  }));
+
+  // draw target poses on a frame backdrop
+  const poseView = new FrameView({
+    label: 'Target pose backdrop',
+    overlay: (ctx, n, v) => {
+      s.keyposes.forEach((k) => drawSkeleton(ctx, k, { scale: v.scale, alpha: 0.25, color: '#9ab' }));
+      if (s.editPose) drawSkeleton(ctx, s.editPose, { scale: v.scale, selected: poseEditor.selected });
+    },
+  });
+  const poseEditor = new JointEditor({
+    label: 'Target pose joints',
+    getJoints: () => s.editPose,
+    setJoint: (j, p) => {
+      if (!s.editPose) s.editPose = new Array(J).fill(null);
+      s.editPose[j] = [p[0], p[1]];
+    },
+    onChange: () => poseView.draw(),
+  });
+  poseView.pointer = poseEditor.pointer(poseView);
+  const startPose = el('button', { type: 'button' }, 'Start from the skeleton on this frame');
+  const addPose = el('button', { type: 'button' }, 'Add key pose');
+  const clearPoses = el('button', { type: 'button' }, 'Clear key poses');
+  const poseFrames = numberInput(30, { min: 2, max: 2000, step: 1 });
+  const poseFps = numberInput(24, { min: 1, max: 240, step: 1 });
+  const usePoses = el('button', { type: 'button' }, 'Use key poses as target');
+  const poseErr = errorSlot();
+  const poseInfo = el('p', { class: 'hint', 'aria-live': 'polite' });
+  startPose.addEventListener('click', () => {
+    const src = jointsAt(poseView.n);
+    s.editPose = src.map((p) => p && [...p]);
+    poseEditor.refresh();
+    poseView.draw();
+  });
+  addPose.addEventListener('click', () => {
+    showError(poseErr, null);
+    if (!s.editPose || s.editPose.some((p) => !p)) return showError(poseErr, new Error('a key pose needs all 21 joints (start from a skeleton, then drag joints)'));
+    s.keyposes.push(s.editPose.map((p) => [...p]));
+    poseInfo.textContent = `${s.keyposes.length} key pose(s)`;
+    poseView.draw();
+  });
+  clearPoses.addEventListener('click', () => {
+    s.keyposes = [];
+    poseInfo.textContent = '0 key poses';
+    poseView.draw();
+  });
+  usePoses.addEventListener('click', () => {
+    showError(poseErr, null);
+    if (s.keyposes.length < 1) return showError(poseErr, new Error('add at least one key pose'));
+    const frames = interpolatePoses(s.keyposes, +poseFrames.value || 30).map((j) => ({ joints: roundJoints(j) }));
+    setTarget({ topology: 'human21', fps: +poseFps.value || 24, frames }, 'drawn');
+  });
+
+  const targetCanvas = el('canvas', { class: 'target-canvas', width: 320, height: 240, role: 'img', 'aria-label': 'Target skeleton animation' });
+  const targetInfo = el('p', { class: 'hint', 'aria-live': 'polite' });
+  const targetSlider = el('input', { type: 'range', min: 0, max: 0, value: 0, step: 1 });
+  targetSlider.addEventListener('input', () => drawTarget(+targetSlider.value));
+  function setTarget(doc, how) {
+    s.target = doc;
+    targetSlider.max = String(Math.max(0, doc.frames.length - 1));
+    targetInfo.textContent = `Target: ${doc.frames.length} frames at ${doc.fps} fps (${how})`;
+    root.dataset.target = String(doc.frames.length);
+    drawTarget(0);
+  }
+  function drawTarget(i) {
+    const c = targetCanvas;
+    if (s.asset && s.asset.video) {
+      c.width = s.asset.video.width;
+      c.height = s.asset.video.height;
+    }
+    const ctx = c.getContext('2d');
+    ctx.fillStyle = '#111826';
+    ctx.fillRect(0, 0, c.width, c.height);
+    if (!s.target || !s.target.frames.length) return;
+    const f = s.target.frames[Math.min(i, s.target.frames.length - 1)];
+    const pts = f.joints.filter(Boolean);
+    if (!pts.length) return;
+    // Fit the target into the canvas (imports are in their own coordinates).
+    const all = s.target.frames.flatMap((g) => g.joints.filter(Boolean));
+    const ax = all.map((p) => p[0]);
+    const ay = all.map((p) => p[1]);
+    const [x0, x1, y0, y1] = [Math.min(...ax), Math.max(...ax), Math.min(...ay), Math.max(...ay)];
+    const k = Math.min((c.width * 0.9) / Math.max(1, x1 - x0), (c.height * 0.9) / Math.max(1, y1 - y0));
+    const fit = f.joints.map((p) => p && [(p[0] - (x0 + x1) / 2) * k + c.width / 2, (p[1] - (y0 + y1) / 2) * k + c.height / 2]);
+    drawSkeleton(ctx, fit, { scale: c.width / 320 });
+    ctx.fillStyle = '#ccd';
+    ctx.font = `${12 * (c.width / 320)}px sans-serif`;
+    ctx.fillText(`target ${i}`, 6, 14 * (c.width / 320));
+  }
+
+  // ------------------------------------------------------------ animate
+  const synthAbove = numberInput('', { min: 0, step: 0.05 });
+  synthAbove.placeholder = 'off';
+  const alpha = numberInput('', { min: 0, step: 0.1 });
+  alpha.placeholder = '1.0';
+  const beta = numberInput('', { min: 0, step: 0.1 });
+  beta.placeholder = '0.5';
+  const animateBtn = el('button', { type: 'button', class: 'primary' }, 'Animate (sprites.animate)');
+  const animateProg = new JobProgress();
+  const animateErr = errorSlot();
+  const results = el('div', { class: 'figs' });
+  const player = new Player({ label: 'Animated sprite video' });
+  player.video.addEventListener('timeupdate', () => drawTarget(player.frameIndex));
+  player.video.addEventListener('seeked', () => drawTarget(player.frameIndex));
+  animateBtn.addEventListener('click', () => action(animateBtn, animateErr, async () => {
+    if (!s.asset) throw new Error('choose a video first');
+    if (!s.tracked) throw new Error('track the source video first (its skeletons are the source poses)');
+    if (!s.target) throw new Error('import or draw a target motion first');
+    const source = { topology: s.tracked.topology, fps: s.tracked.fps, frames: s.tracked.frames.map((f, i) => ({ joints: jointsAt(i) })) };
+    const params = { source_skeletons: source, target_skeletons: s.target };
+    if (synthAbove.value) params.synthesize_above = +synthAbove.value;
+    if (alpha.value || beta.value) params.options = { cost: { ...(alpha.value ? { angle_weight: +alpha.value } : {}), ...(beta.value ? { length_weight: +beta.value } : {}) } };
+    const job = await runJob({ kind: 'sprites.animate', inputs: { video: s.asset.id }, params }, animateProg);
+    results.replaceChildren(figure('Frame-order plot (chosen source frame per target frame)', api.outputOf(job, 'plot').url));
+    const order = await api.getJSON(api.outputOf(job, 'frame_order').url);
+    results.append(el('p', { class: 'hint' }, `Total cost ${Number(order.total_cost).toFixed(3)}, longest freeze ${order.max_freeze_frames} frames.`));
+    root.dataset.animated = job.id;
+    await player.load(job, 'video');
+  }));
+
+  const side = el('div', { class: 'side-by-side' }, player.root, el('div', {}, targetCanvas, field('Target frame', targetSlider).wrap, targetInfo));
+  const targetTabs = el('div', { class: 'cols' },
+    section('Import motion capture', fileSel.root, asfSel.root,
+      el('div', { class: 'row' }, field('Format', format).wrap, field('Camera yaw (°)', yaw).wrap, field('Frame rate', importFps).wrap),
+      el('div', { class: 'row' }, importBtn), importProg.root, importErr),
+    section('Or draw target poses', poseView.root,
+      el('div', { class: 'row' }, startPose, addPose, clearPoses), poseEditor.current, poseInfo,
+      el('div', { class: 'row' }, field('Frames', poseFrames).wrap, field('Frame rate', poseFps).wrap, usePoses), poseErr));
+
+  root.append(
+    el('h2', {}, 'Articulated video sprites'),
+    el('div', { class: 'cols' },
+      section('1 · Video and joints', picker.root, view.root, frameInfo),
+      section('Joints on frame 0', editor.root, initialJson.wrap, el('div', { class: 'row' }, applyInitial, clearInitial), initErr)),
+    section('2 · Tracking',
+      el('div', { class: 'row' }, field('Track frames', maxFrames).wrap, trackBtn), trackProg.root, trackErr, trackInfo,
+      el('h4', {}, 'Corrections'), corrList, el('details', {}, el('summary', {}, 'Tracking preview (skeleton drawn by the server)'), preview.root)),
+    section('3 · Target motion', targetTabs),
+    section('4 · Animation',
+      el('div', { class: 'row' }, field('Synthesise frames costing above', synthAbove, '§3.4 fallback; empty = off').wrap, field('α (angle weight)', alpha).wrap, field('β (length weight)', beta).wrap, animateBtn),
+      animateProg.root, animateErr, results, side),
+  );
+  syncInitial();
+  syncCorrections();
+  poseView.setSource(null);
+  picker.select.addEventListener('change', () => poseView.setSource(assetSource(picker.asset)));
+}

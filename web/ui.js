@@ -1,0 +1,554 @@
+// Shared studio widgets: DOM helpers, error display, the asset and job
+// stores, asset pickers with upload progress, a frame scrubber with an
+// annotation overlay, and a video player with an overlay canvas.
+
+import * as api from './api.js';
+
+export const $ = (sel, root = document) => root.querySelector(sel);
+export const $$ = (sel, root = document) => [...root.querySelectorAll(sel)];
+
+let uid = 0;
+export const nextId = (p = 'id') => `${p}-${++uid}`;
+
+/** el('button', {class: 'x', onclick: f}, 'text', child...) */
+export function el(tag, attrs = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === undefined || v === null || v === false) continue;
+    if (k.startsWith('on') && typeof v === 'function') e.addEventListener(k.slice(2), v);
+    else if (k === 'class') e.className = v;
+    else if (k === 'dataset') Object.assign(e.dataset, v);
+    else if (k in e && typeof v !== 'string') e[k] = v;
+    else e.setAttribute(k, v === true ? '' : v);
+  }
+  for (const c of children.flat()) {
+    if (c === null || c === undefined || c === false) continue;
+    e.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
+  return e;
+}
+
+/** A labelled control: returns {wrap, input}. */
+export function field(label, input, hint) {
+  const id = input.id || nextId('f');
+  input.id = id;
+  const wrap = el('div', { class: 'field' }, el('label', { for: id }, label), input);
+  if (hint) {
+    const hid = nextId('h');
+    input.setAttribute('aria-describedby', hid);
+    wrap.append(el('small', { id: hid, class: 'hint' }, hint));
+  }
+  return { wrap, input };
+}
+
+export function numberInput(value, { min, max, step = 'any', name } = {}) {
+  return el('input', { type: 'number', value: String(value), min, max, step, name, inputmode: 'decimal' });
+}
+
+/** An error slot next to a control: role=alert, empty when fine. */
+export function errorSlot() {
+  return el('p', { class: 'error', role: 'alert', 'aria-live': 'assertive' });
+}
+
+export function showError(slot, err) {
+  if (!slot) return;
+  if (!err) {
+    slot.textContent = '';
+    slot.hidden = true;
+    return;
+  }
+  slot.hidden = false;
+  slot.textContent = err instanceof api.ApiError ? err.text : (err && err.message) || String(err);
+}
+
+/** Run an async action from a button: disables it, shows errors in `slot`. */
+export async function action(button, slot, fn) {
+  showError(slot, null);
+  if (button) button.disabled = true;
+  try {
+    return await fn();
+  } catch (e) {
+    if (e && e.name === 'AbortError') return undefined;
+    showError(slot, e);
+    console.warn(e);
+    return undefined;
+  } finally {
+    if (button) button.disabled = false;
+  }
+}
+
+export function status(text) {
+  const s = $('#status');
+  if (s) s.textContent = text;
+}
+
+// ---------------------------------------------------------------- stores
+
+class Emitter {
+  constructor() {
+    this.listeners = new Set();
+  }
+  on(f) {
+    this.listeners.add(f);
+    return () => this.listeners.delete(f);
+  }
+  emit(...a) {
+    for (const f of this.listeners) f(...a);
+  }
+}
+
+/** The tenant's assets, newest first. */
+export const assets = new (class extends Emitter {
+  constructor() {
+    super();
+    this.list = [];
+  }
+  async refresh() {
+    const out = [];
+    let cursor = null;
+    for (let page = 0; page < 5; page++) {
+      const q = cursor ? `?limit=200&cursor=${encodeURIComponent(cursor)}` : '?limit=200';
+      const p = await api.getJSON(`/v1/assets${q}`);
+      out.push(...p.assets);
+      cursor = p.next_cursor;
+      if (!cursor) break;
+    }
+    this.list = out;
+    this.emit(this.list);
+    return out;
+  }
+  add(a) {
+    this.list = [a, ...this.list.filter((x) => x.id !== a.id)];
+    this.emit(this.list);
+  }
+  get(id) {
+    return this.list.find((a) => a.id === id);
+  }
+})();
+
+/** Jobs seen in this session (listed, submitted), kept live over SSE. */
+export const jobs = new (class extends Emitter {
+  constructor() {
+    super();
+    this.map = new Map();
+    this.watching = new Map();
+  }
+  get list() {
+    return [...this.map.values()].sort((a, b) => (a.created_at < b.created_at ? 1 : -1));
+  }
+  update(job) {
+    this.map.set(job.id, job);
+    this.emit(job);
+  }
+  async refresh() {
+    const p = await api.getJSON('/v1/jobs?limit=50');
+    for (const j of p.jobs) {
+      this.update(j);
+      if (!api.isTerminal(j)) this.follow(j.id);
+    }
+  }
+  /** Follow a job over SSE; resolves to the final job (one watcher per job). */
+  follow(id) {
+    if (!this.watching.has(id)) {
+      const p = api.watchJob(id, (j) => this.update(j)).finally(() => this.watching.delete(id));
+      this.watching.set(id, p);
+    }
+    return this.watching.get(id);
+  }
+  /** Submit a job, follow it, resolve to the final job; onUpdate(job) on each change. */
+  async run(body, onUpdate) {
+    const job = await api.submitJob(body);
+    this.update(job);
+    const off = onUpdate ? this.on((j) => j.id === job.id && onUpdate(j)) : null;
+    if (onUpdate) onUpdate(job);
+    try {
+      const done = api.isTerminal(job) ? job : await this.follow(job.id);
+      return done;
+    } finally {
+      if (off) off();
+    }
+  }
+  clear() {
+    this.map.clear();
+    this.emit(null);
+  }
+})();
+
+/** Run a job with a progress line; throws the job's problem when it did not succeed. */
+export async function runJob(body, progress) {
+  const job = await jobs.run(body, (j) => progress && progress.show(j));
+  if (job.status !== 'succeeded') throw api.jobError(job);
+  return job;
+}
+
+/** A <progress> + text showing a job's stage. */
+export class JobProgress {
+  constructor() {
+    const id = nextId('p');
+    this.bar = el('progress', { max: 1, value: 0, id, 'aria-label': 'job progress' });
+    this.text = el('span', { class: 'progress-text', 'aria-live': 'polite' });
+    this.root = el('div', { class: 'job-progress', hidden: true }, this.bar, this.text);
+  }
+  show(job) {
+    this.root.hidden = false;
+    const p = job.progress || {};
+    this.bar.value = job.status === 'succeeded' ? 1 : p.fraction || 0;
+    const pct = Math.round((job.status === 'succeeded' ? 1 : p.fraction || 0) * 100);
+    this.text.textContent = `${job.kind}: ${job.status}${p.stage && p.stage !== job.status ? ` · ${p.stage}` : ''} ${pct}%${p.message ? ` · ${p.message}` : ''}`;
+    this.root.dataset.status = job.status;
+  }
+  hide() {
+    this.root.hidden = true;
+  }
+}
+
+// ---------------------------------------------------------------- asset picker
+
+const KIND_FILTER = {
+  video: (a) => a.kind === 'video' && a.video && a.video.frame_count > 1,
+  image: (a) => a.kind === 'video',
+  document: (a) => a.kind === 'document',
+  any: () => true,
+};
+
+export function assetLabel(a) {
+  const name = a.filename || a.id.slice(0, 13);
+  if (a.video) return `${name} (${a.video.width}×${a.video.height}, ${a.video.frame_count} fr)`;
+  return `${name} (${a.media_type})`;
+}
+
+/**
+ * A select of the tenant's assets of one kind plus a file input that uploads
+ * with progress. onChange(asset|null).
+ */
+export class AssetPicker {
+  constructor({ label, kind = 'video', accept = '', onChange, optional = false }) {
+    this.kind = kind;
+    this.optional = optional;
+    this.onChange = onChange;
+    this.select = el('select', { onchange: () => this.changed() });
+    this.file = el('input', { type: 'file', accept });
+    this.bar = el('progress', { max: 1, value: 0, hidden: true, 'aria-label': `${label} upload progress` });
+    this.error = errorSlot();
+    const s = field(label, this.select);
+    const f = field(`Upload ${label.toLowerCase()}`, this.file);
+    this.file.addEventListener('change', () => this.upload());
+    this.root = el('div', { class: 'picker' }, s.wrap, f.wrap, this.bar, this.error);
+    this.off = assets.on(() => this.fill());
+    this.fill();
+  }
+  fill() {
+    const cur = this.select.value;
+    const list = assets.list.filter(KIND_FILTER[this.kind] || KIND_FILTER.any);
+    this.select.replaceChildren(
+      el('option', { value: '' }, this.optional ? '— none —' : '— choose —'),
+      ...list.map((a) => el('option', { value: a.id }, assetLabel(a))),
+    );
+    if (list.some((a) => a.id === cur)) this.select.value = cur;
+  }
+  get asset() {
+    return this.select.value ? assets.get(this.select.value) : null;
+  }
+  set(id) {
+    this.fill();
+    this.select.value = id || '';
+    this.changed();
+  }
+  changed() {
+    if (this.onChange) this.onChange(this.asset);
+  }
+  async upload() {
+    const f = this.file.files && this.file.files[0];
+    if (!f) return;
+    showError(this.error, null);
+    this.bar.hidden = false;
+    this.bar.value = 0;
+    try {
+      const a = await api.uploadAsset(f, { onProgress: (x) => (this.bar.value = x) });
+      assets.add(a);
+      this.set(a.id);
+      status(`Uploaded ${a.filename || a.id}`);
+    } catch (e) {
+      showError(this.error, e);
+    } finally {
+      this.file.value = '';
+    }
+  }
+}
+
+// ---------------------------------------------------------------- frames
+
+/** A small LRU of decoded frames keyed by URL. */
+class FrameCache {
+  constructor(n = 48) {
+    this.n = n;
+    this.map = new Map();
+  }
+  async get(url) {
+    if (this.map.has(url)) {
+      const v = this.map.get(url);
+      this.map.delete(url);
+      this.map.set(url, v);
+      return v;
+    }
+    const p = api.fetchImage(url);
+    this.map.set(url, p);
+    p.catch(() => this.map.delete(url));
+    while (this.map.size > this.n) {
+      const [k, v] = this.map.entries().next().value;
+      this.map.delete(k);
+      v.then((b) => b.close && b.close()).catch(() => {});
+    }
+    return p;
+  }
+}
+
+/**
+ * A canvas showing frame n of a video (asset or output) with a scrubber.
+ * `overlay(ctx, n, view)` draws annotations in image coordinates;
+ * pointer handlers get image coordinates.
+ */
+export class FrameView {
+  constructor({ label = 'Frame', overlay, onFrame, pointer } = {}) {
+    this.overlay = overlay;
+    this.onFrame = onFrame;
+    this.pointer = pointer || {};
+    this.cache = new FrameCache();
+    this.n = 0;
+    this.count = 0;
+    this.canvas = el('canvas', { class: 'frame-canvas', width: 320, height: 240, tabindex: 0, role: 'img', 'aria-label': `${label}: no video` });
+    this.slider = el('input', { type: 'range', min: 0, max: 0, value: 0, step: 1, disabled: true });
+    this.num = el('input', { type: 'number', min: 0, value: 0, step: 1, class: 'frame-num', disabled: true });
+    this.prev = el('button', { type: 'button', title: 'Previous frame (←)', disabled: true, onclick: () => this.seek(this.n - 1) }, '◀');
+    this.next = el('button', { type: 'button', title: 'Next frame (→)', disabled: true, onclick: () => this.seek(this.n + 1) }, '▶');
+    this.prev.setAttribute('aria-label', 'previous frame');
+    this.next.setAttribute('aria-label', 'next frame');
+    this.error = errorSlot();
+    const sid = nextId('s');
+    this.slider.id = sid;
+    this.num.setAttribute('aria-label', `${label} number`);
+    this.slider.addEventListener('input', () => this.seek(+this.slider.value));
+    this.num.addEventListener('change', () => this.seek(+this.num.value));
+    this.canvas.addEventListener('keydown', (e) => {
+      if (e.key === 'ArrowLeft') {
+        this.seek(this.n - 1);
+        e.preventDefault();
+      } else if (e.key === 'ArrowRight') {
+        this.seek(this.n + 1);
+        e.preventDefault();
+      } else if (this.pointer.key) this.pointer.key(e);
+    });
+    for (const t of ['pointerdown', 'pointermove', 'pointerup', 'dblclick']) {
+      this.canvas.addEventListener(t, (e) => {
+        const h = this.pointer[t === 'pointerdown' ? 'down' : t === 'pointermove' ? 'move' : t === 'pointerup' ? 'up' : 'dbl'];
+        if (!h || !this.img) return;
+        if (t === 'pointerdown') this.canvas.setPointerCapture(e.pointerId);
+        const p = this.toImage(e);
+        if (h(p, e) !== false) this.draw();
+      });
+    }
+    this.controls = el('div', { class: 'scrub' }, this.prev,
+      el('label', { for: sid, class: 'sr-only' }, `${label} slider`), this.slider, this.next, this.num);
+    this.root = el('div', { class: 'frame-view' }, this.canvas, this.controls, this.error);
+    this.label = label;
+  }
+  /** source: {frameURL(n), count, width, height, fps} */
+  async setSource(src) {
+    this.src = src;
+    this.cache = new FrameCache();
+    this.count = src ? src.count : 0;
+    const on = !!src && this.count > 0;
+    for (const c of [this.slider, this.num, this.prev, this.next]) c.disabled = !on || this.count < 2;
+    this.slider.max = String(Math.max(0, this.count - 1));
+    this.num.max = String(Math.max(0, this.count - 1));
+    this.img = null;
+    if (src) {
+      this.canvas.width = src.width;
+      this.canvas.height = src.height;
+      await this.seek(0, true);
+    } else {
+      this.canvas.getContext('2d').clearRect(0, 0, this.canvas.width, this.canvas.height);
+    }
+  }
+  async seek(n, force = false) {
+    if (!this.src) return;
+    n = Math.max(0, Math.min(this.count - 1, Math.round(n)));
+    if (n === this.n && this.img && !force) return;
+    this.n = n;
+    this.slider.value = String(n);
+    this.num.value = String(n);
+    const want = n;
+    showError(this.error, null);
+    try {
+      const img = await this.cache.get(this.src.frameURL(n));
+      if (this.n !== want) return;
+      this.img = img;
+      this.canvas.setAttribute('aria-label', `${this.label} ${n} of ${this.count}`);
+      this.canvas.dataset.frame = String(n);
+      this.draw();
+      if (this.onFrame) this.onFrame(n);
+    } catch (e) {
+      showError(this.error, e);
+    }
+  }
+  draw() {
+    const ctx = this.canvas.getContext('2d');
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
+    if (this.img) ctx.drawImage(this.img, 0, 0, this.canvas.width, this.canvas.height);
+    if (this.overlay) this.overlay(ctx, this.n, this);
+  }
+  /** Pixels of the drawn canvas per CSS pixel (for line widths). */
+  get scale() {
+    const r = this.canvas.getBoundingClientRect();
+    return r.width ? this.canvas.width / r.width : 1;
+  }
+  toImage(e) {
+    const r = this.canvas.getBoundingClientRect();
+    return [((e.clientX - r.left) / r.width) * this.canvas.width - 0.5, ((e.clientY - r.top) / r.height) * this.canvas.height - 0.5];
+  }
+}
+
+/** FrameView source for a video asset. */
+export function assetSource(a) {
+  if (!a || !a.video) return null;
+  return { frameURL: (n) => `/v1/assets/${a.id}/frames/${n}`, count: a.video.frame_count, width: a.video.width, height: a.video.height, fps: a.video.fps };
+}
+
+/** FrameView source for a video output of a job. */
+export function outputSource(job, name) {
+  const o = api.outputOf(job, name);
+  if (!o || !o.video) return null;
+  return { frameURL: (n) => `${o.url}/frames/${n}`, count: o.video.frame_count, width: o.video.width, height: o.video.height, fps: o.video.fps };
+}
+
+/** Whether this browser can play the H.264 MP4s the API produces. */
+export function canPlayH264() {
+  const v = document.createElement('video');
+  return !!v.canPlayType && v.canPlayType('video/mp4; codecs="avc1.640028"') !== '';
+}
+
+/**
+ * A <video> of a job's video output (fetched as H.264 MP4 into a blob: URL)
+ * with an overlay canvas; overlay(ctx, frameIndex) draws on it. Falls back to
+ * frame-by-frame PNG playback when the browser cannot decode H.264.
+ */
+export class Player {
+  constructor({ label = 'Result video', overlay } = {}) {
+    this.overlay = overlay;
+    this.video = el('video', { controls: true, loop: true, muted: true, playsinline: true, preload: 'auto' });
+    this.video.muted = true;
+    this.video.setAttribute('aria-label', label);
+    this.canvas = el('canvas', { class: 'overlay', 'aria-hidden': 'true' });
+    this.stage = el('div', { class: 'player-stage' }, this.video, this.canvas);
+    this.frames = new FrameView({ label, overlay: (ctx, n) => this.overlay && this.overlay(ctx, n) });
+    this.frames.root.hidden = true;
+    this.error = errorSlot();
+    this.links = el('p', { class: 'links' });
+    this.root = el('div', { class: 'player' }, this.stage, this.frames.root, this.links, this.error);
+    this.root.hidden = true;
+    this.video.addEventListener('error', () => {
+      if (this.src) this.fallback(`the browser could not play the MP4 (${this.video.error && this.video.error.message}); showing frames`);
+    });
+    const tick = () => {
+      this.drawOverlay();
+      if (!this.video.paused && this.video.requestVideoFrameCallback) this.video.requestVideoFrameCallback(tick);
+    };
+    this.video.addEventListener('play', () => {
+      if (this.video.requestVideoFrameCallback) this.video.requestVideoFrameCallback(tick);
+      else this.raf();
+    });
+    for (const t of ['seeked', 'loadeddata', 'timeupdate', 'pause']) this.video.addEventListener(t, () => this.drawOverlay());
+  }
+  raf() {
+    this.drawOverlay();
+    if (!this.video.paused) requestAnimationFrame(() => this.raf());
+  }
+  get frameIndex() {
+    const fps = (this.src && this.src.fps) || 25;
+    return Math.min(Math.max(0, (this.src ? this.src.count : 1) - 1), Math.floor(this.video.currentTime * fps + 1e-3));
+  }
+  drawOverlay() {
+    if (!this.src) return;
+    const c = this.canvas;
+    if (c.width !== this.src.width) c.width = this.src.width;
+    if (c.height !== this.src.height) c.height = this.src.height;
+    const ctx = c.getContext('2d');
+    ctx.clearRect(0, 0, c.width, c.height);
+    const n = this.frameIndex;
+    c.dataset.frame = String(n);
+    if (this.overlay) this.overlay(ctx, n);
+  }
+  async load(job, name = 'video') {
+    showError(this.error, null);
+    this.root.hidden = false;
+    this.src = outputSource(job, name);
+    const o = api.outputOf(job, name);
+    this.links.replaceChildren();
+    if (!this.src || !o) {
+      showError(this.error, new Error(`the job has no video output ${name}`));
+      return;
+    }
+    this.links.append(downloadButton('Download MP4', `${o.url}?format=mp4`, `${name}.mp4`), ' ',
+      downloadButton('Download Y4M', o.url, `${name}.y4m`));
+    if (this.url) URL.revokeObjectURL(this.url);
+    this.url = null;
+    if (!canPlayH264()) {
+      this.fallback('this browser cannot play H.264; showing frames');
+      return;
+    }
+    this.stage.hidden = false;
+    this.frames.root.hidden = true;
+    try {
+      this.url = await api.blobURL(`${o.url}?format=mp4`);
+      this.video.src = this.url;
+      this.video.load();
+      await this.video.play().catch(() => {});
+    } catch (e) {
+      showError(this.error, e);
+      this.fallback('the MP4 could not be fetched; showing frames');
+    }
+  }
+  fallback(why) {
+    this.stage.hidden = true;
+    this.frames.root.hidden = false;
+    this.root.dataset.fallback = why;
+    this.frames.setSource(this.src);
+  }
+}
+
+/** A button that downloads an authenticated URL. */
+export function downloadButton(text, url, filename) {
+  const slot = errorSlot();
+  const b = el('button', { type: 'button', class: 'link' }, text);
+  b.addEventListener('click', () => action(b, slot, async () => {
+    const u = await api.blobURL(url);
+    const a = el('a', { href: u, download: filename });
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(u), 60000);
+  }));
+  return el('span', { class: 'dl' }, b, slot);
+}
+
+/** An <img> of an authenticated URL. */
+export async function authImage(url, alt) {
+  const img = el('img', { alt, class: 'result-img' });
+  img.src = await api.blobURL(url);
+  return img;
+}
+
+/** A titled figure of an authenticated image, filled asynchronously. */
+export function figure(title, url) {
+  const cap = el('figcaption', {}, title);
+  const slot = errorSlot();
+  const f = el('figure', { class: 'result' }, cap, slot);
+  authImage(url, title).then((img) => f.insertBefore(img, slot)).catch((e) => showError(slot, e));
+  return f;
+}
+
+export function section(title, ...children) {
+  const id = nextId('sec');
+  return el('section', { class: 'card', 'aria-labelledby': id }, el('h3', { id }, title), ...children);
+}
