@@ -64,13 +64,14 @@ async function route() {
     mod.mount(root);
   }
   for (const [n, p] of mounted) p.root.hidden = n !== page;
+  $('#page').scrollTop = 0;
   document.title = `vsynth studio · ${page}`;
 }
 
 function renderAssets(list) {
   const ul = $('#asset-list');
   ul.replaceChildren(...list.slice(0, 60).map((a) => el('li', { class: 'item', title: a.id },
-    el('span', { class: 'kind' }, a.kind === 'video' ? (a.video && a.video.frame_count > 1 ? '🎞' : '🖼') : '📄'), ' ', assetLabel(a))));
+    el('span', { class: 'kind' }, a.kind === 'video' ? (a.video && a.video.frame_count > 1 ? 'video' : 'image') : 'doc'), ' ', assetLabel(a))));
   if (!list.length) ul.append(el('li', { class: 'empty' }, 'No assets yet'));
 }
 

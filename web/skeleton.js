@@ -114,9 +114,12 @@ export class JointEditor {
       b.setAttribute('aria-pressed', j === this.selected ? 'true' : 'false');
     });
     const placed = js.filter(Boolean).length;
-    this.current.textContent = this.selected >= 0
-      ? `Click to place ${this.selected} ${NAMES[this.selected]} · ${placed}/21 placed · drag a joint to move it; Alt+arrows nudge`
-      : `${placed}/21 placed`;
+    const j = this.selected;
+    this.current.textContent = j < 0
+      ? `${placed}/21 placed · drag a joint to move it`
+      : js[j]
+        ? `Selected ${j} ${NAMES[j]} · ${placed}/21 placed · drag a joint to move it; Alt+arrows on the frame nudge the selected one`
+        : `Click to place ${j} ${NAMES[j]} · ${placed}/21 placed · drag a joint to move it`;
   }
   /** Pointer handlers for FrameView({pointer}). */
   pointer(view) {

@@ -87,6 +87,7 @@ export function mount(root) {
       syncCorrections();
       await view.setSource(assetSource(a));
       editor.refresh();
+      poseView.setSource(assetSource(a));
     },
   });
 
@@ -161,6 +162,7 @@ export function mount(root) {
   const asfSel = new AssetPicker({ label: 'ASF skeleton (for AMC)', kind: 'document', accept: '.asf,text/plain', optional: true });
   const format = el('select', {}, ...['bvh', 'amc', 'coco17', 'openpose25', 'json'].map((f) => el('option', { value: f }, f)));
   const yaw = numberInput(0, { step: 5 });
+  const pitch = numberInput(0, { step: 5 });
   const importFps = numberInput('', { min: 1, max: 240, step: 1 });
   importFps.placeholder = 'file';
   const importBtn = el('button', { type: 'button' }, 'Import (skeleton.import)');
@@ -170,7 +172,10 @@ export function mount(root) {
     if (!fileSel.asset) throw new Error('choose or upload a motion file');
     const inputs = { file: fileSel.asset.id };
     if (asfSel.asset) inputs.asf = asfSel.asset.id;
-    const options = { camera: { yaw_deg: +yaw.value || 0 } };
+    const camera = { yaw_deg: +yaw.value || 0, pitch_deg: +pitch.value || 0 };
+    // Project into the source video's frame so targets and source share a scale.
+    if (s.asset && s.asset.video) Object.assign(camera, { width: s.asset.video.width, height: s.asset.video.height });
+    const options = { camera };
     if (importFps.value) options.fps = +importFps.value;
     const job = await runJob({ kind: 'skeleton.import', inputs, params: { format: format.value, options } }, importProg);
     setTarget(await api.getJSON(api.outputOf(job, 'skeletons').url), 'imported');
@@ -297,10 +302,11 @@ export function mount(root) {
   const side = el('div', { class: 'side-by-side' }, player.root, el('div', {}, targetCanvas, field('Target frame', targetSlider).wrap, targetInfo));
   const targetTabs = el('div', { class: 'cols' },
     section('Import motion capture', fileSel.root, asfSel.root,
-      el('div', { class: 'row' }, field('Format', format).wrap, field('Camera yaw (°)', yaw).wrap, field('Frame rate', importFps).wrap),
+      el('div', { class: 'row' }, field('Format', format).wrap, field('Camera yaw (°)', yaw).wrap, field('Camera pitch (°)', pitch).wrap, field('Frame rate', importFps).wrap),
       el('div', { class: 'row' }, importBtn), importProg.root, importErr),
     section('Or draw target poses', poseView.root,
       el('div', { class: 'row' }, startPose, addPose, clearPoses), poseEditor.current, poseInfo,
+      el('details', {}, el('summary', {}, 'Target joint list'), poseEditor.list),
       el('div', { class: 'row' }, field('Frames', poseFrames).wrap, field('Frame rate', poseFps).wrap, usePoses), poseErr));
 
   root.append(
@@ -319,5 +325,4 @@ export function mount(root) {
   syncInitial();
   syncCorrections();
   poseView.setSource(null);
-  picker.select.addEventListener('change', () => poseView.setSource(assetSource(picker.asset)));
 }

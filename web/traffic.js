@@ -666,7 +666,7 @@ class InstanceRow {
     const u = p.until;
     kind.value = u === 'forever' ? 'forever' : 'fraction' in u ? 'fraction' : 'seconds';
     const amount = numberInput(u === 'forever' ? 0 : u.fraction ?? u.seconds, { step: 0.05 });
-    const li = el('li', { class: 'phase row' }, field('Speed ×', target, '0 = stop, < 0 = reverse').wrap, field('Ramp (s)', ramp).wrap, field('Ends', kind).wrap, field('At', amount).wrap,
+    const li = el('li', { class: 'phase row' }, field('Speed × (0 stop, < 0 back)', target).wrap, field('Ramp (s)', ramp).wrap, field('Ends', kind).wrap, field('At', amount).wrap,
       el('button', { type: 'button', class: 'small', onclick: () => {
         li.remove();
         this.changed();

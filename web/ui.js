@@ -266,6 +266,7 @@ export class AssetPicker {
     try {
       const a = await api.uploadAsset(f, { onProgress: (x) => (this.bar.value = x) });
       assets.add(a);
+      this.bar.hidden = true;
       this.set(a.id);
       status(`Uploaded ${a.filename || a.id}`);
     } catch (e) {
@@ -359,12 +360,14 @@ export class FrameView {
     this.count = src ? src.count : 0;
     const on = !!src && this.count > 0;
     for (const c of [this.slider, this.num, this.prev, this.next]) c.disabled = !on || this.count < 2;
+    this.controls.hidden = on && this.count < 2;
     this.slider.max = String(Math.max(0, this.count - 1));
     this.num.max = String(Math.max(0, this.count - 1));
     this.img = null;
     if (src) {
       this.canvas.width = src.width;
       this.canvas.height = src.height;
+      fitWidth(this.canvas, src.width, src.height);
       await this.seek(0, true);
     } else {
       this.canvas.getContext('2d').clearRect(0, 0, this.canvas.width, this.canvas.height);
@@ -407,6 +410,12 @@ export class FrameView {
     const r = this.canvas.getBoundingClientRect();
     return [((e.clientX - r.left) / r.width) * this.canvas.width - 0.5, ((e.clientY - r.top) / r.height) * this.canvas.height - 0.5];
   }
+}
+
+/** Display an element of intrinsic size w×h as wide as its column allows, at most MAX_H tall. */
+const MAX_H = 380;
+export function fitWidth(elem, w, h) {
+  elem.style.width = `min(100%, ${Math.round((MAX_H * w) / Math.max(1, h))}px)`;
 }
 
 /** FrameView source for a video asset. */
@@ -499,6 +508,7 @@ export class Player {
     }
     this.stage.hidden = false;
     this.frames.root.hidden = true;
+    fitWidth(this.stage, this.src.width, this.src.height);
     try {
       this.url = await api.blobURL(`${o.url}?format=mp4`);
       this.video.src = this.url;

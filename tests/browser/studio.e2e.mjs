@@ -46,6 +46,9 @@ async function shot(name, opts = {}) {
   log('screenshot', file);
 }
 
+/** Scroll a canvas to the middle of the viewport (mouse events need it on screen). */
+const centre = (canvas) => canvas.evaluate((c) => c.scrollIntoView({ block: 'center', inline: 'nearest' }));
+
 /** Page coordinates of image point p on a canvas. */
 async function toPage(canvas, p) {
   const box = await canvas.boundingBox();
@@ -95,6 +98,7 @@ try {
     await traffic.getByRole('button', { name: 'Add vehicle', exact: true }).click();
     for (const k of v.keyframes) {
       await seek(traffic, k.frame);
+      await centre(canvas);
       const a = await toPage(canvas, [k.window.x0, k.window.y0]);
       const b = await toPage(canvas, [k.window.x1, k.window.y1]);
       await page.mouse.move(a[0], a[1]);
@@ -166,7 +170,7 @@ try {
   await sprites.getByLabel('Upload sprite video').setInputFiles(env('PUPPET_CLIP'));
   const sc = sprites.locator('.frame-canvas').first();
   await sprites.locator('.frame-canvas[data-frame="0"]').first().waitFor({ timeout: 30000 });
-  await sc.scrollIntoViewIfNeeded();
+  await centre(sc);
   for (const p of joints) {
     const q = await toPage(sc, p);
     await page.mouse.click(q[0], q[1]);
@@ -201,6 +205,7 @@ try {
     const doc = await (await fetch(out.url, { headers: { Authorization: `Bearer ${key}` } })).json();
     return doc.frames[12].joints;
   }, KEY);
+  await centre(sc);
   const from = await toPage(sc, tracked12[11]);
   const to = await toPage(sc, [tracked12[11][0] + 4, tracked12[11][1] + 3]);
   await page.mouse.move(from[0], from[1]);
