@@ -98,9 +98,13 @@ fn browser_tests_dir() -> PathBuf {
 
 /// Chromium, node and playwright-core, or why they are missing.
 fn browser_setup() -> Result<PathBuf, String> {
-    let chromium = PathBuf::from(std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into()));
+    let chromium =
+        PathBuf::from(std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into()));
     if !chromium.is_file() {
-        return Err(format!("{} is missing (apt-get install chromium)", chromium.display()));
+        return Err(format!(
+            "{} is missing (apt-get install chromium)",
+            chromium.display()
+        ));
     }
     if !browser_tests_dir()
         .join("node_modules/playwright-core/package.json")
@@ -146,8 +150,13 @@ async fn studio_runs_the_traffic_and_sprites_flows_in_headless_chromium() {
     );
 
     // A puppet doing jumping jacks, with its exact first-frame joints.
-    let (frames, poses) =
-        vsynth_scenes::puppet::clip(vsynth_scenes::puppet::Motion::JumpingJacks, 24, 320, 240, 24.0);
+    let (frames, poses) = vsynth_scenes::puppet::clip(
+        vsynth_scenes::puppet::Motion::JumpingJacks,
+        24,
+        320,
+        240,
+        24.0,
+    );
     let mut src = MemorySource::new(frames, 24.0).unwrap();
     let puppet = dir.join("puppet.zip");
     write_video(&mut src, &puppet, OutputFormat::Zip);

@@ -113,7 +113,10 @@ fn redirect_to_root() -> Response {
 }
 
 fn etag(body: &str) -> String {
-    format!("\"{}\"", hex::encode(&Sha256::digest(body.as_bytes())[..12]))
+    format!(
+        "\"{}\"",
+        hex::encode(&Sha256::digest(body.as_bytes())[..12])
+    )
 }
 
 fn serve(name: &str, headers: &HeaderMap) -> Response {
@@ -128,11 +131,7 @@ fn serve(name: &str, headers: &HeaderMap) -> Response {
     let mut resp = if fresh {
         StatusCode::NOT_MODIFIED.into_response()
     } else {
-        (
-            [(header::CONTENT_TYPE, asset.content_type)],
-            asset.body,
-        )
-            .into_response()
+        ([(header::CONTENT_TYPE, asset.content_type)], asset.body).into_response()
     };
     let h = resp.headers_mut();
     if let Ok(v) = HeaderValue::from_str(&tag) {
