@@ -195,6 +195,7 @@ try {
     return n;
   });
   assert.ok(coloured > 100, `skeleton pixels on the tracked frame: ${coloured}`);
+  await centre(sc);
   await shot('sprites-tracked');
   log(`tracked; skeleton pixels ${coloured}`);
 
@@ -216,6 +217,7 @@ try {
   await sprites.getByRole('button', { name: /Re-run tracking with 1 correction/ }).click();
   await page.waitForFunction(() => document.querySelector('#page-sprites').dataset.trackRuns === '2', null, { timeout: 120000 });
   assert.equal(await sc.getAttribute('data-joints'), '21');
+  await centre(sc);
   await shot('sprites-corrected');
   log('re-tracked with a correction');
 
