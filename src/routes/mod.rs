@@ -5,6 +5,7 @@ pub mod guard;
 pub mod health;
 pub mod jobs;
 pub mod outputs;
+pub mod studio;
 pub mod traffic;
 pub mod uploads;
 
@@ -175,6 +176,8 @@ pub fn app(state: AppState) -> Router {
                 )
             }),
         )
+        // The web studio (embedded browser client; not in the OpenAPI document).
+        .merge(studio::router())
         .fallback(|| async { ApiError::RouteNotFound })
         .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
         .layer(axum::extract::DefaultBodyLimit::max(
