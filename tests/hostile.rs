@@ -154,7 +154,10 @@ fn small_png() -> Vec<u8> {
     out
 }
 
-fn zip_of(path: &Path, entries: &[(&str, &dyn Fn(&mut dyn Write))]) {
+/// A ZIP entry: its name and a writer of its content.
+type ZipEntry<'a> = (&'a str, &'a dyn Fn(&mut dyn Write));
+
+fn zip_of(path: &Path, entries: &[ZipEntry]) {
     let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
     let opts = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated)
