@@ -28,9 +28,9 @@ fn a_bvh_declaring_a_quintillion_frames_of_no_channels_is_a_limit_error_without_
 
 #[test]
 fn a_bvh_declaring_more_frames_than_it_holds_fails_fast_without_reserving_them() {
-    // 10^8 declared frames × 1 channel passes the value limit; only two are
-    // present. Before: 2.4 GB reserved up front.
-    let text = "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\nFrames: 100000000\nFrame Time: 0.1\n1\n2\n";
+    // 900 000 declared frames × 1 channel pass the frame and value limits;
+    // only two are present. Before: the whole declared size reserved up front.
+    let text = "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\nFrames: 900000\nFrame Time: 0.1\n1\n2\n";
     let e = bvh::parse(text).unwrap_err();
     assert!(matches!(e, SpritesError::Parse { .. }), "{e}");
 }
