@@ -124,10 +124,7 @@ async fn upload_round(
         assert_eq!(created.status(), 201);
         let loc = created.headers()["location"].to_str().unwrap().to_string();
         let req = t
-            .client
-            .patch(t.url(&loc))
-            .header("authorization", t.auth())
-            .header("tus-resumable", "1.0.0")
+            .tus(reqwest::Method::PATCH, &loc)
             .header("upload-offset", "0")
             .header("content-type", "application/offset+octet-stream")
             .body(trickle(bytes.clone()))
@@ -137,14 +134,7 @@ async fn upload_round(
         t.restart(&["--workers", "1"]);
         let _ = task.await.unwrap();
         // Resume from whatever offset survived; the result must be the exact file.
-        let head = t
-            .client
-            .head(t.url(&loc))
-            .header("authorization", t.auth())
-            .header("tus-resumable", "1.0.0")
-            .send()
-            .await
-            .unwrap();
+        let head = t.tus(reqwest::Method::HEAD, &loc).send().await.unwrap();
         let offset: usize = head.headers()["upload-offset"]
             .to_str()
             .unwrap()
@@ -153,10 +143,7 @@ async fn upload_round(
         assert!(offset <= bytes.len());
         if offset < bytes.len() {
             let r = t
-                .client
-                .patch(t.url(&loc))
-                .header("authorization", t.auth())
-                .header("tus-resumable", "1.0.0")
+                .tus(reqwest::Method::PATCH, &loc)
                 .header("upload-offset", offset.to_string())
                 .header("content-type", "application/offset+octet-stream")
                 .body(bytes[offset..].to_vec())
@@ -165,14 +152,7 @@ async fn upload_round(
                 .unwrap();
             assert_eq!(r.status(), 204, "resume from {offset}");
         }
-        let info = t
-            .client
-            .get(t.url(&loc))
-            .header("authorization", t.auth())
-            .header("tus-resumable", "1.0.0")
-            .send()
-            .await
-            .unwrap();
+        let info = t.tus(reqwest::Method::GET, &loc).send().await.unwrap();
         let info: Value = info.json().await.unwrap();
         let asset_id = info["asset_id"]
             .as_str()

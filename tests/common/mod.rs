@@ -57,6 +57,14 @@ impl TestServer {
             .header("authorization", self.auth())
     }
 
+    /// A tus request (`Tus-Resumable: 1.0.0`, authorised) to `path`.
+    pub fn tus(&self, method: reqwest::Method, path: &str) -> reqwest::RequestBuilder {
+        self.client
+            .request(method, self.url(path))
+            .header("authorization", self.auth())
+            .header("tus-resumable", "1.0.0")
+    }
+
     pub fn post(&self, path: &str) -> reqwest::RequestBuilder {
         self.client
             .post(self.url(path))
