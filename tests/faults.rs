@@ -45,7 +45,30 @@ fn trickle(bytes: Vec<u8>) -> reqwest::Body {
 
 use futures_util::StreamExt;
 
-/// Every listed asset's blob on disk hashes to its recorded sha256.
+/// The sha256 of blob `sha` as stored: the local file with embedded storage,
+/// else the object in the shared store (`VSYNTH_TEST_STORAGE`), downloaded
+/// into a scratch cache so a stale local copy cannot hide a corrupt object.
+async fn stored_sha(t: &TestServer, sha: &str) -> String {
+    let args = vsynth::spawn::backend_args(&t.server.data_dir, &[]);
+    let storage = args
+        .iter()
+        .position(|a| a == "--storage")
+        .and_then(|i| args.get(i + 1));
+    match storage {
+        None => sha_file(&t.server.data_dir.join("blobs").join(&sha[..2]).join(sha)),
+        Some(url) => {
+            let scratch = tempfile::tempdir().unwrap();
+            let store = vsynth::storage::BlobStore::open_with(scratch.path(), Some(url)).unwrap();
+            let path = store
+                .fetch(sha)
+                .await
+                .unwrap_or_else(|e| panic!("blob {sha} missing from {url}: {e}"));
+            sha_file(&path)
+        }
+    }
+}
+
+/// Every listed asset's stored blob hashes to its recorded sha256.
 async fn assert_assets_intact(t: &TestServer) -> Vec<Value> {
     let page: Value = t
         .get("/v1/assets?limit=200")
@@ -58,8 +81,12 @@ async fn assert_assets_intact(t: &TestServer) -> Vec<Value> {
     let assets = page["assets"].as_array().unwrap().clone();
     for a in &assets {
         let sha = a["sha256"].as_str().unwrap();
-        let blob = t.server.data_dir.join("blobs").join(&sha[..2]).join(sha);
-        assert_eq!(sha_file(&blob), sha, "asset {} is corrupt on disk", a["id"]);
+        assert_eq!(
+            stored_sha(t, sha).await,
+            sha,
+            "asset {} is corrupt",
+            a["id"]
+        );
     }
     assets
 }
@@ -264,8 +291,12 @@ async fn killing_the_server_at_random_points_loses_and_duplicates_nothing() {
         assert_eq!(names.len(), outs.len(), "duplicated outputs: {j}");
         for o in outs {
             let sha = o["sha256"].as_str().unwrap();
-            let blob = t.server.data_dir.join("blobs").join(&sha[..2]).join(sha);
-            assert_eq!(sha_file(&blob), sha, "output {} of {id} corrupt", o["name"]);
+            assert_eq!(
+                stored_sha(&t, sha).await,
+                sha,
+                "output {} of {id} corrupt",
+                o["name"]
+            );
             if o["name"] == "background" {
                 shas.insert(sha.to_string());
             }
@@ -280,6 +311,7 @@ async fn killing_the_server_at_random_points_loses_and_duplicates_nothing() {
     let out = std::process::Command::new(common::exe())
         .args(["gc", "--grace-secs", "0", "--data-dir"])
         .arg(&t.server.data_dir)
+        .args(vsynth::spawn::backend_args(&t.server.data_dir, &[]))
         .output()
         .unwrap();
     assert!(
