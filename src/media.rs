@@ -77,9 +77,12 @@ fn probe_blocking(
         UploadClass::Media => video::probe(path, limits).map(Some).map_err(media_problem),
         UploadClass::Json => {
             let f = std::fs::File::open(path)?;
-            // Parse without building a value, with serde_json's recursion limit guarding depth.
+            // Parse without building a value. `Shallow` recurses through
+            // `deserialize_any`, so serde_json's recursion limit (128) refuses
+            // documents nested deeper than any job could read (`IgnoredAny`
+            // would skip them iteratively and store them).
             let mut de = serde_json::Deserializer::from_reader(std::io::BufReader::new(f));
-            <serde::de::IgnoredAny as serde::Deserialize>::deserialize(&mut de)
+            <Shallow as serde::Deserialize>::deserialize(&mut de)
                 .and_then(|_| de.end())
                 .map_err(|e| {
                     ApiError::validation("body", format!("the body is not valid JSON: {e}"))
@@ -92,6 +95,54 @@ fn probe_blocking(
                 .map_err(|_| ApiError::validation("body", "a text/plain upload must be UTF-8"))?;
             Ok(None)
         }
+    }
+}
+
+/// A JSON value checked for well-formedness and depth, and then dropped.
+struct Shallow;
+
+impl<'de> serde::Deserialize<'de> for Shallow {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Shallow;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("any JSON value")
+            }
+            fn visit_bool<E>(self, _: bool) -> Result<Shallow, E> {
+                Ok(Shallow)
+            }
+            fn visit_i64<E>(self, _: i64) -> Result<Shallow, E> {
+                Ok(Shallow)
+            }
+            fn visit_u64<E>(self, _: u64) -> Result<Shallow, E> {
+                Ok(Shallow)
+            }
+            fn visit_f64<E>(self, _: f64) -> Result<Shallow, E> {
+                Ok(Shallow)
+            }
+            fn visit_str<E>(self, _: &str) -> Result<Shallow, E> {
+                Ok(Shallow)
+            }
+            fn visit_unit<E>(self) -> Result<Shallow, E> {
+                Ok(Shallow)
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<Shallow, A::Error> {
+                while a.next_element::<Shallow>()?.is_some() {}
+                Ok(Shallow)
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<Shallow, A::Error> {
+                while a.next_entry::<serde::de::IgnoredAny, Shallow>()?.is_some() {}
+                Ok(Shallow)
+            }
+        }
+        d.deserialize_any(V)
     }
 }
 

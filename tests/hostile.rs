@@ -491,7 +491,6 @@ fn file_cases(dir: &Path, secret: &Path, trap_port: u16, ffmpeg: bool) -> Vec<Fi
 }
 
 #[tokio::test]
-#[ignore = "open finding (RELIABILITY.md): a skeleton JSON document nested 10^5 deep is stored as a document (201), parsed only by the job that uses it"]
 async fn hostile_files_are_refused_in_bounded_time_and_memory() {
     let t = TestServer::start();
     let pid = t.server.child.id();
@@ -969,7 +968,6 @@ async fn submit_raw(t: &TestServer, body: String) -> (u16, String, Value) {
 }
 
 #[tokio::test]
-#[ignore = "open findings (RELIABILITY.md): overflow panics in sprites.track, sprites.animate refinement and pose.synthesize fusion on extreme params, and pose.synthesize runs past its limit"]
 async fn nan_infinity_and_huge_numbers_in_every_numeric_param_are_refused_or_bounded() {
     // A job that slips through validation must still end: give every kind a
     // short runtime limit so a hang shows up as a timed-out job.

@@ -138,11 +138,14 @@ fn check_skeleton(field: &str, sk: &SkeletonFrame, n: usize) -> Result<(), PoseE
     }
     for (j, p) in sk.joints.iter().enumerate() {
         match p {
-            Some(p) if p[0].is_finite() && p[1].is_finite() => {}
+            Some(p) if vsynth_sprites::skeleton::coordinate_ok(*p) => {}
             Some(p) => {
                 return Err(PoseError::invalid(
                     format!("{field}.joints[{j}]"),
-                    "finite coordinates",
+                    format!(
+                        "finite coordinates within ±{}",
+                        vsynth_sprites::skeleton::MAX_COORDINATE
+                    ),
                     format!("{p:?}"),
                 ))
             }
@@ -202,34 +205,49 @@ fn validate(
             ));
         }
     }
-    for (name, v) in [
-        ("alpha", params.alpha),
-        ("beta", params.beta),
-        ("ambiguity", params.ambiguity),
-        ("miss_cost", params.miss_cost),
-    ] {
-        if !(v.is_finite() && v >= 0.0) {
-            return Err(PoseError::invalid(name, "a finite number >= 0", v));
+    params.validate()
+}
+
+/// Largest fusion patch side (pixels).
+pub const MAX_PATCH_SIZE: usize = 128;
+
+impl PoseParams {
+    /// Check the ranges of every field (done by [`synthesize_pose`] first;
+    /// job adapters call it at submission).
+    pub fn validate(&self) -> Result<(), PoseError> {
+        for (name, v) in [
+            ("alpha", self.alpha),
+            ("beta", self.beta),
+            ("ambiguity", self.ambiguity),
+            ("miss_cost", self.miss_cost),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PoseError::invalid(name, "a finite number >= 0", v));
+            }
         }
+        if !(self.max_stretch.is_finite() && self.max_stretch >= 1.0) {
+            return Err(PoseError::invalid(
+                "max_stretch",
+                "a finite number >= 1",
+                self.max_stretch,
+            ));
+        }
+        if !(2..=MAX_PATCH_SIZE).contains(&self.patch_size) {
+            return Err(PoseError::invalid(
+                "patch_size",
+                format!("2..={MAX_PATCH_SIZE}"),
+                self.patch_size,
+            ));
+        }
+        if self.overlap >= self.patch_size {
+            return Err(PoseError::invalid(
+                "overlap",
+                format!("less than patch_size ({})", self.patch_size),
+                self.overlap,
+            ));
+        }
+        self.mesh.validate()
     }
-    if params.max_stretch.is_nan() || params.max_stretch < 1.0 {
-        return Err(PoseError::invalid(
-            "max_stretch",
-            ">= 1",
-            params.max_stretch,
-        ));
-    }
-    if params.patch_size < 2 || params.overlap >= params.patch_size {
-        return Err(PoseError::invalid(
-            "overlap",
-            format!(
-                "less than patch_size ({}) with patch_size >= 2",
-                params.patch_size
-            ),
-            params.overlap,
-        ));
-    }
-    params.mesh.validate()
 }
 
 /// Per-input work products.

@@ -95,6 +95,66 @@ impl Default for TrackParams {
     }
 }
 
+impl TrackParams {
+    /// Check the ranges of every field (the tracker does this first; job
+    /// adapters call it at submission so a bad request is refused up front).
+    pub fn validate(&self) -> Result<(), SpritesError> {
+        self.lk.validate().map_err(|e| match e {
+            vsynth_core::CoreError::InvalidInput {
+                field,
+                expected,
+                got,
+            } => SpritesError::InvalidInput {
+                field: format!("lk.{field}"),
+                expected,
+                got,
+            },
+            other => other.into(),
+        })?;
+        for (name, v, lo) in [
+            ("max_limb_stretch", self.max_limb_stretch, 1.0),
+            ("max_drift_correction", self.max_drift_correction, 0.0),
+        ] {
+            if !(v.is_finite() && v >= lo) {
+                return Err(SpritesError::invalid(
+                    name,
+                    format!("a finite number >= {lo}"),
+                    v,
+                ));
+            }
+        }
+        if !(0.0..=1.0).contains(&self.min_key_support) {
+            return Err(SpritesError::invalid(
+                "min_key_support",
+                "a fraction in 0..=1",
+                self.min_key_support,
+            ));
+        }
+        for (i, c) in self.corrections.iter().enumerate() {
+            if !crate::skeleton::coordinate_ok(c.position) {
+                return Err(SpritesError::invalid(
+                    format!("corrections[{i}].position"),
+                    format!(
+                        "finite coordinates within ±{}",
+                        crate::skeleton::MAX_COORDINATE
+                    ),
+                    format!("{:?}", c.position),
+                ));
+            }
+        }
+        for (i, o) in self.occlusions.iter().enumerate() {
+            if o.start > o.end {
+                return Err(SpritesError::invalid(
+                    format!("occlusions[{i}]"),
+                    "start <= end",
+                    format!("{}..={}", o.start, o.end),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// How a joint position of one frame was obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -128,6 +188,7 @@ pub fn track(
     progress: &dyn Progress,
 ) -> Result<TrackResult, SpritesError> {
     topology.validate()?;
+    params.validate()?;
     let info = source.info().clone();
     let n_frames = params.max_frames.map_or(info.frame_count as usize, |m| {
         m.min(info.frame_count as usize)
@@ -254,7 +315,7 @@ pub fn track(
     let mut velocity = vec![[0.0f32; 2]; nj];
     let order = parent_first_order(topology);
     let lk_wide = LkParams {
-        search_radius: (params.lk.search_radius * 2).min(64),
+        search_radius: params.lk.search_radius.saturating_mul(2).min(64),
         ..params.lk.clone()
     };
     let rest_len: Vec<f32> = (0..nj)

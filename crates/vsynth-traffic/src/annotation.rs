@@ -81,6 +81,9 @@ impl VehicleAnnotation {
     }
 }
 
+/// Lanes a road may have (lane indices are `0..MAX_LANES`).
+pub const MAX_LANES: usize = 64;
+
 /// Check annotations against a `width`×`height` video of `frame_count` frames.
 pub fn validate_annotations(
     vehicles: &[VehicleAnnotation],
@@ -97,6 +100,14 @@ pub fn validate_annotations(
     }
     for (vi, v) in vehicles.iter().enumerate() {
         let name = v.name(vi);
+        if let Some(lane) = v.lane.filter(|&l| l >= MAX_LANES) {
+            return Err(TrafficError::invalid_vehicle(
+                &name,
+                "lane",
+                format!("a lane index below {MAX_LANES}"),
+                lane,
+            ));
+        }
         if v.keyframes.len() < 3 {
             return Err(TrafficError::invalid_vehicle(
                 &name,

@@ -113,7 +113,7 @@ pub fn propose(
     params: &ProposeParams,
     progress: &dyn Progress,
 ) -> Result<Vec<Proposal>, TrafficError> {
-    validate(params)?;
+    params.validate()?;
     let bg = temporal_median(
         source,
         &params.background,
@@ -122,7 +122,43 @@ pub fn propose(
     propose_with_background(source, &bg, params, &SubProgress::new(progress, 0.3, 1.0))
 }
 
-fn validate(p: &ProposeParams) -> Result<(), TrafficError> {
+/// Largest morphology radius (pixels): a vehicle mask is cleaned, not erased.
+const MAX_MORPHOLOGY_RADIUS: usize = 64;
+
+impl ProposeParams {
+    /// Check every field's range (done by [`propose`] first; job adapters
+    /// call it at submission).
+    pub fn validate(&self) -> Result<(), TrafficError> {
+        check(self)
+    }
+}
+
+fn check(p: &ProposeParams) -> Result<(), TrafficError> {
+    for (name, v) in [
+        ("open_radius", p.open_radius),
+        ("close_radius", p.close_radius),
+    ] {
+        if v > MAX_MORPHOLOGY_RADIUS {
+            return Err(TrafficError::invalid(
+                name,
+                format!("0..={MAX_MORPHOLOGY_RADIUS}"),
+                v,
+            ));
+        }
+    }
+    for (name, v) in [
+        ("shadow_chroma_tol", p.shadow_chroma_tol),
+        ("simplify_eps", p.simplify_eps),
+        ("shadow_ratio[0]", p.shadow_ratio[0]),
+        ("shadow_ratio[1]", p.shadow_ratio[1]),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(TrafficError::invalid(name, "a finite number >= 0", v));
+        }
+    }
+    if p.background.step == 0 {
+        return Err(TrafficError::invalid("background.step", "at least 1", 0));
+    }
     if !(p.threshold.is_finite() && p.threshold > 0.0) {
         return Err(TrafficError::invalid(
             "threshold",
@@ -178,7 +214,7 @@ pub fn propose_with_background(
     params: &ProposeParams,
     progress: &dyn Progress,
 ) -> Result<Vec<Proposal>, TrafficError> {
-    validate(params)?;
+    params.validate()?;
     let info = source.info().clone();
     if bg.dimensions() != (info.width, info.height) {
         return Err(TrafficError::invalid(

@@ -48,6 +48,16 @@ pub(crate) fn failure(e: PanoramaError) -> JobFailure {
     }
 }
 
+/// A params error found at submission, as a 422 naming the field.
+fn problem(e: PanoramaError, prefix: &str) -> ApiError {
+    match &e {
+        PanoramaError::InvalidInput { field, .. } => {
+            ApiError::validation(format!("{prefix}.{field}"), e.to_string())
+        }
+        _ => ApiError::validation(prefix, e.to_string()),
+    }
+}
+
 /// The registration document: per-frame homographies (row-major, frame pixel
 /// → reference pixel; `null` for unlinked frames), the lens and the
 /// topology graph.
@@ -168,6 +178,22 @@ impl Default for RegisterJobParams {
     }
 }
 
+impl RegisterJobParams {
+    /// The algorithm parameters, defaults filled in.
+    fn register_params(&self) -> RegisterParams {
+        let d = RegisterParams::default();
+        RegisterParams {
+            reference: self.reference,
+            relink: self.relink,
+            bundle_adjust: self.bundle_adjust,
+            max_corners: self.max_corners.unwrap_or(d.max_corners),
+            window: self.window.unwrap_or(d.window),
+            radial_distortion: self.radial_distortion,
+            ..d
+        }
+    }
+}
+
 pub struct Register;
 
 impl JobKind for Register {
@@ -227,20 +253,18 @@ impl JobKind for Register {
                 format!("must be in 64..=8192, got {}", p.preview_width),
             ));
         }
+        let frames = inputs
+            .get("video")
+            .and_then(|i| i.video.as_ref())
+            .map_or(usize::MAX, |v| v.frame_count as usize);
+        p.register_params()
+            .validate(frames)
+            .map_err(|e| problem(e, "params"))?;
         Ok(serde_json::to_value(p).unwrap_or_default())
     }
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let p: RegisterJobParams = ctx.params()?;
-        let d = RegisterParams::default();
-        let params = RegisterParams {
-            reference: p.reference,
-            relink: p.relink,
-            bundle_adjust: p.bundle_adjust,
-            max_corners: p.max_corners.unwrap_or(d.max_corners),
-            window: p.window.unwrap_or(d.window),
-            radial_distortion: p.radial_distortion,
-            ..d
-        };
+        let params = p.register_params();
         let mut src = ctx.open_video("video")?;
         let reg = register(src.as_mut(), &params, ctx.progress).map_err(failure)?;
         let preview = render_mosaic_preview(src.as_mut(), &reg, p.preview_width, ctx.progress)

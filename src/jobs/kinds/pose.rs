@@ -186,15 +186,16 @@ fn skeleton(
         ));
     }
     if let Some((j, p)) = joints.iter().enumerate().find_map(|(j, p)| {
-        p.filter(|p| !(p[0].is_finite() && p[1].is_finite()))
+        p.filter(|p| !vsynth_sprites::skeleton::coordinate_ok(*p))
             .map(|p| (j, p))
     }) {
         return Err(ApiError::validation(
             format!("{field}[{j}]"),
             format!(
-                "joint {} ({}) must be finite, got [{}, {}]",
+                "joint {} ({}) must be finite and within ±{}, got [{}, {}]",
                 j,
                 topology.name(j),
+                vsynth_sprites::skeleton::MAX_COORDINATE,
                 p[0],
                 p[1]
             ),
@@ -289,15 +290,8 @@ impl JobKind for Synthesize {
             }
         }
         let pp = p.pose_params();
-        if pp.patch_size < 2 || pp.overlap >= pp.patch_size {
-            return Err(ApiError::validation(
-                "params.patch_size",
-                format!(
-                    "patch_size must be at least 2 and larger than overlap, got {} and {}",
-                    pp.patch_size, pp.overlap
-                ),
-            ));
-        }
+        pp.validate()
+            .map_err(|e| ApiError::validation(error_field(&e), e.to_string()))?;
         Ok(serde_json::to_value(p).unwrap_or_default())
     }
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {

@@ -188,6 +188,9 @@ impl JobKind for Track {
         inputs: &BTreeMap<String, InputFile>,
     ) -> Result<Value, ApiError> {
         let p: TrackJobParams = parse_params(params)?;
+        p.options
+            .validate()
+            .map_err(|e| problem(e, "params.options"))?;
         let topology = p.topology.clone().unwrap_or_else(human21);
         topology
             .validate()
@@ -352,6 +355,9 @@ impl JobKind for Animate {
         inputs: &BTreeMap<String, InputFile>,
     ) -> Result<Value, ApiError> {
         let p: AnimateJobParams = parse_params(params)?;
+        p.options
+            .validate()
+            .map_err(|e| problem(e, "params.options"))?;
         let source = check_sequence_at_submission(&p.source_skeletons, inputs, "source_skeletons")?;
         let target = check_sequence_at_submission(&p.target_skeletons, inputs, "target_skeletons")?;
         if let (Some(s), Some(t)) = (&source, &target) {

@@ -69,6 +69,7 @@ impl JobKind for Propose {
     }
     fn validate(&self, params: &Value, _: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
         let p: ProposeParams = parse_params(params)?;
+        p.validate().map_err(|e| problem(e, "params"))?;
         Ok(serde_json::to_value(p).unwrap_or_default())
     }
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {

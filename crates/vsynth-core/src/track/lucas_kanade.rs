@@ -57,7 +57,8 @@ impl Default for LkParams {
 }
 
 impl LkParams {
-    fn validate(&self) -> Result<(), CoreError> {
+    /// Check every field's range (also done by the tracker itself).
+    pub fn validate(&self) -> Result<(), CoreError> {
         if self.window_radius == 0 || self.window_radius > 64 {
             return Err(CoreError::invalid(
                 "window_radius",

@@ -132,8 +132,43 @@ impl Default for RegisterParams {
     }
 }
 
+/// Upper bounds of the registration's size parameters: far above any useful
+/// setting, low enough that no request can make the work unbounded.
+const MAX_WORKING_WIDTH: usize = 8192;
+const MAX_CORNERS: usize = 20_000;
+const MAX_WINDOW: usize = 1000;
+const MAX_CANDIDATES: usize = 1000;
+const MAX_BA_ITERATIONS: usize = 1000;
+
 impl RegisterParams {
-    fn validate(&self, frames: usize) -> Result<(), PanoramaError> {
+    /// Check every field's range for a video of `frames` frames (the
+    /// registration does this first; job adapters call it at submission,
+    /// with `usize::MAX` when the frame count is not known yet).
+    pub fn validate(&self, frames: usize) -> Result<(), PanoramaError> {
+        for (name, v, max) in [
+            (
+                "max_working_width",
+                self.max_working_width,
+                MAX_WORKING_WIDTH,
+            ),
+            ("max_corners", self.max_corners, MAX_CORNERS),
+            ("window", self.window, MAX_WINDOW),
+            ("max_candidates", self.max_candidates, MAX_CANDIDATES),
+            ("ba_iterations", self.ba_iterations, MAX_BA_ITERATIONS),
+            ("min_inliers", self.min_inliers, MAX_CORNERS),
+        ] {
+            if v > max {
+                return Err(PanoramaError::invalid(name, format!("≤ {max}"), v));
+            }
+        }
+        for (name, v) in [
+            ("parallax_warn_px", self.parallax_warn_px),
+            ("parallax_min_inlier_ratio", self.parallax_min_inlier_ratio),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PanoramaError::invalid(name, "a finite number ≥ 0", v));
+            }
+        }
         if self.reference >= frames {
             return Err(PanoramaError::invalid(
                 "reference",

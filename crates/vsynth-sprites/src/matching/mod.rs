@@ -57,6 +57,25 @@ impl Default for MatchParams {
     }
 }
 
+impl MatchParams {
+    /// Check the ranges of every field (done by [`match_skeletons`] first;
+    /// job adapters call it at submission).
+    pub fn validate(&self) -> Result<(), SpritesError> {
+        self.cost.validate()?;
+        self.refine.validate()?;
+        for (name, v) in [
+            ("dp.repeat_weight", self.dp.repeat_weight),
+            ("dp.fluctuation_weight", self.dp.fluctuation_weight),
+            ("transition_weight", self.transition_weight),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SpritesError::invalid(name, "a finite number >= 0", v));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Result of [`match_skeletons`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MatchResult {
@@ -95,7 +114,7 @@ pub fn match_skeletons(
     check_compatible(&source.topology, &target.topology)?;
     source.validate(None)?;
     target.validate(None)?;
-    params.cost.validate()?;
+    params.validate()?;
     if source.len() > MAX_SOURCE_FRAMES {
         return Err(SpritesError::LimitExceeded {
             what: "source frames".into(),

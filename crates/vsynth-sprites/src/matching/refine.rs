@@ -12,6 +12,8 @@ use std::ops::Range;
 
 use super::cost::{feature_cost, CostParams, PoseFeatures};
 use super::dp::StepRule;
+use super::MAX_SOURCE_FRAMES;
+use crate::SpritesError;
 
 /// Parameters of the refinement pass.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -45,6 +47,39 @@ impl Default for RefineParams {
     }
 }
 
+impl RefineParams {
+    /// Check the ranges of every field.
+    pub fn validate(&self) -> Result<(), SpritesError> {
+        if self.smoothing_radius > MAX_SMOOTHING_RADIUS {
+            return Err(SpritesError::invalid(
+                "refine.smoothing_radius",
+                format!("0..={MAX_SMOOTHING_RADIUS}"),
+                self.smoothing_radius,
+            ));
+        }
+        if self.min_block_len == 0 || self.min_block_len > MAX_SOURCE_FRAMES {
+            return Err(SpritesError::invalid(
+                "refine.min_block_len",
+                format!("1..={MAX_SOURCE_FRAMES}"),
+                self.min_block_len,
+            ));
+        }
+        for (name, v) in [
+            ("refine.peak_factor", self.peak_factor),
+            ("refine.jump_weight", self.jump_weight),
+            ("refine.max_pose_cost_increase", self.max_pose_cost_increase),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SpritesError::invalid(name, "a finite number >= 0", v));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Widest box filter on the sequential cost (frames each side).
+pub const MAX_SMOOTHING_RADIUS: usize = 1000;
+
 /// `c_t = C(X_t, X_{t+1})` for consecutive frames (length n−1).
 pub fn sequential_cost(features: &[PoseFeatures], params: &CostParams) -> Vec<f32> {
     features
@@ -62,7 +97,10 @@ pub fn detect_blocks(seq_cost: &[f32], n: usize, params: &RefineParams) -> Vec<R
     let m = seq_cost.len();
     let smooth: Vec<f32> = (0..m)
         .map(|t| {
-            let (a, b) = (t.saturating_sub(r), (t + r + 1).min(m));
+            let (a, b) = (
+                t.saturating_sub(r),
+                t.saturating_add(r).saturating_add(1).min(m),
+            );
             seq_cost[a..b].iter().sum::<f32>() / (b - a) as f32
         })
         .collect();
@@ -80,7 +118,10 @@ pub fn detect_blocks(seq_cost: &[f32], n: usize, params: &RefineParams) -> Vec<R
             smooth[a..t].iter().all(|&x| x < v) && smooth[t + 1..b].iter().all(|&x| x <= v);
         if is_max && v > thr {
             // Place the cut at the raw maximum near the smoothed peak.
-            let (ra, rb) = (t.saturating_sub(r), (t + r + 1).min(m));
+            let (ra, rb) = (
+                t.saturating_sub(r),
+                t.saturating_add(r).saturating_add(1).min(m),
+            );
             let peak = (ra..rb)
                 .max_by(|&x, &y| seq_cost[x].total_cmp(&seq_cost[y]))
                 .unwrap_or(t);

@@ -7,7 +7,9 @@
 mod sequence;
 mod topology;
 
-pub use sequence::{check_compatible, SkeletonFrame, SkeletonSequence};
+pub use sequence::{
+    check_compatible, coordinate_ok, SkeletonFrame, SkeletonSequence, MAX_COORDINATE,
+};
 pub use topology::{
     human21, joints, JointDef, Topology, HUMAN21_NAMES, HUMAN21_PARENTS, MAX_DEPTH, MAX_JOINTS,
 };

@@ -99,7 +99,7 @@ impl SkeletonSequence {
     }
 
     /// Validate the topology, fps, joint counts, that coordinates are finite
-    /// and, when `frame_size` (width, height) is given, that joints lie inside
+    /// and within ±[`MAX_COORDINATE`] and, when `frame_size` (width, height) is given, that joints lie inside
     /// the frame. Errors name the frame and joint.
     pub fn validate(&self, frame_size: Option<(u32, u32)>) -> Result<(), SpritesError> {
         self.topology.validate()?;
@@ -133,8 +133,8 @@ impl SkeletonSequence {
                     expected,
                     got: format!("[{}, {}]", p[0], p[1]),
                 };
-                if !(p[0].is_finite() && p[1].is_finite()) {
-                    return Err(bad("finite coordinates".into()));
+                if !coordinate_ok(*p) {
+                    return Err(bad(format!("finite coordinates within ±{MAX_COORDINATE}")));
                 }
                 if let Some((w, h)) = frame_size {
                     if p[0] < 0.0 || p[1] < 0.0 || p[0] > w as f32 || p[1] > h as f32 {
@@ -178,6 +178,15 @@ impl SkeletonSequence {
             }
         }
     }
+}
+
+/// Largest joint coordinate magnitude (pixels) any skeleton may use: far
+/// outside any frame, small enough that per-pixel work along a bone stays bounded.
+pub const MAX_COORDINATE: f32 = 100_000.0;
+
+/// Whether a joint position is finite and within ±[`MAX_COORDINATE`].
+pub fn coordinate_ok(p: [f32; 2]) -> bool {
+    p.iter().all(|v| v.is_finite() && v.abs() <= MAX_COORDINATE)
 }
 
 /// Check that source and target share a topology (same joint names and
