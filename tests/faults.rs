@@ -113,7 +113,7 @@ async fn upload_round(
             .send();
         let task = tokio::spawn(req);
         tokio::time::sleep(kill_after).await;
-        t.restart(&["--workers", "1"]);
+        t.restart(&["--workers", "1", "--max-attempts", "50"]);
         let reply = task.await.unwrap();
         let assets = assert_assets_intact(t).await;
         // Whatever appeared is the whole file (the reply may have been lost
@@ -158,7 +158,7 @@ async fn upload_round(
             .send();
         let task = tokio::spawn(req);
         tokio::time::sleep(kill_after).await;
-        t.restart(&["--workers", "1"]);
+        t.restart(&["--workers", "1", "--max-attempts", "50"]);
         let _ = task.await.unwrap();
         // Resume from whatever offset survived; the result must be the exact file.
         let head = t.tus(reqwest::Method::HEAD, &loc).send().await.unwrap();
@@ -247,7 +247,14 @@ async fn job_round(
         assert!(Instant::now() < deadline, "job {id} stuck: {j}");
         tokio::time::sleep(Duration::from_millis(5)).await;
     };
-    t.restart(&["--workers", "1", "--fault-publish-delay-ms", "400"]);
+    t.restart(&[
+        "--workers",
+        "1",
+        "--max-attempts",
+        "50",
+        "--fault-publish-delay-ms",
+        "400",
+    ]);
     assert_assets_intact(t).await;
     outcome
 }
@@ -257,7 +264,16 @@ async fn killing_the_server_at_random_points_loses_and_duplicates_nothing() {
     let rounds = env_or("VSYNTH_FAULT_ROUNDS", 12);
     let seed = env_or("VSYNTH_FAULT_SEED", 20261212);
     let mut rng = StdRng::seed_from_u64(seed);
-    let mut t = TestServer::start_with(&["--workers", "1", "--fault-publish-delay-ms", "400"]);
+    // A job may be killed in several consecutive rounds (more often on a busy
+    // machine); the retry budget is not what this test is about, so it is high.
+    let mut t = TestServer::start_with(&[
+        "--workers",
+        "1",
+        "--max-attempts",
+        "50",
+        "--fault-publish-delay-ms",
+        "400",
+    ]);
     let (_, base) = t.upload_scene(320, 240, 60, OutputFormat::Y4m).await;
     let base_id = base["id"].as_str().unwrap().to_string();
     // A bigger file for the upload rounds, so kills land mid-body.
@@ -320,7 +336,7 @@ async fn killing_the_server_at_random_points_loses_and_duplicates_nothing() {
         String::from_utf8_lossy(&out.stderr)
     );
     let report = String::from_utf8_lossy(&out.stdout).to_string();
-    t.restart(&["--workers", "1"]);
+    t.restart(&["--workers", "1", "--max-attempts", "50"]);
     assert_assets_intact(&t).await;
     for id in &jobs {
         let j = t.wait_done(id, Duration::from_secs(10)).await;
