@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use vsynth_core::video::{self, FrameSource, MediaFormat, MediaLimits};
+use vsynth_core::video::{self, MediaFormat, MediaLimits};
 
 /// The server's default media limits (`src/config.rs`), with ffmpeg pointed
 /// at nothing: the native readers are what is fuzzed, never a subprocess.
