@@ -62,8 +62,18 @@ pub fn skip_locked(db: &Db) -> &'static str {
 }
 
 /// Open (creating if needed) the database and apply pending migrations.
+///
+/// Pool size: 32 on SQLite, where a writer waiting for the database lock sits
+/// in SQLite's busy handler holding its connection; with 8, status reads
+/// queued behind such writers under upload load (load test p99 40 ms → 17 ms
+/// with 32, see RELIABILITY.md). 8 per process on PostgreSQL, whose server
+/// connection limit is shared by every API and worker process.
 pub async fn connect(url: &str) -> Result<Db, sqlx::Error> {
-    connect_with(url, 8).await
+    let n = match Backend::from_url(url)? {
+        Backend::Sqlite => 32,
+        Backend::Postgres => 8,
+    };
+    connect_with(url, n).await
 }
 
 /// [`connect`] with a pool size.
