@@ -91,33 +91,8 @@ pub(crate) fn bundle_adjust(
     progress: &dyn Progress,
 ) -> Result<BaOutcome, PanoramaError> {
     let (w, h) = (size.0 as f64, size.1 as f64);
-    let s = std::f64::consts::SQRT_2 / (0.5 * w.hypot(h));
-    let (cx, cy) = ((w - 1.0) / 2.0, (h - 1.0) / 2.0);
-    let t = Matrix3::new(s, 0.0, -s * cx, 0.0, s, -s * cy, 0.0, 0.0, 1.0);
-    let t_inv = Matrix3::new(1.0 / s, 0.0, cx, 0.0, 1.0 / s, cy, 0.0, 0.0, 1.0);
-    let mut frame_block = vec![None; hs.len()];
-    let mut x0 = Vec::new();
-    let mut nblocks = 0;
-    for (i, hm) in hs.iter().enumerate() {
-        if let Some(hm) = hm {
-            let g = t * hm * t_inv;
-            let g = g / g[(2, 2)];
-            x0.extend_from_slice(&[
-                g[(0, 0)],
-                g[(0, 1)],
-                g[(0, 2)],
-                g[(1, 0)],
-                g[(1, 1)],
-                g[(1, 2)],
-                g[(2, 0)],
-                g[(2, 1)],
-            ]);
-            frame_block[i] = Some(nblocks);
-            nblocks += 1;
-        }
-    }
-    let reference_block = frame_block[reference]
-        .ok_or_else(|| PanoramaError::invalid("reference", "a registered frame", reference))?;
+    let (t, t_inv) = standardise(w, h);
+    let (frame_block, x0, nblocks, reference_block) = parameter_blocks(hs, &t, &t_inv, reference)?;
     let mut items = Vec::new();
     let mut blocks = Vec::new();
     let g = grid.max(2);
@@ -173,6 +148,47 @@ pub(crate) fn bundle_adjust(
         final_rms: (2.0 * rep.final_cost / m).sqrt(),
         iterations: rep.iterations,
     })
+}
+
+/// The adjustment's unknowns for the registered frames of `hs`: each frame's
+/// block index (None when unregistered), the 8 free entries of every
+/// standardised `T·H·T⁻¹` scaled to h33 = 1, the block count and the
+/// reference frame's block.
+type Blocks = (Vec<Option<usize>>, Vec<f64>, usize, usize);
+
+fn parameter_blocks(
+    hs: &[Option<Matrix3<f64>>],
+    t: &Matrix3<f64>,
+    t_inv: &Matrix3<f64>,
+    reference: usize,
+) -> Result<Blocks, PanoramaError> {
+    let mut frame_block = vec![None; hs.len()];
+    let mut x0 = Vec::new();
+    let mut nblocks = 0;
+    for (i, hm) in hs.iter().enumerate() {
+        if let Some(hm) = hm {
+            let g = t * hm * t_inv;
+            let g = g / g[(2, 2)];
+            x0.extend_from_slice(&[
+                g[(0, 0)],
+                g[(0, 1)],
+                g[(0, 2)],
+                g[(1, 0)],
+                g[(1, 1)],
+                g[(1, 2)],
+                g[(2, 0)],
+                g[(2, 1)],
+            ]);
+            frame_block[i] = Some(nblocks);
+            nblocks += 1;
+        }
+    }
+    let reference_block = frame_block
+        .get(reference)
+        .copied()
+        .flatten()
+        .ok_or_else(|| PanoramaError::invalid("reference", "a registered frame", reference))?;
+    Ok((frame_block, x0, nblocks, reference_block))
 }
 
 /// Hartley standardisation of a `w × h` frame: `(T, T⁻¹)`.
@@ -281,29 +297,8 @@ pub(crate) fn bundle_adjust_lens(
     progress: &dyn Progress,
 ) -> Result<LensBaOutcome, PanoramaError> {
     let (t, t_inv) = standardise(size.0 as f64, size.1 as f64);
-    let mut frame_block = vec![None; hs.len()];
-    let mut x0 = Vec::new();
-    let mut nblocks = 0;
-    for (i, hm) in hs.iter().enumerate() {
-        if let Some(hm) = hm {
-            let g = t * hm * t_inv;
-            let g = g / g[(2, 2)];
-            x0.extend_from_slice(&[
-                g[(0, 0)],
-                g[(0, 1)],
-                g[(0, 2)],
-                g[(1, 0)],
-                g[(1, 1)],
-                g[(1, 2)],
-                g[(2, 0)],
-                g[(2, 1)],
-            ]);
-            frame_block[i] = Some(nblocks);
-            nblocks += 1;
-        }
-    }
-    let reference_block = frame_block[reference]
-        .ok_or_else(|| PanoramaError::invalid("reference", "a registered frame", reference))?;
+    let (frame_block, mut x0, nblocks, reference_block) =
+        parameter_blocks(hs, &t, &t_inv, reference)?;
     let lens_block = nblocks;
     let nk = coefficients.clamp(1, 2);
     x0.push(1.0 + lens.k1);
