@@ -425,18 +425,7 @@ async fn another_tenant_gets_404_for_assets_jobs_and_outputs() {
     let jid = job["id"].as_str().unwrap();
     let job = t.wait_done(jid, Duration::from_secs(30)).await;
 
-    let out = std::process::Command::new(exe())
-        .args(["keys", "create", "--name", "other", "--data-dir"])
-        .arg(&t.server.data_dir)
-        .args(vsynth::spawn::backend_args(&t.server.data_dir, &[]))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let other_key = String::from_utf8(out.stdout).unwrap().trim().to_string();
+    let other_key = t.create_key("other");
     let other = |path: &str| {
         t.client
             .get(t.url(path))
@@ -472,17 +461,7 @@ async fn another_tenant_gets_404_for_assets_jobs_and_outputs() {
         .unwrap();
     assert_eq!(r.status(), 422);
     // Revoked keys stop working at once.
-    let out = std::process::Command::new(exe())
-        .args(["keys", "revoke", &other_key[..12], "--data-dir"])
-        .arg(&t.server.data_dir)
-        .args(vsynth::spawn::backend_args(&t.server.data_dir, &[]))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    t.cli(&["keys", "revoke", &other_key[..12]]);
     assert_eq!(other("/v1/jobs").send().await.unwrap().status(), 401);
     assert_eq!(t.get("/v1/jobs").send().await.unwrap().status(), 200);
 }

@@ -324,18 +324,7 @@ async fn killing_the_server_at_random_points_loses_and_duplicates_nothing() {
     );
     // Blobs of killed publications are orphans at most; gc removes exactly those.
     t.server.kill();
-    let out = std::process::Command::new(common::exe())
-        .args(["gc", "--grace-secs", "0", "--data-dir"])
-        .arg(&t.server.data_dir)
-        .args(vsynth::spawn::backend_args(&t.server.data_dir, &[]))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let report = String::from_utf8_lossy(&out.stdout).to_string();
+    let report = t.cli(&["gc", "--grace-secs", "0"]);
     t.restart(&["--workers", "1", "--max-attempts", "50"]);
     assert_assets_intact(&t).await;
     for id in &jobs {

@@ -251,20 +251,29 @@ pub fn output_url(job: &Value, name: &str) -> String {
 }
 
 impl TestServer {
-    /// Create an API key for a new tenant with the CLI (same database as the server).
-    pub fn create_key(&self, name: &str) -> String {
+    /// Run `vsynth <args> --data-dir <the server's>` with the server's backend
+    /// flags; asserts success and returns its stdout.
+    pub fn cli(&self, args: &[&str]) -> String {
         let out = std::process::Command::new(exe())
-            .args(["keys", "create", "--name", name, "--data-dir"])
+            .args(args)
+            .arg("--data-dir")
             .arg(&self.server.data_dir)
             .args(vsynth::spawn::backend_args(&self.server.data_dir, &[]))
             .output()
-            .expect("keys create runs");
+            .expect("the CLI runs");
         assert!(
             out.status.success(),
-            "{}",
+            "vsynth {args:?}: {}",
             String::from_utf8_lossy(&out.stderr)
         );
-        String::from_utf8(out.stdout).unwrap().trim().to_string()
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    /// Create an API key for a new tenant with the CLI (same database as the server).
+    pub fn create_key(&self, name: &str) -> String {
+        self.cli(&["keys", "create", "--name", name])
+            .trim()
+            .to_string()
     }
 
     /// Submit a job as the tenant of `key`.
