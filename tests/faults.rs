@@ -21,6 +21,20 @@ use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
 use vsynth_core::video::OutputFormat;
 
+/// Server flags of the kill rounds: one worker; a high retry budget, since a
+/// job may be killed in several consecutive rounds (more often on a busy
+/// machine) and the budget is not what the rounds test; then (job rounds
+/// only, so not in `[..4]`) a 400 ms pause inside output publication with a
+/// marker file, so a kill can land there.
+const KILL_ROUND_ARGS: &[&str] = &[
+    "--workers",
+    "1",
+    "--max-attempts",
+    "50",
+    "--fault-publish-delay-ms",
+    "400",
+];
+
 fn env_or(name: &str, default: u64) -> u64 {
     std::env::var(name)
         .ok()
@@ -113,7 +127,7 @@ async fn upload_round(
             .send();
         let task = tokio::spawn(req);
         tokio::time::sleep(kill_after).await;
-        t.restart(&["--workers", "1", "--max-attempts", "50"]);
+        t.restart(&KILL_ROUND_ARGS[..4]);
         let reply = task.await.unwrap();
         let assets = assert_assets_intact(t).await;
         // Whatever appeared is the whole file (the reply may have been lost
@@ -158,7 +172,7 @@ async fn upload_round(
             .send();
         let task = tokio::spawn(req);
         tokio::time::sleep(kill_after).await;
-        t.restart(&["--workers", "1", "--max-attempts", "50"]);
+        t.restart(&KILL_ROUND_ARGS[..4]);
         let _ = task.await.unwrap();
         // Resume from whatever offset survived; the result must be the exact file.
         let head = t.tus(reqwest::Method::HEAD, &loc).send().await.unwrap();
@@ -247,14 +261,7 @@ async fn job_round(
         assert!(Instant::now() < deadline, "job {id} stuck: {j}");
         tokio::time::sleep(Duration::from_millis(5)).await;
     };
-    t.restart(&[
-        "--workers",
-        "1",
-        "--max-attempts",
-        "50",
-        "--fault-publish-delay-ms",
-        "400",
-    ]);
+    t.restart(KILL_ROUND_ARGS);
     assert_assets_intact(t).await;
     outcome
 }
@@ -264,16 +271,7 @@ async fn killing_the_server_at_random_points_loses_and_duplicates_nothing() {
     let rounds = env_or("VSYNTH_FAULT_ROUNDS", 12);
     let seed = env_or("VSYNTH_FAULT_SEED", 20261212);
     let mut rng = StdRng::seed_from_u64(seed);
-    // A job may be killed in several consecutive rounds (more often on a busy
-    // machine); the retry budget is not what this test is about, so it is high.
-    let mut t = TestServer::start_with(&[
-        "--workers",
-        "1",
-        "--max-attempts",
-        "50",
-        "--fault-publish-delay-ms",
-        "400",
-    ]);
+    let mut t = TestServer::start_with(KILL_ROUND_ARGS);
     let (_, base) = t.upload_scene(320, 240, 60, OutputFormat::Y4m).await;
     let base_id = base["id"].as_str().unwrap().to_string();
     // A bigger file for the upload rounds, so kills land mid-body.
@@ -325,7 +323,7 @@ async fn killing_the_server_at_random_points_loses_and_duplicates_nothing() {
     // Blobs of killed publications are orphans at most; gc removes exactly those.
     t.server.kill();
     let report = t.cli(&["gc", "--grace-secs", "0"]);
-    t.restart(&["--workers", "1", "--max-attempts", "50"]);
+    t.restart(&KILL_ROUND_ARGS[..4]);
     assert_assets_intact(&t).await;
     for id in &jobs {
         let j = t.wait_done(id, Duration::from_secs(10)).await;
