@@ -127,27 +127,47 @@ pub(crate) fn bundle_adjust(
         t_inv,
     };
     let m = problem.items.len().max(1) as f64;
-    let params = LmParams {
-        max_iterations,
-        initial_lambda: 1e-4,
-        cost_tolerance: 1e-9,
-        step_tolerance: 1e-12,
-    };
-    let rep = sparse_levenberg_marquardt(&problem, x0, &params, progress)?;
-    let mut out = vec![None; hs.len()];
-    for (i, fb) in frame_block.iter().enumerate() {
-        if let Some(b) = fb {
-            let hm = problem.h_of(&rep.x[8 * b..8 * b + 8]);
-            out[i] = Some(hm / hm[(2, 2)]);
-        }
-    }
-    out[reference] = Some(Matrix3::identity());
+    let rep = sparse_levenberg_marquardt(&problem, x0, &lm_params(max_iterations), progress)?;
+    let out = homographies_of(&rep.x, &frame_block, reference, |x| problem.h_of(x));
     Ok(BaOutcome {
         homographies: out,
         initial_rms: (2.0 * rep.initial_cost / m).sqrt(),
         final_rms: (2.0 * rep.final_cost / m).sqrt(),
         iterations: rep.iterations,
     })
+}
+
+/// Levenberg–Marquardt settings of both adjustments.
+fn lm_params(max_iterations: usize) -> LmParams {
+    LmParams {
+        max_iterations,
+        initial_lambda: 1e-4,
+        cost_tolerance: 1e-9,
+        step_tolerance: 1e-12,
+    }
+}
+
+/// Frame → reference homographies from the solution `x` (the reference is
+/// the identity; unregistered frames stay None).
+fn homographies_of(
+    x: &[f64],
+    frame_block: &[Option<usize>],
+    reference: usize,
+    h_of: impl Fn(&[f64]) -> Matrix3<f64>,
+) -> Vec<Option<Matrix3<f64>>> {
+    let mut out: Vec<Option<Matrix3<f64>>> = frame_block
+        .iter()
+        .map(|fb| {
+            fb.map(|b| {
+                let hm = h_of(&x[8 * b..8 * b + 8]);
+                hm / hm[(2, 2)]
+            })
+        })
+        .collect();
+    if let Some(r) = out.get_mut(reference) {
+        *r = Some(Matrix3::identity());
+    }
+    out
 }
 
 /// The adjustment's unknowns for the registered frames of `hs`: each frame's
@@ -338,21 +358,8 @@ pub(crate) fn bundle_adjust_lens(
         lens,
     };
     let m = problem.items.len() as f64;
-    let params = LmParams {
-        max_iterations,
-        initial_lambda: 1e-4,
-        cost_tolerance: 1e-9,
-        step_tolerance: 1e-12,
-    };
-    let rep = sparse_levenberg_marquardt(&problem, x0, &params, progress)?;
-    let mut out = vec![None; hs.len()];
-    for (i, fb) in frame_block.iter().enumerate() {
-        if let Some(b) = fb {
-            let hm = problem.h_of(&rep.x[8 * b..8 * b + 8]);
-            out[i] = Some(hm / hm[(2, 2)]);
-        }
-    }
-    out[reference] = Some(Matrix3::identity());
+    let rep = sparse_levenberg_marquardt(&problem, x0, &lm_params(max_iterations), progress)?;
+    let out = homographies_of(&rep.x, &frame_block, reference, |x| problem.h_of(x));
     let est = problem.lens_of(&rep.x[8 * lens_block..]);
     Ok(LensBaOutcome {
         homographies: out,
