@@ -774,7 +774,6 @@ async fn upload_bytes(t: &TestServer, name: &str, bytes: &[u8], ct: &str) -> Str
 
 /// Every job kind with small valid inputs and params.
 async fn kind_cases(t: &TestServer) -> Vec<KindCase> {
-    use vsynth_core::video::MemorySource;
     let (_, video) = t.upload_scene(48, 32, 8, OutputFormat::Y4m).await;
     let video = video["id"].as_str().unwrap().to_string();
     let bvh = upload_bytes(
@@ -799,16 +798,7 @@ async fn kind_cases(t: &TestServer) -> Vec<KindCase> {
         ..Default::default()
     })
     .unwrap();
-    let zip = t.dir.path().join("pan.zip");
-    write_video(
-        &mut MemorySource::new(cam.frames.clone(), 25.0).unwrap(),
-        &zip,
-        OutputFormat::Zip,
-    );
-    let pan = t.upload_ok(&zip, "application/zip").await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let pan = t.upload_frames(&cam.frames, 25.0, "pan").await;
     let reg = t
         .run_ok(
             json!({"kind": "panorama.register", "inputs": {"video": pan}}),
@@ -821,16 +811,7 @@ async fn kind_cases(t: &TestServer) -> Vec<KindCase> {
 
     // A procedural road, its exact annotations and analysed scene.
     let clip = vsynth_traffic::procedural::procedural_clip(192, 144, 2, 40, 3);
-    let road_zip = t.dir.path().join("road.zip");
-    write_video(
-        &mut MemorySource::new(clip.frames.clone(), 25.0).unwrap(),
-        &road_zip,
-        OutputFormat::Zip,
-    );
-    let road = t.upload_ok(&road_zip, "application/zip").await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let road = t.upload_frames(&clip.frames, 25.0, "road").await;
     let vehicles = serde_json::to_value(&clip.annotations).unwrap();
     let scene = t
         .run_ok(

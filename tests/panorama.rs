@@ -8,7 +8,6 @@ use std::time::Duration;
 use common::*;
 use nalgebra::{Matrix3, Vector3};
 use serde_json::{json, Value};
-use vsynth_core::video::{MemorySource, OutputFormat};
 use vsynth_scenes::camera::{render, CameraScene, CameraSceneParams};
 
 fn scene(frames: usize) -> CameraScene {
@@ -26,13 +25,7 @@ fn scene(frames: usize) -> CameraScene {
 }
 
 async fn upload(t: &TestServer, scene: &CameraScene, name: &str) -> String {
-    let mut src = MemorySource::new(scene.frames.clone(), 25.0).unwrap();
-    let zip = t.dir.path().join(format!("{name}.zip"));
-    write_video(&mut src, &zip, OutputFormat::Zip);
-    t.upload_ok(&zip, "application/zip").await["id"]
-        .as_str()
-        .unwrap()
-        .to_string()
+    t.upload_frames(&scene.frames, 25.0, name).await
 }
 
 fn matrix(v: &Value) -> Matrix3<f64> {

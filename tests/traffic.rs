@@ -8,17 +8,12 @@ use std::time::Duration;
 
 use common::*;
 use serde_json::{json, Value};
-use vsynth_core::video::{MemorySource, OutputFormat};
 
 #[tokio::test]
 async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_truth() {
     let t = TestServer::start();
     let clip = vsynth_traffic::procedural::procedural_clip(320, 240, 3, 90, 5);
-    let mut src = MemorySource::new(clip.frames.clone(), 30.0).unwrap();
-    let zip = t.dir.path().join("road.zip");
-    write_video(&mut src, &zip, OutputFormat::Zip);
-    let asset = t.upload_ok(&zip, "application/zip").await;
-    let aid = asset["id"].as_str().unwrap();
+    let aid = &t.upload_frames(&clip.frames, 30.0, "road").await;
 
     // Proposals find vehicles on their own.
     let job = t

@@ -136,6 +136,23 @@ impl TestServer {
         }
     }
 
+    /// Upload `frames` as a ZIP of PNG frames (`<name>.zip` in the test dir);
+    /// returns the asset id.
+    pub async fn upload_frames(
+        &self,
+        frames: &[vsynth_core::Frame],
+        fps: f64,
+        name: &str,
+    ) -> String {
+        let mut src = video::MemorySource::new(frames.to_vec(), fps).expect("frames of one size");
+        let zip = self.dir.path().join(format!("{name}.zip"));
+        write_video(&mut src, &zip, OutputFormat::Zip);
+        self.upload_ok(&zip, "application/zip").await["id"]
+            .as_str()
+            .expect("an asset id")
+            .to_string()
+    }
+
     /// Write a procedural shapes clip in `format` into the test dir and upload it.
     pub async fn upload_scene(
         &self,
