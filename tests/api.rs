@@ -158,14 +158,7 @@ async fn mp4_uploads_probe_exactly_and_transcode_between_formats() {
     let job = t
         .wait_done(job["id"].as_str().unwrap(), Duration::from_secs(30))
         .await;
-    let probe: Value = t
-        .get(job["outputs"][0]["url"].as_str().unwrap())
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let probe: Value = t.get_json(job["outputs"][0]["url"].as_str().unwrap()).await;
     assert_eq!(probe["frame_count"], 30);
 }
 
@@ -235,34 +228,15 @@ async fn outputs_support_range_and_etag_and_jobs_support_etag_and_long_polling()
     for _ in 0..3 {
         t.submit(median_job(asset["id"].as_str().unwrap())).await;
     }
-    let page: Value = t
-        .get("/v1/jobs?limit=2")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let page: Value = t.get_json("/v1/jobs?limit=2").await;
     assert_eq!(page["jobs"].as_array().unwrap().len(), 2);
     let cursor = page["next_cursor"].as_str().unwrap();
     let page2: Value = t
-        .get(&format!("/v1/jobs?limit=2&cursor={cursor}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .get_json(&format!("/v1/jobs?limit=2&cursor={cursor}"))
+        .await;
     assert_eq!(page2["jobs"].as_array().unwrap().len(), 2);
     assert_ne!(page["jobs"][0]["id"], page2["jobs"][0]["id"]);
-    let filtered: Value = t
-        .get("/v1/jobs?kind=media.probe")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let filtered: Value = t.get_json("/v1/jobs?kind=media.probe").await;
     assert_eq!(filtered["jobs"].as_array().unwrap().len(), 0);
 }
 
@@ -324,14 +298,7 @@ async fn idempotency_keys_return_the_same_job_and_reject_a_different_body() {
         .await
         .unwrap();
     assert_eq!(r5.status(), 202);
-    let all: Value = t
-        .get("/v1/jobs")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let all: Value = t.get_json("/v1/jobs").await;
     assert_eq!(all["jobs"].as_array().unwrap().len(), 2);
 }
 
@@ -479,14 +446,7 @@ async fn a_job_whose_server_was_killed_finishes_after_restart_with_no_lost_asset
     assert_eq!(job["status"], "succeeded", "{job}");
     assert_eq!(job["attempts"], 2);
     assert_eq!(job["outputs"].as_array().unwrap().len(), 1);
-    let a: Value = t
-        .get(&format!("/v1/assets/{aid}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let a: Value = t.get_json(&format!("/v1/assets/{aid}")).await;
     assert_eq!(a["sha256"], asset["sha256"]);
     // No temporaries of the killed attempt remain.
     let tmp: Vec<_> = std::fs::read_dir(t.server.data_dir.join("tmp"))
@@ -626,28 +586,14 @@ async fn bad_inputs_get_problem_details_and_nothing_stored_is_lost() {
             .status(),
         200
     );
-    let again: Value = t
-        .get(&format!("/v1/assets/{gid}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let again: Value = t.get_json(&format!("/v1/assets/{gid}")).await;
     assert_eq!(again["sha256"], good["sha256"]);
     let (_, job) = t.submit(median_job(gid)).await;
     let job = t
         .wait_done(job["id"].as_str().unwrap(), Duration::from_secs(30))
         .await;
     assert_eq!(job["status"], "succeeded");
-    let list: Value = t
-        .get("/v1/assets")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let list: Value = t.get_json("/v1/assets").await;
     assert_eq!(
         list["assets"].as_array().unwrap().len(),
         1,
@@ -727,14 +673,7 @@ async fn tus_uploads_resume_from_the_stored_offset_and_become_assets() {
     let r = patch(offset, bytes[offset..].to_vec()).await.unwrap();
     assert_eq!(r.status(), 204);
     let asset_id = r.headers()["vsynth-asset-id"].to_str().unwrap().to_string();
-    let a: Value = t
-        .get(&format!("/v1/assets/{asset_id}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let a: Value = t.get_json(&format!("/v1/assets/{asset_id}")).await;
     assert_eq!(a["video"]["frame_count"], 6);
     assert_eq!(a["filename"], "clip.y4m");
     assert_eq!(a["bytes"].as_u64().unwrap() as usize, bytes.len());

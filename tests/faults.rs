@@ -84,14 +84,7 @@ async fn stored_sha(t: &TestServer, sha: &str) -> String {
 
 /// Every listed asset's stored blob hashes to its recorded sha256.
 async fn assert_assets_intact(t: &TestServer) -> Vec<Value> {
-    let page: Value = t
-        .get("/v1/assets?limit=200")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let page: Value = t.get_json("/v1/assets?limit=200").await;
     let assets = page["assets"].as_array().unwrap().clone();
     for a in &assets {
         let sha = a["sha256"].as_str().unwrap();
@@ -229,14 +222,7 @@ async fn job_round(
     jobs.push(id.clone());
     let deadline = Instant::now() + Duration::from_secs(120);
     let outcome = loop {
-        let j: Value = t
-            .get(&format!("/v1/jobs/{id}"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let j: Value = t.get_json(&format!("/v1/jobs/{id}")).await;
         let frac = j["progress"]["fraction"].as_f64().unwrap_or(0.0);
         if j["status"] == "succeeded" {
             break if publish {

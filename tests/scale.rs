@@ -78,14 +78,7 @@ impl Cluster {
 async fn statuses(t: &TestServer, ids: &[String]) -> BTreeMap<String, Value> {
     let mut out = BTreeMap::new();
     for id in ids {
-        let v: Value = t
-            .get(&format!("/v1/jobs/{id}"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let v: Value = t.get_json(&format!("/v1/jobs/{id}")).await;
         out.insert(id.clone(), v);
     }
     out
@@ -320,14 +313,7 @@ async fn a_worker_on_another_machine_fetches_inputs_and_publishes_outputs_throug
         assert_eq!(r.status(), 204, "{}", r.text().await.unwrap());
         if to == bytes.len() {
             let aid = r.headers()["vsynth-asset-id"].to_str().unwrap().to_string();
-            let a: Value = t
-                .get(&format!("/v1/assets/{aid}"))
-                .send()
-                .await
-                .unwrap()
-                .json()
-                .await
-                .unwrap();
+            let a: Value = t.get_json(&format!("/v1/assets/{aid}")).await;
             assert_eq!(a["sha256"], asset["sha256"], "{a}");
         }
     }

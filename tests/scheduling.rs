@@ -97,14 +97,7 @@ async fn a_tenant_over_its_active_job_quota_gets_429_and_a_job_over_the_memory_b
     assert_eq!(problem_type(&p), "job-too-large");
     assert_eq!(p["field"], "inputs.video");
     assert!(p["detail"].as_str().unwrap().contains("MiB"), "{p}");
-    let listed: Value = t
-        .get("/v1/jobs")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let listed: Value = t.get_json("/v1/jobs").await;
     assert_eq!(listed["jobs"].as_array().unwrap().len(), 2, "{listed}");
 }
 

@@ -89,14 +89,7 @@ async fn the_storage_quota_refuses_an_upload_that_does_not_fit_with_507() {
         .unwrap();
     assert_eq!(problem(r).await.0, 507);
     // Deleting an asset makes room again.
-    let page: Value = t
-        .get("/v1/assets")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let page: Value = t.get_json("/v1/assets").await;
     let id = page["assets"][0]["id"].as_str().unwrap();
     let r = t
         .client

@@ -22,14 +22,7 @@ async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_t
             Duration::from_secs(300),
         )
         .await;
-    let props: Value = t
-        .get(&output_url(&job, "proposals"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let props: Value = t.get_json(&output_url(&job, "proposals")).await;
     let n = props["vehicles"].as_array().unwrap().len();
     assert!(n >= 1, "no proposals: {props}");
 
@@ -48,14 +41,7 @@ async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_t
     let analysis = t.run_ok(json!({"kind": "traffic.analyze", "inputs": {"video": aid}, "params": {"vehicles": vehicles}}), Duration::from_secs(600))
     .await;
     let sid = analysis["id"].as_str().unwrap();
-    let scene: Value = t
-        .get(&format!("/v1/traffic/scenes/{sid}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let scene: Value = t.get_json(&format!("/v1/traffic/scenes/{sid}")).await;
     assert_eq!(scene["vehicles"].as_array().unwrap().len(), 3, "{scene}");
     for v in scene["vehicles"].as_array().unwrap() {
         assert!(v["recon_psnr_db"].as_f64().unwrap() > 30.0, "{v}");
@@ -118,14 +104,7 @@ async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_t
             .await
             .unwrap();
         assert!(mot.lines().count() > 10, "{preset}: {mot}");
-        let coco: Value = t
-            .get(&output_url(&job, "ground_truth_coco"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let coco: Value = t.get_json(&output_url(&job, "ground_truth_coco")).await;
         assert!(
             !coco["annotations"].as_array().unwrap().is_empty(),
             "{preset}"
@@ -161,14 +140,7 @@ async fn real_traffic_footage_runs_propose_analyze_and_all_presets() {
             Duration::from_secs(900),
         )
         .await;
-    let props: Value = t
-        .get(&output_url(&job, "proposals"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let props: Value = t.get_json(&output_url(&job, "proposals")).await;
     let vehicles: Vec<Value> = props["vehicles"]
         .as_array()
         .unwrap()
@@ -184,14 +156,7 @@ async fn real_traffic_footage_runs_propose_analyze_and_all_presets() {
     let analysis = t.run_ok(json!({"kind": "traffic.analyze", "inputs": {"video": aid}, "params": {"vehicles": vehicles}}), Duration::from_secs(900))
     .await;
     let sid = analysis["id"].as_str().unwrap();
-    let scene: Value = t
-        .get(&format!("/v1/traffic/scenes/{sid}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let scene: Value = t.get_json(&format!("/v1/traffic/scenes/{sid}")).await;
     eprintln!("real footage scene: {}", scene["stats"]);
     for preset in ["jam", "sudden_stop", "reverse"] {
         let job = t

@@ -58,6 +58,17 @@ impl TestServer {
     }
 
     /// A tus request (`Tus-Resumable: 1.0.0`, authorised) to `path`.
+    /// GET `path` with the bootstrap key and parse the JSON answer.
+    pub async fn get_json(&self, path: &str) -> Value {
+        self.get(path)
+            .send()
+            .await
+            .expect("an answer")
+            .json()
+            .await
+            .expect("a JSON body")
+    }
+
     pub fn tus(&self, method: reqwest::Method, path: &str) -> reqwest::RequestBuilder {
         self.client
             .request(method, self.url(path))
