@@ -64,6 +64,15 @@ fn rss_mb(pid: u32) -> (u64, u64) {
     (field("VmHWM:"), field("VmRSS:"))
 }
 
+/// The response's `Content-Type`, empty when absent.
+fn content_type(r: &reqwest::Response) -> String {
+    r.headers()
+        .get("content-type")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_string()
+}
+
 fn is_problem(resp_ct: &str, body: &Value) -> bool {
     resp_ct.starts_with("application/problem+json") && body["type"].as_str().is_some()
 }
@@ -570,12 +579,7 @@ async fn run_file_case(
         Err(e) => return (format!("no answer: {e}"), Err(format!("upload: {e}"))),
     };
     let status = r.status().as_u16();
-    let ct = r
-        .headers()
-        .get("content-type")
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("")
-        .to_string();
+    let ct = content_type(&r);
     let body: Value = r.json().await.unwrap_or(Value::Null);
     if body.to_string().contains(SECRET) {
         return (
@@ -610,12 +614,7 @@ async fn run_file_case(
             match f {
                 Ok(f) => {
                     let fs = f.status().as_u16();
-                    let fct = f
-                        .headers()
-                        .get("content-type")
-                        .and_then(|v| v.to_str().ok())
-                        .unwrap_or("")
-                        .to_string();
+                    let fct = content_type(&f);
                     let ok = fs == 200 && fct == "image/png"
                         || (400..500).contains(&fs) && fct.starts_with("application/problem+json");
                     let observed = format!("201 stored; frame 0: {fs} {fct}");
@@ -939,12 +938,7 @@ async fn submit_raw(t: &TestServer, body: String) -> (u16, String, Value) {
         .await
         .expect("an answer");
     let s = r.status().as_u16();
-    let ct = r
-        .headers()
-        .get("content-type")
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("")
-        .to_string();
+    let ct = content_type(&r);
     (s, ct, r.json().await.unwrap_or(Value::Null))
 }
 

@@ -35,14 +35,12 @@ struct Ba<'a> {
     /// The fixed reference's parameter block.
     reference_block: usize,
     edges: &'a [WorkEdge],
-    t: Matrix3<f64>,
-    t_inv: Matrix3<f64>,
+    norm: Standardisation,
 }
 
 impl Ba<'_> {
     fn h_of(&self, v: &[f64]) -> Matrix3<f64> {
-        let g = Matrix3::new(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], 1.0);
-        self.t_inv * g * self.t
+        self.norm.homography(v)
     }
 }
 
@@ -91,8 +89,8 @@ pub(crate) fn bundle_adjust(
     progress: &dyn Progress,
 ) -> Result<BaOutcome, PanoramaError> {
     let (w, h) = (size.0 as f64, size.1 as f64);
-    let (t, t_inv) = standardise(w, h);
-    let (frame_block, x0, nblocks, reference_block) = parameter_blocks(hs, &t, &t_inv, reference)?;
+    let norm = Standardisation::new(w, h);
+    let (frame_block, x0, nblocks, reference_block) = parameter_blocks(hs, &norm, reference)?;
     let mut items = Vec::new();
     let mut blocks = Vec::new();
     let g = grid.max(2);
@@ -123,8 +121,7 @@ pub(crate) fn bundle_adjust(
         items,
         reference_block,
         edges,
-        t,
-        t_inv,
+        norm,
     };
     let m = problem.items.len().max(1) as f64;
     let rep = sparse_levenberg_marquardt(&problem, x0, &lm_params(max_iterations), progress)?;
@@ -178,8 +175,7 @@ type Blocks = (Vec<Option<usize>>, Vec<f64>, usize, usize);
 
 fn parameter_blocks(
     hs: &[Option<Matrix3<f64>>],
-    t: &Matrix3<f64>,
-    t_inv: &Matrix3<f64>,
+    norm: &Standardisation,
     reference: usize,
 ) -> Result<Blocks, PanoramaError> {
     let mut frame_block = vec![None; hs.len()];
@@ -187,18 +183,7 @@ fn parameter_blocks(
     let mut nblocks = 0;
     for (i, hm) in hs.iter().enumerate() {
         if let Some(hm) = hm {
-            let g = t * hm * t_inv;
-            let g = g / g[(2, 2)];
-            x0.extend_from_slice(&[
-                g[(0, 0)],
-                g[(0, 1)],
-                g[(0, 2)],
-                g[(1, 0)],
-                g[(1, 1)],
-                g[(1, 2)],
-                g[(2, 0)],
-                g[(2, 1)],
-            ]);
+            x0.extend_from_slice(&norm.parameters(hm));
             frame_block[i] = Some(nblocks);
             nblocks += 1;
         }
@@ -211,14 +196,44 @@ fn parameter_blocks(
     Ok((frame_block, x0, nblocks, reference_block))
 }
 
-/// Hartley standardisation of a `w × h` frame: `(T, T⁻¹)`.
-fn standardise(w: f64, h: f64) -> (Matrix3<f64>, Matrix3<f64>) {
-    let s = std::f64::consts::SQRT_2 / (0.5 * w.hypot(h));
-    let (cx, cy) = ((w - 1.0) / 2.0, (h - 1.0) / 2.0);
-    (
-        Matrix3::new(s, 0.0, -s * cx, 0.0, s, -s * cy, 0.0, 0.0, 1.0),
-        Matrix3::new(1.0 / s, 0.0, cx, 0.0, 1.0 / s, cy, 0.0, 0.0, 1.0),
-    )
+/// Hartley standardisation of a `w × h` frame, `T` and `T⁻¹`: the
+/// adjustment's unknowns are the 8 free entries of `T·H·T⁻¹` (h33 = 1).
+struct Standardisation {
+    t: Matrix3<f64>,
+    t_inv: Matrix3<f64>,
+}
+
+impl Standardisation {
+    fn new(w: f64, h: f64) -> Self {
+        let s = std::f64::consts::SQRT_2 / (0.5 * w.hypot(h));
+        let (cx, cy) = ((w - 1.0) / 2.0, (h - 1.0) / 2.0);
+        Self {
+            t: Matrix3::new(s, 0.0, -s * cx, 0.0, s, -s * cy, 0.0, 0.0, 1.0),
+            t_inv: Matrix3::new(1.0 / s, 0.0, cx, 0.0, 1.0 / s, cy, 0.0, 0.0, 1.0),
+        }
+    }
+
+    /// The 8 parameters of homography `hm`.
+    fn parameters(&self, hm: &Matrix3<f64>) -> [f64; 8] {
+        let g = self.t * hm * self.t_inv;
+        let g = g / g[(2, 2)];
+        [
+            g[(0, 0)],
+            g[(0, 1)],
+            g[(0, 2)],
+            g[(1, 0)],
+            g[(1, 1)],
+            g[(1, 2)],
+            g[(2, 0)],
+            g[(2, 1)],
+        ]
+    }
+
+    /// The homography of 8 parameters (inverse of [`Self::parameters`]).
+    fn homography(&self, v: &[f64]) -> Matrix3<f64> {
+        let g = Matrix3::new(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], 1.0);
+        self.t_inv * g * self.t
+    }
 }
 
 /// The correspondence-based adjustment with a shared lens block.
@@ -229,16 +244,14 @@ struct LensBa<'a> {
     items: Vec<(usize, usize)>,
     reference_block: usize,
     edges: &'a [WorkEdge],
-    t: Matrix3<f64>,
-    t_inv: Matrix3<f64>,
+    norm: Standardisation,
     /// Centre and radius of the lens (working pixels).
     lens: RadialDistortion,
 }
 
 impl LensBa<'_> {
     fn h_of(&self, v: &[f64]) -> Matrix3<f64> {
-        let g = Matrix3::new(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], 1.0);
-        self.t_inv * g * self.t
+        self.norm.homography(v)
     }
     /// The lens block stores `1 + k` so forward differences take steps of
     /// a sensible size at `k = 0`.
@@ -316,9 +329,8 @@ pub(crate) fn bundle_adjust_lens(
     max_iterations: usize,
     progress: &dyn Progress,
 ) -> Result<LensBaOutcome, PanoramaError> {
-    let (t, t_inv) = standardise(size.0 as f64, size.1 as f64);
-    let (frame_block, mut x0, nblocks, reference_block) =
-        parameter_blocks(hs, &t, &t_inv, reference)?;
+    let norm = Standardisation::new(size.0 as f64, size.1 as f64);
+    let (frame_block, mut x0, nblocks, reference_block) = parameter_blocks(hs, &norm, reference)?;
     let lens_block = nblocks;
     let nk = coefficients.clamp(1, 2);
     x0.push(1.0 + lens.k1);
@@ -353,8 +365,7 @@ pub(crate) fn bundle_adjust_lens(
         items,
         reference_block,
         edges,
-        t,
-        t_inv,
+        norm,
         lens,
     };
     let m = problem.items.len() as f64;
