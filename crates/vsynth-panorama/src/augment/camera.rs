@@ -269,11 +269,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_huge_smoothing_is_an_error_instead_of_a_kernel_of_billions_of_frames() {
-        // Before: σ = 1e300 passed the finiteness check and the ±3σ kernel
-        // loop never ended (and `d * d` overflowed).
-        let cal = Calibration {
+    /// `n` frames of a camera that never moves (focal 500).
+    fn still_calibration(n: usize) -> Calibration {
+        Calibration {
             reference_focal: 500.0,
             center: (10.0, 10.0),
             poses: vec![
@@ -281,9 +279,16 @@ mod tests {
                     focal: 500.0,
                     rotation: Rotation3::identity()
                 });
-                3
+                n
             ],
-        };
+        }
+    }
+
+    #[test]
+    fn a_huge_smoothing_is_an_error_instead_of_a_kernel_of_billions_of_frames() {
+        // Before: σ = 1e300 passed the finiteness check and the ±3σ kernel
+        // loop never ended (and `d * d` overflowed).
+        let cal = still_calibration(3);
         for s in [
             1e300,
             1e10,
@@ -300,17 +305,7 @@ mod tests {
 
     #[test]
     fn keyframes_out_of_order_are_rejected_and_smoothing_keeps_a_constant_path() {
-        let cal = Calibration {
-            reference_focal: 500.0,
-            center: (10.0, 10.0),
-            poses: vec![
-                Some(CameraPose {
-                    focal: 500.0,
-                    rotation: Rotation3::identity()
-                });
-                5
-            ],
-        };
+        let cal = still_calibration(5);
         let k = |frame| Keyframe {
             frame,
             pan_deg: 0.0,
