@@ -813,10 +813,21 @@ mod tests {
             }
             (prev, run, dir) = (next, nrun, ndir);
         }
-        let mut j = (0..s).min_by(|&a, &b| prev[a].total_cmp(&prev[b])).unwrap();
+        backtrack(&prev, &link)
+    }
+
+    /// Total cost and path of a naive DP from its last row and links: the
+    /// first cheapest end state, then the links back to row 0.
+    fn backtrack(prev: &[f32], link: &[Vec<usize>]) -> (f64, Vec<usize>) {
+        let mut j = 0;
+        for (k, &v) in prev.iter().enumerate() {
+            if v < prev[j] {
+                j = k;
+            }
+        }
         let total = prev[j] as f64;
-        let mut chosen = vec![j; t];
-        for i in (1..t).rev() {
+        let mut chosen = vec![j; link.len()];
+        for i in (1..link.len()).rev() {
             j = link[i][j];
             chosen[i - 1] = j;
         }
@@ -1135,19 +1146,7 @@ mod tests {
             }
             (prev, run, dir) = (next, nrun, ndir);
         }
-        let mut j = 0;
-        for (k, &v) in prev.iter().enumerate() {
-            if v < prev[j] {
-                j = k;
-            }
-        }
-        let total = prev[j] as f64;
-        let mut chosen = vec![j; t];
-        for i in (1..t).rev() {
-            j = link[i][j];
-            chosen[i - 1] = j;
-        }
-        (total, chosen)
+        backtrack(&prev, &link)
     }
 
     #[test]
