@@ -564,6 +564,14 @@ impl CameraWorld {
         Ok(self.render_frame(i, true).0)
     }
 
+    /// Every frame, rendered in parallel.
+    pub fn frames(&self) -> Vec<Frame> {
+        (0..self.len())
+            .into_par_iter()
+            .map(|i| self.render_frame(i, true).0)
+            .collect()
+    }
+
     /// Foreground (actor) mask of frame `i`.
     pub fn fg_mask(&self, i: usize) -> Result<BinaryMask, CoreError> {
         self.check_index(i)?;

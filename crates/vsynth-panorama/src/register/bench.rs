@@ -139,13 +139,7 @@ pub fn synthetic_accuracy(
 ) -> Result<(RegisterAccuracy, f64), PanoramaError> {
     let t0 = Instant::now();
     let world = CameraWorld::new(scene)?;
-    let frames: Vec<Frame> = {
-        use rayon::prelude::*;
-        (0..scene.frames)
-            .into_par_iter()
-            .map(|i| world.frame(i))
-            .collect::<Result<_, _>>()?
-    };
+    let frames = world.frames();
     let render_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let reg = register_frames(&frames, params, &NoProgress)?;
@@ -178,13 +172,7 @@ pub struct DistortedAccuracy {
 /// `radial_distortion` 0 and 1 and score both in undistorted coordinates.
 pub fn distorted_accuracy(scene: &CameraSceneParams) -> Result<DistortedAccuracy, PanoramaError> {
     let world = CameraWorld::new(scene)?;
-    let frames: Vec<Frame> = {
-        use rayon::prelude::*;
-        (0..scene.frames)
-            .into_par_iter()
-            .map(|i| world.frame(i))
-            .collect::<Result<_, _>>()?
-    };
+    let frames = world.frames();
     let (w, h) = (scene.width, scene.height);
     let truth = RadialDistortion::new(scene.radial_k1, scene.radial_k2, w, h);
     let run = |k: usize| -> Result<(Registration, f64, f64), PanoramaError> {

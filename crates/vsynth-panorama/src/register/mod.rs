@@ -735,7 +735,7 @@ mod tests {
 
     fn render(p: &CameraSceneParams) -> (CameraWorld, Vec<Frame>) {
         let world = CameraWorld::new(p).unwrap();
-        let frames = (0..p.frames).map(|i| world.frame(i).unwrap()).collect();
+        let frames = world.frames();
         (world, frames)
     }
 
