@@ -5,7 +5,8 @@
 //! `CACHE=dir` stores the cost matrices there and reloads them on later runs;
 //! `REVERSE=1` reverses the target (the same objective on reversed paths;
 //! a backward beam). `REPS=n` runs n back-to-back exact/pruned pairs and prints per-pair ratios
-//! and their median.
+//! and their median. Without `DP` or `REPS`, `DIFF=1` also prints, per 10th target frame, the exact and pruned source
+//! frames and the match-cost rank of the exact one.
 use vsynth_core::NoProgress;
 use vsynth_sprites::matching::*;
 /// CPU seconds (user + system) of this process so far (Linux).
@@ -128,6 +129,22 @@ fn main() {
     let q = dp::solve(&p, &pruned, &NoProgress).unwrap();
     let tp = t0.elapsed().as_secs_f64();
     println!("exact {te:.3}s work {:.4} cost {:.3} | pruned {tp:.3}s work {:.5} cost {:.3} ratio {:.4} speedup {:.1}", e.work_fraction, e.total_cost, q.work_fraction, q.total_cost, q.total_cost / e.total_cost, te / tp);
+    if std::env::var("DIFF").is_ok() {
+        // Per 10th target frame: the exact and pruned source frames and the
+        // match-cost rank of the exact one (how far outside the candidates it lies).
+        let mc = p.match_cost;
+        for i in (0..t).step_by(10) {
+            let rank = mc
+                .row(i)
+                .iter()
+                .filter(|&&v| v < mc.get(i, e.chosen[i]))
+                .count();
+            println!(
+                "{i:4} exact {:5} (rank {rank:5}) pruned {:5}",
+                e.chosen[i], q.chosen[i]
+            );
+        }
+    }
 }
 
 /// The bench's cost matrices (source seed 1 + seed, target seed 3 + seed),
