@@ -694,17 +694,7 @@ async fn job_params_nested_100000_deep_are_a_problem_not_a_stack_overflow() {
         ("body", deep.clone()),
     ] {
         let start = Instant::now();
-        let r = t
-            .post("/v1/jobs")
-            .header("content-type", "application/json")
-            .timeout(BOUND)
-            .body(body)
-            .send()
-            .await
-            .unwrap_or_else(|e| panic!("{what}: no answer: {e}"));
-        let status = r.status().as_u16();
-        let ct = r.headers()["content-type"].to_str().unwrap().to_string();
-        let b: Value = r.json().await.unwrap();
+        let (status, ct, b) = submit_raw(&t, body).await;
         eprintln!(
             "| JSON nested 10^5 deep as job {what} | 4xx problem | {status} {} | {:.2} s |",
             problem_type(&b),
