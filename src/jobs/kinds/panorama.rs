@@ -212,7 +212,8 @@ impl JobKind for Register {
         inputs: &BTreeMap<String, InputFile>,
     ) -> Result<Value, ApiError> {
         let p: RegisterJobParams = parse_params(params)?;
-        if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
+        let video = inputs.get("video").and_then(|i| i.video.as_ref());
+        if let Some(v) = video {
             if v.frame_count < 2 {
                 return Err(ApiError::validation(
                     "inputs.video",
@@ -222,30 +223,6 @@ impl JobKind for Register {
                     ),
                 ));
             }
-            if p.reference as u64 >= v.frame_count {
-                return Err(ApiError::validation(
-                    "params.reference",
-                    format!(
-                        "reference frame {} is past the video's {} frames",
-                        p.reference, v.frame_count
-                    ),
-                ));
-            }
-        }
-        if p.radial_distortion > 2 {
-            return Err(ApiError::validation(
-                "params.radial_distortion",
-                format!(
-                    "must be 0 (off), 1 (k1) or 2 (k1 and k2), got {}",
-                    p.radial_distortion
-                ),
-            ));
-        }
-        if p.radial_distortion > 0 && !p.bundle_adjust {
-            return Err(ApiError::validation(
-                "params.radial_distortion",
-                "the lens is estimated in the bundle adjustment: needs bundle_adjust",
-            ));
         }
         if !(64..=8192).contains(&p.preview_width) {
             return Err(ApiError::validation(
@@ -253,10 +230,8 @@ impl JobKind for Register {
                 format!("must be in 64..=8192, got {}", p.preview_width),
             ));
         }
-        let frames = inputs
-            .get("video")
-            .and_then(|i| i.video.as_ref())
-            .map_or(usize::MAX, |v| v.frame_count as usize);
+        // Ranges of every field, the reference frame and the lens options.
+        let frames = video.map_or(usize::MAX, |v| v.frame_count as usize);
         p.register_params()
             .validate(frames)
             .map_err(|e| problem(e, "params"))?;
