@@ -68,13 +68,15 @@ pub fn media_problem(e: CoreError) -> ApiError {
     }
 }
 
-fn probe_blocking(
-    path: &Path,
-    class: UploadClass,
-    limits: &MediaLimits,
-) -> Result<Option<VideoInfo>, ApiError> {
+/// What probing an upload found: the video's metadata and, for decoded
+/// video, its frame index (stored in the blob's cache folder after ingest).
+type Probed = (Option<VideoInfo>, Option<video::FrameIndex>);
+
+fn probe_blocking(path: &Path, class: UploadClass, limits: &MediaLimits) -> Result<Probed, ApiError> {
     match class {
-        UploadClass::Media => video::probe(path, limits).map(Some).map_err(media_problem),
+        UploadClass::Media => video::probe_indexed(path, limits, &vsynth_core::NoProgress)
+            .map(|(info, index)| (Some(info), index))
+            .map_err(media_problem),
         UploadClass::Json => {
             let f = std::fs::File::open(path)?;
             // Parse without building a value. `Shallow` recurses through
@@ -87,13 +89,13 @@ fn probe_blocking(
                 .map_err(|e| {
                     ApiError::validation("body", format!("the body is not valid JSON: {e}"))
                 })?;
-            Ok(None)
+            Ok((None, None))
         }
         UploadClass::Text => {
             let bytes = std::fs::read(path)?;
             std::str::from_utf8(&bytes)
                 .map_err(|_| ApiError::validation("body", "a text/plain upload must be UTF-8"))?;
-            Ok(None)
+            Ok((None, None))
         }
     }
 }
@@ -162,7 +164,7 @@ pub async fn ingest_asset(
     let tmp2 = tmp.clone();
     let result = tokio::task::spawn_blocking(
         move || -> Result<(String, u64, Option<VideoInfo>), ApiError> {
-            let video = probe_blocking(&tmp2, class, &limits)?;
+            let (video, index) = probe_blocking(&tmp2, class, &limits)?;
             let (sha, bytes) = match sha {
                 Some(s) => {
                     let bytes = std::fs::metadata(&tmp2)?.len();
@@ -171,6 +173,12 @@ pub async fn ingest_asset(
                 }
                 None => blobs.ingest_file(&tmp2)?,
             };
+            if let Some(index) = index {
+                // Derived data: a failure here only costs a later re-index.
+                if let Err(e) = index.save(&blobs.cache_dir(&sha)) {
+                    tracing::warn!(sha = %sha, error = %e, "could not store the frame index");
+                }
+            }
             Ok((sha, bytes, video))
         },
     )
@@ -216,12 +224,25 @@ pub async fn frame_png(state: &AppState, sha: &str, n: u64) -> Result<Vec<u8>, A
             )));
         }
         let frame = src.frame(n).map_err(media_problem)?;
-        let mut out = Vec::new();
-        frame
-            .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
-            .map_err(ApiError::internal)?;
-        Ok(out)
+        png_fast(&frame)
     })
     .await
     .map_err(ApiError::internal)?
+}
+
+/// PNG with fast compression: a 1080p frame in tens of milliseconds, not
+/// hundreds (the bytes are a little larger; the pixels are the same).
+pub fn png_fast(frame: &vsynth_core::Frame) -> Result<Vec<u8>, ApiError> {
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    use image::ImageEncoder;
+    let mut out = Vec::new();
+    PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Adaptive)
+        .write_image(
+            frame.as_raw(),
+            frame.width(),
+            frame.height(),
+            image::ExtendedColorType::Rgb8,
+        )
+        .map_err(ApiError::internal)?;
+    Ok(out)
 }

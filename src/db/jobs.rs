@@ -36,6 +36,8 @@ pub struct JobRow {
     pub started_at: Option<i64>,
     pub finished_at: Option<i64>,
     pub updated_at: i64,
+    /// Encoded-output settings (JSON of `jobs::OutputSettings`), if given.
+    pub output: Option<String>,
 }
 
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -94,6 +96,10 @@ pub struct Job {
     pub metadata: Option<Value>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub webhook: Option<String>,
+    /// Settings of the job's encoded video outputs, as submitted.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub output: Option<Value>,
     pub progress: JobProgress,
     pub attempts: i64,
     pub max_attempts: i64,
@@ -154,6 +160,10 @@ impl JobRow {
                 .as_deref()
                 .and_then(|m| serde_json::from_str(m).ok()),
             webhook: self.webhook.clone(),
+            output: self
+                .output
+                .as_deref()
+                .and_then(|m| serde_json::from_str(m).ok()),
             progress: JobProgress {
                 stage: self
                     .progress_stage
@@ -207,6 +217,7 @@ pub struct NewJob<'a> {
     pub metadata: Option<&'a Value>,
     pub webhook: Option<&'a str>,
     pub max_attempts: i64,
+    pub output: Option<&'a Value>,
 }
 
 pub async fn insert<'c, E>(exec: E, j: NewJob<'_>) -> Result<String, sqlx::Error>
@@ -217,8 +228,8 @@ where
     let now = now_ms();
     sqlx::query(
         "INSERT INTO jobs (id, tenant_id, kind, status, priority, inputs, params, metadata, webhook,
-                           max_attempts, created_at, updated_at)
-         VALUES ($1, $2, $3, 'queued', $4, $5, $6, $7, $8, $9, $10, $11)",
+                           max_attempts, created_at, updated_at, output)
+         VALUES ($1, $2, $3, 'queued', $4, $5, $6, $7, $8, $9, $10, $11, $12)",
     )
     .bind(&id)
     .bind(j.tenant_id)
@@ -231,6 +242,7 @@ where
     .bind(j.max_attempts)
     .bind(now)
     .bind(now)
+    .bind(j.output.map(|o| o.to_string()))
     .execute(exec)
     .await?;
     Ok(id)

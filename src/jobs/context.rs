@@ -6,8 +6,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use vsynth_core::video::{self, FrameSink, FrameSource, MediaLimits, OutputFormat, VideoInfo};
+use vsynth_core::video::{
+    self, FrameIndex, FrameSink, FrameSource, MediaLimits, OutputFormat, VideoInfo,
+};
 use vsynth_core::Progress;
+use utoipa::ToSchema;
 
 use super::JobFailure;
 
@@ -28,6 +31,34 @@ pub struct InputFile {
     pub cache_dir: PathBuf,
 }
 
+/// How a job's video outputs are encoded (the `output` member of a job request).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSettings {
+    /// `mp4` (H.264, yuv420p; the default for pictures), `mkv` (FFV1, lossless;
+    /// the default for masks), `y4m` (raw 4:2:0) or `zip` (PNG frames, lossless).
+    #[schema(value_type = Option<String>, example = "mp4")]
+    pub format: Option<OutputFormat>,
+    /// H.264 quality for `mp4`: 0..=51, lower is better (default 18, visually lossless).
+    #[schema(minimum = 0, maximum = 51, example = 18)]
+    pub crf: Option<u8>,
+}
+
+impl OutputSettings {
+    /// Check the fields; the error names the field.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        if let Some(c) = self.crf {
+            if c > 51 {
+                return Err(("crf", format!("crf must be in 0..=51, got {c}")));
+            }
+            if self.format.is_some_and(|f| f != OutputFormat::Mp4) {
+                return Err(("crf", "crf applies to format mp4 only".into()));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// An output file the job produced, not yet published.
 #[derive(Debug, Clone)]
 pub struct StagedOutput {
@@ -35,6 +66,8 @@ pub struct StagedOutput {
     pub media_type: String,
     pub path: PathBuf,
     pub video: Option<VideoInfo>,
+    /// The frame index of an encoded video output (stored with the blob).
+    pub index: Option<FrameIndex>,
 }
 
 pub struct JobContext<'a> {
@@ -42,6 +75,8 @@ pub struct JobContext<'a> {
     pub params: Value,
     pub media: MediaLimits,
     pub progress: &'a dyn Progress,
+    /// Encoding of video outputs.
+    pub output: OutputSettings,
     staging: PathBuf,
     outputs: Vec<StagedOutput>,
 }
@@ -60,6 +95,7 @@ impl<'a> JobContext<'a> {
             params,
             media,
             progress,
+            output: OutputSettings::default(),
             staging,
             outputs: Vec::new(),
         })
@@ -109,6 +145,7 @@ impl<'a> JobContext<'a> {
             media_type: media_type.to_string(),
             path: path.to_path_buf(),
             video,
+            index: None,
         });
     }
 
@@ -144,7 +181,8 @@ impl<'a> JobContext<'a> {
         Ok(())
     }
 
-    /// Start a Y4M video output `name` of `width`×`height` frames at `fps`.
+    /// Start a video output `name` of `width`×`height` frames at `fps`,
+    /// encoded as the job's `output` settings say (default H.264 MP4).
     pub fn start_video_output(
         &self,
         name: &str,
@@ -152,20 +190,55 @@ impl<'a> JobContext<'a> {
         height: u32,
         fps: f64,
     ) -> Result<VideoOutput, JobFailure> {
-        let path = self.output_path(&format!("{name}.y4m"));
+        self.start_video_output_as(name, width, height, fps, OutputFormat::Mp4)
+    }
+
+    /// A video output whose pixels are data (masks, labels): lossless FFV1
+    /// Matroska unless the job's `output.format` asks otherwise.
+    pub fn start_exact_video_output(
+        &self,
+        name: &str,
+        width: u32,
+        height: u32,
+        fps: f64,
+    ) -> Result<VideoOutput, JobFailure> {
+        self.start_video_output_as(name, width, height, fps, OutputFormat::Mkv)
+    }
+
+    fn start_video_output_as(
+        &self,
+        name: &str,
+        width: u32,
+        height: u32,
+        fps: f64,
+        default: OutputFormat,
+    ) -> Result<VideoOutput, JobFailure> {
+        let format = self.output.format.unwrap_or(default);
+        let crf = self.output.crf.unwrap_or(video::DEFAULT_CRF);
+        let path = self.output_path(&format!("{name}.{}", format.extension()));
         let writer =
-            video::create_writer(&path, OutputFormat::Y4m, width, height, fps, &self.media)?;
+            video::create_writer_crf(&path, format, width, height, fps, crf, &self.media)?;
+        let (w, h) = match format {
+            // The MP4 writer pads to even sizes.
+            OutputFormat::Mp4 => (width.div_ceil(2) * 2, height.div_ceil(2) * 2),
+            _ => (width, height),
+        };
         Ok(VideoOutput {
             name: name.to_string(),
             path,
+            format,
             writer,
             info: VideoInfo {
-                width,
-                height,
+                width: w,
+                height: h,
                 frame_count: 0,
                 fps,
-                container: "y4m".into(),
-                codec: None,
+                container: format.extension().into(),
+                codec: match format {
+                    OutputFormat::Mp4 => Some("h264".into()),
+                    OutputFormat::Mkv => Some("ffv1".into()),
+                    _ => None,
+                },
             },
         })
     }
@@ -183,6 +256,7 @@ impl<'a> JobContext<'a> {
 pub struct VideoOutput {
     name: String,
     path: PathBuf,
+    format: OutputFormat,
     writer: Box<dyn FrameSink>,
     info: VideoInfo,
 }
@@ -194,15 +268,33 @@ impl VideoOutput {
         Ok(())
     }
 
-    /// Close the file and register it as an output of `ctx`.
+    /// Close the file and register it as an output of `ctx`. An encoded
+    /// output is indexed now (stage `index`), so its first frame read after
+    /// publishing is as fast as any other.
     pub fn finish(self, ctx: &mut JobContext) -> Result<(), JobFailure> {
         self.writer.finish()?;
+        let index = match self.format {
+            OutputFormat::Mp4 | OutputFormat::Mkv => {
+                let (info, index) = video::probe_indexed(&self.path, &ctx.media, ctx.progress)?;
+                if info.frame_count != self.info.frame_count {
+                    return Err(JobFailure::Internal(format!(
+                        "output `{}`: {} frames written, {} decode",
+                        self.name, self.info.frame_count, info.frame_count
+                    )));
+                }
+                index
+            }
+            _ => None,
+        };
         ctx.add_output(
             &self.name,
-            OutputFormat::Y4m.media_type(),
+            self.format.media_type(),
             &self.path,
             Some(self.info),
         );
+        if let Some(last) = ctx.outputs.last_mut() {
+            last.index = index;
+        }
         Ok(())
     }
 }

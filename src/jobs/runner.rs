@@ -143,6 +143,11 @@ async fn run_attempt(
         input.cache_dir = state.blobs.cache_dir(&input.sha256);
     }
     let params = job.params_json();
+    let output: super::OutputSettings = job
+        .output
+        .as_deref()
+        .and_then(|o| serde_json::from_str(o).ok())
+        .unwrap_or_default();
     let media = state.settings.media.clone();
     let staging = staging.to_path_buf();
     let (tx, mut rx) = oneshot::channel::<RunResult>();
@@ -150,6 +155,7 @@ async fn run_attempt(
     pool.spawn(move || {
         let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
             let mut ctx = JobContext::new(inputs, params, media, p.as_ref(), staging)?;
+            ctx.output = output;
             let r = kind.run(&mut ctx);
             Ok::<_, JobFailure>((r, ctx.into_outputs()))
         }));
@@ -307,6 +313,12 @@ async fn publish(
                 .into_iter()
                 .map(|o| {
                     let (sha, bytes) = blobs.ingest_file(&o.path)?;
+                    if let Some(index) = &o.index {
+                        // Derived data: a failure only costs a later re-index.
+                        if let Err(e) = index.save(&blobs.cache_dir(&sha)) {
+                            tracing::warn!(error = %e, "could not store an output's frame index");
+                        }
+                    }
                     Ok(PublishedOutput {
                         name: o.name,
                         media_type: o.media_type,

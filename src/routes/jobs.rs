@@ -56,6 +56,10 @@ pub struct CreateJob {
     /// URL that receives the finished job resource (signed with HMAC-SHA256).
     #[serde(default)]
     pub webhook: Option<String>,
+    /// How the job's video outputs are encoded (default: H.264 MP4, CRF 18;
+    /// masks and other exact outputs: lossless FFV1 Matroska).
+    #[serde(default)]
+    pub output: Option<crate::jobs::OutputSettings>,
 }
 
 /// Parse `Prefer: wait=N` (RFC 7240).
@@ -200,6 +204,10 @@ fn validate_envelope(req: &CreateJob) -> ApiResult<()> {
                 "metadata must be at most 64 KiB of JSON",
             ));
         }
+    }
+    if let Some(o) = &req.output {
+        o.validate()
+            .map_err(|(field, msg)| ApiError::validation(format!("output.{field}"), msg))?;
     }
     if let Some(w) = &req.webhook {
         let ok = (w.starts_with("http://") || w.starts_with("https://"))
@@ -346,6 +354,10 @@ async fn submit(state: &AppState, tenant: &Tenant, req: &CreateJob) -> ApiResult
     let params = kind.validate(&req.params, &inputs)?;
     admit(state, tenant, kind.as_ref(), &params, &inputs).await?;
     let inputs_json = serde_json::to_value(&inputs).map_err(ApiError::internal)?;
+    let output_json = match &req.output {
+        Some(o) => Some(serde_json::to_value(o).map_err(ApiError::internal)?),
+        None => None,
+    };
     let id = jobdb::insert(
         &state.db,
         NewJob {
@@ -357,6 +369,7 @@ async fn submit(state: &AppState, tenant: &Tenant, req: &CreateJob) -> ApiResult
             metadata: req.metadata.as_ref(),
             webhook: req.webhook.as_deref(),
             max_attempts: state.settings.max_attempts,
+            output: output_json.as_ref(),
         },
     )
     .await?;

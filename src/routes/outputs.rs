@@ -1,5 +1,6 @@
 //! `/v1/jobs/{id}/outputs/...`: job outputs with Range and ETag support;
-//! video outputs also as single PNG frames and converted to MP4, Y4M or a ZIP of PNGs.
+//! video outputs also as single PNG frames and converted (per request, not
+//! stored) to MP4, FFV1 Matroska, Y4M or a ZIP of PNGs.
 
 use axum::extract::State;
 use axum::http::HeaderMap;
@@ -33,7 +34,9 @@ async fn load(state: &AppState, tenant: &Tenant, id: &str, name: &str) -> ApiRes
 
 #[derive(Debug, Deserialize, IntoParams)]
 pub struct OutputQuery {
-    /// For video outputs: `mp4` (H.264), `y4m` or `zip` (PNG frames). Default: as stored.
+    /// For video outputs: `mp4` (H.264), `mkv` (FFV1, lossless), `y4m` or `zip`
+    /// (PNG frames). Default: as stored. Another format than the stored one is
+    /// transcoded for this response and not kept.
     #[param(value_type = Option<String>)]
     pub format: Option<OutputFormat>,
 }
@@ -71,49 +74,57 @@ async fn get_output(
             format!("output `{name}` is not a video"),
         ));
     }
-    let ext = match format {
-        OutputFormat::Mp4 => "mp4",
-        OutputFormat::Y4m => "y4m",
-        OutputFormat::Zip => "zip",
-    };
-    let derived = state.blobs.cache_dir(&out.sha256).join(format!("as.{ext}"));
-    if !derived.is_file() {
-        let src_path = state.blobs.fetch(&out.sha256).await?;
-        let cache = state.blobs.cache_dir(&out.sha256);
-        let tmp = state.blobs.temp_path(&format!("derived.{ext}"));
-        let limits = state.settings.media.clone();
-        let dst = derived.clone();
-        tokio::task::spawn_blocking(move || -> ApiResult<()> {
-            let mut src = video::open(&src_path, &limits, &cache).map_err(media_problem)?;
-            let r = video::transcode(
-                src.as_mut(),
-                &tmp,
-                format,
-                &TranscodeParams::default(),
-                &limits,
-                &NoProgress,
-            );
-            if let Err(e) = r {
-                let _ = std::fs::remove_file(&tmp);
-                return Err(media_problem(e));
-            }
-            std::fs::create_dir_all(dst.parent().unwrap_or(std::path::Path::new(".")))?;
-            std::fs::rename(&tmp, &dst)?;
-            Ok(())
-        })
-        .await
-        .map_err(ApiError::internal)??;
+    if out.media_type == format.media_type() {
+        // Already stored in that format.
+        let path = state.blobs.fetch(&out.sha256).await?;
+        return crate::serve_file::serve(
+            &path,
+            &out.media_type,
+            &format!("\"{}\"", out.sha256),
+            &headers,
+            None,
+        )
+        .await;
     }
+    // Another format is a transcode for this response only: written to a
+    // temporary file, served from its open handle, and never stored.
+    let ext = format.extension();
+    let src_path = state.blobs.fetch(&out.sha256).await?;
+    let cache = state.blobs.cache_dir(&out.sha256);
+    let tmp = state.blobs.temp_path(&format!("derived.{ext}"));
+    let limits = state.settings.media.clone();
+    let tmp2 = tmp.clone();
+    tokio::task::spawn_blocking(move || -> ApiResult<()> {
+        let mut src = video::open(&src_path, &limits, &cache).map_err(media_problem)?;
+        video::transcode(
+            src.as_mut(),
+            &tmp2,
+            format,
+            &TranscodeParams::default(),
+            &limits,
+            &NoProgress,
+        )
+        .map(|_| ())
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp2);
+            media_problem(e)
+        })
+    })
+    .await
+    .map_err(ApiError::internal)??;
     let etag = format!("\"{}.{ext}\"", out.sha256);
     let file_name = format!("{name}.{ext}");
-    crate::serve_file::serve(
-        &derived,
+    let served = crate::serve_file::serve(
+        &tmp,
         format.media_type(),
         &etag,
         &headers,
         Some(&file_name),
     )
-    .await
+    .await;
+    // The response holds the open file; the name goes now.
+    let _ = tokio::fs::remove_file(&tmp).await;
+    served
 }
 
 /// Frame `n` (0-based) of a video or image output as PNG.

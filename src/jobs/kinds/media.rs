@@ -91,7 +91,7 @@ impl JobKind for Transcode {
                 }
             }
         }
-        if p.format == OutputFormat::Mp4 && !video::ffmpeg_available(&Default::default()) {
+        if matches!(p.format, OutputFormat::Mp4 | OutputFormat::Mkv) && !video::ffmpeg_available(&Default::default()) {
             return Err(ApiError::DependencyMissing(
                 "MP4 output needs ffmpeg, which is not installed on the server (Debian: apt-get install ffmpeg); use format y4m or zip".into(),
             ));
@@ -102,11 +102,7 @@ impl JobKind for Transcode {
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let p: TranscodeJobParams = ctx.params()?;
         let mut src = ctx.open_video("video")?;
-        let ext = match p.format {
-            OutputFormat::Mp4 => "mp4",
-            OutputFormat::Y4m => "y4m",
-            OutputFormat::Zip => "zip",
-        };
+        let ext = p.format.extension();
         let path = ctx.output_path(&format!("video.{ext}"));
         let tp = TranscodeParams {
             fps: p.fps,

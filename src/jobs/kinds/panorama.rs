@@ -543,7 +543,7 @@ impl JobKind for Segment {
             &SubProgress::new(ctx.progress, 0.7, 0.9),
         )
         .map_err(failure)?;
-        let mut out = ctx.start_video_output("masks", info.width, info.height, info.fps)?;
+        let mut out = ctx.start_exact_video_output("masks", info.width, info.height, info.fps)?;
         for i in 0..info.frame_count as usize {
             out.push(&mask_frame(
                 seg.frame_mask(&m, i).as_ref(),

@@ -24,11 +24,17 @@ pub(super) fn temporal_median(
     progress: &dyn Progress,
 ) -> Result<Frame, CoreError> {
     let info = src.info().clone();
-    let indices = selected_frames(info.frame_count, params)?;
-    let n = indices.len();
+    let mut indices = selected_frames(info.frame_count, params)?;
     let (w, h) = (info.width, info.height);
     let row_bytes = w as usize * 3;
     let frame_bytes = row_bytes as u64 * u64::from(h);
+    if src.sequential_reads_preferred() {
+        // A decoder reads each band's frames again from the video: keep to
+        // one pass, with as many evenly spread frames as the budget holds.
+        let fit = params.memory_budget_bytes.saturating_sub(2 * frame_bytes) / frame_bytes.max(1);
+        indices = spread(indices, fit.max(1) as usize);
+    }
+    let n = indices.len();
     let mut rows_per_group = rows_per_group(
         n as u64,
         row_bytes as u64,
@@ -116,6 +122,16 @@ fn selected_frames(count: u64, params: &MedianParams) -> Result<Vec<u64>, CoreEr
     Ok((0..selected).map(|i| i * params.step).collect())
 }
 
+/// At most `max` of `indices`, evenly spread over the whole list (all of
+/// them when they fit).
+fn spread(indices: Vec<u64>, max: usize) -> Vec<u64> {
+    let n = indices.len();
+    if n <= max {
+        return indices;
+    }
+    (0..max).map(|j| indices[j * n / max]).collect()
+}
+
 /// How many image rows of all `n` frames fit in the budget, next to one
 /// decoded frame and the output.
 fn rows_per_group(
@@ -161,6 +177,13 @@ mod tests {
                 })
             })
             .collect()
+    }
+
+    #[test]
+    fn spreading_keeps_the_ends_apart_and_the_count_bounded() {
+        assert_eq!(spread((0..10).collect(), 20), (0..10).collect::<Vec<_>>());
+        assert_eq!(spread((0..10).collect(), 5), [0, 2, 4, 6, 8]);
+        assert_eq!(spread((0..1000).collect(), 3), [0, 333, 666]);
     }
 
     fn naive_median(frames: &[&Frame]) -> Frame {

@@ -11,7 +11,11 @@
 //! 16 MiB for all frames), so memory stays small and hot in cache; other
 //! sources (PNG/JPEG archives, which decode whole frames) use the tallest
 //! band the memory budget allows, which is the whole image, read once,
-//! whenever all selected frames fit. 200 frames of 1080p take about 1 s on
+//! whenever all selected frames fit. Decoded video (MP4 and friends, which
+//! [`crate::video::FrameSource::sequential_reads_preferred`]) is read in one
+//! pass: when the selected frames do not all fit the budget, as many as fit
+//! are taken, spread evenly over the clip (about 170 frames of 1080p per GiB;
+//! clips that fit, such as 1 700 frames of 320×240, use every frame). 200 frames of 1080p take about 1 s on
 //! two cores (`examples/median_bench.rs`).
 
 use serde::{Deserialize, Serialize};

@@ -2,15 +2,18 @@
 //!
 //! Native readers: Y4M (4:2:0/4:2:2/4:4:4/mono, 8-bit), ZIP or TAR archives of
 //! numbered PNG/JPEG frames, single PNG/JPEG images. Everything else
-//! (MP4/MOV/MKV/WebM/AVI) is decoded by an `ffmpeg` subprocess over raw pipes,
-//! once, into an on-disk frame cache that then serves random access.
-//! Writers: Y4M, ZIP of PNGs, and H.264 MP4 through ffmpeg.
+//! (MP4/MOV/MKV/WebM/AVI) is decoded by `ffmpeg` subprocesses over raw
+//! pipes, straight from the file: a small frame index (times and keyframes,
+//! built by one decode pass) lets a read start at the keyframe before the
+//! frame it wants, and an open decoder keeps serving forward reads, so no
+//! raw copy of a video is ever written ([`ffmpeg_source`]).
+//! Writers: Y4M, ZIP of PNGs, H.264 MP4 and FFV1 Matroska through ffmpeg.
 //!
 //! Formats are recognised by content ([`sniff`]), never by file name. Every
 //! untrusted size and count is checked against [`MediaLimits`] before the
 //! memory or disk it implies is committed. Files live in small modules:
 //! `y4m_read`/`y4m_write`/`yuv` (Y4M and colour), `archive`/`still`/
-//! `image_check`/`natural` (image frames), `ffmpeg`/`frame_cache`/
+//! `image_check`/`natural` (image frames), `ffmpeg`/`index`/`ffmpeg_source`/
 //! `mp4_write` (subprocesses), `zip_write`, `transcode`/`resize`.
 
 use std::path::{Path, PathBuf};
@@ -22,7 +25,8 @@ use crate::{CoreError, Frame, Progress};
 
 mod archive;
 mod ffmpeg;
-mod frame_cache;
+mod ffmpeg_source;
+mod index;
 mod image_check;
 mod limits;
 mod mp4_write;
@@ -42,6 +46,7 @@ mod tests;
 #[cfg(test)]
 mod tests_ffmpeg;
 
+pub use index::FrameIndex;
 pub use y4m_write::Y4mChroma;
 
 /// What a probe learns about a video or image sequence.
@@ -83,9 +88,6 @@ pub struct MediaLimits {
     pub ffmpeg: PathBuf,
     /// The ffprobe executable.
     pub ffprobe: PathBuf,
-    /// Largest decoded-frame cache one ffmpeg-decoded input may write
-    /// (frames × width × height × 3 bytes), checked before and during decoding.
-    pub max_cache_bytes: u64,
 }
 
 impl Default for MediaLimits {
@@ -97,7 +99,6 @@ impl Default for MediaLimits {
             ffmpeg_timeout: Duration::from_secs(600),
             ffmpeg: PathBuf::from("ffmpeg"),
             ffprobe: PathBuf::from("ffprobe"),
-            max_cache_bytes: 64 << 30,
         }
     }
 }
@@ -124,6 +125,53 @@ pub trait FrameSource: Send {
     /// thin bands instead of holding whole frames.
     fn cheap_row_reads(&self) -> bool {
         false
+    }
+
+    /// The same frames resized to `width`×`height`, when the source can
+    /// scale while decoding (ffmpeg); see [`resized`] for every source.
+    fn resized_source(&self, _width: u32, _height: u32) -> Option<Box<dyn FrameSource>> {
+        None
+    }
+
+    /// True when reading frames in increasing order is much cheaper than
+    /// jumping around (decoders): passes that sample frames should read
+    /// them in order and at most once.
+    fn sequential_reads_preferred(&self) -> bool {
+        false
+    }
+}
+
+/// `src` with its frames resized to `width`×`height`: scaled by the decoder
+/// when it can ([`FrameSource::resized_source`]), else frame by frame
+/// (triangle filter, averaging over the source area when shrinking).
+pub fn resized(src: &mut dyn FrameSource, width: u32, height: u32) -> Box<dyn FrameSource + '_> {
+    if let Some(s) = src.resized_source(width, height) {
+        return s;
+    }
+    let info = VideoInfo {
+        width,
+        height,
+        ..src.info().clone()
+    };
+    Box::new(ResizedView { inner: src, info })
+}
+
+/// A source viewed at another frame size (see [`resized`]).
+struct ResizedView<'a> {
+    inner: &'a mut dyn FrameSource,
+    info: VideoInfo,
+}
+
+impl FrameSource for ResizedView<'_> {
+    fn info(&self) -> &VideoInfo {
+        &self.info
+    }
+    fn frame(&mut self, index: u64) -> Result<Frame, CoreError> {
+        let f = self.inner.frame(index)?;
+        Ok(resize::resize_frame(&f, self.info.width, self.info.height))
+    }
+    fn sequential_reads_preferred(&self) -> bool {
+        self.inner.sequential_reads_preferred()
     }
 }
 
@@ -223,16 +271,58 @@ pub fn ffmpeg_available(limits: &MediaLimits) -> bool {
 }
 
 /// Read the metadata of a media file, validating it against `limits`.
-/// Corrupt or truncated files and files with zero frames are errors.
+/// Corrupt or truncated files and files with zero frames are errors. For
+/// ffmpeg-decoded media this decodes the video once to count the frames
+/// that really decode (see [`probe_indexed`] to keep the index).
 pub fn probe(path: &Path, limits: &MediaLimits) -> Result<VideoInfo, CoreError> {
+    Ok(probe_indexed(path, limits, &crate::NoProgress)?.0)
+}
+
+/// [`probe`], also returning the frame index of ffmpeg-decoded media so
+/// the caller can store it ([`FrameIndex::save`]) for later [`open`]s. The
+/// decode pass reports stage `"index"` and stops on cancel.
+pub fn probe_indexed(
+    path: &Path,
+    limits: &MediaLimits,
+    progress: &dyn Progress,
+) -> Result<(VideoInfo, Option<FrameIndex>), CoreError> {
     match sniff(path)? {
-        MediaFormat::Ffmpeg => ffmpeg::probe(path, limits),
-        _ => Ok(open_native(path, limits)?.info().clone()),
+        MediaFormat::Ffmpeg => {
+            let index = index_ffmpeg(path, limits, progress)?;
+            Ok((index.info().clone(), Some(index)))
+        }
+        _ => Ok((open_native(path, limits)?.info().clone(), None)),
     }
 }
 
-/// Open a media file for random frame access. ffmpeg-decoded media is decoded
-/// once into `cache_dir` (created if missing; reused when already complete).
+/// Probe with ffprobe, then count and index the frames that decode.
+fn index_ffmpeg(
+    path: &Path,
+    limits: &MediaLimits,
+    progress: &dyn Progress,
+) -> Result<FrameIndex, CoreError> {
+    let probed = ffmpeg::probe(path, limits)?;
+    let index = index::build(path, probed, limits, progress)?;
+    let (announced, count) = (index.packets(), index.frame_count());
+    // Containers such as AVI count a few packets that carry no picture (dropped or
+    // duplicated frames), so a small shortfall is normal; a large one is truncation.
+    let tolerated = (announced / 100).max(3);
+    if count + tolerated < announced {
+        return Err(CoreError::Corrupt(format!(
+            "only {count} of {announced} frames decoded"
+        )));
+    }
+    if count < announced {
+        progress.warn(&format!(
+            "the container announced {announced} frames but {count} decode; using {count}"
+        ));
+    }
+    Ok(index)
+}
+
+/// Open a media file for random frame access. ffmpeg-decoded media is read
+/// straight from the file through its frame index, loaded from `cache_dir`
+/// or built there (one decode pass) when missing or stale.
 pub fn open(
     path: &Path,
     limits: &MediaLimits,
@@ -241,7 +331,7 @@ pub fn open(
     open_with_progress(path, limits, cache_dir, &crate::NoProgress)
 }
 
-/// [`open`], reporting the one-time ffmpeg decode (stage `"decode"`) to
+/// [`open`], reporting a missing index's decode pass (stage `"index"`) to
 /// `progress` and stopping it with [`CoreError::Canceled`] on cancel.
 pub fn open_with_progress(
     path: &Path,
@@ -250,9 +340,25 @@ pub fn open_with_progress(
     progress: &dyn Progress,
 ) -> Result<Box<dyn FrameSource>, CoreError> {
     match sniff(path)? {
-        MediaFormat::Ffmpeg => Ok(Box::new(frame_cache::open_cached(
-            path, limits, cache_dir, progress,
-        )?)),
+        MediaFormat::Ffmpeg => {
+            let index = match FrameIndex::load(cache_dir, path) {
+                Some(i) => i,
+                None => {
+                    let i = index_ffmpeg(path, limits, progress)?;
+                    i.save(cache_dir)?;
+                    i
+                }
+            };
+            let info = index.info().clone();
+            limits::check_size(info.width, info.height, limits)?;
+            limits::check_frames(info.frame_count, limits)?;
+            Ok(Box::new(ffmpeg_source::FfmpegSource::new(
+                path,
+                info,
+                std::sync::Arc::new(index),
+                limits,
+            )?))
+        }
         _ => open_native(path, limits),
     }
 }
@@ -278,6 +384,8 @@ fn open_native(path: &Path, limits: &MediaLimits) -> Result<Box<dyn FrameSource>
 pub enum OutputFormat {
     /// H.264 in MP4 via ffmpeg (yuv420p, even dimensions enforced by padding).
     Mp4,
+    /// FFV1 in Matroska via ffmpeg: lossless RGB, every frame a keyframe.
+    Mkv,
     /// Native 4:2:0 Y4M... or 4:4:4 when lossless colour matters.
     Y4m,
     /// ZIP of `000000.png`, `000001.png`, ...
@@ -288,11 +396,30 @@ impl OutputFormat {
     pub fn media_type(self) -> &'static str {
         match self {
             OutputFormat::Mp4 => "video/mp4",
+            OutputFormat::Mkv => "video/x-matroska",
             OutputFormat::Y4m => "video/x-yuv4mpeg",
             OutputFormat::Zip => "application/zip",
         }
     }
+
+    /// The usual file extension.
+    pub fn extension(self) -> &'static str {
+        match self {
+            OutputFormat::Mp4 => "mp4",
+            OutputFormat::Mkv => "mkv",
+            OutputFormat::Y4m => "y4m",
+            OutputFormat::Zip => "zip",
+        }
+    }
+
+    /// True when the format keeps every pixel exactly (FFV1 Matroska, PNG ZIP).
+    pub fn is_lossless(self) -> bool {
+        matches!(self, OutputFormat::Mkv | OutputFormat::Zip)
+    }
 }
+
+/// Default H.264 quality (CRF) of encoded outputs: visually lossless.
+pub const DEFAULT_CRF: u8 = 18;
 
 /// A streaming sink for frames of one size.
 pub trait FrameSink {
@@ -315,7 +442,23 @@ pub fn create_writer(
     fps: f64,
     limits: &MediaLimits,
 ) -> Result<Box<dyn FrameSink>, CoreError> {
+    create_writer_crf(path, format, width, height, fps, DEFAULT_CRF, limits)
+}
+
+/// [`create_writer`] with an explicit H.264 CRF (0..=51; used by MP4 only).
+pub fn create_writer_crf(
+    path: &Path,
+    format: OutputFormat,
+    width: u32,
+    height: u32,
+    fps: f64,
+    crf: u8,
+    limits: &MediaLimits,
+) -> Result<Box<dyn FrameSink>, CoreError> {
     check_writer_args(width, height, fps, limits)?;
+    if crf > 51 {
+        return Err(CoreError::invalid("crf", "0..=51", crf));
+    }
     Ok(match format {
         OutputFormat::Y4m => Box::new(y4m_write::Y4mWriter::create(
             path,
@@ -326,7 +469,20 @@ pub fn create_writer(
         )?),
         OutputFormat::Zip => Box::new(zip_write::ZipPngWriter::create(path, width, height)?),
         OutputFormat::Mp4 => Box::new(mp4_write::Mp4Writer::create(
-            path, width, height, fps, limits,
+            path,
+            width,
+            height,
+            fps,
+            mp4_write::Encoder::H264 { crf },
+            limits,
+        )?),
+        OutputFormat::Mkv => Box::new(mp4_write::Mp4Writer::create(
+            path,
+            width,
+            height,
+            fps,
+            mp4_write::Encoder::Ffv1,
+            limits,
         )?),
     })
 }

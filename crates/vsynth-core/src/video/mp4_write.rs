@@ -1,9 +1,13 @@
-//! H.264 MP4 writer: raw RGB frames piped into ffmpeg/libx264.
+//! Encoded video writers: raw RGB frames piped into ffmpeg, as H.264 in MP4
+//! (libx264, yuv420p) or lossless FFV1 in Matroska.
 //!
-//! Odd sizes are padded to even (yuv420p needs it) with
+//! H.264: odd sizes are padded to even (yuv420p needs it) with
 //! `pad=ceil(iw/2)*2:ceil(ih/2)*2`; `-movflags +faststart` puts the index
-//! first so the file streams. Quality is `-crf 18` (visually lossless for
-//! our procedural and camera content). ffmpeg writes a temporary file that
+//! first so the file streams (and plays in a browser while it downloads).
+//! Quality is a CRF (default 18, visually lossless for our procedural and
+//! camera content) and keyframes come at least every 2 s, so random frame
+//! reads decode at most 2 s of video. FFV1 keeps every pixel (RGB, every
+//! frame a keyframe). ffmpeg writes a temporary file that
 //! [`FrameSink::finish`] renames into place once ffmpeg exits cleanly; the
 //! whole encode is bounded by [`MediaLimits::ffmpeg_timeout`].
 
@@ -13,6 +17,15 @@ use std::process::Command;
 use super::ffmpeg::{ffmpeg_message, spawn, Running};
 use super::y4m_write::fps_ratio;
 use super::{FrameSink, MediaLimits};
+
+/// How an encoded output is compressed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Encoder {
+    /// H.264 in MP4 at this CRF (0 = lossless luma, 18 = visually lossless, 51 = worst).
+    H264 { crf: u8 },
+    /// FFV1 (lossless, intra-only) in Matroska.
+    Ffv1,
+}
 use crate::{CoreError, Frame};
 
 pub(crate) struct Mp4Writer {
@@ -29,6 +42,7 @@ impl Mp4Writer {
         width: u32,
         height: u32,
         fps: f64,
+        encoder: Encoder,
         limits: &MediaLimits,
     ) -> Result<Self, CoreError> {
         let dir = match path.parent() {
@@ -37,7 +51,10 @@ impl Mp4Writer {
         };
         let tmp = tempfile::Builder::new()
             .prefix(".vsynth-write-")
-            .suffix(".mp4")
+            .suffix(match encoder {
+                Encoder::H264 { .. } => ".mp4",
+                Encoder::Ffv1 => ".mkv",
+            })
             .tempfile_in(dir)?
             .into_temp_path();
         let (n, d) = fps_ratio(fps);
@@ -50,13 +67,22 @@ impl Mp4Writer {
                 "-r",
                 &format!("{n}/{d}"),
             ])
-            .args(["-i", "pipe:0"])
-            .args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
-            .args([
-                "-c:v", "libx264", "-preset", "veryfast", "-crf", "18", "-pix_fmt", "yuv420p",
-            ])
-            .args(["-movflags", "+faststart", "-f", "mp4"])
-            .arg(tmp.as_os_str());
+            .args(["-i", "pipe:0"]);
+        match encoder {
+            Encoder::H264 { crf } => {
+                let gop = ((fps * 2.0).round() as u32).clamp(1, 250).to_string();
+                cmd.args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
+                    .args(["-c:v", "libx264", "-preset", "veryfast"])
+                    .args(["-crf", &crf.min(51).to_string(), "-g", &gop])
+                    .args(["-pix_fmt", "yuv420p"])
+                    .args(["-movflags", "+faststart", "-f", "mp4"]);
+            }
+            Encoder::Ffv1 => {
+                cmd.args(["-c:v", "ffv1", "-level", "3", "-g", "1", "-slices", "4"])
+                    .args(["-pix_fmt", "bgr0", "-f", "matroska"]);
+            }
+        }
+        cmd.arg(tmp.as_os_str());
         let run = spawn(cmd, limits.ffmpeg_timeout, true)?;
         Ok(Self {
             run: Some(run),

@@ -1,5 +1,6 @@
 //! Tests of the ffmpeg paths (probe, cached decode, MP4 writer, transcode).
-//! Each test prints a notice and passes when ffmpeg is not installed.
+//! Each test prints a notice and passes when ffmpeg is not installed,
+//! unless `VSYNTH_REQUIRE_ALL=1` (CI), where a missing ffmpeg fails them.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -11,6 +12,10 @@ use crate::NoProgress;
 fn have_ffmpeg() -> bool {
     let ok = ffmpeg_available(&MediaLimits::default());
     if !ok {
+        assert!(
+            std::env::var("VSYNTH_REQUIRE_ALL").as_deref() != Ok("1"),
+            "ffmpeg/ffprobe not found and VSYNTH_REQUIRE_ALL=1"
+        );
         eprintln!("NOTICE: ffmpeg/ffprobe not found; skipping ffmpeg test");
     }
     ok
@@ -96,16 +101,27 @@ fn mp4_round_trip_probes_exactly_and_decodes_close_to_the_originals() {
         Err(CoreError::FrameOutOfRange { .. })
     ));
     drop(src);
-    // A complete cache is reused: no ffmpeg is needed the second time.
+    // The stored index is reused: no second decode pass (ffprobe) is needed.
+    let no_probe = MediaLimits {
+        ffprobe: "/nonexistent/ffprobe".into(),
+        ..MediaLimits::default()
+    };
+    let mut again = open(&path, &no_probe, &cache).unwrap();
+    assert_eq!(again.frame(11).unwrap(), seq[11]);
+    drop(again);
+    // No raw copy of the video is written: the cache holds only the index.
+    let cached: u64 = std::fs::read_dir(&cache)
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .sum();
+    assert!(cached < 4096, "{cached} bytes cached");
     let no_ffmpeg = MediaLimits {
         ffmpeg: "/nonexistent/ffmpeg".into(),
         ffprobe: "/nonexistent/ffprobe".into(),
         ..MediaLimits::default()
     };
-    let mut again = open(&path, &no_ffmpeg, &cache).unwrap();
-    assert_eq!(again.frame(11).unwrap(), seq[11]);
-    // A half-written cache (no index) is not trusted.
-    std::fs::remove_file(cache.join("index.json")).unwrap();
+    // Without the index the video is indexed again (and needs ffprobe).
+    std::fs::remove_file(cache.join("frames.idx.json")).unwrap();
     assert!(matches!(
         open(&path, &no_ffmpeg, &cache),
         Err(CoreError::FfmpegMissing)
@@ -218,14 +234,6 @@ fn frame_size_and_count_limits_and_timeouts_apply_before_decoding() {
     };
     assert!(matches!(
         open(&path, &narrow, &dir.join("c")),
-        Err(CoreError::LimitExceeded { .. })
-    ));
-    let small_cache = MediaLimits {
-        max_cache_bytes: 64 * 48 * 3 * 5,
-        ..MediaLimits::default()
-    };
-    assert!(matches!(
-        open(&path, &small_cache, &dir.join("c")),
         Err(CoreError::LimitExceeded { .. })
     ));
     let cancel = Counting {
@@ -436,4 +444,95 @@ fn truncated_matroska_is_corrupt_too() {
         matches!(&err, CoreError::Corrupt(m) if m.contains("truncated")),
         "{err}"
     );
+}
+
+/// Encode `frames` with ffmpeg's libx264 with keyframes every `gop` frames
+/// and B-frames, so decode order differs from display order.
+fn write_gop_mp4(dir: &Path, frames: &[Frame], gop: u32) -> PathBuf {
+    let y4m = dir.join("gop-src.y4m");
+    let (w, h) = frames[0].dimensions();
+    let mut sink = create_writer(&y4m, OutputFormat::Y4m, w, h, 25.0, &MediaLimits::default())
+        .unwrap();
+    for f in frames {
+        sink.push(f).unwrap();
+    }
+    sink.finish().unwrap();
+    let out = dir.join(format!("gop{gop}.mp4"));
+    let st = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-y", "-i"])
+        .arg(&y4m)
+        .args(["-c:v", "libx264", "-preset", "veryfast", "-bf", "3"])
+        .args(["-g", &gop.to_string(), "-keyint_min", &gop.to_string()])
+        .args(["-pix_fmt", "yuv420p"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    out
+}
+
+#[test]
+fn random_reads_start_at_the_keyframe_and_match_the_sequential_decode() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let (_d, dir) = dir();
+    let frames = smooth_clip(70, 64, 48);
+    let path = write_gop_mp4(&dir, &frames, 16);
+    let cache = dir.join("cache");
+    let mut src = open(&path, &MediaLimits::default(), &cache).unwrap();
+    assert_eq!(src.info().frame_count, 70);
+    assert!(src.sequential_reads_preferred());
+    let seq: Vec<Frame> = (0..70).map(|i| src.frame(i).unwrap()).collect();
+    for (i, (a, b)) in frames.iter().zip(&seq).enumerate() {
+        assert!(psnr(a, b) > 30.0, "frame {i} is not the frame encoded there");
+    }
+    // Backwards, across keyframes, repeated, and each from a cold decoder.
+    for i in [69u64, 0, 33, 16, 15, 17, 17, 48, 47, 2, 64] {
+        assert_eq!(src.frame(i).unwrap(), seq[i as usize], "frame {i}");
+        let mut cold = open(&path, &MediaLimits::default(), &cache).unwrap();
+        assert_eq!(cold.frame(i).unwrap(), seq[i as usize], "cold frame {i}");
+    }
+    // Scaled inside ffmpeg, frame for frame.
+    let mut small = resized(src.as_mut(), 32, 24);
+    assert_eq!(small.info().frame_count, 70);
+    let f = small.frame(40).unwrap();
+    assert_eq!(f.dimensions(), (32, 24));
+    let expect = super::resize::resize_frame(&seq[40], 32, 24);
+    assert!(psnr(&f, &expect) > 30.0);
+}
+
+#[test]
+fn the_shared_avi_counts_the_frames_that_decode_not_its_packets() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/video/traffic_overpass.avi");
+    if !path.is_file() {
+        assert!(
+            std::env::var("VSYNTH_REQUIRE_ALL").as_deref() != Ok("1"),
+            "{} is missing and VSYNTH_REQUIRE_ALL=1",
+            path.display()
+        );
+        eprintln!("NOTICE: {} not found; skipping", path.display());
+        return;
+    }
+    let (_d, dir) = dir();
+    let (info, index) = probe_indexed(&path, &MediaLimits::default(), &NoProgress).unwrap();
+    let index = index.unwrap();
+    assert_eq!(info.frame_count, 1699);
+    assert_eq!(index.packets(), 1702);
+    let mut src = open(&path, &MediaLimits::default(), &dir).unwrap();
+    let seq: Vec<Frame> = (0..40).map(|i| src.frame(i).unwrap()).collect();
+    let last = src.frame(1698).unwrap();
+    assert_eq!(last.dimensions(), (320, 240));
+    for i in [39u64, 3, 20, 12] {
+        let mut cold = open(&path, &MediaLimits::default(), &dir).unwrap();
+        assert_eq!(cold.frame(i).unwrap(), seq[i as usize], "frame {i}");
+    }
+    assert!(matches!(
+        src.frame(1699),
+        Err(CoreError::FrameOutOfRange { .. })
+    ));
 }

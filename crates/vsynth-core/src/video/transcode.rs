@@ -67,13 +67,12 @@ pub(crate) fn run(
         height: h,
         frame_count: out_count,
         fps: fps_out,
-        container: match format {
-            OutputFormat::Mp4 => "mp4",
-            OutputFormat::Y4m => "y4m",
-            OutputFormat::Zip => "zip",
-        }
-        .into(),
-        codec: (format == OutputFormat::Mp4).then(|| "h264".to_string()),
+        container: format.extension().into(),
+        codec: match format {
+            OutputFormat::Mp4 => Some("h264".to_string()),
+            OutputFormat::Mkv => Some("ffv1".to_string()),
+            _ => None,
+        },
     })
 }
 
