@@ -72,7 +72,11 @@ pub fn media_problem(e: CoreError) -> ApiError {
 /// video, its frame index (stored in the blob's cache folder after ingest).
 type Probed = (Option<VideoInfo>, Option<video::FrameIndex>);
 
-fn probe_blocking(path: &Path, class: UploadClass, limits: &MediaLimits) -> Result<Probed, ApiError> {
+fn probe_blocking(
+    path: &Path,
+    class: UploadClass,
+    limits: &MediaLimits,
+) -> Result<Probed, ApiError> {
     match class {
         UploadClass::Media => video::probe_indexed(path, limits, &vsynth_core::NoProgress)
             .map(|(info, index)| (Some(info), index))

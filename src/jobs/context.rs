@@ -6,11 +6,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use utoipa::ToSchema;
 use vsynth_core::video::{
     self, FrameIndex, FrameSink, FrameSource, MediaLimits, OutputFormat, VideoInfo,
 };
 use vsynth_core::Progress;
-use utoipa::ToSchema;
 
 use super::JobFailure;
 
@@ -216,8 +216,7 @@ impl<'a> JobContext<'a> {
         let format = self.output.format.unwrap_or(default);
         let crf = self.output.crf.unwrap_or(video::DEFAULT_CRF);
         let path = self.output_path(&format!("{name}.{}", format.extension()));
-        let writer =
-            video::create_writer_crf(&path, format, width, height, fps, crf, &self.media)?;
+        let writer = video::create_writer_crf(&path, format, width, height, fps, crf, &self.media)?;
         let (w, h) = match format {
             // The MP4 writer pads to even sizes.
             OutputFormat::Mp4 => (width.div_ceil(2) * 2, height.div_ceil(2) * 2),

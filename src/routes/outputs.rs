@@ -114,14 +114,9 @@ async fn get_output(
     .map_err(ApiError::internal)??;
     let etag = format!("\"{}.{ext}\"", out.sha256);
     let file_name = format!("{name}.{ext}");
-    let served = crate::serve_file::serve(
-        &tmp,
-        format.media_type(),
-        &etag,
-        &headers,
-        Some(&file_name),
-    )
-    .await;
+    let served =
+        crate::serve_file::serve(&tmp, format.media_type(), &etag, &headers, Some(&file_name))
+            .await;
     // The response holds the open file; the name goes now.
     let _ = tokio::fs::remove_file(&tmp).await;
     served

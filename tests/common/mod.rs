@@ -173,11 +173,8 @@ impl TestServer {
         format: OutputFormat,
     ) -> (ShapesScene, Value) {
         let mut scene = shapes_scene(width, height, frames);
-        let (name, content_type) = match format {
-            OutputFormat::Zip => ("clip.zip", "application/zip"),
-            OutputFormat::Y4m => ("clip.y4m", "video/x-yuv4mpeg"),
-            OutputFormat::Mp4 => ("clip.mp4", "video/mp4"),
-        };
+        let name = format!("clip.{}", format.extension());
+        let content_type = format.media_type();
         let path = self.dir.path().join(name);
         write_video(&mut scene, &path, format);
         let asset = self.upload_ok(&path, content_type).await;

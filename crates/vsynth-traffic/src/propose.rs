@@ -7,6 +7,7 @@
 //! track length). The output
 //! annotations are valid [`crate::analyze`] input.
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vsynth_core::background::{temporal_median, MedianParams};
 use vsynth_core::geometry::{
@@ -48,6 +49,12 @@ pub struct ProposeParams {
     pub simplify_eps: f64,
     /// Most proposals returned.
     pub max_proposals: usize,
+    /// Videos wider than this are analysed at this width (decoder-side area
+    /// scaling) and the proposals scaled back: vehicles are tens of pixels
+    /// wide at any camera resolution, and a 1080p clip costs a ninth of the
+    /// work. Pixel-sized settings (`min_area`, `simplify_eps`) keep their
+    /// full-resolution meaning. 0 = always full resolution.
+    pub max_analysis_width: u32,
 }
 
 impl Default for ProposeParams {
@@ -65,6 +72,7 @@ impl Default for ProposeParams {
             margin: 0.12,
             simplify_eps: 1.2,
             max_proposals: 20,
+            max_analysis_width: 640,
         }
     }
 }
@@ -114,12 +122,61 @@ pub fn propose(
     progress: &dyn Progress,
 ) -> Result<Vec<Proposal>, TrafficError> {
     params.validate()?;
+    let (w, h) = (source.info().width, source.info().height);
+    let max_w = params.max_analysis_width;
+    if max_w > 0 && w > max_w {
+        let s = f64::from(max_w) / f64::from(w);
+        let small_h = ((f64::from(h) * s).round() as u32).max(1);
+        let mut small = vsynth_core::video::resized(source, max_w, small_h);
+        let scaled = ProposeParams {
+            min_area: ((params.min_area as f64 * s * s).round() as usize).max(1),
+            simplify_eps: params.simplify_eps * s,
+            max_analysis_width: 0,
+            ..params.clone()
+        };
+        let found = propose_full(small.as_mut(), &scaled, progress)?;
+        let (sx, sy) = (
+            f64::from(w) / f64::from(max_w),
+            f64::from(h) / f64::from(small_h),
+        );
+        return Ok(found
+            .into_iter()
+            .map(|p| scale_proposal(p, sx, sy, w, h))
+            .collect());
+    }
+    propose_full(source, params, progress)
+}
+
+/// [`propose`] at the source's own resolution.
+fn propose_full(
+    source: &mut dyn FrameSource,
+    params: &ProposeParams,
+    progress: &dyn Progress,
+) -> Result<Vec<Proposal>, TrafficError> {
     let bg = temporal_median(
         source,
         &params.background,
         &SubProgress::new(progress, 0.0, 0.3),
     )?;
     propose_with_background(source, &bg, params, &SubProgress::new(progress, 0.3, 1.0))
+}
+
+/// A proposal found at reduced resolution, in full-resolution pixels
+/// (pixel centres map to pixel centres; windows stay inside the frame).
+fn scale_proposal(mut p: Proposal, sx: f64, sy: f64, w: u32, h: u32) -> Proposal {
+    let map = |v: f64, s: f64, max: u32| ((v + 0.5) * s - 0.5).clamp(-0.5, f64::from(max) - 0.5);
+    for k in &mut p.annotation.keyframes {
+        k.window = Rect::new(
+            map(k.window.x0, sx, w),
+            map(k.window.y0, sy, h),
+            map(k.window.x1, sx, w),
+            map(k.window.y1, sy, h),
+        );
+        for pt in &mut k.mask {
+            *pt = [map(pt[0], sx, w), map(pt[1], sy, h)];
+        }
+    }
+    p
 }
 
 /// Largest morphology radius (pixels): a vehicle mask is cleaned, not erased.
@@ -168,6 +225,13 @@ fn check(p: &ProposeParams) -> Result<(), TrafficError> {
     }
     if p.step == 0 {
         return Err(TrafficError::invalid("step", "at least 1", 0));
+    }
+    if p.max_analysis_width != 0 && !(64..=8192).contains(&p.max_analysis_width) {
+        return Err(TrafficError::invalid(
+            "max_analysis_width",
+            "0 (full resolution) or 64..=8192",
+            p.max_analysis_width,
+        ));
     }
     if p.min_track_len < 3 {
         return Err(TrafficError::invalid(
@@ -225,101 +289,31 @@ pub fn propose_with_background(
     }
     let (w, h) = (info.width as usize, info.height as usize);
     let mut tracks: Vec<Track> = Vec::new();
-    let mut f = 0u64;
-    while f < info.frame_count {
-        checkpoint(progress)?;
-        let frame = source.frame(f)?;
-        let (body, all) = masks(&frame, bg, params);
-        let (_, comps) = connected_components(&body, true);
-        let (all_labels, all_comps) = connected_components(&all, true);
-        let blobs: Vec<_> = comps.iter().filter(|c| c.area >= params.min_area).collect();
-        let mut obs: Vec<Obs> = Vec::with_capacity(blobs.len());
-        for c in &blobs {
-            let lab = all_labels[c.seed.1 * w + c.seed.0];
-            let full = if lab > 0 {
-                all_comps[lab as usize - 1].bbox
-            } else {
-                c.bbox
-            };
-            let full = (
-                full.0.min(c.bbox.0),
-                full.1.min(c.bbox.1),
-                full.2.max(c.bbox.2),
-                full.3.max(c.bbox.3),
-            );
-            let contour = trace_outer_contour(&body, c.seed);
-            let mut poly = douglas_peucker(&contour, params.simplify_eps, true);
-            if poly.len() < 3 || self_intersects(&poly) {
-                poly = convex_hull(&contour);
-            }
-            let border = full.0 == 0 || full.1 == 0 || full.2 + 1 >= w || full.3 + 1 >= h;
-            obs.push(Obs {
-                frame: f,
-                body: c.bbox,
-                full,
-                poly,
-                border,
-                crowded: false,
-            });
+    let frames: Vec<u64> = (0..info.frame_count)
+        .step_by(params.step as usize)
+        .collect();
+    // Frames are read in order and observed in parallel batches; tracking is sequential.
+    let batch = rayon::current_num_threads().max(1) * 2;
+    for chunk in frames.chunks(batch) {
+        let mut read = Vec::with_capacity(chunk.len());
+        for &f in chunk {
+            checkpoint(progress)?;
+            read.push((f, source.frame(f)?));
         }
-        // Crowding: another blob touches the margin-expanded full box.
-        for i in 0..obs.len() {
-            let b = obs[i].full;
-            let mx = ((b.2 - b.0) as f64 * params.margin) as usize + 2;
-            let my = ((b.3 - b.1) as f64 * params.margin) as usize + 2;
-            let e = (
-                b.0.saturating_sub(mx),
-                b.1.saturating_sub(my),
-                b.2 + mx,
-                b.3 + my,
-            );
-            obs[i].crowded = obs
-                .iter()
-                .enumerate()
-                .any(|(j, o)| j != i && box_iou(e, o.full) > 0.0);
+        let observed: Vec<(u64, Vec<Obs>)> = read
+            .par_iter()
+            .map(|(f, frame)| (*f, observe(frame, *f, bg, params, w, h)))
+            .collect();
+        drop(read);
+        for (f, obs) in observed {
+            associate(&mut tracks, obs, f, params);
         }
-        // Greedy association by box overlap with each open track's last observation.
-        let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
-        for (ti, t) in tracks.iter().enumerate().filter(|(_, t)| t.open) {
-            let last = t.obs.last().map(|o| o.full).unwrap_or((0, 0, 0, 0));
-            for (oi, o) in obs.iter().enumerate() {
-                let iou = box_iou(last, o.full);
-                if iou > 0.05 {
-                    pairs.push((iou, ti, oi));
-                }
-            }
-        }
-        pairs.sort_by(|a, b| b.0.total_cmp(&a.0));
-        let mut used_t = vec![false; tracks.len()];
-        let mut used_o = vec![false; obs.len()];
-        for (_, ti, oi) in pairs {
-            if !used_t[ti] && !used_o[oi] {
-                used_t[ti] = true;
-                used_o[oi] = true;
-                tracks[ti].obs.push(obs[oi].clone());
-                tracks[ti].last_seen = f;
-            }
-        }
-        for (oi, o) in obs.into_iter().enumerate() {
-            if !used_o[oi] {
-                tracks.push(Track {
-                    obs: vec![o],
-                    last_seen: f,
-                    open: true,
-                });
-            }
-        }
-        for t in &mut tracks {
-            if t.open && f.saturating_sub(t.last_seen) > 3 * params.step {
-                t.open = false;
-            }
-        }
+        let f = chunk[chunk.len() - 1];
         progress.report(
             "proposals: tracking",
             f as f64 / info.frame_count as f64,
             "",
         );
-        f += params.step;
     }
     let mut out: Vec<Proposal> = tracks
         .iter()
@@ -336,6 +330,108 @@ pub fn propose_with_background(
     }
     progress.report("proposals", 1.0, "done");
     Ok(out)
+}
+
+/// The vehicle blobs of frame `f`, with their crowding flags.
+fn observe(
+    frame: &Frame,
+    f: u64,
+    bg: &Frame,
+    params: &ProposeParams,
+    w: usize,
+    h: usize,
+) -> Vec<Obs> {
+    let (body, all) = masks(frame, bg, params);
+    let (_, comps) = connected_components(&body, true);
+    let (all_labels, all_comps) = connected_components(&all, true);
+    let blobs: Vec<_> = comps.iter().filter(|c| c.area >= params.min_area).collect();
+    let mut obs: Vec<Obs> = Vec::with_capacity(blobs.len());
+    for c in &blobs {
+        let lab = all_labels[c.seed.1 * w + c.seed.0];
+        let full = if lab > 0 {
+            all_comps[lab as usize - 1].bbox
+        } else {
+            c.bbox
+        };
+        let full = (
+            full.0.min(c.bbox.0),
+            full.1.min(c.bbox.1),
+            full.2.max(c.bbox.2),
+            full.3.max(c.bbox.3),
+        );
+        let contour = trace_outer_contour(&body, c.seed);
+        let mut poly = douglas_peucker(&contour, params.simplify_eps, true);
+        if poly.len() < 3 || self_intersects(&poly) {
+            poly = convex_hull(&contour);
+        }
+        let border = full.0 == 0 || full.1 == 0 || full.2 + 1 >= w || full.3 + 1 >= h;
+        obs.push(Obs {
+            frame: f,
+            body: c.bbox,
+            full,
+            poly,
+            border,
+            crowded: false,
+        });
+    }
+    // Crowding: another blob touches the margin-expanded full box.
+    for i in 0..obs.len() {
+        let b = obs[i].full;
+        let mx = ((b.2 - b.0) as f64 * params.margin) as usize + 2;
+        let my = ((b.3 - b.1) as f64 * params.margin) as usize + 2;
+        let e = (
+            b.0.saturating_sub(mx),
+            b.1.saturating_sub(my),
+            b.2 + mx,
+            b.3 + my,
+        );
+        obs[i].crowded = obs
+            .iter()
+            .enumerate()
+            .any(|(j, o)| j != i && box_iou(e, o.full) > 0.0);
+    }
+    obs
+}
+
+/// Extend the open tracks with frame `f`'s observations (greedy by box
+/// overlap), start tracks for the rest, and close tracks not seen lately.
+fn associate(tracks: &mut Vec<Track>, obs: Vec<Obs>, f: u64, params: &ProposeParams) {
+    // Greedy association by box overlap with each open track's last observation.
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    for (ti, t) in tracks.iter().enumerate().filter(|(_, t)| t.open) {
+        let last = t.obs.last().map(|o| o.full).unwrap_or((0, 0, 0, 0));
+        for (oi, o) in obs.iter().enumerate() {
+            let iou = box_iou(last, o.full);
+            if iou > 0.05 {
+                pairs.push((iou, ti, oi));
+            }
+        }
+    }
+    pairs.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut used_t = vec![false; tracks.len()];
+    let mut used_o = vec![false; obs.len()];
+    for (_, ti, oi) in pairs {
+        if !used_t[ti] && !used_o[oi] {
+            used_t[ti] = true;
+            used_o[oi] = true;
+            tracks[ti].obs.push(obs[oi].clone());
+            tracks[ti].last_seen = f;
+        }
+    }
+    for (oi, o) in obs.into_iter().enumerate() {
+        if !used_o[oi] {
+            tracks.push(Track {
+                obs: vec![o],
+                last_seen: f,
+                open: true,
+            });
+        }
+    }
+    for t in tracks.iter_mut() {
+        if t.open && f.saturating_sub(t.last_seen) > 3 * params.step {
+            t.open = false;
+        }
+    }
 }
 
 fn proposal_of(t: &Track, p: &ProposeParams, w: u32, h: u32) -> Option<Proposal> {

@@ -91,7 +91,9 @@ impl JobKind for Transcode {
                 }
             }
         }
-        if matches!(p.format, OutputFormat::Mp4 | OutputFormat::Mkv) && !video::ffmpeg_available(&Default::default()) {
+        if matches!(p.format, OutputFormat::Mp4 | OutputFormat::Mkv)
+            && !video::ffmpeg_available(&Default::default())
+        {
             return Err(ApiError::DependencyMissing(
                 "MP4 output needs ffmpeg, which is not installed on the server (Debian: apt-get install ffmpeg); use format y4m or zip".into(),
             ));

@@ -102,7 +102,10 @@ impl FfmpegSource {
             cmd.args(["-noaccurate_seek", "-ss", &format!("{ss:.6}")]);
         }
         let scale = match self.scale_flags {
-            Some(flags) => format!("scale={}:{}:flags={flags}", self.info.width, self.info.height),
+            Some(flags) => format!(
+                "scale={}:{}:flags={flags}",
+                self.info.width, self.info.height
+            ),
             None => format!("scale={}:{}", self.info.width, self.info.height),
         };
         cmd.arg("-i")

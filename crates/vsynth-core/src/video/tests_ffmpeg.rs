@@ -451,8 +451,8 @@ fn truncated_matroska_is_corrupt_too() {
 fn write_gop_mp4(dir: &Path, frames: &[Frame], gop: u32) -> PathBuf {
     let y4m = dir.join("gop-src.y4m");
     let (w, h) = frames[0].dimensions();
-    let mut sink = create_writer(&y4m, OutputFormat::Y4m, w, h, 25.0, &MediaLimits::default())
-        .unwrap();
+    let mut sink =
+        create_writer(&y4m, OutputFormat::Y4m, w, h, 25.0, &MediaLimits::default()).unwrap();
     for f in frames {
         sink.push(f).unwrap();
     }
@@ -485,7 +485,10 @@ fn random_reads_start_at_the_keyframe_and_match_the_sequential_decode() {
     assert!(src.sequential_reads_preferred());
     let seq: Vec<Frame> = (0..70).map(|i| src.frame(i).unwrap()).collect();
     for (i, (a, b)) in frames.iter().zip(&seq).enumerate() {
-        assert!(psnr(a, b) > 30.0, "frame {i} is not the frame encoded there");
+        assert!(
+            psnr(a, b) > 30.0,
+            "frame {i} is not the frame encoded there"
+        );
     }
     // Backwards, across keyframes, repeated, and each from a cold decoder.
     for i in [69u64, 0, 33, 16, 15, 17, 17, 48, 47, 2, 64] {
