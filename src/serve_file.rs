@@ -129,6 +129,50 @@ pub async fn serve(
     Ok(resp)
 }
 
+/// Answer a `Range` request for a blob that lives only in the shared store
+/// with a ranged GET (206 with the bytes asked for). `None` when the request
+/// is not a single satisfiable range: the caller then serves the whole blob.
+pub async fn serve_remote_range(
+    blobs: &crate::storage::BlobStore,
+    sha: &str,
+    len: u64,
+    media_type: &str,
+    etag: &str,
+    headers: &HeaderMap,
+) -> Result<Option<Response>, ApiError> {
+    let Some(r) = headers.get(header::RANGE).and_then(|v| v.to_str().ok()) else {
+        return Ok(None);
+    };
+    if etag_matches(headers, etag)
+        || headers
+            .get(header::IF_RANGE)
+            .is_some_and(|v| v.to_str().ok() != Some(etag))
+    {
+        return Ok(None);
+    }
+    let Ok(Some((start, end))) = parse_range(r, len) else {
+        return Ok(None);
+    };
+    let stream = blobs.remote_range(sha, start, end).await?;
+    let mut resp = (StatusCode::PARTIAL_CONTENT, Body::from_stream(stream)).into_response();
+    let h = resp.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_str(media_type)
+            .unwrap_or(HeaderValue::from_static("application/octet-stream")),
+    );
+    h.insert(header::CONTENT_LENGTH, HeaderValue::from(end - start + 1));
+    h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
+    h.insert(
+        header::ETAG,
+        HeaderValue::from_str(etag).map_err(ApiError::internal)?,
+    );
+    if let Ok(v) = HeaderValue::from_str(&format!("bytes {start}-{end}/{len}")) {
+        h.insert(header::CONTENT_RANGE, v);
+    }
+    Ok(Some(resp))
+}
+
 #[cfg(test)]
 mod tests {
     use super::{parse_range, Unsatisfiable};

@@ -237,6 +237,48 @@ impl BlobStore {
             .map_err(std::io::Error::other)?
     }
 
+    /// Size of blob `sha` in the shared store, when it is there and not in
+    /// this machine's cache (a ranged read can then go to the store directly).
+    pub async fn remote_only_len(&self, sha: &str) -> std::io::Result<Option<u64>> {
+        let Some(remote) = &self.remote else {
+            return Ok(None);
+        };
+        if self.exists(sha) {
+            return Ok(None);
+        }
+        let meta = remote
+            .store
+            .head(&Self::key(remote, sha))
+            .await
+            .map_err(object_error)?;
+        Ok(Some(meta.size))
+    }
+
+    /// Bytes `start..=end` of blob `sha`, streamed by a ranged GET from the
+    /// shared store (no download of the whole object).
+    pub async fn remote_range(
+        &self,
+        sha: &str,
+        start: u64,
+        end: u64,
+    ) -> std::io::Result<futures_util::stream::BoxStream<'static, std::io::Result<bytes::Bytes>>>
+    {
+        let remote = self
+            .remote
+            .as_ref()
+            .ok_or_else(|| std::io::Error::other("no shared store"))?;
+        let opts = object_store::GetOptions {
+            range: Some(object_store::GetRange::Bounded(start..end + 1)),
+            ..Default::default()
+        };
+        let got = remote
+            .store
+            .get_opts(&Self::key(remote, sha), opts)
+            .await
+            .map_err(object_error)?;
+        Ok(got.into_stream().map(|c| c.map_err(object_error)).boxed())
+    }
+
     /// Remove blob `sha` here and from the shared store.
     pub async fn remove_everywhere(&self, sha: &str) -> std::io::Result<()> {
         let store = self.clone();

@@ -270,6 +270,21 @@ async fn a_worker_on_another_machine_fetches_inputs_and_publishes_outputs_throug
         .unwrap();
     assert_eq!(r.status(), 206);
     assert_eq!(&r.bytes().await.unwrap()[..], b"\x89PNG\r\n\x1a\n");
+    // ...by a ranged GET: the API process did not download the whole object.
+    let sha = job["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["name"] == "background")
+        .unwrap()["sha256"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let cached = t.server.data_dir.join("blobs").join(&sha[..2]).join(&sha);
+    assert!(
+        !cached.exists(),
+        "the API fetched the whole output for a range"
+    );
     let worker_cache = c.workers[0].data_dir.join("blobs");
     assert!(dir_has_files(&worker_cache), "the worker fetched the input");
 

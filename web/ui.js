@@ -498,8 +498,13 @@ export class Player {
       showError(this.error, new Error(`the job has no video output ${name}`));
       return;
     }
-    this.links.append(downloadButton('Download MP4', `${o.url}?format=mp4`, `${name}.mp4`), ' ',
-      downloadButton('Download Y4M', o.url, `${name}.y4m`));
+    // Outputs are stored encoded (H.264 MP4 by default): the stored file plays
+    // as it is; other formats are transcoded by the server per download.
+    const stored = o.media_type === 'video/mp4' ? 'mp4' : o.media_type === 'video/x-matroska' ? 'mkv' : 'y4m';
+    const asMp4 = stored === 'mp4' ? o.url : `${o.url}?format=mp4`;
+    this.links.append(downloadButton('Download MP4', asMp4, `${name}.mp4`), ' ',
+      downloadButton(stored === 'mkv' ? 'Download lossless MKV' : 'Download Y4M',
+        stored === 'mkv' ? o.url : `${o.url}?format=y4m`, `${name}.${stored === 'mkv' ? 'mkv' : 'y4m'}`));
     if (this.url) URL.revokeObjectURL(this.url);
     this.url = null;
     if (!canPlayH264()) {
@@ -510,7 +515,7 @@ export class Player {
     this.frames.root.hidden = true;
     fitWidth(this.stage, this.src.width, this.src.height);
     try {
-      this.url = await api.blobURL(`${o.url}?format=mp4`);
+      this.url = await api.blobURL(asMp4);
       this.video.src = this.url;
       this.video.load();
       await this.video.play().catch(() => {});

@@ -8,6 +8,10 @@ use std::time::Instant;
 type BenchResult = Result<BTreeMap<String, f64>, Box<dyn std::error::Error + Send + Sync>>;
 
 pub async fn run(suite: &str, quick: bool, long: bool, load_secs: Option<u64>) -> BenchResult {
+    if long && suite == "media" {
+        // Real length through the real server: its own process and metrics.
+        return long_media::run(quick).await;
+    }
     let mut metrics = run_suite(suite, quick, load_secs).await?;
     if long && suite == "traffic" {
         let m = tokio::task::spawn_blocking(move || {
@@ -185,4 +189,5 @@ fn numpy_median_seconds(w: u32, h: u32, n: u32) -> Option<f64> {
 }
 
 pub mod load;
+pub mod long_media;
 pub mod service;

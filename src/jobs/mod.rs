@@ -152,6 +152,22 @@ pub trait JobKind: Send + Sync + 'static {
     }
 }
 
+/// Memory estimate of a kind that streams its video inputs from the decoder
+/// (traffic, background median, transcode): 256 MiB, plus per video input
+/// at most the 1 GiB median budget and 32 frames in flight, never more than
+/// all its frames.
+pub fn streaming_memory_estimate(inputs: &BTreeMap<String, InputFile>) -> u64 {
+    let per_input: u64 = inputs
+        .values()
+        .filter_map(|i| i.video.as_ref())
+        .map(|v| {
+            let frame = v.width as u64 * v.height as u64 * 3;
+            (frame * v.frame_count).min((1 << 30) + 32 * frame)
+        })
+        .sum();
+    (256 << 20) + per_input
+}
+
 /// All job kinds this build knows, by name.
 pub struct Registry {
     kinds: BTreeMap<&'static str, Arc<dyn JobKind>>,

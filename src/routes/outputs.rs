@@ -58,6 +58,22 @@ async fn get_output(
 ) -> ApiResult<Response> {
     let out = load(&state, &tenant, &id, &name).await?;
     let Some(format) = q.format else {
+        let etag = format!("\"{}\"", out.sha256);
+        // A range of an object not cached here is a ranged GET on the shared store.
+        if let Some(len) = state.blobs.remote_only_len(&out.sha256).await? {
+            if let Some(resp) = crate::serve_file::serve_remote_range(
+                &state.blobs,
+                &out.sha256,
+                len,
+                &out.media_type,
+                &etag,
+                &headers,
+            )
+            .await?
+            {
+                return Ok(resp);
+            }
+        }
         let path = state.blobs.fetch(&out.sha256).await?;
         return crate::serve_file::serve(
             &path,

@@ -29,6 +29,9 @@ fn one() -> u64 {
 pub struct Median;
 
 impl JobKind for Median {
+    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
+        crate::jobs::streaming_memory_estimate(inputs)
+    }
     fn name(&self) -> &'static str {
         "background.median"
     }

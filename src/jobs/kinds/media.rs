@@ -13,6 +13,9 @@ use crate::jobs::{InputFile, InputSpec, JobContext, JobFailure, JobKind};
 pub struct Probe;
 
 impl JobKind for Probe {
+    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
+        crate::jobs::streaming_memory_estimate(inputs)
+    }
     fn name(&self) -> &'static str {
         "media.probe"
     }
@@ -58,6 +61,9 @@ pub struct TranscodeJobParams {
 pub struct Transcode;
 
 impl JobKind for Transcode {
+    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
+        crate::jobs::streaming_memory_estimate(inputs)
+    }
     fn name(&self) -> &'static str {
         "media.transcode"
     }

@@ -58,6 +58,9 @@ fn problem(e: TrafficError, prefix: &str) -> ApiError {
 pub struct Propose;
 
 impl JobKind for Propose {
+    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
+        crate::jobs::streaming_memory_estimate(inputs)
+    }
     fn name(&self) -> &'static str {
         "traffic.propose"
     }
@@ -102,6 +105,9 @@ pub struct AnalyzeJobParams {
 pub struct Analyze;
 
 impl JobKind for Analyze {
+    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
+        crate::jobs::streaming_memory_estimate(inputs)
+    }
     fn name(&self) -> &'static str {
         "traffic.analyze"
     }

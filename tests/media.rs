@@ -1,0 +1,189 @@
+//! The media layer through the API: no raw copy of a video on disk,
+//! exact frame counts, encoded outputs and per-request transcodes.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use common::*;
+use serde_json::json;
+
+/// Bytes of all files under `dir`.
+fn dir_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| match e.metadata() {
+                    Ok(m) if m.is_dir() => dir_bytes(&e.path()),
+                    Ok(m) => m.len(),
+                    Err(_) => 0,
+                })
+                .sum()
+        })
+        .unwrap_or(0)
+}
+
+fn require_ffmpeg() -> bool {
+    let ok = ffmpeg_available();
+    assert!(
+        ok || std::env::var("VSYNTH_REQUIRE_ALL").as_deref() != Ok("1"),
+        "ffmpeg is missing and VSYNTH_REQUIRE_ALL=1"
+    );
+    ok
+}
+
+#[tokio::test]
+async fn a_tiny_upload_that_decodes_to_gigabytes_costs_no_disk() {
+    if !require_ffmpeg() {
+        return;
+    }
+    let t = TestServer::start();
+    // 300 black 3840×2160 frames: ~50 kB of H.264, 7.5 GB as raw RGB.
+    let bomb = t.dir.path().join("bomb.mp4");
+    let st = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-y", "-f", "lavfi"])
+        .args(["-i", "color=black:s=3840x2160:r=25:d=12"])
+        .args([
+            "-c:v",
+            "libx264",
+            "-preset",
+            "ultrafast",
+            "-pix_fmt",
+            "yuv420p",
+        ])
+        .arg(&bomb)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let upload = std::fs::metadata(&bomb).unwrap().len();
+    assert!(upload < 1_000_000, "{upload}");
+    let data = t.dir.path().join("data");
+    let before = dir_bytes(&data);
+    let asset = t.upload_ok(&bomb, "video/mp4").await;
+    assert_eq!(asset["video"]["frame_count"], 300);
+    let id = asset["id"].as_str().unwrap();
+    for n in [0, 299, 150] {
+        let r = t
+            .get(&format!("/v1/assets/{id}/frames/{n}"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200);
+        let png = r.bytes().await.unwrap();
+        let img = image::load_from_memory(&png).unwrap();
+        assert_eq!((img.width(), img.height()), (3840, 2160));
+    }
+    let grown = dir_bytes(&data) - before;
+    // The stored upload plus its frame index; no decoded frames.
+    assert!(
+        grown < upload + 1_000_000,
+        "the data dir grew by {grown} bytes for a {upload}-byte upload"
+    );
+}
+
+fn shared_avi() -> Option<PathBuf> {
+    let rel = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    [rel, PathBuf::from("/work/shared/data")]
+        .into_iter()
+        .map(|p| p.join("video/traffic_overpass.avi"))
+        .find(|p| p.is_file())
+}
+
+#[tokio::test]
+async fn an_asset_counts_the_frames_that_decode_and_serves_every_one() {
+    if !require_ffmpeg() {
+        return;
+    }
+    let Some(avi) = shared_avi() else {
+        eprintln!("notice: ../shared/data is absent; skipping the exact frame count test");
+        return;
+    };
+    let t = TestServer::start();
+    let asset = t.upload_ok(&avi, "video/x-msvideo").await;
+    // The container says 1 702 packets; 1 699 frames decode.
+    assert_eq!(asset["video"]["frame_count"], 1699);
+    let id = asset["id"].as_str().unwrap();
+    let last = t
+        .get(&format!("/v1/assets/{id}/frames/1698"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(last.status(), 200);
+    let past = t
+        .get(&format!("/v1/assets/{id}/frames/1699"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(past.status(), 404);
+}
+
+#[tokio::test]
+async fn video_outputs_are_stored_as_mp4_and_other_formats_are_transcoded_per_request() {
+    if !require_ffmpeg() {
+        return;
+    }
+    let t = TestServer::start();
+    let (_scene, asset) = t
+        .upload_scene(96, 64, 30, vsynth_core::video::OutputFormat::Y4m)
+        .await;
+    let aid = asset["id"].as_str().unwrap();
+    let job = t
+        .run_ok(
+            json!({"kind": "media.transcode", "inputs": {"video": aid}, "params": {"format": "y4m"}}),
+            Duration::from_secs(300),
+        )
+        .await;
+    assert_eq!(job["outputs"][0]["media_type"], "video/x-yuv4mpeg");
+    // A pipeline's video output: encoded when it is published.
+    let (s, _) = t
+        .submit(json!({"kind": "traffic.propose", "inputs": {"video": aid}, "output": {"crf": 99}}))
+        .await;
+    assert_eq!(s, 422);
+    let (s, body) = t
+        .submit(json!({"kind": "traffic.propose", "inputs": {"video": aid}, "output": {"format": "avi"}}))
+        .await;
+    assert_eq!(s, 422, "{body}");
+    let encoded = t
+        .run_ok(
+            json!({"kind": "media.transcode", "inputs": {"video": aid}, "params": {"format": "mp4"}}),
+            Duration::from_secs(300),
+        )
+        .await;
+    let out = &encoded["outputs"][0];
+    assert_eq!(out["media_type"], "video/mp4");
+    let url = out["url"].as_str().unwrap();
+    let mp4 = t.get(url).send().await.unwrap().bytes().await.unwrap();
+    assert_eq!(&mp4[4..8], b"ftyp");
+    let frame = t.get(&format!("{url}/frames/29")).send().await.unwrap();
+    assert_eq!(frame.status(), 200);
+    let y4m = t.get(&format!("{url}?format=y4m")).send().await.unwrap();
+    assert_eq!(y4m.status(), 200);
+    let y4m = y4m.bytes().await.unwrap();
+    assert!(y4m.starts_with(b"YUV4MPEG2 W96 H64"), "{:?}", &y4m[..20]);
+    // The transcode was for that response only: nothing derived was kept.
+    let derived: Vec<PathBuf> = walk(&t.dir.path().join("data"))
+        .into_iter()
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.contains("derived") || n.starts_with("as."))
+        })
+        .collect();
+    assert!(derived.is_empty(), "{derived:?}");
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                out.extend(walk(&p));
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
