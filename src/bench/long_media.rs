@@ -117,12 +117,12 @@ pub async fn run(quick: bool) -> BenchResult {
     m.insert("long_frame_count".into(), frames as f64);
 
     // Random frames, cold, the first straight after the upload.
-    let times = api.random_frames(&id, frames, 40, 7).await?;
+    let (times, first) = api.random_frames(&id, frames, 40, 7).await?;
     let (p50, p99) = (
         super::percentile(&times, 0.5),
         super::percentile(&times, 0.99),
     );
-    m.insert("random_frame_ms_first".into(), times_first(&times));
+    m.insert("random_frame_ms_first".into(), first);
     m.insert("random_frame_ms_p50".into(), p50);
     m.insert("random_frame_ms_p99".into(), p99);
 
@@ -200,7 +200,7 @@ pub async fn run(quick: bool) -> BenchResult {
     let gop = api.upload(&gop_path).await?;
     let gid = gop["id"].as_str().unwrap_or_default().to_string();
     let gframes = gop["video"]["frame_count"].as_u64().unwrap_or(0);
-    let gtimes = api.random_frames(&gid, gframes, 40, 11).await?;
+    let (gtimes, _) = api.random_frames(&gid, gframes, 40, 11).await?;
     m.insert(
         "random_frame_ms_p50_gop250".into(),
         super::percentile(&gtimes, 0.5),
@@ -210,11 +210,6 @@ pub async fn run(quick: bool) -> BenchResult {
         super::percentile(&gtimes, 0.99),
     );
     Ok(m)
-}
-
-fn times_first(sorted_with_first: &[f64]) -> f64 {
-    // `random_frames` returns the first request's time last (after sorting the rest).
-    sorted_with_first.last().copied().unwrap_or(f64::NAN)
 }
 
 struct Api<'a> {
@@ -260,9 +255,15 @@ impl Api<'_> {
         Ok(b)
     }
 
-    /// `count` cold random frame reads (milliseconds): sorted, with the
-    /// very first request's time appended at the end.
-    async fn random_frames(&self, id: &str, frames: u64, count: usize, seed: u64) -> Res<Vec<f64>> {
+    /// `count` cold random frame reads: their times (ms) sorted, and the
+    /// very first request's time.
+    async fn random_frames(
+        &self,
+        id: &str,
+        frames: u64,
+        count: usize,
+        seed: u64,
+    ) -> Res<(Vec<f64>, f64)> {
         let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
         let mut times = Vec::with_capacity(count);
         for _ in 0..count {
@@ -276,8 +277,7 @@ impl Api<'_> {
         }
         let first = times.first().copied().unwrap_or(f64::NAN);
         times.sort_by(|a, b| a.total_cmp(b));
-        times.push(first);
-        Ok(times)
+        Ok((times, first))
     }
 
     /// Submit a job and poll it to a terminal status; errors unless it succeeded.

@@ -28,6 +28,8 @@ mod ffmpeg;
 mod ffmpeg_source;
 mod image_check;
 mod index;
+#[cfg(feature = "libav")]
+mod libav_source;
 mod limits;
 mod mp4_write;
 mod natural;
@@ -352,11 +354,15 @@ pub fn open_with_progress(
             let info = index.info().clone();
             limits::check_size(info.width, info.height, limits)?;
             limits::check_frames(info.frame_count, limits)?;
+            let index = std::sync::Arc::new(index);
+            #[cfg(feature = "libav")]
+            if let Some(s) =
+                libav_source::LibavSource::open(path, info.clone(), index.clone(), limits)?
+            {
+                return Ok(Box::new(s));
+            }
             Ok(Box::new(ffmpeg_source::FfmpegSource::new(
-                path,
-                info,
-                std::sync::Arc::new(index),
-                limits,
+                path, info, index, limits,
             )?))
         }
         _ => open_native(path, limits),
