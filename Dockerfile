@@ -1,5 +1,9 @@
 # Build with the Rust image, run on slim Debian with ffmpeg, as a non-root user.
 FROM rust:1-bookworm AS build
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends libavformat-dev libavcodec-dev libavutil-dev \
+    libswscale-dev pkg-config clang libclang-dev \
+ && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
 RUN cargo build --release --locked --bin vsynth

@@ -1,8 +1,17 @@
 #!/usr/bin/env bash
 # Start an S3-compatible test server (moto, from PyPI) on loopback with an
 # empty bucket, and print the environment a vsynth process needs to use it.
-# Usage: scripts/s3.sh [port] [bucket]
+# Usage: scripts/s3.sh [port] [bucket]     (start; the server's pid goes to /tmp/vsynth-moto-<port>.pid)
+#        scripts/s3.sh stop [port]          (stop the server this script started)
 set -euo pipefail
+if [ "${1:-}" = "stop" ]; then
+  PIDFILE=/tmp/vsynth-moto-${2:-55433}.pid
+  if [ -f "$PIDFILE" ]; then
+    kill "$(cat "$PIDFILE")" 2>/dev/null || true
+    rm -f "$PIDFILE"
+  fi
+  exit 0
+fi
 PORT=${1:-55433}
 BUCKET=${2:-vsynth-test}
 if ! python3 -c "import moto.server, flask" >/dev/null 2>&1; then
@@ -10,6 +19,7 @@ if ! python3 -c "import moto.server, flask" >/dev/null 2>&1; then
 fi
 if ! curl -fs "http://127.0.0.1:$PORT/" >/dev/null 2>&1; then
   nohup python3 -m moto.server -H 127.0.0.1 -p "$PORT" >/tmp/vsynth-moto.log 2>&1 &
+  echo $! > "/tmp/vsynth-moto-$PORT.pid"
   for _ in $(seq 1 100); do
     curl -fs "http://127.0.0.1:$PORT/" >/dev/null 2>&1 && break
     sleep 0.1

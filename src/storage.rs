@@ -2,7 +2,7 @@
 //!
 //! Blobs live at `<root>/blobs/<sha[0..2]>/<sha>`; they are written under
 //! `<root>/tmp` first and renamed into place, so a crash never leaves a
-//! half-written blob visible. Derived data (frame caches, transcodes) lives
+//! half-written blob visible. Derived data (frame indexes of videos) lives
 //! under `<root>/cache` and can always be rebuilt.
 //!
 //! With a shared object store (`--storage s3://…` or `file:///…`) the object
@@ -413,7 +413,7 @@ impl BlobStore {
         Ok(())
     }
 
-    /// Folder for data derived from blob `sha` (frame caches, conversions).
+    /// Folder for data derived from blob `sha` (its frame index).
     pub fn cache_dir(&self, sha: &str) -> PathBuf {
         self.root.join("cache").join(sha)
     }

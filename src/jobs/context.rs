@@ -26,7 +26,7 @@ pub struct InputFile {
     /// Filled in at run time.
     #[serde(skip)]
     pub path: PathBuf,
-    /// Folder for derived data (decoded frame cache); filled in at run time.
+    /// Folder for derived data (the frame index); filled in at run time.
     #[serde(skip)]
     pub cache_dir: PathBuf,
 }

@@ -449,6 +449,7 @@ async fn wait_for(
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct JobListQuery {
     /// Filter by status.
     pub status: Option<String>,
@@ -507,6 +508,7 @@ async fn list_jobs(
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct GetJobQuery {
     /// Long-poll: wait up to this many seconds (≤ 60) for the job to change
     /// from the `If-None-Match` ETag, or, without one, to finish.

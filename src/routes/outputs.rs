@@ -33,6 +33,7 @@ async fn load(state: &AppState, tenant: &Tenant, id: &str, name: &str) -> ApiRes
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct OutputQuery {
     /// For video outputs: `mp4` (H.264), `mkv` (FFV1, lossless), `y4m` or `zip`
     /// (PNG frames). Default: as stored. Another format than the stored one is

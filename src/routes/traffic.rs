@@ -93,6 +93,7 @@ async fn get_vehicle(
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct PreviewQuery {
     /// Model time (source frame index, fractional allowed); omitted = the mean appearance.
     pub t: Option<f64>,

@@ -256,9 +256,7 @@ fn masks(frame: &Frame, bg: &Frame, p: &ProposeParams) -> (BinaryMask, BinaryMas
             continue;
         }
         all.data[i] = true;
-        let r: Vec<f64> = (0..3)
-            .map(|c| (a[c] as f64 + 1.0) / (b[c] as f64 + 1.0))
-            .collect();
+        let r: [f64; 3] = std::array::from_fn(|c| (a[c] as f64 + 1.0) / (b[c] as f64 + 1.0));
         let m = (r[0] + r[1] + r[2]) / 3.0;
         let shadow = r
             .iter()

@@ -8,7 +8,8 @@ use serde_json::Value;
 use vsynth_core::video;
 use vsynth_traffic::{
     analyze, analyze_with_background, export_coco, export_mot, preset, propose, AnalyzeParams,
-    PresetParams, ProposeParams, Scenario, Scene, SynthParams, TrafficError, VehicleAnnotation,
+    FrameTruth, PresetParams, ProposeParams, Scenario, Scene, SynthParams, TrafficError,
+    VehicleAnnotation,
 };
 
 use super::{parse_params, VIDEO, VIDEO_ONLY};
@@ -341,7 +342,17 @@ impl JobKind for Synthesize {
             |_, frame, t| {
                 out.push(frame)
                     .map_err(|e| TrafficError::Sink(e.to_string()))?;
-                truth.push(t.clone());
+                // The per-pixel instance mask (8 MB a frame at 1080p) is not
+                // part of the stored ground truth: keep the rest only.
+                truth.push(FrameTruth {
+                    frame: t.frame,
+                    time_s: t.time_s,
+                    objects: t.objects.clone(),
+                    queue_length: t.queue_length.clone(),
+                    width: t.width,
+                    height: t.height,
+                    instance_mask: Vec::new(),
+                });
                 Ok(())
             },
         )

@@ -7,7 +7,7 @@
 //! bitwise radix selection (see [`select`]) that the compiler vectorises.
 //!
 //! Band height: when the source reads partial frames cheaply (memory,
-//! Y4M, the ffmpeg frame cache, procedural scenes) bands are thin (about
+//! Y4M, procedural scenes) bands are thin (about
 //! 16 MiB for all frames), so memory stays small and hot in cache; other
 //! sources (PNG/JPEG archives, which decode whole frames) use the tallest
 //! band the memory budget allows, which is the whole image, read once,

@@ -3,35 +3,50 @@
 
 use super::BinaryMask;
 
+/// One separable pass: a pixel becomes `want` when any pixel within `r`
+/// along the pass direction is `want` (pixels outside the mask count as
+/// `!want`). A running count of `want` pixels in the window makes it O(1)
+/// per pixel whatever `r`; the vertical pass keeps one count per column, so
+/// it runs along rows.
 fn pass(m: &BinaryMask, r: usize, horizontal: bool, want: bool) -> BinaryMask {
     let (w, h) = (m.width, m.height);
     let mut out = BinaryMask::new(w, h, !want);
-    let r = r as isize;
-    for y in 0..h {
-        for x in 0..w {
-            let mut hit = false;
-            for d in -r..=r {
-                let v = if horizontal {
-                    let xx = x as isize + d;
-                    if xx < 0 || xx >= w as isize {
-                        !want
-                    } else {
-                        m.data[y * w + xx as usize]
-                    }
-                } else {
-                    let yy = y as isize + d;
-                    if yy < 0 || yy >= h as isize {
-                        !want
-                    } else {
-                        m.data[yy as usize * w + x]
-                    }
-                };
-                if v == want {
-                    hit = true;
-                    break;
+    let is = |v: bool| u32::from(v == want);
+    if horizontal {
+        for (row, orow) in m.data.chunks_exact(w).zip(out.data.chunks_exact_mut(w)) {
+            let mut count: u32 = row[..r.min(w)].iter().map(|&v| is(v)).sum();
+            for x in 0..w {
+                if x + r < w {
+                    count += is(row[x + r]);
+                }
+                if x > r {
+                    count -= is(row[x - r - 1]);
+                }
+                orow[x] = if count > 0 { want } else { !want };
+            }
+        }
+    } else {
+        let mut counts = vec![0u32; w];
+        let row = |y: usize| &m.data[y * w..(y + 1) * w];
+        for y in 0..r.min(h) {
+            for (c, &v) in counts.iter_mut().zip(row(y)) {
+                *c += is(v);
+            }
+        }
+        for y in 0..h {
+            if y + r < h {
+                for (c, &v) in counts.iter_mut().zip(row(y + r)) {
+                    *c += is(v);
                 }
             }
-            out.data[y * w + x] = if hit { want } else { !want };
+            if y > r {
+                for (c, &v) in counts.iter_mut().zip(row(y - r - 1)) {
+                    *c -= is(v);
+                }
+            }
+            for (o, &c) in out.data[y * w..(y + 1) * w].iter_mut().zip(&counts) {
+                *o = if c > 0 { want } else { !want };
+            }
         }
     }
     out
@@ -77,6 +92,51 @@ mod tests {
         assert_eq!(o.count(), 64);
         let d = dilate(&m, 1);
         assert_eq!(d.count(), 9 + 100);
+    }
+
+    /// The definition, tap by tap.
+    fn naive_pass(m: &BinaryMask, r: usize, horizontal: bool, want: bool) -> BinaryMask {
+        let (w, h) = (m.width as isize, m.height as isize);
+        BinaryMask::from_fn(m.width, m.height, |x, y| {
+            let hit = (-(r as isize)..=r as isize).any(|d| {
+                let (xx, yy) = if horizontal {
+                    (x as isize + d, y as isize)
+                } else {
+                    (x as isize, y as isize + d)
+                };
+                let inside = xx >= 0 && yy >= 0 && xx < w && yy < h;
+                inside && m.get(xx as usize, yy as usize) == want
+            });
+            if hit {
+                want
+            } else {
+                !want
+            }
+        })
+    }
+
+    #[test]
+    fn running_counts_agree_with_the_definition_for_every_radius_and_direction() {
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        for (w, h) in [(1, 1), (7, 3), (23, 17), (5, 40)] {
+            let m = BinaryMask::from_fn(w, h, |_, _| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                s % 3 == 0
+            });
+            for r in [1, 2, 3, 9, 50] {
+                for horizontal in [true, false] {
+                    for want in [true, false] {
+                        assert_eq!(
+                            pass(&m, r, horizontal, want).data,
+                            naive_pass(&m, r, horizontal, want).data,
+                            "{w}x{h} r={r} horizontal={horizontal} want={want}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]
