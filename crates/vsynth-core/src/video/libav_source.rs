@@ -60,6 +60,12 @@ pub(crate) struct LibavSource {
     /// Time of the last frame decoded (delivered or skipped).
     decoded_time: Option<f64>,
     eof_sent: bool,
+    /// What the decoder currently discards.
+    discard: ff::Discard,
+    /// Whether non-reference frames before a target may be skipped: codecs
+    /// with one picture per packet (H.264, HEVC), and not on a retry.
+    skip_nonref: bool,
+    codec_skips: bool,
     frame_bytes: usize,
 }
 
@@ -100,6 +106,7 @@ impl LibavSource {
             .decoder()
             .video()
             .map_err(|e| av_error("opening the decoder", e))?;
+        let codec_skips = matches!(decoder.id(), ff::codec::Id::H264 | ff::codec::Id::HEVC);
         let frame_bytes = to_usize(rgb_frame_bytes(info.width, info.height)?, "frame bytes")?;
         Ok(Some(Self {
             path: path.to_path_buf(),
@@ -115,6 +122,9 @@ impl LibavSource {
             last: None,
             decoded_time: None,
             eof_sent: false,
+            discard: ff::Discard::Default,
+            skip_nonref: codec_skips,
+            codec_skips,
             frame_bytes,
         }))
     }
@@ -148,8 +158,16 @@ impl LibavSource {
         Ok(())
     }
 
-    /// The next decoded picture, or None at the end of the stream.
-    fn decode_next(&mut self, out: &mut ff::frame::Video) -> Result<bool, CoreError> {
+    /// The next decoded picture, or None at the end of the stream. Packets
+    /// that are shown before `skip_before` (seconds) are decoded with
+    /// non-reference frames discarded: nothing else refers to those, and
+    /// they are not wanted, so a frame deep in a long group of pictures
+    /// costs only its reference chain.
+    fn decode_next(
+        &mut self,
+        out: &mut ff::frame::Video,
+        skip_before: f64,
+    ) -> Result<bool, CoreError> {
         loop {
             match self.decoder.receive_frame(out) {
                 Ok(()) => return Ok(true),
@@ -166,12 +184,28 @@ impl LibavSource {
                     if packet.stream() != self.stream {
                         continue;
                     }
+                    let early = self.skip_nonref
+                        && packet
+                            .pts()
+                            .is_some_and(|p| (p as f64) * self.tick < skip_before);
+                    let discard = if early {
+                        ff::Discard::NonReference
+                    } else {
+                        ff::Discard::Default
+                    };
+                    if discard != self.discard {
+                        self.decoder.skip_frame(discard);
+                        self.discard = discard;
+                    }
                     // A damaged packet is skipped; the frames it held are
                     // reported missing by the timestamp match below.
                     let _ = self.decoder.send_packet(&packet);
                 }
                 Err(ff::Error::Eof) => {
                     self.eof_sent = true;
+                    // Frames still held by the decoder are decoded now.
+                    self.decoder.skip_frame(ff::Discard::Default);
+                    self.discard = ff::Discard::Default;
                     let _ = self.decoder.send_eof();
                 }
                 Err(e) => return Err(av_error("reading the container", e)),
@@ -239,7 +273,7 @@ impl LibavSource {
             if Instant::now() > deadline {
                 return Err(CoreError::Timeout(self.limits.ffmpeg_timeout));
             }
-            if !self.decode_next(&mut frame)? {
+            if !self.decode_next(&mut frame, want - tol)? {
                 return Err(CoreError::Corrupt(format!(
                     "frame {i} of {} did not decode (the stream ended first)",
                     self.info.frame_count
@@ -308,9 +342,14 @@ impl FrameSource for LibavSource {
         }
         let buf = match self.read_frame(index, true) {
             Ok(b) => b,
-            // One retry from a fresh seek (a decoder left in a bad state by
-            // damaged data, or an unexpected position).
-            Err(CoreError::Corrupt(_)) => self.read_frame(index, false)?,
+            // One retry from a fresh seek, decoding every frame (a decoder
+            // left in a bad state by damaged data, an unexpected position).
+            Err(CoreError::Corrupt(_)) => {
+                self.skip_nonref = false;
+                let r = self.read_frame(index, false);
+                self.skip_nonref = self.codec_skips;
+                r?
+            }
             Err(e) => return Err(e),
         };
         Frame::from_raw(self.info.width, self.info.height, buf)
