@@ -123,7 +123,7 @@ mod tests {
                 s ^= s << 13;
                 s ^= s >> 7;
                 s ^= s << 17;
-                s % 3 == 0
+                s.is_multiple_of(3)
             });
             for r in [1, 2, 3, 9, 50] {
                 for horizontal in [true, false] {

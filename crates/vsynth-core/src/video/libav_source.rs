@@ -213,7 +213,7 @@ impl LibavSource {
         }
     }
 
-    fn to_rgb(&mut self, frame: &ff::frame::Video) -> Result<Vec<u8>, CoreError> {
+    fn convert_rgb(&mut self, frame: &ff::frame::Video) -> Result<Vec<u8>, CoreError> {
         let (w, h) = (self.info.width, self.info.height);
         let flags = if self.area {
             ff::software::scaling::Flags::AREA
@@ -294,7 +294,7 @@ impl LibavSource {
                     "frame {i} (at {want:.3} s) did not decode; the next picture is at {t:.3} s"
                 )));
             }
-            let rgb = self.to_rgb(&frame)?;
+            let rgb = self.convert_rgb(&frame)?;
             self.last = Some((t, i));
             return Ok(rgb);
         }
