@@ -75,16 +75,7 @@ impl Tally {
 
 /// Resident set size of a process in MB (Linux `VmRSS`).
 pub fn rss_mb(pid: u32) -> Option<f64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let kb: f64 = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))?
-        .trim()
-        .trim_end_matches("kB")
-        .trim()
-        .parse()
-        .ok()?;
-    Some(kb / 1024.0)
+    super::proc_status_mb(&pid.to_string(), "VmRSS")
 }
 
 /// Least-squares slope of `(t, y)` samples.

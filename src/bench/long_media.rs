@@ -192,7 +192,7 @@ pub async fn run(quick: bool) -> BenchResult {
         "long_peak_extra_disk_mb".into(),
         peak.saturating_sub(base + upload_bytes) as f64 / 1e6,
     );
-    if let Some(mb) = peak_rss_of(server.pid()) {
+    if let Some(mb) = super::proc_status_mb(&server.pid().to_string(), "VmHWM") {
         m.insert("long_peak_rss_mb".into(), mb);
     }
 
@@ -381,18 +381,4 @@ fn dir_bytes(dir: &Path) -> u64 {
         }
     }
     total
-}
-
-/// Peak RSS (VmHWM) of process `pid`, MB.
-fn peak_rss_of(pid: u32) -> Option<f64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let kb: f64 = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))?
-        .trim()
-        .trim_end_matches("kB")
-        .trim()
-        .parse()
-        .ok()?;
-    Some(kb / 1024.0)
 }

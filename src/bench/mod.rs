@@ -31,10 +31,15 @@ pub async fn run(suite: &str, quick: bool, long: bool, load_secs: Option<u64>) -
 
 /// Peak resident set size of this process (Linux `VmHWM`), in MB.
 fn peak_rss_mb() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    proc_status_mb("self", "VmHWM")
+}
+
+/// A memory line (`VmRSS`, `VmHWM`, ...) of `/proc/<pid>/status`, in MB.
+pub fn proc_status_mb(pid: &str, field: &str) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let kb: f64 = status
         .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))?
+        .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))?
         .trim()
         .trim_end_matches("kB")
         .trim()

@@ -59,6 +59,15 @@ impl OutputSettings {
     }
 }
 
+/// What a video output's pixels are, which decides its default encoding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VideoContent {
+    /// Pictures to look at: H.264 MP4 (visually lossless).
+    Picture,
+    /// Pixels that are data (masks, labels): lossless FFV1.
+    Exact,
+}
+
 /// An output file the job produced, not yet published.
 #[derive(Debug, Clone)]
 pub struct StagedOutput {
@@ -182,27 +191,22 @@ impl<'a> JobContext<'a> {
     }
 
     /// Start a video output `name` of `width`×`height` frames at `fps`,
-    /// encoded as the job's `output` settings say (default H.264 MP4).
+    /// encoded as the job's `output` settings say; by default H.264 MP4 for
+    /// [`VideoContent::Picture`] and lossless FFV1 Matroska for
+    /// [`VideoContent::Exact`].
     pub fn start_video_output(
         &self,
         name: &str,
         width: u32,
         height: u32,
         fps: f64,
+        content: VideoContent,
     ) -> Result<VideoOutput, JobFailure> {
-        self.start_video_output_as(name, width, height, fps, OutputFormat::Mp4)
-    }
-
-    /// A video output whose pixels are data (masks, labels): lossless FFV1
-    /// Matroska unless the job's `output.format` asks otherwise.
-    pub fn start_exact_video_output(
-        &self,
-        name: &str,
-        width: u32,
-        height: u32,
-        fps: f64,
-    ) -> Result<VideoOutput, JobFailure> {
-        self.start_video_output_as(name, width, height, fps, OutputFormat::Mkv)
+        let default = match content {
+            VideoContent::Picture => OutputFormat::Mp4,
+            VideoContent::Exact => OutputFormat::Mkv,
+        };
+        self.start_video_output_as(name, width, height, fps, default)
     }
 
     fn start_video_output_as(

@@ -17,7 +17,7 @@ use std::sync::Arc;
 use serde_json::Value;
 use vsynth_core::CoreError;
 
-pub use context::{InputFile, JobContext, OutputSettings};
+pub use context::{InputFile, JobContext, OutputSettings, VideoContent};
 
 /// What kind of asset an input must be.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -75,15 +75,7 @@ async fn get_output(
                 return Ok(resp);
             }
         }
-        let path = state.blobs.fetch(&out.sha256).await?;
-        return crate::serve_file::serve(
-            &path,
-            &out.media_type,
-            &format!("\"{}\"", out.sha256),
-            &headers,
-            None,
-        )
-        .await;
+        return serve_stored(&state, &out, &headers).await;
     };
     if out.video.is_none() {
         return Err(ApiError::validation(
@@ -93,15 +85,7 @@ async fn get_output(
     }
     if out.media_type == format.media_type() {
         // Already stored in that format.
-        let path = state.blobs.fetch(&out.sha256).await?;
-        return crate::serve_file::serve(
-            &path,
-            &out.media_type,
-            &format!("\"{}\"", out.sha256),
-            &headers,
-            None,
-        )
-        .await;
+        return serve_stored(&state, &out, &headers).await;
     }
     // Another format is a transcode for this response only: written to a
     // temporary file, served from its open handle, and never stored.
@@ -137,6 +121,23 @@ async fn get_output(
     // The response holds the open file; the name goes now.
     let _ = tokio::fs::remove_file(&tmp).await;
     served
+}
+
+/// The output's stored bytes (Range, ETag), fetched into this machine's cache.
+async fn serve_stored(
+    state: &AppState,
+    out: &OutputRow,
+    headers: &HeaderMap,
+) -> ApiResult<Response> {
+    let path = state.blobs.fetch(&out.sha256).await?;
+    crate::serve_file::serve(
+        &path,
+        &out.media_type,
+        &format!("\"{}\"", out.sha256),
+        headers,
+        None,
+    )
+    .await
 }
 
 /// Frame `n` (0-based) of a video or image output as PNG.

@@ -153,12 +153,7 @@ impl FrameSource for LongClip {
     }
 
     fn frame(&mut self, index: u64) -> Result<Frame, CoreError> {
-        if index >= self.info.frame_count {
-            return Err(CoreError::FrameOutOfRange {
-                index,
-                count: self.info.frame_count,
-            });
-        }
+        vsynth_core::video::check_index(index, &self.info)?;
         while self.cache.front().is_some_and(|(i, _)| *i < index) {
             self.cache.pop_front();
         }

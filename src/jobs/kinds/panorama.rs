@@ -31,7 +31,7 @@ use vsynth_panorama::PanoramaError;
 
 use super::{parse_params, VIDEO};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind, VideoContent};
 
 /// The field a panorama error is about, and the failure it maps to.
 pub(crate) fn failure(e: PanoramaError) -> JobFailure {
@@ -543,7 +543,13 @@ impl JobKind for Segment {
             &SubProgress::new(ctx.progress, 0.7, 0.9),
         )
         .map_err(failure)?;
-        let mut out = ctx.start_exact_video_output("masks", info.width, info.height, info.fps)?;
+        let mut out = ctx.start_video_output(
+            "masks",
+            info.width,
+            info.height,
+            info.fps,
+            VideoContent::Exact,
+        )?;
         for i in 0..info.frame_count as usize {
             out.push(&mask_frame(
                 seg.frame_mask(&m, i).as_ref(),
@@ -712,7 +718,7 @@ impl JobKind for Augment {
             .first()
             .map(|f| f.dimensions())
             .unwrap_or((info.width, info.height));
-        let mut video = ctx.start_video_output("video", w, h, info.fps)?;
+        let mut video = ctx.start_video_output("video", w, h, info.fps, VideoContent::Picture)?;
         for f in &out.augmented.frames {
             video.push(f)?;
         }

@@ -15,7 +15,7 @@ use vsynth_sprites::SpritesError;
 
 use super::{parse_params, VIDEO, VIDEO_ONLY};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind, VideoContent};
 
 /// The field a sprites error is about, for problem documents.
 fn error_field(e: &SpritesError, prefix: &str) -> String {
@@ -229,7 +229,13 @@ impl JobKind for Track {
         .map_err(|e| JobFailure::Internal(e.to_string()))?;
         doc["sources"] = serde_json::to_value(&result.sources).unwrap_or(Value::Null);
         ctx.add_json_output("skeletons", &doc)?;
-        let mut preview = ctx.start_video_output("preview", info.width, info.height, info.fps)?;
+        let mut preview = ctx.start_video_output(
+            "preview",
+            info.width,
+            info.height,
+            info.fps,
+            VideoContent::Picture,
+        )?;
         render_preview(
             src.as_mut(),
             &result.sequence,
@@ -520,7 +526,8 @@ impl JobKind for Animate {
             _ => None,
         };
         let fps = target.fps.max(1.0);
-        let mut out = ctx.start_video_output("video", info.width, info.height, fps)?;
+        let mut out =
+            ctx.start_video_output("video", info.width, info.height, fps, VideoContent::Picture)?;
         let mut i = 0usize;
         render_animation(
             src.as_mut(),

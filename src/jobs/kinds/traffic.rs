@@ -14,7 +14,7 @@ use vsynth_traffic::{
 
 use super::{parse_params, VIDEO, VIDEO_ONLY};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind, VideoContent};
 
 /// Media type of a stored traffic scene (background, occlusion map, vehicle models).
 pub const SCENE_MEDIA_TYPE: &str = "application/x-vsynth-traffic-scene";
@@ -332,7 +332,13 @@ impl JobKind for Synthesize {
             (None, None) => return Err(JobFailure::invalid("params", "no scenario")),
         };
         scenario.validate(&scene).map_err(failure)?;
-        let mut out = ctx.start_video_output("video", scene.width, scene.height, scenario.fps)?;
+        let mut out = ctx.start_video_output(
+            "video",
+            scene.width,
+            scene.height,
+            scenario.fps,
+            VideoContent::Picture,
+        )?;
         let mut truth = Vec::new();
         let summary = vsynth_traffic::synthesize(
             &scene,

@@ -195,12 +195,7 @@ impl FrameSource for FfmpegSource {
     }
 
     fn frame(&mut self, index: u64) -> Result<Frame, CoreError> {
-        if index >= self.info.frame_count {
-            return Err(CoreError::FrameOutOfRange {
-                index,
-                count: self.info.frame_count,
-            });
-        }
+        super::check_index(index, &self.info)?;
         let buf = match self.read_frame(index) {
             // A stream that ran into its wall-clock limit while delivering
             // is restarted once where it stopped.

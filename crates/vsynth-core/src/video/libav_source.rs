@@ -334,12 +334,7 @@ impl FrameSource for LibavSource {
     }
 
     fn frame(&mut self, index: u64) -> Result<Frame, CoreError> {
-        if index >= self.info.frame_count {
-            return Err(CoreError::FrameOutOfRange {
-                index,
-                count: self.info.frame_count,
-            });
-        }
+        super::check_index(index, &self.info)?;
         let buf = match self.read_frame(index, true) {
             Ok(b) => b,
             // One retry from a fresh seek, decoding every frame (a decoder

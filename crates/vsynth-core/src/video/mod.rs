@@ -177,6 +177,17 @@ impl FrameSource for ResizedView<'_> {
     }
 }
 
+/// [`CoreError::FrameOutOfRange`] unless `index` is a frame of `info`.
+pub fn check_index(index: u64, info: &VideoInfo) -> Result<(), CoreError> {
+    if index >= info.frame_count {
+        return Err(CoreError::FrameOutOfRange {
+            index,
+            count: info.frame_count,
+        });
+    }
+    Ok(())
+}
+
 /// Copy rows `y0..y0 + rows` of `frame` into a new image.
 pub(crate) fn crop_rows(frame: &Frame, y0: u32, rows: u32) -> Result<Frame, CoreError> {
     let (w, h) = frame.dimensions();
