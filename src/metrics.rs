@@ -126,6 +126,13 @@ impl Metrics {
     }
 }
 
+/// The derived-data cache (frame indexes) as a gauge.
+pub fn render_cache_bytes(bytes: u64) -> String {
+    format!(
+        "# HELP vsynth_cache_bytes Bytes of derived data (frame indexes) in this process's data dir.\n# TYPE vsynth_cache_bytes gauge\nvsynth_cache_bytes {bytes}\n"
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

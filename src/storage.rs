@@ -413,10 +413,30 @@ impl BlobStore {
         Ok(())
     }
 
+    /// Bytes of all derived data (the frame indexes under `cache/`).
+    pub fn cache_bytes(&self) -> u64 {
+        dir_bytes(&self.root.join("cache"))
+    }
+
     /// Folder for data derived from blob `sha` (its frame index).
     pub fn cache_dir(&self, sha: &str) -> PathBuf {
         self.root.join("cache").join(sha)
     }
+}
+
+/// Bytes of all files below `dir` (0 when it does not exist).
+pub fn dir_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| match e.metadata() {
+                    Ok(m) if m.is_dir() => dir_bytes(&e.path()),
+                    Ok(m) => m.len(),
+                    Err(_) => 0,
+                })
+                .sum()
+        })
+        .unwrap_or(0)
 }
 
 /// Upload a local file to `key`, streamed in 8 MiB multipart chunks (at most

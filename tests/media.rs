@@ -8,21 +8,7 @@ use std::time::Duration;
 
 use common::*;
 use serde_json::json;
-
-/// Bytes of all files under `dir`.
-fn dir_bytes(dir: &Path) -> u64 {
-    std::fs::read_dir(dir)
-        .map(|rd| {
-            rd.flatten()
-                .map(|e| match e.metadata() {
-                    Ok(m) if m.is_dir() => dir_bytes(&e.path()),
-                    Ok(m) => m.len(),
-                    Err(_) => 0,
-                })
-                .sum()
-        })
-        .unwrap_or(0)
-}
+use vsynth::storage::dir_bytes;
 
 fn require_ffmpeg() -> bool {
     let ok = ffmpeg_available();
@@ -75,6 +61,14 @@ async fn a_tiny_upload_that_decodes_to_gigabytes_costs_no_disk() {
         assert_eq!((img.width(), img.height()), (3840, 2160));
     }
     let grown = dir_bytes(&data) - before;
+    // The cache gauge counts the frame index, and nothing like a frame.
+    let metrics = t.get_text("/metrics").await;
+    let cache: u64 = metrics
+        .lines()
+        .find_map(|l| l.strip_prefix("vsynth_cache_bytes "))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no vsynth_cache_bytes in {metrics}"));
+    assert!(cache > 0 && cache < 100_000, "cache {cache} bytes");
     // The stored upload plus its frame index; no decoded frames.
     assert!(
         grown < upload + 1_000_000,

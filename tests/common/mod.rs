@@ -59,6 +59,17 @@ impl TestServer {
 
     /// A tus request (`Tus-Resumable: 1.0.0`, authorised) to `path`.
     /// GET `path` with the bootstrap key and parse the JSON answer.
+    /// GET `path` (with the key) as text.
+    pub async fn get_text(&self, path: &str) -> String {
+        self.get(path)
+            .send()
+            .await
+            .expect("GET")
+            .text()
+            .await
+            .expect("body")
+    }
+
     pub async fn get_json(&self, path: &str) -> Value {
         self.get(path)
             .send()
