@@ -23,6 +23,7 @@ use vsynth_core::video::{self, FrameSource, MediaLimits};
 
 use super::BenchResult;
 use crate::spawn::ServerProcess;
+use crate::storage::dir_bytes;
 
 struct Sizes {
     w: u32,
@@ -365,20 +366,4 @@ fn render_clip(
     std::fs::rename(&tmp, path)?;
     std::fs::write(annotations, serde_json::to_vec(&clip.annotations)?)?;
     Ok(true)
-}
-
-/// Bytes of all files under `dir`.
-fn dir_bytes(dir: &Path) -> u64 {
-    let mut total = 0;
-    let Ok(rd) = std::fs::read_dir(dir) else {
-        return 0;
-    };
-    for e in rd.flatten() {
-        match e.metadata() {
-            Ok(m) if m.is_dir() => total += dir_bytes(&e.path()),
-            Ok(m) => total += m.len(),
-            Err(_) => {}
-        }
-    }
-    total
 }

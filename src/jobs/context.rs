@@ -221,28 +221,12 @@ impl<'a> JobContext<'a> {
         let crf = self.output.crf.unwrap_or(video::DEFAULT_CRF);
         let path = self.output_path(&format!("{name}.{}", format.extension()));
         let writer = video::create_writer_crf(&path, format, width, height, fps, crf, &self.media)?;
-        let (w, h) = match format {
-            // The MP4 writer pads to even sizes.
-            OutputFormat::Mp4 => (width.div_ceil(2) * 2, height.div_ceil(2) * 2),
-            _ => (width, height),
-        };
         Ok(VideoOutput {
             name: name.to_string(),
             path,
             format,
             writer,
-            info: VideoInfo {
-                width: w,
-                height: h,
-                frame_count: 0,
-                fps,
-                container: format.extension().into(),
-                codec: match format {
-                    OutputFormat::Mp4 => Some("h264".into()),
-                    OutputFormat::Mkv => Some("ffv1".into()),
-                    _ => None,
-                },
-            },
+            info: format.written_info(width, height, 0, fps),
         })
     }
 

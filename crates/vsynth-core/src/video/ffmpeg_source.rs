@@ -25,10 +25,6 @@ use super::limits::{rgb_frame_bytes, to_usize};
 use super::{FrameSource, MediaLimits, VideoInfo};
 use crate::{CoreError, Frame};
 
-/// Forward reads of at most this many frames continue the open stream even
-/// across a keyframe (cheaper than starting a new decoder).
-const SHORT_GAP: u64 = 12;
-
 /// Wall-clock limit of one decoder stream: sequential passes over long
 /// videos read one stream for a long time. A stream that hits it is
 /// restarted where it stopped (see [`FfmpegSource::frame`]).
@@ -159,9 +155,10 @@ impl FfmpegSource {
     }
 
     fn read_frame(&mut self, i: u64) -> Result<Vec<u8>, CoreError> {
-        let reuse = self.stream.as_ref().is_some_and(|s| {
-            s.next <= i && (s.next >= self.index.key_before(i) || i - s.next <= SHORT_GAP)
-        });
+        let reuse = self
+            .stream
+            .as_ref()
+            .is_some_and(|s| self.index.continue_to(s.next, i));
         if !reuse {
             self.start(i)?;
         }

@@ -26,6 +26,10 @@ use crate::{CoreError, Progress};
 const INDEX_FILE: &str = "frames.idx.json";
 const INDEX_VERSION: u32 = 2;
 
+/// Forward reads of at most this many frames continue an open decoder even
+/// across a keyframe (cheaper than a seek).
+const SHORT_GAP: u64 = 12;
+
 /// Where every decodable frame of a video is.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameIndex {
@@ -76,6 +80,13 @@ impl FrameIndex {
             Err(0) => 0,
             Err(k) => self.keys[k - 1],
         }
+    }
+
+    /// True when a decoder whose next frame is `next` should decode forward
+    /// to frame `i` rather than seek: it is in `i`'s group of pictures, or at
+    /// most [`SHORT_GAP`] frames short of it.
+    pub(crate) fn continue_to(&self, next: u64, i: u64) -> bool {
+        next <= i && (next >= self.key_before(i) || i - next <= SHORT_GAP)
     }
 
     /// Longest distance between consecutive keyframes (frames).
@@ -293,6 +304,7 @@ mod tests {
         let got: Vec<u64> = (0..10).map(|i| idx.key_before(i)).collect();
         assert_eq!(got, [0, 0, 0, 0, 4, 4, 4, 4, 8, 8]);
         assert_eq!(idx.max_key_interval(), 4);
+        assert!(idx.continue_to(5, 7) && idx.continue_to(1, 9) && !idx.continue_to(8, 7));
         assert!((idx.half_gap(3) - 0.02).abs() < 1e-12);
     }
 }

@@ -25,10 +25,6 @@ use super::limits::{rgb_frame_bytes, to_usize};
 use super::{FrameSource, MediaLimits, VideoInfo};
 use crate::{CoreError, Frame};
 
-/// Forward reads of at most this many frames continue decoding even across
-/// a keyframe (cheaper than a seek).
-const SHORT_GAP: u64 = 12;
-
 fn av_error(what: &str, e: ff::Error) -> CoreError {
     CoreError::Corrupt(format!("{what}: {e}"))
 }
@@ -259,9 +255,9 @@ impl LibavSource {
 
     fn read_frame(&mut self, i: u64, may_reuse: bool) -> Result<Vec<u8>, CoreError> {
         let reuse = may_reuse
-            && self.last.is_some_and(|(_, l)| {
-                l < i && (l + 1 >= self.index.key_before(i) || i - l - 1 <= SHORT_GAP)
-            });
+            && self
+                .last
+                .is_some_and(|(_, l)| self.index.continue_to(l + 1, i));
         if !reuse {
             self.seek_before(i)?;
         }

@@ -429,6 +429,27 @@ impl OutputFormat {
         }
     }
 
+    /// What a file of `frame_count` `width`×`height` frames at `fps`
+    /// written in this format holds (the MP4 writer pads to even sizes).
+    pub fn written_info(self, width: u32, height: u32, frame_count: u64, fps: f64) -> VideoInfo {
+        let (width, height) = match self {
+            OutputFormat::Mp4 => (width.div_ceil(2) * 2, height.div_ceil(2) * 2),
+            _ => (width, height),
+        };
+        VideoInfo {
+            width,
+            height,
+            frame_count,
+            fps,
+            container: self.extension().into(),
+            codec: match self {
+                OutputFormat::Mp4 => Some("h264".into()),
+                OutputFormat::Mkv => Some("ffv1".into()),
+                _ => None,
+            },
+        }
+    }
+
     /// True when the format keeps every pixel exactly (FFV1 Matroska, PNG ZIP).
     pub fn is_lossless(self) -> bool {
         matches!(self, OutputFormat::Mkv | OutputFormat::Zip)
@@ -485,7 +506,7 @@ pub fn create_writer_crf(
             Y4mChroma::C420jpeg,
         )?),
         OutputFormat::Zip => Box::new(zip_write::ZipPngWriter::create(path, width, height)?),
-        OutputFormat::Mp4 => Box::new(mp4_write::Mp4Writer::create(
+        OutputFormat::Mp4 => Box::new(mp4_write::EncodedWriter::create(
             path,
             width,
             height,
@@ -493,7 +514,7 @@ pub fn create_writer_crf(
             mp4_write::Encoder::H264 { crf },
             limits,
         )?),
-        OutputFormat::Mkv => Box::new(mp4_write::Mp4Writer::create(
+        OutputFormat::Mkv => Box::new(mp4_write::EncodedWriter::create(
             path,
             width,
             height,

@@ -28,7 +28,7 @@ pub(crate) enum Encoder {
 }
 use crate::{CoreError, Frame};
 
-pub(crate) struct Mp4Writer {
+pub(crate) struct EncodedWriter {
     run: Option<Running>,
     tmp: Option<tempfile::TempPath>,
     path: PathBuf,
@@ -36,7 +36,7 @@ pub(crate) struct Mp4Writer {
     height: u32,
 }
 
-impl Mp4Writer {
+impl EncodedWriter {
     pub(crate) fn create(
         path: &Path,
         width: u32,
@@ -106,7 +106,7 @@ impl Mp4Writer {
     }
 }
 
-impl FrameSink for Mp4Writer {
+impl FrameSink for EncodedWriter {
     fn push(&mut self, frame: &Frame) -> Result<(), CoreError> {
         if frame.dimensions() != (self.width, self.height) {
             return Err(CoreError::invalid(

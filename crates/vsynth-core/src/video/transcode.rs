@@ -57,23 +57,7 @@ pub(crate) fn run(
     checkpoint(progress)?;
     sink.finish()?;
     reporter.done("done");
-    let (w, h) = match format {
-        // The MP4 writer pads to even sizes.
-        OutputFormat::Mp4 => (w.div_ceil(2) * 2, h.div_ceil(2) * 2),
-        _ => (w, h),
-    };
-    Ok(VideoInfo {
-        width: w,
-        height: h,
-        frame_count: out_count,
-        fps: fps_out,
-        container: format.extension().into(),
-        codec: match format {
-            OutputFormat::Mp4 => Some("h264".to_string()),
-            OutputFormat::Mkv => Some("ffv1".to_string()),
-            _ => None,
-        },
-    })
+    Ok(format.written_info(w, h, out_count, fps_out))
 }
 
 /// Frames needed to cover the input's duration at the new rate.
