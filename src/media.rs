@@ -167,7 +167,7 @@ pub async fn ingest_asset(
     let blobs = state.blobs.clone();
     let tmp2 = tmp.clone();
     let result = tokio::task::spawn_blocking(
-        move || -> Result<(String, u64, Option<VideoInfo>), ApiError> {
+        move || -> Result<(String, u64, Option<VideoInfo>, Vec<String>), ApiError> {
             let (video, index) = probe_blocking(&tmp2, class, &limits)?;
             let (sha, bytes) = match sha {
                 Some(s) => {
@@ -177,18 +177,19 @@ pub async fn ingest_asset(
                 }
                 None => blobs.ingest_file(&tmp2)?,
             };
+            let warnings = index.as_ref().map(|i| i.warnings()).unwrap_or_default();
             if let Some(index) = index {
                 // Derived data: a failure here only costs a later re-index.
                 if let Err(e) = index.save(&blobs.cache_dir(&sha)) {
                     tracing::warn!(sha = %sha, error = %e, "could not store the frame index");
                 }
             }
-            Ok((sha, bytes, video))
+            Ok((sha, bytes, video, warnings))
         },
     )
     .await
     .map_err(ApiError::internal)?;
-    let (sha, bytes, video) = match result {
+    let (sha, bytes, video, warnings) = match result {
         Ok(v) => v,
         Err(e) => {
             let _ = tokio::fs::remove_file(&tmp).await;
@@ -208,6 +209,7 @@ pub async fn ingest_asset(
             filename,
             kind,
             video: video.as_ref(),
+            warnings: &warnings,
         },
     )
     .await?;

@@ -181,3 +181,64 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
     }
     out
 }
+
+#[tokio::test]
+async fn a_damaged_group_of_pictures_is_a_warning_naming_the_frames_not_a_failure() {
+    if !require_ffmpeg() {
+        return;
+    }
+    let t = TestServer::start();
+    let clean = t.dir.path().join("clean.mp4");
+    let st = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-y", "-f", "lavfi"])
+        .args(["-i", "testsrc2=size=320x180:rate=25", "-t", "20"])
+        .args(["-c:v", "libx264", "-g", "50", "-pix_fmt", "yuv420p"])
+        .arg(&clean)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    // Overwrite 2 % of the file in its middle with noise: a group of
+    // pictures that does not decode, with good ones on both sides.
+    let mut bytes = std::fs::read(&clean).unwrap();
+    let (start, len) = (bytes.len() / 2, bytes.len() / 50);
+    let mut x: u32 = 12345;
+    for b in &mut bytes[start..start + len] {
+        x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+        *b = (x >> 24) as u8;
+    }
+    let bad = t.dir.path().join("damaged.mp4");
+    std::fs::write(&bad, &bytes).unwrap();
+    let asset = t.upload_ok(&bad, "video/mp4").await;
+    let count = asset["video"]["frame_count"].as_u64().unwrap();
+    assert!(count < 500 && count > 400, "{count} frames");
+    let warnings: Vec<String> = asset["video"]["warnings"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no warnings in {asset}"))
+        .iter()
+        .map(|w| w.as_str().unwrap().to_string())
+        .collect();
+    assert!(
+        warnings.iter().any(|w| w.contains("did not decode")),
+        "{warnings:?}"
+    );
+    // The frame before the first gap, the one after it, and the last.
+    let after: u64 = warnings[0]
+        .split("frame ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no frame number in {}", warnings[0]));
+    let id = asset["id"].as_str().unwrap();
+    for n in [after, after + 1, count - 1] {
+        let r = t
+            .get(&format!("/v1/assets/{id}/frames/{n}"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200, "frame {n}");
+    }
+    // A pipeline reads through the damage and says so.
+    let job = t.run_ok(median_job(id), Duration::from_secs(300)).await;
+    let job_warnings = job["warnings"].to_string();
+    assert!(job_warnings.contains("did not decode"), "{job_warnings}");
+}

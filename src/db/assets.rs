@@ -1,6 +1,6 @@
 //! Assets: uploaded files owned by a tenant, pointing at content-addressed blobs.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use vsynth_core::video::VideoInfo;
 
@@ -29,10 +29,33 @@ pub struct VideoMeta {
     pub container: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub codec: Option<String>,
+    /// What the decode pass found wrong but not fatal, e.g. a damaged part
+    /// of the stream whose pictures did not decode (the pipelines skip them).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 impl From<VideoInfo> for VideoMeta {
-    fn from(v: VideoInfo) -> Self {
+    fn from(info: VideoInfo) -> Self {
+        StoredVideo {
+            info,
+            warnings: Vec::new(),
+        }
+        .into()
+    }
+}
+
+/// The `video` column: the probed metadata and the decode pass's warnings.
+#[derive(Serialize, Deserialize)]
+struct StoredVideo {
+    #[serde(flatten)]
+    info: VideoInfo,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    warnings: Vec<String>,
+}
+
+impl From<StoredVideo> for VideoMeta {
+    fn from(StoredVideo { info: v, warnings }: StoredVideo) -> Self {
         Self {
             width: v.width,
             height: v.height,
@@ -40,6 +63,7 @@ impl From<VideoInfo> for VideoMeta {
             fps: v.fps,
             container: v.container,
             codec: v.codec,
+            warnings,
         }
     }
 }
@@ -62,6 +86,10 @@ pub struct Asset {
 
 impl AssetRow {
     pub fn video_info(&self) -> Option<VideoInfo> {
+        self.stored_video().map(|v| v.info)
+    }
+
+    fn stored_video(&self) -> Option<StoredVideo> {
         self.video
             .as_deref()
             .and_then(|v| serde_json::from_str(v).ok())
@@ -75,7 +103,7 @@ impl AssetRow {
             media_type: self.media_type.clone(),
             filename: self.filename.clone(),
             kind: self.kind.clone(),
-            video: self.video_info().map(VideoMeta::from),
+            video: self.stored_video().map(VideoMeta::from),
             created_at: rfc3339(self.created_at),
         }
     }
@@ -89,6 +117,8 @@ pub struct NewAsset<'a> {
     pub filename: Option<&'a str>,
     pub kind: &'a str,
     pub video: Option<&'a VideoInfo>,
+    /// The decode pass's warnings (stored with the metadata).
+    pub warnings: &'a [String],
 }
 
 pub async fn insert(db: &Db, a: NewAsset<'_>) -> Result<AssetRow, sqlx::Error> {
@@ -100,7 +130,13 @@ pub async fn insert(db: &Db, a: NewAsset<'_>) -> Result<AssetRow, sqlx::Error> {
         media_type: a.media_type.into(),
         filename: a.filename.map(Into::into),
         kind: a.kind.into(),
-        video: a.video.and_then(|v| serde_json::to_string(v).ok()),
+        video: a.video.and_then(|v| {
+            serde_json::to_string(&StoredVideo {
+                info: v.clone(),
+                warnings: a.warnings.to_vec(),
+            })
+            .ok()
+        }),
         created_at: now_ms(),
     };
     sqlx::query(

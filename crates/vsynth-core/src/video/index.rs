@@ -30,6 +30,22 @@ const INDEX_VERSION: u32 = 2;
 /// across a keyframe (cheaper than a seek).
 const SHORT_GAP: u64 = 12;
 
+/// Warnings listed one per gap before they are summed up.
+const MAX_GAP_WARNINGS: usize = 5;
+
+/// A run of pictures that did not decode, between two decoded frames.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gap {
+    /// The decoded frame just before the gap (the next one is `after + 1`).
+    pub after: u64,
+    /// Time of frame `after`, seconds.
+    pub from_s: f64,
+    /// Time of frame `after + 1`, seconds.
+    pub to_s: f64,
+    /// Estimated number of pictures lost.
+    pub missing: u64,
+}
+
 /// Where every decodable frame of a video is.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameIndex {
@@ -98,6 +114,70 @@ impl FrameIndex {
             prev = k;
         }
         max
+    }
+
+    /// Where pictures are missing between decoded frames: runs of the
+    /// stream that did not decode (a damaged group of pictures), found as
+    /// gaps in the presentation times of more than 1.5 frame intervals.
+    pub fn gaps(&self) -> Vec<Gap> {
+        let fps = if self.info.fps.is_finite() && self.info.fps > 0.0 {
+            self.info.fps
+        } else {
+            return Vec::new();
+        };
+        let step = 1.0 / fps;
+        self.times
+            .windows(2)
+            .enumerate()
+            .filter_map(|(i, w)| {
+                let dt = w[1] - w[0];
+                (dt > 1.5 * step).then(|| Gap {
+                    after: i as u64,
+                    from_s: w[0],
+                    to_s: w[1],
+                    missing: ((dt * fps).round() as u64).saturating_sub(1).max(1),
+                })
+            })
+            .collect()
+    }
+
+    /// Pictures the stream should hold but that are neither decoded nor
+    /// inside a gap: frames lost at the end (a truncated file).
+    pub fn missing_at_end(&self) -> u64 {
+        let in_gaps: u64 = self.gaps().iter().map(|g| g.missing).sum();
+        self.packets
+            .saturating_sub(self.frame_count())
+            .saturating_sub(in_gaps)
+    }
+
+    /// One warning per gap (at most [`MAX_GAP_WARNINGS`], then a total),
+    /// naming the decoded frames on either side and the times that are lost.
+    pub fn warnings(&self) -> Vec<String> {
+        let gaps = self.gaps();
+        let mut out: Vec<String> = gaps
+            .iter()
+            .take(MAX_GAP_WARNINGS)
+            .map(|g| {
+                format!(
+                    "about {} frame(s) between {:.2} s and {:.2} s did not decode (a damaged \
+                     part of the stream); frame {} is followed by frame {} here and the \
+                     pipelines skip the lost pictures",
+                    g.missing,
+                    g.from_s,
+                    g.to_s,
+                    g.after,
+                    g.after + 1
+                )
+            })
+            .collect();
+        if gaps.len() > MAX_GAP_WARNINGS {
+            let total: u64 = gaps.iter().map(|g| g.missing).sum();
+            out.push(format!(
+                "{} damaged parts in all, about {total} frames lost",
+                gaps.len()
+            ));
+        }
+        out
     }
 
     /// Half the smaller gap to the neighbouring frames' times: a window
@@ -306,5 +386,32 @@ mod tests {
         assert_eq!(idx.max_key_interval(), 4);
         assert!(idx.continue_to(5, 7) && idx.continue_to(1, 9) && !idx.continue_to(8, 7));
         assert!((idx.half_gap(3) - 0.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_run_of_lost_pictures_is_a_gap_named_by_its_neighbours() {
+        // 25 fps; pictures 5..=8 lost, then one more at 12.
+        let times: Vec<f64> = (0..20)
+            .filter(|i| !(5..=8).contains(i) && *i != 12)
+            .map(|i| i as f64 * 0.04)
+            .collect();
+        let mut idx = FrameIndex::from_parts(times, vec![0]);
+        idx.packets = 20;
+        let gaps = idx.gaps();
+        assert_eq!(gaps.len(), 2);
+        assert_eq!((gaps[0].after, gaps[0].missing), (4, 4));
+        assert_eq!((gaps[1].after, gaps[1].missing), (7, 1));
+        assert_eq!(idx.missing_at_end(), 0);
+        let w = idx.warnings();
+        assert_eq!(w.len(), 2);
+        assert!(w[0].contains("about 4 frame(s) between 0.16 s and 0.36 s"), "{}", w[0]);
+    }
+
+    #[test]
+    fn pictures_lost_at_the_end_are_not_a_gap() {
+        let mut idx = FrameIndex::from_parts((0..10).map(|i| i as f64 * 0.04).collect(), vec![0]);
+        idx.packets = 30;
+        assert!(idx.gaps().is_empty() && idx.warnings().is_empty());
+        assert_eq!(idx.missing_at_end(), 20);
     }
 }

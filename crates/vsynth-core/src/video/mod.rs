@@ -48,7 +48,7 @@ mod tests;
 #[cfg(test)]
 mod tests_ffmpeg;
 
-pub use index::FrameIndex;
+pub use index::{FrameIndex, Gap};
 pub use y4m_write::Y4mChroma;
 
 /// What a probe learns about a video or image sequence.
@@ -318,14 +318,18 @@ fn index_ffmpeg(
     let index = index::build(path, probed, limits, progress)?;
     let (announced, count) = (index.packets(), index.frame_count());
     // Containers such as AVI count a few packets that carry no picture (dropped or
-    // duplicated frames), so a small shortfall is normal; a large one is truncation.
+    // duplicated frames), so a small shortfall is normal. Pictures lost inside the
+    // stream (a damaged group of pictures) are gaps the pipelines skip, with a
+    // warning; many lost at the end is a truncated file.
     let tolerated = (announced / 100).max(3);
-    if count + tolerated < announced {
+    let lost_at_end = index.missing_at_end();
+    if lost_at_end > tolerated {
         return Err(CoreError::Corrupt(format!(
-            "only {count} of {announced} frames decoded"
+            "only {count} of {announced} frames decoded: the last {lost_at_end} are missing \
+             (a truncated file?)"
         )));
     }
-    if count < announced {
+    if count < announced && index.gaps().is_empty() {
         progress.warn(&format!(
             "the container announced {announced} frames but {count} decode; using {count}"
         ));
@@ -362,6 +366,9 @@ pub fn open_with_progress(
                     i
                 }
             };
+            for w in index.warnings() {
+                progress.warn(&w);
+            }
             let info = index.info().clone();
             limits::check_size(info.width, info.height, limits)?;
             limits::check_frames(info.frame_count, limits)?;
