@@ -133,6 +133,7 @@ async fn open(
         &data.data_dir,
         &data.database_url(),
         data.storage.as_deref(),
+        data.cache_max_bytes,
     )
     .await
 }

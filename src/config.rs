@@ -22,6 +22,11 @@ pub struct DataArgs {
     /// data dir's own `blobs/` folder. Several processes must share one.
     #[arg(long, env = "VSYNTH_STORAGE")]
     pub storage: Option<String>,
+    /// Byte cap of this process's cache: frame indexes and, with a shared
+    /// store, local copies of its objects; least recently used entries not
+    /// in use are evicted. Default: 10 % of the data dir's free disk at startup.
+    #[arg(long, env = "VSYNTH_CACHE_MAX_BYTES")]
+    pub cache_max_bytes: Option<u64>,
 }
 
 impl DataArgs {
@@ -127,6 +132,8 @@ pub struct Settings {
     pub data_dir: PathBuf,
     pub database_url: String,
     pub storage: Option<String>,
+    /// `--cache-max-bytes` (None: the default share of free disk).
+    pub cache_max_bytes: Option<u64>,
     pub workers: usize,
     pub max_upload_bytes: u64,
     pub max_json_bytes: usize,
@@ -197,6 +204,7 @@ impl Settings {
             data_dir: a.data.data_dir.clone(),
             database_url: a.data.database_url(),
             storage: a.data.storage.clone(),
+            cache_max_bytes: a.data.cache_max_bytes,
             workers: a.workers.unwrap_or_else(default_workers).max(1),
             max_upload_bytes: a.max_upload_bytes,
             max_json_bytes: 16 << 20,

@@ -95,6 +95,7 @@ pub fn run_job(
                 media_type: "application/octet-stream".into(),
                 video: info,
                 path,
+                pin: None,
             },
         );
     }

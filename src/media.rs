@@ -183,6 +183,7 @@ pub async fn ingest_asset(
                 if let Err(e) = index.save(&blobs.cache_dir(&sha)) {
                     tracing::warn!(sha = %sha, error = %e, "could not store the frame index");
                 }
+                blobs.derived_changed(&sha);
             }
             Ok((sha, bytes, video, warnings))
         },

@@ -126,10 +126,13 @@ impl Metrics {
     }
 }
 
-/// The derived-data cache (frame indexes) as a gauge.
-pub fn render_cache_bytes(bytes: u64) -> String {
+/// The cache (derived data and local copies of shared objects): size, cap, evictions.
+pub fn render_cache(s: crate::storage::CacheStats) -> String {
     format!(
-        "# HELP vsynth_cache_bytes Bytes of derived data (frame indexes) in this process's data dir.\n# TYPE vsynth_cache_bytes gauge\nvsynth_cache_bytes {bytes}\n"
+        "# HELP vsynth_cache_bytes Bytes of cache (frame indexes, local copies of shared objects) in this process's data dir.\n# TYPE vsynth_cache_bytes gauge\nvsynth_cache_bytes {}\n\
+         # HELP vsynth_cache_max_bytes The cache's byte cap (--cache-max-bytes).\n# TYPE vsynth_cache_max_bytes gauge\nvsynth_cache_max_bytes {}\n\
+         # HELP vsynth_cache_evictions_total Cache entries evicted to stay under the cap.\n# TYPE vsynth_cache_evictions_total counter\nvsynth_cache_evictions_total {}\n",
+        s.bytes, s.cap, s.evictions
     )
 }
 

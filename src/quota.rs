@@ -1,8 +1,9 @@
 //! Per-tenant quotas: stored bytes (507) and the rate of new uploads (429).
 //!
-//! The byte quota counts the tenant's assets and unfinished resumable uploads
-//! (by declared length), so a tenant cannot reserve space with tus creations
-//! it never fills. The upload rate is a token bucket per tenant and process
+//! The byte quota counts the tenant's assets, the derived data this process
+//! keeps for them (frame indexes), and unfinished resumable uploads (by
+//! declared length), so a tenant cannot reserve space with tus creations it
+//! never fills. The upload rate is a token bucket per tenant and process
 //! (with several API processes the effective rate is per process).
 
 use std::collections::HashMap;
@@ -12,8 +13,8 @@ use std::time::Instant;
 use crate::error::{ApiError, ApiResult};
 use crate::state::AppState;
 
-/// Bytes a tenant stores: its assets plus the declared length of its
-/// unfinished uploads.
+/// Bytes a tenant stores: its assets, their cached derived data, and the
+/// declared length of its unfinished uploads.
 pub async fn stored_bytes(state: &AppState, tenant_id: &str) -> ApiResult<u64> {
     let assets: Option<i64> =
         sqlx::query_scalar("SELECT CAST(SUM(bytes) AS BIGINT) FROM assets WHERE tenant_id = $1")
@@ -26,7 +27,13 @@ pub async fn stored_bytes(state: &AppState, tenant_id: &str) -> ApiResult<u64> {
     .bind(tenant_id)
     .fetch_one(&state.db)
     .await?;
-    Ok((assets.unwrap_or(0).max(0) + pending.unwrap_or(0).max(0)) as u64)
+    let shas: Vec<String> =
+        sqlx::query_scalar("SELECT DISTINCT sha256 FROM assets WHERE tenant_id = $1")
+            .bind(tenant_id)
+            .fetch_all(&state.db)
+            .await?;
+    let cached: u64 = shas.iter().map(|s| state.blobs.derived_bytes(s)).sum();
+    Ok((assets.unwrap_or(0).max(0) + pending.unwrap_or(0).max(0)) as u64 + cached)
 }
 
 /// The bytes the tenant may still upload (`u64::MAX` without a quota); a 507

@@ -120,13 +120,17 @@ pub async fn open_data(
     data_dir: &Path,
     database_url: &str,
     storage: Option<&str>,
+    cache_max_bytes: Option<u64>,
 ) -> Result<(db::Db, BlobStore), StartupError> {
     std::fs::create_dir_all(data_dir).map_err(|source| StartupError::DataDir {
         path: data_dir.display().to_string(),
         source,
     })?;
     let pool = db::connect(database_url).await?;
-    let blobs = BlobStore::open_with(data_dir, storage)?;
+    let mut blobs = BlobStore::open_with(data_dir, storage)?;
+    if let Some(cap) = cache_max_bytes {
+        blobs = blobs.with_cache_cap(cap);
+    }
     Ok((pool, blobs))
 }
 
@@ -143,6 +147,7 @@ impl Application {
             &settings.data_dir,
             &settings.database_url,
             settings.storage.as_deref(),
+            settings.cache_max_bytes,
         )
         .await?;
         let backend = db::backend(&pool);

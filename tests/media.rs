@@ -242,3 +242,147 @@ async fn a_damaged_group_of_pictures_is_a_warning_naming_the_frames_not_a_failur
     let job_warnings = job["warnings"].to_string();
     assert!(job_warnings.contains("did not decode"), "{job_warnings}");
 }
+
+/// A `testsrc2` H.264 clip of `secs` seconds written by ffmpeg.
+fn encoded_clip(dir: &Path, name: &str, secs: u32, size: &str) -> PathBuf {
+    let path = dir.join(name);
+    let st = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-y", "-f", "lavfi"])
+        .args(["-i", &format!("testsrc2=size={size}:rate=25")])
+        .args(["-t", &secs.to_string()])
+        .args([
+            "-c:v",
+            "libx264",
+            "-preset",
+            "ultrafast",
+            "-pix_fmt",
+            "yuv420p",
+        ])
+        .arg(&path)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    path
+}
+
+fn metric(text: &str, name: &str) -> u64 {
+    text.lines()
+        .find_map(|l| l.strip_prefix(&format!("{name} ")))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no {name} in {text}"))
+}
+
+#[tokio::test]
+async fn local_copies_of_shared_objects_stay_under_the_cache_cap_and_come_back_on_use() {
+    if !require_ffmpeg() {
+        return;
+    }
+    let shared = tempfile::tempdir().unwrap();
+    let url = format!("file://{}", shared.path().display());
+    let clips_dir = tempfile::tempdir().unwrap();
+    let clips: Vec<PathBuf> = (0..3)
+        .map(|i| encoded_clip(clips_dir.path(), &format!("c{i}.mp4"), 5 + i, "640x360"))
+        .collect();
+    let largest = clips
+        .iter()
+        .map(|c| std::fs::metadata(c).unwrap().len())
+        .max()
+        .unwrap();
+    // The cache holds a clip and a half: two of the three copies must go.
+    let cap = largest * 3 / 2;
+    let t = TestServer::start_with(&["--storage", &url, "--cache-max-bytes", &cap.to_string()]);
+    let mut ids = Vec::new();
+    for clip in &clips {
+        let a = t.upload_ok(clip, "video/mp4").await;
+        ids.push(a["id"].as_str().unwrap().to_string());
+    }
+    let data = t.dir.path().join("data");
+    let metrics = t.get_text("/metrics").await;
+    assert!(metric(&metrics, "vsynth_cache_bytes") <= cap, "{metrics}");
+    assert_eq!(metric(&metrics, "vsynth_cache_max_bytes"), cap);
+    assert!(
+        metric(&metrics, "vsynth_cache_evictions_total") >= 2,
+        "{metrics}"
+    );
+    assert!(dir_bytes(&data.join("blobs")) <= cap);
+    // The first clip was evicted here; it is still in the shared store and
+    // its frames are served (fetched and indexed again).
+    for id in &ids {
+        let r = t
+            .get(&format!("/v1/assets/{id}/frames/100"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200);
+    }
+    // A job holds its input for its whole run, and the cap holds afterwards.
+    t.run_ok(median_job(&ids[0]), Duration::from_secs(300))
+        .await;
+    let metrics = t.get_text("/metrics").await;
+    assert!(metric(&metrics, "vsynth_cache_bytes") <= cap, "{metrics}");
+}
+
+#[tokio::test]
+async fn frame_indexes_are_evicted_past_the_cap_and_rebuilt_when_needed() {
+    if !require_ffmpeg() {
+        return;
+    }
+    // Local blobs are the truth and never evicted; indexes are cache. The
+    // cap is set to one and a half indexes once the size of one is known.
+    let mut t = TestServer::start();
+    let clip = encoded_clip(t.dir.path(), "i0.mp4", 20, "64x36");
+    let mut ids = vec![t.upload_ok(&clip, "video/mp4").await["id"]
+        .as_str()
+        .unwrap()
+        .to_string()];
+    let one = metric(&t.get_text("/metrics").await, "vsynth_cache_bytes");
+    assert!(one > 1000, "an index of 500 frames is {one} bytes");
+    let cap = one * 3 / 2;
+    t.restart(&["--cache-max-bytes", &cap.to_string()]);
+    for i in 1..3 {
+        let clip = encoded_clip(t.dir.path(), &format!("i{i}.mp4"), 20 + i, "64x36");
+        ids.push(
+            t.upload_ok(&clip, "video/mp4").await["id"]
+                .as_str()
+                .unwrap()
+                .to_string(),
+        );
+    }
+    let data = t.dir.path().join("data");
+    let metrics = t.get_text("/metrics").await;
+    assert!(metric(&metrics, "vsynth_cache_bytes") <= cap, "{metrics}");
+    assert!(
+        metric(&metrics, "vsynth_cache_evictions_total") >= 1,
+        "{metrics}"
+    );
+    let indexes = walk(&data.join("cache")).len();
+    assert!(indexes < 3, "{indexes} indexes kept");
+    assert_eq!(walk(&data.join("blobs")).len(), 3, "a blob was evicted");
+    for id in &ids {
+        let r = t
+            .get(&format!("/v1/assets/{id}/frames/480"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200);
+    }
+}
+
+#[tokio::test]
+async fn the_storage_quota_counts_the_derived_data_kept_for_a_tenants_videos() {
+    if !require_ffmpeg() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let clip = encoded_clip(dir.path(), "q.mp4", 20, "64x36");
+    let len = std::fs::metadata(&clip).unwrap().len();
+    // Room for the clip and 100 bytes: the clip's frame index (500 frames,
+    // kilobytes) uses them up, so even a tiny document no longer fits.
+    let quota = (len + 100).to_string();
+    let t = TestServer::start_with(&["--tenant-max-storage-bytes", &quota]);
+    t.upload_ok(&clip, "video/mp4").await;
+    let doc = dir.path().join("doc.json");
+    std::fs::write(&doc, b"{\"a\": 1}").unwrap();
+    let r = t.upload(&doc, "application/json").await;
+    assert_eq!(r.status(), 507);
+}

@@ -29,6 +29,9 @@ pub struct InputFile {
     /// Folder for derived data (the frame index); filled in at run time.
     #[serde(skip)]
     pub cache_dir: PathBuf,
+    /// Keeps the file at `path` from cache eviction while the input lives.
+    #[serde(skip)]
+    pub pin: Option<std::sync::Arc<crate::storage::Pin>>,
 }
 
 /// How a job's video outputs are encoded (the `output` member of a job request).

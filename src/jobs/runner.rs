@@ -131,7 +131,11 @@ async fn run_attempt(
         .map_err(|e| JobFailure::Internal(format!("stored inputs unreadable: {e}")))?;
     for input in inputs.values_mut() {
         input.path = match state.blobs.fetch(&input.sha256).await {
-            Ok(p) => p,
+            Ok(f) => {
+                let (path, pin) = f.into_parts();
+                input.pin = Some(Arc::new(pin));
+                path
+            }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 return Err(JobFailure::Invalid {
                     detail: format!("input asset {:?} is no longer stored", input.asset_id),
@@ -318,6 +322,7 @@ async fn publish(
                         if let Err(e) = index.save(&blobs.cache_dir(&sha)) {
                             tracing::warn!(error = %e, "could not store an output's frame index");
                         }
+                        blobs.derived_changed(&sha);
                     }
                     Ok(PublishedOutput {
                         name: o.name,

@@ -44,12 +44,8 @@ async fn readyz(State(state): State<AppState>) -> ApiResult<Json<serde_json::Val
 async fn metrics(State(state): State<AppState>) -> ApiResult<impl IntoResponse> {
     let counts = crate::db::jobs::counts_by_status(&state.db).await?;
     let running = state.running.lock().map(|m| m.len()).unwrap_or(0);
-    let blobs = state.blobs.clone();
-    let cache = tokio::task::spawn_blocking(move || blobs.cache_bytes())
-        .await
-        .unwrap_or(0);
     let mut text = state.metrics.render(&counts, running);
-    text.push_str(&crate::metrics::render_cache_bytes(cache));
+    text.push_str(&crate::metrics::render_cache(state.blobs.cache_stats()));
     Ok((
         StatusCode::OK,
         [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],

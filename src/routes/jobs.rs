@@ -141,6 +141,7 @@ async fn resolve_inputs(
                     video: None,
                     path: Default::default(),
                     cache_dir: Default::default(),
+                    pin: None,
                 }
             }
             InputKind::Video | InputKind::Document => {
@@ -170,6 +171,7 @@ async fn resolve_inputs(
                     video: row.video_info(),
                     path: Default::default(),
                     cache_dir: Default::default(),
+                    pin: None,
                 }
             }
         };
@@ -180,7 +182,9 @@ async fn resolve_inputs(
         input.path = if input.video.is_some() {
             state.blobs.path(&input.sha256)
         } else {
-            state.blobs.fetch(&input.sha256).await?
+            let (path, pin) = state.blobs.fetch(&input.sha256).await?.into_parts();
+            input.pin = Some(std::sync::Arc::new(pin));
+            path
         };
         input.cache_dir = state.blobs.cache_dir(&input.sha256);
         out.insert(spec.name.to_string(), input);

@@ -404,7 +404,11 @@ mod tests {
         assert_eq!(idx.missing_at_end(), 0);
         let w = idx.warnings();
         assert_eq!(w.len(), 2);
-        assert!(w[0].contains("about 4 frame(s) between 0.16 s and 0.36 s"), "{}", w[0]);
+        assert!(
+            w[0].contains("about 4 frame(s) between 0.16 s and 0.36 s"),
+            "{}",
+            w[0]
+        );
     }
 
     #[test]

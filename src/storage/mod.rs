@@ -9,6 +9,11 @@
 //! store is the truth and `<root>/blobs` is this machine's cache of it: blobs
 //! are uploaded (multipart, streamed from disk) before the database row that
 //! names them is written, and fetched on first use by any other process.
+//!
+//! What is only cache (derived data, and local copies of shared objects) has
+//! a byte cap with LRU eviction that skips blobs in use: see [`cache`].
+
+pub mod cache;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -19,10 +24,45 @@ use object_store::{path::Path as ObjectPath, ObjectStore, WriteMultipart};
 use sha2::{Digest, Sha256};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
+pub use cache::{CacheLedger, CacheStats, Pin};
+
 #[derive(Debug, Clone)]
 pub struct BlobStore {
     root: PathBuf,
     remote: Option<Remote>,
+    ledger: Arc<CacheLedger>,
+}
+
+/// A blob's local path, kept from eviction while this lives.
+#[derive(Debug)]
+pub struct Fetched {
+    path: PathBuf,
+    _pin: Pin,
+}
+
+impl Fetched {
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The path and the pin, for a caller that hands the path on (keep the
+    /// pin alive as long as the path is used).
+    pub fn into_parts(self) -> (PathBuf, Pin) {
+        (self.path, self._pin)
+    }
+}
+
+impl std::ops::Deref for Fetched {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl AsRef<Path> for Fetched {
+    fn as_ref(&self) -> &Path {
+        &self.path
+    }
 }
 
 /// The shared object store and the key prefix of this deployment's blobs.
@@ -68,13 +108,41 @@ fn object_error(e: object_store::Error) -> std::io::Error {
 
 impl BlobStore {
     /// Open the store, with an optional shared object store behind the local cache.
+    /// The cache cap is [`cache::default_cap`] (see [`Self::with_cache_cap`]).
     pub fn open_with(root: &Path, storage: Option<&str>) -> std::io::Result<Self> {
         let mut s = Self::open(root)?;
         if let Some(url) = storage {
             let (store, prefix) = open_remote(url)?;
             s.remote = Some(Remote { store, prefix });
         }
-        Ok(s)
+        Ok(s.with_cache_cap(cache::default_cap(root)))
+    }
+
+    /// The same store with the cache capped at `cap` bytes (evicting now
+    /// what does not fit).
+    pub fn with_cache_cap(mut self, cap: u64) -> Self {
+        self.ledger = Arc::new(CacheLedger::scan(&self.root, cap, self.remote.is_some()));
+        self
+    }
+
+    /// Size, cap and evictions of the cache.
+    pub fn cache_stats(&self) -> CacheStats {
+        self.ledger.stats()
+    }
+
+    /// Bytes of derived data kept for blob `sha`.
+    pub fn derived_bytes(&self, sha: &str) -> u64 {
+        self.ledger.derived_bytes(sha)
+    }
+
+    /// Record that `cache/<sha>/` was written (an index saved).
+    pub fn derived_changed(&self, sha: &str) {
+        self.ledger.derived_changed(sha);
+    }
+
+    /// Keep blob `sha` (and its derived data) from eviction while the pin lives.
+    pub fn pin(&self, sha: &str) -> Pin {
+        self.ledger.pin(sha)
     }
 
     /// Whether blobs live in a shared object store.
@@ -98,12 +166,19 @@ impl BlobStore {
             return Ok(());
         };
         let key = Self::key(remote, sha);
+        let local = self.path(sha);
         match remote.store.head(&key).await {
-            Ok(_) => return Ok(()),
-            Err(object_store::Error::NotFound { .. }) => {}
+            Ok(_) => {}
+            Err(object_store::Error::NotFound { .. }) => {
+                put_file(remote.store.as_ref(), &key, &local).await?
+            }
             Err(e) => return Err(object_error(e)),
         }
-        put_file(remote.store.as_ref(), &key, &self.path(sha)).await
+        // Safe in the store: the local file is now a copy the cap may evict.
+        if let Ok(m) = tokio::fs::metadata(&local).await {
+            self.ledger.copy_stored(sha, m.len());
+        }
+        Ok(())
     }
 
     fn upload_part_key(remote: &Remote, upload: &str, offset: i64) -> ObjectPath {
@@ -199,10 +274,15 @@ impl BlobStore {
 
     /// The local path of blob `sha`, downloading it from the shared store into
     /// this machine's cache first when needed.
-    pub async fn fetch(&self, sha: &str) -> std::io::Result<PathBuf> {
+    /// The blob is pinned (not evicted) while the returned value lives.
+    pub async fn fetch(&self, sha: &str) -> std::io::Result<Fetched> {
+        let pin = self.ledger.pin(sha);
         let dst = self.path(sha);
         if dst.is_file() {
-            return Ok(dst);
+            return Ok(Fetched {
+                path: dst,
+                _pin: pin,
+            });
         }
         let Some(remote) = &self.remote else {
             return Err(std::io::Error::new(
@@ -231,10 +311,14 @@ impl BlobStore {
             return Err(e);
         }
         let store = self.clone();
-        let sha = sha.to_string();
-        tokio::task::spawn_blocking(move || store.ingest(&tmp, &sha))
+        let sha2 = sha.to_string();
+        let path = tokio::task::spawn_blocking(move || store.ingest(&tmp, &sha2))
             .await
-            .map_err(std::io::Error::other)?
+            .map_err(std::io::Error::other)??;
+        if let Ok(m) = tokio::fs::metadata(&path).await {
+            self.ledger.copy_stored(sha, m.len());
+        }
+        Ok(Fetched { path, _pin: pin })
     }
 
     /// Size of blob `sha` in the shared store, when it is there and not in
@@ -356,6 +440,7 @@ impl BlobStore {
         Ok(Self {
             root: root.to_path_buf(),
             remote: None,
+            ledger: Arc::new(CacheLedger::scan(root, u64::MAX, false)),
         })
     }
 
@@ -410,12 +495,8 @@ impl BlobStore {
         if cache.exists() {
             std::fs::remove_dir_all(cache)?;
         }
+        self.ledger.forget(sha);
         Ok(())
-    }
-
-    /// Bytes of all derived data (the frame indexes under `cache/`).
-    pub fn cache_bytes(&self) -> u64 {
-        dir_bytes(&self.root.join("cache"))
     }
 
     /// Folder for data derived from blob `sha` (its frame index).
