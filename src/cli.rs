@@ -12,6 +12,15 @@ use crate::config::{DataArgs, RunArgs, ServeArgs, Settings};
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// Log lines as text or as one JSON object per line (for log shippers).
+    #[arg(long, global = true, env = "VSYNTH_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    Text,
+    Json,
 }
 
 #[derive(Debug, Subcommand)]
@@ -95,18 +104,34 @@ pub enum KeysCommand {
         #[command(flatten)]
         data: DataArgs,
     },
+    /// Print a tenant's webhook signing secret (`whsec_…`; created on first use).
+    WebhookSecret {
+        #[arg(long)]
+        tenant: String,
+        #[command(flatten)]
+        data: DataArgs,
+    },
+    /// Replace a tenant's webhook signing secret and print the new one; for
+    /// 24 h deliveries carry signatures with both, so receivers can switch.
+    RotateWebhookSecret {
+        #[arg(long)]
+        tenant: String,
+        #[command(flatten)]
+        data: DataArgs,
+    },
 }
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("VSYNTH_LOG").unwrap_or_else(|_| {
-                tracing_subscriber::EnvFilter::new("info,sqlx=warn,tower_http=warn")
-            }),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    let filter = tracing_subscriber::EnvFilter::try_from_env("VSYNTH_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,sqlx=warn,tower_http=warn"));
+    let logs = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    match cli.log_format {
+        LogFormat::Text => logs.init(),
+        LogFormat::Json => logs.json().flatten_event(true).init(),
+    }
     let rt = match tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
@@ -188,6 +213,21 @@ async fn run(cli: Cli) -> CliResult {
                     return Err(format!("no active key `{id}`").into());
                 }
                 println!("revoked {id}");
+            }
+            KeysCommand::WebhookSecret { tenant, data } => {
+                let (db, _) = open(&data).await?;
+                let secret = crate::db::webhooks::current_secret(&db, &tenant)
+                    .await?
+                    .ok_or_else(|| format!("no tenant `{tenant}`"))?;
+                println!("{secret}");
+            }
+            KeysCommand::RotateWebhookSecret { tenant, data } => {
+                let (db, _) = open(&data).await?;
+                let secret = crate::db::webhooks::rotate_secret(&db, &tenant)
+                    .await?
+                    .ok_or_else(|| format!("no tenant `{tenant}`"))?;
+                println!("{secret}");
+                eprintln!("the previous secret keeps signing alongside for 24 h");
             }
         },
         Command::Migrate(data) => {

@@ -92,9 +92,28 @@ pub struct RunArgs {
     /// Wall-clock limit for one ffmpeg run, in seconds.
     #[arg(long, env = "VSYNTH_FFMPEG_TIMEOUT_SECS", default_value_t = 600)]
     pub ffmpeg_timeout_secs: u64,
-    /// Secret for webhook signatures (default: generated into `<data-dir>/webhook-secret`).
-    #[arg(long, env = "VSYNTH_WEBHOOK_SECRET", hide_env_values = true)]
-    pub webhook_secret: Option<String>,
+    /// Accept webhook URLs that resolve to loopback, private or link-local
+    /// addresses (refused by default: SSRF). For tests and closed networks.
+    #[arg(long, env = "VSYNTH_ALLOW_PRIVATE_WEBHOOKS")]
+    pub allow_private_webhooks: bool,
+    /// First webhook retry delay in milliseconds; each retry doubles it (with jitter).
+    #[arg(long, env = "VSYNTH_WEBHOOK_RETRY_BASE_MS", default_value_t = 5_000)]
+    pub webhook_retry_base_ms: u64,
+    /// Longest delay between two webhook attempts, in milliseconds.
+    #[arg(long, env = "VSYNTH_WEBHOOK_RETRY_MAX_MS", default_value_t = 1_800_000)]
+    pub webhook_retry_max_ms: u64,
+    /// Give up a webhook delivery this many seconds after its event (then
+    /// the job's `webhook.status` is `failed`).
+    #[arg(long, env = "VSYNTH_WEBHOOK_GIVE_UP_SECS", default_value_t = 90_000)]
+    pub webhook_give_up_secs: u64,
+    /// Remove job outputs this long after the job finished (e.g. `7d`,
+    /// `12h`); off by default. The job record stays.
+    #[arg(long, env = "VSYNTH_OUTPUT_TTL", value_parser = humantime::parse_duration)]
+    pub output_ttl: Option<Duration>,
+    /// Serve `/metrics` without a key on this separate address (e.g. an
+    /// internal interface); the API port's `/metrics` always needs a key.
+    #[arg(long, env = "VSYNTH_METRICS_ADDR")]
+    pub metrics_addr: Option<SocketAddr>,
     /// Most jobs one tenant may have running at once (0: no limit).
     #[arg(long, env = "VSYNTH_TENANT_MAX_RUNNING", default_value_t = 0)]
     pub tenant_max_running: i64,
@@ -133,7 +152,16 @@ pub struct Settings {
     pub max_attempts: i64,
     pub lease: Duration,
     pub media: MediaLimits,
-    pub webhook_secret: Option<String>,
+    /// Accept webhook URLs resolving to non-public addresses.
+    pub allow_private_webhooks: bool,
+    /// Webhook retry schedule: first delay, largest delay, give-up age.
+    pub webhook_retry_base: Duration,
+    pub webhook_retry_max: Duration,
+    pub webhook_give_up: Duration,
+    /// Remove outputs this long after their job finished (None: keep).
+    pub output_ttl: Option<Duration>,
+    /// Separate, keyless listener for `/metrics`.
+    pub metrics_addr: Option<SocketAddr>,
     /// Claim and run jobs in this process.
     pub run_worker: bool,
     pub tenant_max_running: i64,
@@ -203,7 +231,14 @@ impl Settings {
             max_attempts: a.max_attempts.max(1),
             lease: Duration::from_secs(a.lease_secs.max(2)),
             media,
-            webhook_secret: a.webhook_secret.clone(),
+            allow_private_webhooks: a.allow_private_webhooks,
+            webhook_retry_base: Duration::from_millis(a.webhook_retry_base_ms.max(1)),
+            webhook_retry_max: Duration::from_millis(
+                a.webhook_retry_max_ms.max(a.webhook_retry_base_ms.max(1)),
+            ),
+            webhook_give_up: Duration::from_secs(a.webhook_give_up_secs),
+            output_ttl: a.output_ttl.filter(|d| !d.is_zero()),
+            metrics_addr: a.metrics_addr,
             run_worker: true,
             tenant_max_running: a.tenant_max_running.max(0),
             tenant_max_active: a.tenant_max_active.max(0),

@@ -17,6 +17,10 @@ pub struct Problem {
     /// The offending request field, when there is one (e.g. `params.step`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub field: Option<String>,
+    /// The request's id (also its `x-request-id` header and in the server's
+    /// log line for it): quote it when reporting a problem.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub instance: Option<String>,
 }
 
 /// Every error a handler can return.
@@ -195,6 +199,7 @@ impl ApiError {
             status: status.as_u16(),
             detail,
             field,
+            instance: None,
         }
     }
 }

@@ -1,8 +1,9 @@
 //! Per-tenant quotas: stored bytes (507) and the rate of new uploads (429).
 //!
-//! The byte quota counts the tenant's assets and unfinished resumable uploads
-//! (by declared length), so a tenant cannot reserve space with tus creations
-//! it never fills. The upload rate is a token bucket per tenant and process
+//! The byte quota counts the tenant's assets, unfinished resumable uploads
+//! (by declared length, so a tenant cannot reserve space with tus creations
+//! it never fills) and its jobs' outputs; when it is reached, uploads and new
+//! jobs are refused until assets or jobs are deleted (or outputs expire). The upload rate is a token bucket per tenant and process
 //! (with several API processes the effective rate is per process).
 
 use std::collections::HashMap;
@@ -12,21 +13,61 @@ use std::time::Instant;
 use crate::error::{ApiError, ApiResult};
 use crate::state::AppState;
 
-/// Bytes a tenant stores: its assets plus the declared length of its
-/// unfinished uploads.
+/// What a tenant stores, by kind. A new kind of stored data is one more
+/// field here and one more query in [`stored`].
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct StoredBytes {
+    pub assets: u64,
+    /// Declared length of unfinished resumable uploads.
+    pub pending_uploads: u64,
+    /// Outputs of the tenant's jobs (until deleted or expired).
+    pub outputs: u64,
+}
+
+impl StoredBytes {
+    pub fn total(&self) -> u64 {
+        self.assets
+            .saturating_add(self.pending_uploads)
+            .saturating_add(self.outputs)
+    }
+}
+
+async fn sum(state: &AppState, sql: &str, tenant_id: &str) -> ApiResult<u64> {
+    let n: Option<i64> = sqlx::query_scalar(sql)
+        .bind(tenant_id)
+        .fetch_one(&state.db)
+        .await?;
+    Ok(n.unwrap_or(0).max(0) as u64)
+}
+
+/// What the tenant stores.
+pub async fn stored(state: &AppState, tenant_id: &str) -> ApiResult<StoredBytes> {
+    Ok(StoredBytes {
+        assets: sum(
+            state,
+            "SELECT CAST(SUM(bytes) AS BIGINT) FROM assets WHERE tenant_id = $1",
+            tenant_id,
+        )
+        .await?,
+        pending_uploads: sum(
+            state,
+            "SELECT CAST(SUM(length) AS BIGINT) FROM uploads WHERE tenant_id = $1 AND asset_id IS NULL",
+            tenant_id,
+        )
+        .await?,
+        outputs: sum(
+            state,
+            "SELECT CAST(SUM(o.bytes) AS BIGINT) FROM job_outputs o JOIN jobs j ON j.id = o.job_id
+             WHERE j.tenant_id = $1",
+            tenant_id,
+        )
+        .await?,
+    })
+}
+
+/// Bytes a tenant stores: assets, unfinished uploads and job outputs.
 pub async fn stored_bytes(state: &AppState, tenant_id: &str) -> ApiResult<u64> {
-    let assets: Option<i64> =
-        sqlx::query_scalar("SELECT CAST(SUM(bytes) AS BIGINT) FROM assets WHERE tenant_id = $1")
-            .bind(tenant_id)
-            .fetch_one(&state.db)
-            .await?;
-    let pending: Option<i64> = sqlx::query_scalar(
-        "SELECT CAST(SUM(length) AS BIGINT) FROM uploads WHERE tenant_id = $1 AND asset_id IS NULL",
-    )
-    .bind(tenant_id)
-    .fetch_one(&state.db)
-    .await?;
-    Ok((assets.unwrap_or(0).max(0) + pending.unwrap_or(0).max(0)) as u64)
+    Ok(stored(state, tenant_id).await?.total())
 }
 
 /// The bytes the tenant may still upload (`u64::MAX` without a quota); a 507
@@ -50,7 +91,7 @@ pub async fn storage_headroom(
 
 pub fn quota_exceeded(quota: u64, used: u64) -> ApiError {
     ApiError::InsufficientStorage(format!(
-        "the tenant's storage quota of {quota} bytes is reached ({used} bytes in use); delete assets to make room"
+        "the tenant's storage quota of {quota} bytes is reached ({used} bytes in use); delete assets or jobs to make room"
     ))
 }
 
@@ -95,6 +136,22 @@ impl UploadRate {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stored_bytes_add_up_every_kind_without_overflowing() {
+        let s = StoredBytes {
+            assets: 10,
+            pending_uploads: 5,
+            outputs: 7,
+        };
+        assert_eq!(s.total(), 22);
+        let big = StoredBytes {
+            assets: u64::MAX,
+            outputs: 1,
+            ..StoredBytes::default()
+        };
+        assert_eq!(big.total(), u64::MAX);
+    }
 
     #[test]
     fn a_bucket_allows_a_minutes_worth_then_refuses() {

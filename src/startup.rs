@@ -76,21 +76,6 @@ fn write_secret_file(path: &Path, secret: &str) -> std::io::Result<()> {
     f.write_all(b"\n")
 }
 
-/// The webhook signing secret: the flag, else the deployment's stored secret
-/// (created on first start, from an older data dir's `webhook-secret` file if
-/// there is one), so that every process of a deployment signs alike.
-async fn webhook_secret(settings: &Settings, db: &db::Db) -> Result<String, StartupError> {
-    if let Some(s) = &settings.webhook_secret {
-        return Ok(s.clone());
-    }
-    let path = settings.data_dir.join("webhook-secret");
-    let init = match std::fs::read_to_string(&path) {
-        Ok(s) => s.trim().to_string(),
-        Err(_) => db::keys::generate_secret(),
-    };
-    Ok(db::settings::get_or_init(db, "webhook_secret", &init).await?)
-}
-
 /// On first start with no keys: create one (or take `VSYNTH_BOOTSTRAP_KEY`),
 /// print it once and write it to `<data-dir>/bootstrap-key` (mode 0600).
 async fn bootstrap_key(db: &db::Db, dir: &Path) -> Result<(), StartupError> {
@@ -183,7 +168,6 @@ impl Application {
             db::Backend::Sqlite => (None, None),
         };
         let state = AppState {
-            webhook_secret: Arc::new(webhook_secret(&settings, &pool).await?),
             settings: Arc::new(settings),
             db: pool,
             blobs,
@@ -211,6 +195,24 @@ impl Application {
         tokio::spawn(runner::reaper(state.clone()));
         tokio::spawn(runner::collect_garbage(state.clone()));
         tokio::spawn(webhooks::deliver_forever(state.clone()));
+        if let Some(ttl) = state.settings.output_ttl {
+            tokio::spawn(crate::retention::expire_forever(state.clone(), ttl));
+        }
+        if let Some(addr) = state.settings.metrics_addr {
+            let listener = TcpListener::bind(addr)
+                .await
+                .map_err(|source| StartupError::Bind {
+                    addr: addr.to_string(),
+                    source,
+                })?;
+            println!("vsynth metrics on http://{}/metrics", listener.local_addr()?);
+            let app = crate::routes::health::metrics_app(state.clone());
+            tokio::spawn(async move {
+                if let Err(e) = axum::serve(listener, app).await {
+                    tracing::error!(error = %e, "the metrics listener stopped");
+                }
+            });
+        }
         Ok(Self {
             port,
             listener,

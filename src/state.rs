@@ -26,7 +26,6 @@ pub struct AppState {
     pub webhook_wake: Arc<Notify>,
     /// Progress/cancel handles of jobs running in this process.
     pub running: Arc<Mutex<HashMap<String, Arc<RunProgress>>>>,
-    pub webhook_secret: Arc<String>,
     /// Identifies this process as a lease owner.
     pub worker_id: Arc<String>,
     /// With PostgreSQL: signals for the other processes (see [`crate::notify`]).

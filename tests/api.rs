@@ -708,10 +708,11 @@ async fn tus_uploads_resume_from_the_stored_offset_and_become_assets() {
 
 #[tokio::test]
 async fn finished_jobs_are_posted_to_their_webhook_with_a_valid_signature() {
+    use base64::Engine;
     use hmac::{Hmac, Mac};
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let port = listener.local_addr().unwrap().port();
-    let (tx, mut rx) = tokio::sync::mpsc::channel::<(String, String)>(4);
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<(axum::http::HeaderMap, String)>(4);
     let calls = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let app = axum::Router::new().route(
         "/hook",
@@ -725,8 +726,7 @@ async fn finished_jobs_are_posted_to_their_webhook_with_a_valid_signature() {
                     if n == 0 {
                         return axum::http::StatusCode::INTERNAL_SERVER_ERROR;
                     }
-                    let sig = headers["vsynth-signature"].to_str().unwrap().to_string();
-                    let _ = tx.send((sig, body)).await;
+                    let _ = tx.send((headers, body)).await;
                     axum::http::StatusCode::OK
                 }
             }
@@ -734,25 +734,32 @@ async fn finished_jobs_are_posted_to_their_webhook_with_a_valid_signature() {
     );
     tokio::spawn(async move { axum::serve(listener, app).await.unwrap() });
 
-    let t = TestServer::start_with(&["--webhook-secret", "s3cret"]);
+    let t = TestServer::start_with(&["--allow-private-webhooks", "--webhook-retry-base-ms", "200"]);
+    let secret = t.cli(&["keys", "webhook-secret", "--tenant", "default"]);
     let (_, asset) = t.upload_scene(32, 32, 5, OutputFormat::Zip).await;
     let mut body = median_job(asset["id"].as_str().unwrap());
-    body["webhook"] = json!(format!("http://127.0.0.1:{port}/hook"));
+    body["webhook_url"] = json!(format!("http://127.0.0.1:{port}/hook"));
     let (_, job) = t.submit(body).await;
-    let (sig, payload) = tokio::time::timeout(Duration::from_secs(30), rx.recv())
+    assert_eq!(job["webhook"]["status"], "waiting", "{job}");
+    assert_eq!(job["webhook"]["events"], json!(["completed"]), "{job}");
+    let (headers, payload) = tokio::time::timeout(Duration::from_secs(30), rx.recv())
         .await
         .expect("webhook arrives")
         .unwrap();
     let delivered: Value = serde_json::from_str(&payload).unwrap();
-    assert_eq!(delivered["id"], job["id"]);
-    assert_eq!(delivered["status"], "succeeded");
-    let (t_part, v1) = sig.split_once(',').unwrap();
-    let ts = t_part.strip_prefix("t=").unwrap();
-    let mut mac = Hmac::<sha2::Sha256>::new_from_slice(b"s3cret").unwrap();
-    mac.update(format!("{ts}.{payload}").as_bytes());
+    assert_eq!(delivered["type"], "job.completed");
+    assert_eq!(delivered["data"]["id"], job["id"]);
+    assert_eq!(delivered["data"]["status"], "succeeded");
+    let h = |k: &str| headers[k].to_str().unwrap().to_string();
+    let b64 = base64::engine::general_purpose::STANDARD;
+    let key = b64
+        .decode(secret.trim().strip_prefix("whsec_").unwrap())
+        .unwrap();
+    let mut mac = Hmac::<sha2::Sha256>::new_from_slice(&key).unwrap();
+    mac.update(format!("{}.{}.{payload}", h("webhook-id"), h("webhook-timestamp")).as_bytes());
     assert_eq!(
-        v1.strip_prefix("v1=").unwrap(),
-        hex::encode(mac.finalize().into_bytes())
+        h("webhook-signature"),
+        format!("v1,{}", b64.encode(mac.finalize().into_bytes()))
     );
     assert!(calls.load(std::sync::atomic::Ordering::SeqCst) >= 2);
 }
@@ -774,15 +781,10 @@ async fn health_readiness_and_metrics_report_the_service_state() {
     let (_, job) = t.submit(median_job(asset["id"].as_str().unwrap())).await;
     t.wait_done(job["id"].as_str().unwrap(), Duration::from_secs(30))
         .await;
-    let text = t
-        .client
-        .get(t.url("/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    // Not public on the API port: it needs a key.
+    let r = t.client.get(t.url("/metrics")).send().await.unwrap();
+    assert_eq!(r.status(), 401);
+    let text = t.get_text("/metrics").await;
     assert!(
         text.contains("vsynth_jobs{status=\"succeeded\"} 1"),
         "{text}"
@@ -807,4 +809,105 @@ async fn a_job_out_of_attempts_after_its_worker_died_fails_with_the_reason() {
     assert_eq!(job["attempts"], 1);
     assert_eq!(problem_type(&job["error"]), "worker-lost", "{job}");
     assert!(job["outputs"].as_array().unwrap().is_empty());
+}
+
+/// A port that was free a moment ago.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[tokio::test]
+async fn metrics_on_their_own_listener_need_no_key() {
+    let port = free_port();
+    let addr = format!("127.0.0.1:{port}");
+    let t = TestServer::start_with(&["--metrics-addr", &addr]);
+    let mut text = String::new();
+    for _ in 0..50 {
+        if let Ok(r) = t.client.get(format!("http://{addr}/metrics")).send().await {
+            assert_eq!(r.status(), 200);
+            text = r.text().await.unwrap();
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert!(text.contains("vsynth_queue_depth 0"), "{text}");
+    // The API port still wants a key.
+    let r = t.client.get(t.url("/metrics")).send().await.unwrap();
+    assert_eq!(r.status(), 401);
+}
+
+#[tokio::test]
+async fn every_problem_names_its_request_id_which_the_header_and_the_log_line_repeat() {
+    use std::io::{BufRead, BufReader};
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let mut child = std::process::Command::new(exe())
+        .args(["--log-format", "json", "serve", "--bind", "127.0.0.1:0", "--data-dir"])
+        .arg(&data)
+        .args(vsynth::spawn::backend_args(&data, &[]))
+        .env("VSYNTH_LOG", "info,sqlx=warn")
+        .env("VSYNTH_BOOTSTRAP_KEY", vsynth::spawn::TEST_KEY)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = BufReader::new(child.stdout.take().unwrap());
+    let port: u16 = stdout
+        .lines()
+        .map_while(Result::ok)
+        .find_map(|l| {
+            l.strip_prefix("vsynth listening on http://")
+                .and_then(|r| r.rsplit(':').next()?.trim().parse().ok())
+        })
+        .expect("the server listens");
+    let client = reqwest::Client::new();
+    let base = format!("http://127.0.0.1:{port}");
+    // A 404 problem: a fresh id, in the header and as `instance`.
+    let r = client.get(format!("{base}/v1/nope")).send().await.unwrap();
+    let id = r.headers()["x-request-id"].to_str().unwrap().to_string();
+    let p: Value = r.json().await.unwrap();
+    assert_eq!(p["instance"], id.as_str(), "{p}");
+    assert_eq!(p["status"], 404);
+    // A 422 with a caller's id (from a proxy): kept.
+    let r = client
+        .post(format!("{base}/v1/jobs"))
+        .header("authorization", format!("Bearer {}", vsynth::spawn::TEST_KEY))
+        .header("x-request-id", "edge-42.abc")
+        .json(&json!({"kind": "nope"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    assert_eq!(r.headers()["x-request-id"], "edge-42.abc");
+    let p: Value = r.json().await.unwrap();
+    assert_eq!((p["instance"].as_str(), p["field"].as_str()), (Some("edge-42.abc"), Some("kind")));
+    // A hostile id is replaced, and successes carry an id too.
+    let r = client
+        .get(format!("{base}/healthz"))
+        .header("x-request-id", "a b\"c")
+        .send()
+        .await
+        .unwrap();
+    let fresh = r.headers()["x-request-id"].to_str().unwrap().to_string();
+    assert_ne!(fresh, "a b\"c");
+    let _ = child.kill();
+    let _ = child.wait();
+    let mut logs = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut logs).unwrap();
+    let lines: Vec<Value> = logs
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    for (rid, status) in [(id.as_str(), 404), ("edge-42.abc", 422), (fresh.as_str(), 200)] {
+        assert!(
+            lines
+                .iter()
+                .any(|l| l["request_id"] == rid && l["status"] == status),
+            "no JSON log line for {rid}: {logs}"
+        );
+    }
 }

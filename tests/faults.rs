@@ -451,7 +451,13 @@ async fn a_hanging_webhook_receiver_blocks_neither_workers_nor_other_deliveries(
     );
     tokio::spawn(async move { axum::serve(flaky, app).await.unwrap() });
 
-    let t = TestServer::start_with(&["--workers", "1"]);
+    let t = TestServer::start_with(&[
+        "--workers",
+        "1",
+        "--allow-private-webhooks",
+        "--webhook-retry-base-ms",
+        "1000",
+    ]);
     let (_, asset) = t.upload_scene(32, 32, 5, OutputFormat::Zip).await;
     let aid = asset["id"].as_str().unwrap();
     let mut hung = median_job(aid);
@@ -460,7 +466,7 @@ async fn a_hanging_webhook_receiver_blocks_neither_workers_nor_other_deliveries(
     t.wait_done(hung["id"].as_str().unwrap(), Duration::from_secs(60))
         .await;
     // While that delivery hangs, later jobs still run and their hooks arrive
-    // after two failures (backoff 1 s, 2 s).
+    // after two failures (backoff 1 s, 2 s, each jittered down to half at most).
     let start = Instant::now();
     let mut flaky_job = median_job(aid);
     flaky_job["webhook"] = json!(format!("http://127.0.0.1:{flaky_port}/hook"));
@@ -476,8 +482,8 @@ async fn a_hanging_webhook_receiver_blocks_neither_workers_nor_other_deliveries(
     assert_eq!(calls.load(Ordering::SeqCst), 3);
     let waited = arrived - start;
     assert!(
-        waited >= Duration::from_secs(2),
-        "retries back off (first retry after 1 s, second after 2 s): {waited:?}"
+        waited >= Duration::from_millis(1500),
+        "retries back off (first retry after 0.5..1 s, second after 1..2 s): {waited:?}"
     );
     assert!(
         held.load(Ordering::SeqCst) >= 1,

@@ -15,7 +15,12 @@ use super::{percentile, BenchResult};
 use crate::spawn::ServerProcess;
 
 async fn running_here(client: &reqwest::Client, server: &ServerProcess) -> f64 {
-    let Ok(r) = client.get(server.url("/metrics")).send().await else {
+    let Ok(r) = client
+        .get(server.url("/metrics"))
+        .header("authorization", format!("Bearer {}", server.key))
+        .send()
+        .await
+    else {
         return 0.0;
     };
     let text = r.text().await.unwrap_or_default();

@@ -38,6 +38,12 @@ pub struct JobRow {
     pub updated_at: i64,
     /// Encoded-output settings (JSON of `jobs::OutputSettings`), if given.
     pub output: Option<String>,
+    /// JSON array of the webhook events subscribed to; NULL: `completed` only.
+    pub webhook_events: Option<String>,
+    /// JSON outcome of the `completed` webhook delivery.
+    pub webhook_state: Option<String>,
+    /// When the output TTL removed the job's outputs.
+    pub outputs_expired_at: Option<i64>,
 }
 
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -70,6 +76,25 @@ pub struct JobOutput {
     pub video: Option<super::assets::VideoMeta>,
 }
 
+/// A job's webhook: where it goes, which events, and how delivering the
+/// `completed` event went.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct JobWebhook {
+    pub url: String,
+    /// Subscribed events: `started`, `progress`, `completed`.
+    pub events: Vec<String>,
+    /// Of the `completed` event: `waiting` (the job has not finished),
+    /// `pending` (being delivered or retried), `delivered`, `failed` (gave up
+    /// after the retry period; see `last_error`) or `none` (not subscribed).
+    pub status: String,
+    pub attempts: i64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub last_error: Option<String>,
+    /// The `webhook-id` of the `completed` event.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub event_id: Option<String>,
+}
+
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct JobError {
     #[serde(rename = "type")]
@@ -95,7 +120,7 @@ pub struct Job {
     #[schema(value_type = Option<Object>)]
     pub metadata: Option<Value>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub webhook: Option<String>,
+    pub webhook: Option<JobWebhook>,
     /// Settings of the job's encoded video outputs, as submitted.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<Object>)]
@@ -114,6 +139,9 @@ pub struct Job {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub finished_at: Option<String>,
     pub updated_at: String,
+    /// When the output TTL (`--output-ttl`) removed the outputs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outputs_expired_at: Option<String>,
     /// Increments on every change; the ETag is `"<id>.<version>"`.
     pub version: i64,
 }
@@ -159,7 +187,7 @@ impl JobRow {
                 .metadata
                 .as_deref()
                 .and_then(|m| serde_json::from_str(m).ok()),
-            webhook: self.webhook.clone(),
+            webhook: self.webhook_view(),
             output: self
                 .output
                 .as_deref()
@@ -203,8 +231,39 @@ impl JobRow {
             started_at: self.started_at.map(rfc3339),
             finished_at: self.finished_at.map(rfc3339),
             updated_at: rfc3339(self.updated_at),
+            outputs_expired_at: self.outputs_expired_at.map(rfc3339),
             version: self.version,
         }
+    }
+
+    fn webhook_view(&self) -> Option<JobWebhook> {
+        let url = self.webhook.clone()?;
+        let events = super::webhooks::subscribed(self);
+        let state: Value = self
+            .webhook_state
+            .as_deref()
+            .and_then(|s| serde_json::from_str(s).ok())
+            .unwrap_or(Value::Null);
+        let status = match state.get("status").and_then(|s| s.as_str()) {
+            Some(s) => s.to_string(),
+            None if !self.is_terminal() => "waiting".into(),
+            None if events.iter().any(|e| e == "completed") => "pending".into(),
+            None => "none".into(),
+        };
+        Some(JobWebhook {
+            url,
+            events,
+            status,
+            attempts: state.get("attempts").and_then(|a| a.as_i64()).unwrap_or(0),
+            last_error: state
+                .get("last_error")
+                .and_then(|e| e.as_str())
+                .map(String::from),
+            event_id: state
+                .get("event_id")
+                .and_then(|e| e.as_str())
+                .map(String::from),
+        })
     }
 }
 
@@ -216,6 +275,8 @@ pub struct NewJob<'a> {
     pub params: &'a Value,
     pub metadata: Option<&'a Value>,
     pub webhook: Option<&'a str>,
+    /// Subscribed webhook events (None: `completed` only).
+    pub webhook_events: Option<&'a [String]>,
     pub max_attempts: i64,
     pub output: Option<&'a Value>,
 }
@@ -228,8 +289,8 @@ where
     let now = now_ms();
     sqlx::query(
         "INSERT INTO jobs (id, tenant_id, kind, status, priority, inputs, params, metadata, webhook,
-                           max_attempts, created_at, updated_at, output)
-         VALUES ($1, $2, $3, 'queued', $4, $5, $6, $7, $8, $9, $10, $11, $12)",
+                           max_attempts, created_at, updated_at, output, webhook_events)
+         VALUES ($1, $2, $3, 'queued', $4, $5, $6, $7, $8, $9, $10, $11, $12, $13)",
     )
     .bind(&id)
     .bind(j.tenant_id)
@@ -243,6 +304,10 @@ where
     .bind(now)
     .bind(now)
     .bind(j.output.map(|o| o.to_string()))
+    .bind(
+        j.webhook_events
+            .map(|e| serde_json::to_string(e).unwrap_or_else(|_| "[]".into())),
+    )
     .execute(exec)
     .await?;
     Ok(id)
@@ -361,6 +426,9 @@ pub async fn claim(
             .bind(&job.tenant_id)
             .execute(&mut *tx)
             .await?;
+        if job.webhook.is_some() {
+            super::webhooks::enqueue(&mut tx, &job.id, "started").await?;
+        }
     }
     tx.commit().await?;
     Ok(row)
@@ -473,6 +541,7 @@ pub async fn succeed(
         .execute(&mut *tx)
         .await?;
     }
+    super::webhooks::enqueue(&mut tx, id, "completed").await?;
     tx.commit().await?;
     Ok(true)
 }
@@ -487,6 +556,7 @@ pub async fn finish_unsuccessfully(
     warnings: &[String],
 ) -> Result<bool, sqlx::Error> {
     let now = now_ms();
+    let mut tx = db.begin().await?;
     let r = sqlx::query(
         "UPDATE jobs SET status = $1, error = $2, warnings = $3, finished_at = $4, updated_at = $5,
                 lease_owner = NULL, lease_expires_at = NULL, version = version + 1
@@ -499,9 +569,14 @@ pub async fn finish_unsuccessfully(
     .bind(now)
     .bind(id)
     .bind(owner)
-    .execute(db)
+    .execute(&mut *tx)
     .await?;
-    Ok(r.rows_affected() > 0)
+    let written = r.rows_affected() > 0;
+    if written {
+        super::webhooks::enqueue(&mut tx, id, "completed").await?;
+    }
+    tx.commit().await?;
+    Ok(written)
 }
 
 /// Ask a job to stop. Queued jobs are canceled at once; running ones are flagged
@@ -513,7 +588,8 @@ pub async fn request_cancel(
 ) -> Result<Option<JobRow>, sqlx::Error> {
     let now = now_ms();
     let error = serde_json::json!({"type": crate::error::problem_type("canceled"), "detail": "canceled by the client"});
-    sqlx::query(
+    let mut tx = db.begin().await?;
+    let r = sqlx::query(
         "UPDATE jobs SET status = 'canceled', cancel_requested = 1, finished_at = $1, updated_at = $1,
                 error = $2, version = version + 1
          WHERE id = $3 AND tenant_id = $4 AND status = 'queued'",
@@ -522,8 +598,12 @@ pub async fn request_cancel(
     .bind(error.to_string())
     .bind(id)
     .bind(tenant_id)
-    .execute(db)
+    .execute(&mut *tx)
     .await?;
+    if r.rows_affected() > 0 {
+        super::webhooks::enqueue(&mut tx, id, "completed").await?;
+    }
+    tx.commit().await?;
     sqlx::query(
         "UPDATE jobs SET cancel_requested = 1, updated_at = $1, version = version + 1
          WHERE id = $2 AND tenant_id = $3 AND status = 'running' AND cancel_requested = 0",
@@ -546,6 +626,7 @@ pub async fn recover(db: &Db, all_running: bool) -> Result<Vec<String>, sqlx::Er
         "type": crate::error::problem_type("worker-lost"),
         "detail": "the worker running this job died or lost its lease too many times",
     });
+    let mut tx = db.begin().await?;
     let failed: Vec<(String,)> = sqlx::query_as(
         "UPDATE jobs SET status = 'failed', error = $1, finished_at = $2, updated_at = $2,
                 lease_owner = NULL, lease_expires_at = NULL, version = version + 1
@@ -554,7 +635,7 @@ pub async fn recover(db: &Db, all_running: bool) -> Result<Vec<String>, sqlx::Er
     .bind(error.to_string())
     .bind(now)
     .bind(cutoff)
-    .fetch_all(db)
+    .fetch_all(&mut *tx)
     .await?;
     let requeued: Vec<(String,)> = sqlx::query_as(
         "UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires_at = NULL,
@@ -565,21 +646,104 @@ pub async fn recover(db: &Db, all_running: bool) -> Result<Vec<String>, sqlx::Er
     )
     .bind(now)
     .bind(cutoff)
-    .fetch_all(db)
+    .fetch_all(&mut *tx)
     .await?;
     // A canceled-while-queued-for-retry job should not run again.
-    sqlx::query(
+    let canceled: Vec<(String,)> = sqlx::query_as(
         "UPDATE jobs SET status = 'canceled', finished_at = $1, updated_at = $1, version = version + 1
-         WHERE status = 'queued' AND cancel_requested = 1",
+         WHERE status = 'queued' AND cancel_requested = 1 RETURNING id",
     )
     .bind(now)
-    .execute(db)
+    .fetch_all(&mut *tx)
     .await?;
-    Ok(failed.into_iter().chain(requeued).map(|(id,)| id).collect())
+    for (id,) in failed.iter().chain(&canceled) {
+        super::webhooks::enqueue(&mut tx, id, "completed").await?;
+    }
+    tx.commit().await?;
+    Ok(failed
+        .into_iter()
+        .chain(requeued)
+        .chain(canceled)
+        .map(|(id,)| id)
+        .collect())
 }
 
 pub async fn counts_by_status(db: &Db) -> Result<Vec<(String, i64)>, sqlx::Error> {
     sqlx::query_as("SELECT status, COUNT(*) FROM jobs GROUP BY status")
         .fetch_all(db)
         .await
+}
+
+/// What [`delete`] did.
+#[derive(Debug, PartialEq, Eq)]
+pub enum Deleted {
+    Deleted,
+    NotFound,
+    /// Queued or running: cancel it first.
+    NotTerminal(String),
+}
+
+/// Delete a finished job of the tenant with its outputs (their blobs are left
+/// to the garbage collector, which keeps those still referenced elsewhere).
+/// Its queued webhook deliveries still go out: they carry their own payload.
+pub async fn delete(db: &Db, tenant_id: &str, id: &str) -> Result<Deleted, sqlx::Error> {
+    let mut tx = db.begin().await?;
+    let status: Option<String> =
+        sqlx::query_scalar("SELECT status FROM jobs WHERE id = $1 AND tenant_id = $2")
+            .bind(id)
+            .bind(tenant_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+    match status {
+        None => return Ok(Deleted::NotFound),
+        Some(s) if !TERMINAL.contains(&s.as_str()) => return Ok(Deleted::NotTerminal(s)),
+        Some(_) => {}
+    }
+    sqlx::query("DELETE FROM job_outputs WHERE job_id = $1")
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query("DELETE FROM idempotency_keys WHERE tenant_id = $1 AND job_id = $2")
+        .bind(tenant_id)
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    let r = sqlx::query(
+        "DELETE FROM jobs WHERE id = $1 AND tenant_id = $2
+           AND status IN ('succeeded', 'failed', 'canceled')",
+    )
+    .bind(id)
+    .bind(tenant_id)
+    .execute(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    Ok(if r.rows_affected() > 0 {
+        Deleted::Deleted
+    } else {
+        Deleted::NotFound
+    })
+}
+
+/// Remove the outputs of jobs that finished before `cutoff_ms` (the output
+/// TTL); the jobs stay, with `outputs_expired_at` set. Returns their ids.
+pub async fn expire_outputs(db: &Db, cutoff_ms: i64) -> Result<Vec<String>, sqlx::Error> {
+    let now = now_ms();
+    let mut tx = db.begin().await?;
+    let ids: Vec<(String,)> = sqlx::query_as(
+        "UPDATE jobs SET outputs_expired_at = $1, updated_at = $1, version = version + 1
+         WHERE status = 'succeeded' AND finished_at < $2 AND outputs_expired_at IS NULL
+         RETURNING id",
+    )
+    .bind(now)
+    .bind(cutoff_ms)
+    .fetch_all(&mut *tx)
+    .await?;
+    for (id,) in &ids {
+        sqlx::query("DELETE FROM job_outputs WHERE job_id = $1")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+    }
+    tx.commit().await?;
+    Ok(ids.into_iter().map(|(id,)| id).collect())
 }

@@ -12,6 +12,7 @@ pub mod jobs;
 pub mod keys;
 pub mod settings;
 pub mod uploads;
+pub mod webhooks;
 
 use std::time::Duration;
 

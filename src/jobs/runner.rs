@@ -82,6 +82,7 @@ pub async fn reaper(state: AppState) {
                     state.job_changed(id);
                 }
                 state.queue_wake.notify_one();
+                super::webhooks::wake(&state);
             }
             Ok(_) => {}
             Err(e) => tracing::warn!(error = %e, "lease recovery failed"),
@@ -190,6 +191,12 @@ async fn run_attempt(
     let deadline = tokio::time::sleep(max_runtime);
     tokio::pin!(deadline);
     let mut timed_out = false;
+    // Progress webhooks go out at most once per tenth of the work.
+    let wants_progress = job.webhook.is_some()
+        && crate::db::webhooks::subscribed(job)
+            .iter()
+            .any(|e| e == "progress");
+    let mut progress_step_sent = 0i64;
     let mut progress_tick = tokio::time::interval(Duration::from_millis(200));
     let mut heartbeat =
         tokio::time::interval((state.settings.lease / 3).max(Duration::from_millis(200)));
@@ -213,6 +220,11 @@ async fn run_attempt(
                 if let Some((stage, fraction, message)) = progress.take_update() {
                     if let Ok(true) = jobdb::set_progress(&state.db, &job.id, &state.worker_id, &stage, fraction, &message).await {
                         state.job_changed(&job.id);
+                        let step = (fraction.clamp(0.0, 1.0) * 10.0).floor() as i64;
+                        if wants_progress && step > progress_step_sent {
+                            progress_step_sent = step;
+                            queue_progress_event(state, &job.id).await;
+                        }
                     }
                 }
             }
@@ -229,6 +241,18 @@ async fn run_attempt(
                 }
             }
         }
+    }
+}
+
+async fn queue_progress_event(state: &AppState, job_id: &str) {
+    let queued = match state.db.acquire().await {
+        Ok(mut conn) => crate::db::webhooks::enqueue(&mut conn, job_id, "progress").await,
+        Err(e) => Err(e),
+    };
+    match queued {
+        Ok(true) => super::webhooks::wake(state),
+        Ok(false) => {}
+        Err(e) => tracing::warn!(error = %e, "queueing a progress webhook failed"),
     }
 }
 
@@ -293,8 +317,9 @@ async fn finish(
             (status, written)
         }
     };
+    // The transaction that recorded the outcome queued its webhook event.
     if written && job.webhook.is_some() {
-        super::webhooks::enqueue(state, &job.id).await;
+        super::webhooks::wake(state);
     }
     status
 }

@@ -91,6 +91,7 @@ pub fn cors(settings: &Settings) -> Option<CorsLayer> {
                 "upload-length",
                 "upload-offset",
                 "upload-metadata",
+                "x-request-id",
             ]))
             .expose_headers({
                 let mut v = names(&[
@@ -101,6 +102,7 @@ pub fn cors(settings: &Settings) -> Option<CorsLayer> {
                     "upload-offset",
                     "upload-length",
                     "content-range",
+                    "x-request-id",
                 ]);
                 v.push(header::CONTENT_LENGTH);
                 v

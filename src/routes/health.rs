@@ -7,6 +7,7 @@ use axum::Json;
 use utoipa_axum::{router::OpenApiRouter, routes};
 
 use crate::error::ApiResult;
+use crate::extract::Tenant;
 use crate::state::AppState;
 
 pub fn router() -> OpenApiRouter<AppState> {
@@ -39,9 +40,28 @@ async fn readyz(State(state): State<AppState>) -> ApiResult<Json<serde_json::Val
     })))
 }
 
-/// Prometheus text metrics: jobs by status, queue depth, job durations, HTTP latencies.
-#[utoipa::path(get, path = "/metrics", tag = "service", responses((status = 200, description = "Prometheus text format", content_type = "text/plain")))]
-async fn metrics(State(state): State<AppState>) -> ApiResult<impl IntoResponse> {
+/// Prometheus text metrics: jobs by status, queue depth, job durations, HTTP
+/// latencies. On the API port it needs an API key (give the scraper its own:
+/// `vsynth keys create --name prometheus`); `--metrics-addr` serves it
+/// without one on a separate listener.
+#[utoipa::path(get, path = "/metrics", tag = "service",
+    responses((status = 200, description = "Prometheus text format", content_type = "text/plain")),
+    security(("bearer" = [])))]
+async fn metrics(State(state): State<AppState>, _key: Tenant) -> ApiResult<impl IntoResponse> {
+    render(&state).await
+}
+
+/// The keyless `/metrics` app of `--metrics-addr`.
+pub fn metrics_app(state: AppState) -> axum::Router {
+    axum::Router::new()
+        .route(
+            "/metrics",
+            axum::routing::get(|State(state): State<AppState>| async move { render(&state).await }),
+        )
+        .with_state(state)
+}
+
+async fn render(state: &AppState) -> ApiResult<impl IntoResponse> {
     let counts = crate::db::jobs::counts_by_status(&state.db).await?;
     let running = state.running.lock().map(|m| m.len()).unwrap_or(0);
     let blobs = state.blobs.clone();

@@ -1,5 +1,6 @@
 //! `/v1/jobs`: submit (idempotent, optionally synchronous), list, inspect with
-//! ETag and long-polling, stream progress as server-sent events, cancel.
+//! ETag and long-polling, stream progress as server-sent events, cancel,
+//! delete (retention).
 
 use std::collections::BTreeMap;
 use std::convert::Infallible;
@@ -28,7 +29,7 @@ use crate::state::AppState;
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(create_job, list_jobs))
-        .routes(routes!(get_job))
+        .routes(routes!(get_job, delete_job))
         .routes(routes!(job_events))
         .routes(routes!(cancel_job))
 }
@@ -53,9 +54,16 @@ pub struct CreateJob {
     #[serde(default)]
     #[schema(value_type = Option<Object>)]
     pub metadata: Option<Value>,
-    /// URL that receives the finished job resource (signed with HMAC-SHA256).
+    /// URL that receives the job's events (Standard Webhooks, signed with the
+    /// tenant's secret). It must resolve to a public address. `webhook` is
+    /// accepted as an older name.
+    #[serde(default, alias = "webhook")]
+    pub webhook_url: Option<String>,
+    /// Events to send: `started`, `progress` (at most every tenth of the
+    /// work) and `completed` (succeeded, failed or canceled). Default: `["completed"]`.
     #[serde(default)]
-    pub webhook: Option<String>,
+    #[schema(value_type = Option<Vec<String>>, example = json!(["started", "completed"]))]
+    pub webhook_events: Option<Vec<String>>,
     /// How the job's video outputs are encoded (default: H.264 MP4, CRF 18;
     /// masks and other exact outputs: lossless FFV1 Matroska).
     #[serde(default)]
@@ -209,17 +217,41 @@ fn validate_envelope(req: &CreateJob) -> ApiResult<()> {
         o.validate()
             .map_err(|(field, msg)| ApiError::validation(format!("output.{field}"), msg))?;
     }
-    if let Some(w) = &req.webhook {
-        let ok = (w.starts_with("http://") || w.starts_with("https://"))
-            && w.len() <= 2048
-            && reqwest::Url::parse(w).is_ok();
-        if !ok {
+    if let Some(events) = &req.webhook_events {
+        if req.webhook_url.is_none() {
             return Err(ApiError::validation(
-                "webhook",
-                "webhook must be an http(s) URL",
+                "webhook_events",
+                "webhook_events needs a webhook_url",
             ));
         }
+        for (i, e) in events.iter().enumerate() {
+            if !crate::db::webhooks::EVENTS.contains(&e.as_str()) {
+                return Err(ApiError::validation(
+                    format!("webhook_events[{i}]"),
+                    format!(
+                        "unknown webhook event `{e}`; the events are {:?}",
+                        crate::db::webhooks::EVENTS
+                    ),
+                ));
+            }
+        }
     }
+    Ok(())
+}
+
+/// The webhook URL must be http(s) and resolve to public addresses only
+/// (unless `--allow-private-webhooks`).
+async fn validate_webhook_url(state: &AppState, req: &CreateJob) -> ApiResult<()> {
+    let Some(w) = &req.webhook_url else {
+        return Ok(());
+    };
+    let url = reqwest::Url::parse(w)
+        .ok()
+        .filter(|u| (u.scheme() == "http" || u.scheme() == "https") && w.len() <= 2048)
+        .ok_or_else(|| ApiError::validation("webhook_url", "webhook_url must be an http(s) URL"))?;
+    crate::ssrf::resolve_checked(&url, state.settings.allow_private_webhooks)
+        .await
+        .map_err(|e| ApiError::validation("webhook_url", e))?;
     Ok(())
 }
 
@@ -259,7 +291,9 @@ async fn job_response(state: &AppState, row: &JobRow, status: StatusCode) -> Api
         (status = 422, body = Problem, content_type = "application/problem+json",
             description = "Invalid kind, inputs or params, or `job-too-large`: estimated memory above a worker's budget"),
         (status = 429, body = Problem, content_type = "application/problem+json",
-            description = "The tenant has `--tenant-max-active` jobs queued or running")
+            description = "The tenant has `--tenant-max-active` jobs queued or running"),
+        (status = 507, body = Problem, content_type = "application/problem+json",
+            description = "The tenant's storage quota (assets, uploads and outputs) is used up")
     ), security(("bearer" = [])))]
 async fn create_job(
     State(state): State<AppState>,
@@ -340,6 +374,7 @@ async fn create_job(
 
 async fn submit(state: &AppState, tenant: &Tenant, req: &CreateJob) -> ApiResult<JobRow> {
     validate_envelope(req)?;
+    validate_webhook_url(state, req).await?;
     let kind = state.kinds.get(&req.kind).ok_or_else(|| {
         ApiError::validation(
             "kind",
@@ -367,7 +402,8 @@ async fn submit(state: &AppState, tenant: &Tenant, req: &CreateJob) -> ApiResult
             inputs: &inputs_json,
             params: &params,
             metadata: req.metadata.as_ref(),
-            webhook: req.webhook.as_deref(),
+            webhook: req.webhook_url.as_deref(),
+            webhook_events: req.webhook_events.as_deref(),
             max_attempts: state.settings.max_attempts,
             output: output_json.as_ref(),
         },
@@ -379,7 +415,8 @@ async fn submit(state: &AppState, tenant: &Tenant, req: &CreateJob) -> ApiResult
 }
 
 /// Refuse, before anything is stored, a job no worker could run (estimated
-/// memory above the budget) or one over the tenant's active-job quota.
+/// memory above the budget), one over the tenant's active-job quota, or any
+/// job of a tenant whose storage quota (outputs included) is used up.
 async fn admit(
     state: &AppState,
     tenant: &Tenant,
@@ -411,6 +448,13 @@ async fn admit(
         return Err(ApiError::TooManyRequests(format!(
             "this tenant already has {quota} jobs queued or running, its limit; retry when some finish"
         )));
+    }
+    let max_bytes = state.settings.tenant_max_storage_bytes;
+    if max_bytes > 0 {
+        let used = crate::quota::stored_bytes(state, &tenant.tenant_id).await?;
+        if used >= max_bytes {
+            return Err(crate::quota::quota_exceeded(max_bytes, used));
+        }
     }
     Ok(())
 }
@@ -634,5 +678,31 @@ async fn cancel_job(
         .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
     state.cancel_everywhere(&id);
     state.job_changed(&id);
+    crate::jobs::webhooks::wake(&state);
     job_response(&state, &row, StatusCode::ACCEPTED).await
+}
+
+/// Delete a finished job and its outputs (their storage is reclaimed by the
+/// garbage collector and no longer counts against the tenant's quota).
+/// Queued or running jobs must be canceled first (409).
+#[utoipa::path(delete, path = "/v1/jobs/{id}", tag = "jobs", params(("id" = String, Path)),
+    responses((status = 204, description = "Deleted"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, body = Problem, content_type = "application/problem+json", description = "The job is queued or running")),
+    security(("bearer" = [])))]
+async fn delete_job(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    ApiPath(id): ApiPath<String>,
+) -> ApiResult<StatusCode> {
+    match jobdb::delete(&state.db, &tenant.tenant_id, &id).await? {
+        jobdb::Deleted::Deleted => {
+            state.job_changed(&id);
+            Ok(StatusCode::NO_CONTENT)
+        }
+        jobdb::Deleted::NotFound => Err(ApiError::NotFound(format!("job {id}"))),
+        jobdb::Deleted::NotTerminal(status) => Err(ApiError::Conflict(format!(
+            "job {id} is {status}; cancel it and delete it once it has stopped"
+        ))),
+    }
 }

@@ -188,11 +188,76 @@ pub fn app(state: AppState) -> Router {
             guard::limits,
         ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
+        .layer(axum::middleware::from_fn(request_context))
         .with_state(state);
     match cors {
         Some(layer) => router.layer(layer),
         None => router,
     }
+}
+
+/// The request's id: the caller's `x-request-id` when it is a plausible id
+/// (1..=64 of `[A-Za-z0-9._-]`, e.g. from a proxy), else a new UUID.
+fn request_id(req: &Request) -> String {
+    req.headers()
+        .get("x-request-id")
+        .and_then(|v| v.to_str().ok())
+        .filter(|v| {
+            (1..=64).contains(&v.len())
+                && v
+                    .bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b))
+        })
+        .map(String::from)
+        .unwrap_or_else(|| uuid::Uuid::now_v7().to_string())
+}
+
+/// Give every request an id: logged with everything the request logs (a
+/// `request` span) and in one line when it ends, returned as `x-request-id`,
+/// and put into every problem document as its `instance`.
+async fn request_context(req: Request, next: Next) -> Response {
+    use tracing::Instrument;
+    let id = request_id(&req);
+    let method = req.method().clone();
+    let path = req.uri().path().to_string();
+    let span = tracing::info_span!("request", request_id = %id);
+    let start = Instant::now();
+    let resp = next.run(req).instrument(span.clone()).await;
+    let mut resp = with_instance(resp, &id).await;
+    if let Ok(v) = header::HeaderValue::from_str(&id) {
+        resp.headers_mut().insert("x-request-id", v);
+    }
+    let status = resp.status().as_u16();
+    let ms = start.elapsed().as_secs_f64() * 1000.0;
+    span.in_scope(|| {
+        tracing::info!(target: "vsynth::http", request_id = %id, %method, %path, status, ms, "request")
+    });
+    resp
+}
+
+/// Add `instance` to a problem+json body.
+async fn with_instance(resp: Response, id: &str) -> Response {
+    let is_problem = resp
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with("application/problem+json"));
+    if !is_problem {
+        return resp;
+    }
+    let (mut parts, body) = resp.into_parts();
+    let Ok(bytes) = axum::body::to_bytes(body, 1 << 20).await else {
+        return ApiError::internal("unreadable problem body").into_response();
+    };
+    let bytes = match serde_json::from_slice::<serde_json::Value>(&bytes) {
+        Ok(serde_json::Value::Object(mut m)) => {
+            m.insert("instance".into(), serde_json::Value::String(id.to_string()));
+            serde_json::to_vec(&m).map(Into::into).unwrap_or(bytes)
+        }
+        _ => bytes,
+    };
+    parts.headers.remove(header::CONTENT_LENGTH);
+    Response::from_parts(parts, axum::body::Body::from(bytes))
 }
 
 /// Record latency per route and give axum's bare 405s a problem body.
