@@ -14,8 +14,11 @@ x-vsynth: &vsynth
     AWS_REGION: us-east-1
     AWS_ACCESS_KEY_ID: vsynth
     AWS_SECRET_ACCESS_KEY: vsynth-secret
-    # Shared by every process: webhook signatures verify whoever sent them.
-    VSYNTH_WEBHOOK_SECRET: change-me
+    # Webhook secrets are per tenant, in the database (`vsynth keys webhook-secret`).
+    # Metrics on their own port, reachable inside this network only (nginx
+    # forwards the API port alone).
+    VSYNTH_METRICS_ADDR: 0.0.0.0:9090
+    VSYNTH_LOG_FORMAT: json
     VSYNTH_TENANT_MAX_RUNNING: "4"
     VSYNTH_LOG: info
   depends_on: [postgres, minio-setup]

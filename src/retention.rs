@@ -37,8 +37,14 @@ mod tests {
 
     #[test]
     fn the_sweep_runs_four_times_per_ttl_within_bounds() {
-        assert_eq!(sweep_interval(Duration::from_secs(2)), Duration::from_secs(1));
-        assert_eq!(sweep_interval(Duration::from_secs(60)), Duration::from_secs(15));
+        assert_eq!(
+            sweep_interval(Duration::from_secs(2)),
+            Duration::from_secs(1)
+        );
+        assert_eq!(
+            sweep_interval(Duration::from_secs(60)),
+            Duration::from_secs(15)
+        );
         assert_eq!(
             sweep_interval(Duration::from_secs(7 * 86400)),
             Duration::from_secs(600)

@@ -205,7 +205,10 @@ impl Application {
                     addr: addr.to_string(),
                     source,
                 })?;
-            println!("vsynth metrics on http://{}/metrics", listener.local_addr()?);
+            println!(
+                "vsynth metrics on http://{}/metrics",
+                listener.local_addr()?
+            );
             let app = crate::routes::health::metrics_app(state.clone());
             tokio::spawn(async move {
                 if let Err(e) = axum::serve(listener, app).await {

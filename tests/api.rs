@@ -846,7 +846,14 @@ async fn every_problem_names_its_request_id_which_the_header_and_the_log_line_re
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
     let mut child = std::process::Command::new(exe())
-        .args(["--log-format", "json", "serve", "--bind", "127.0.0.1:0", "--data-dir"])
+        .args([
+            "--log-format",
+            "json",
+            "serve",
+            "--bind",
+            "127.0.0.1:0",
+            "--data-dir",
+        ])
         .arg(&data)
         .args(vsynth::spawn::backend_args(&data, &[]))
         .env("VSYNTH_LOG", "info,sqlx=warn")
@@ -875,7 +882,10 @@ async fn every_problem_names_its_request_id_which_the_header_and_the_log_line_re
     // A 422 with a caller's id (from a proxy): kept.
     let r = client
         .post(format!("{base}/v1/jobs"))
-        .header("authorization", format!("Bearer {}", vsynth::spawn::TEST_KEY))
+        .header(
+            "authorization",
+            format!("Bearer {}", vsynth::spawn::TEST_KEY),
+        )
         .header("x-request-id", "edge-42.abc")
         .json(&json!({"kind": "nope"}))
         .send()
@@ -884,7 +894,10 @@ async fn every_problem_names_its_request_id_which_the_header_and_the_log_line_re
     assert_eq!(r.status(), 422);
     assert_eq!(r.headers()["x-request-id"], "edge-42.abc");
     let p: Value = r.json().await.unwrap();
-    assert_eq!((p["instance"].as_str(), p["field"].as_str()), (Some("edge-42.abc"), Some("kind")));
+    assert_eq!(
+        (p["instance"].as_str(), p["field"].as_str()),
+        (Some("edge-42.abc"), Some("kind"))
+    );
     // A hostile id is replaced, and successes carry an id too.
     let r = client
         .get(format!("{base}/healthz"))
@@ -902,7 +915,11 @@ async fn every_problem_names_its_request_id_which_the_header_and_the_log_line_re
         .lines()
         .filter_map(|l| serde_json::from_str(l).ok())
         .collect();
-    for (rid, status) in [(id.as_str(), 404), ("edge-42.abc", 422), (fresh.as_str(), 200)] {
+    for (rid, status) in [
+        (id.as_str(), 404),
+        ("edge-42.abc", 422),
+        (fresh.as_str(), 200),
+    ] {
         assert!(
             lines
                 .iter()

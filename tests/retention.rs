@@ -48,7 +48,11 @@ async fn a_deleted_job_is_gone_and_its_output_blobs_are_collected() {
     let (s, _) = delete(&t, id).await;
     assert_eq!(s, 204);
     assert_eq!(
-        t.get(&format!("/v1/jobs/{id}")).send().await.unwrap().status(),
+        t.get(&format!("/v1/jobs/{id}"))
+            .send()
+            .await
+            .unwrap()
+            .status(),
         404
     );
     assert_eq!(t.get(&out).send().await.unwrap().status(), 404);

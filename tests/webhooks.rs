@@ -230,7 +230,11 @@ async fn every_terminal_path_is_delivered_once_per_event_after_a_receiver_outage
         assert!(d.0.starts_with("evt_"), "{d:?}");
     }
     assert!(per_id.values().all(|n| *n == 1), "duplicates: {per_id:?}");
-    assert_eq!(got.len(), want.len(), "exactly the expected events: {got:?}");
+    assert_eq!(
+        got.len(),
+        want.len(),
+        "exactly the expected events: {got:?}"
+    );
     // The success event carries the finished job; the queued-cancel one its status.
     for (_, _, _, body) in &got {
         let v: Value = serde_json::from_str(body).unwrap();

@@ -32,8 +32,8 @@ fn key_bytes(secret: &str) -> Vec<u8> {
 
 /// One `v1,<base64>` signature of `id.timestamp.body`.
 pub fn sign(secret: &str, id: &str, timestamp: i64, body: &[u8]) -> String {
-    let mut mac = Hmac::<Sha256>::new_from_slice(&key_bytes(secret))
-        .expect("HMAC takes keys of any length");
+    let mut mac =
+        Hmac::<Sha256>::new_from_slice(&key_bytes(secret)).expect("HMAC takes keys of any length");
     mac.update(id.as_bytes());
     mac.update(b".");
     mac.update(timestamp.to_string().as_bytes());
@@ -268,6 +268,9 @@ mod tests {
             t += backoff(attempts, base, max, &mut rng);
         }
         // Half-capped intervals at worst: ~100 attempts; full ones: ~55.
-        assert!((40..=110).contains(&attempts), "{attempts} attempts in 24 h");
+        assert!(
+            (40..=110).contains(&attempts),
+            "{attempts} attempts in 24 h"
+        );
     }
 }
