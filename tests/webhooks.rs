@@ -358,3 +358,33 @@ async fn private_webhook_urls_and_unknown_events_are_refused_naming_the_field() 
     assert_eq!(p["field"], "webhook_events[1]", "{p}");
     assert!(p["detail"].as_str().unwrap().contains("finished"), "{p}");
 }
+
+#[tokio::test]
+async fn a_job_subscribed_to_progress_only_gets_a_few_progress_events() {
+    let rx = Receiver::start(false).await;
+    let t = TestServer::start_with(&FAST_RETRIES);
+    let (_, asset) = t.upload_scene(160, 120, 60, OutputFormat::Y4m).await;
+    let mut body = slow_job(asset["id"].as_str().unwrap(), &rx.url);
+    body["webhook_events"] = json!(["progress"]);
+    let (_, job) = t.submit(body).await;
+    let id = job["id"].as_str().unwrap();
+    let j = t.wait_done(id, Duration::from_secs(60)).await;
+    assert_eq!(j["status"], "succeeded", "{j}");
+    assert_eq!(j["webhook"]["status"], "none", "{j}");
+    // Deliveries are queued before the job ends; give them a moment.
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let got = rx.accepted();
+    assert!(!got.is_empty(), "no progress events");
+    assert!(got.len() <= 10, "at most one per tenth: {}", got.len());
+    let mut steps = Vec::new();
+    for (_, _, _, body) in &got {
+        let v: Value = serde_json::from_str(body).unwrap();
+        assert_eq!(v["type"], "job.progress", "{v}");
+        assert_eq!(v["data"]["status"], "running", "{v}");
+        let f = v["data"]["progress"]["fraction"].as_f64().unwrap();
+        steps.push((f * 10.0).floor() as i64);
+    }
+    steps.sort();
+    steps.dedup();
+    assert_eq!(steps.len(), got.len(), "one event per tenth: {steps:?}");
+}

@@ -1,5 +1,5 @@
 //! Deployment-wide settings kept in the database, so that every API and worker
-//! process of one deployment agrees on them (e.g. the webhook signing secret).
+//! process of one deployment agrees on them.
 
 use super::Db;
 
