@@ -247,7 +247,8 @@ impl JobRow {
         let status = match state.get("status").and_then(|s| s.as_str()) {
             Some(s) => s.to_string(),
             None if !self.is_terminal() => "waiting".into(),
-            None if events.iter().any(|e| e == "completed") => "pending".into(),
+            // The transaction ending a job queues its `completed` event and
+            // sets the state; none means it was not subscribed.
             None => "none".into(),
         };
         Some(JobWebhook {

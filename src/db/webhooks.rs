@@ -169,3 +169,15 @@ pub async fn rotate_secret(db: &Db, tenant_id: &str) -> Result<Option<String>, s
     .await?;
     Ok(Some(new))
 }
+
+/// Forget deliveries that ended (delivered or given up) before `cutoff_ms`;
+/// returns how many.
+pub async fn prune(db: &Db, cutoff_ms: i64) -> Result<u64, sqlx::Error> {
+    let r = sqlx::query(
+        "DELETE FROM webhook_deliveries WHERE status IN ('delivered', 'failed') AND created_at < $1",
+    )
+    .bind(cutoff_ms)
+    .execute(db)
+    .await?;
+    Ok(r.rows_affected())
+}

@@ -265,11 +265,16 @@ fn kind_limit(state: &AppState, kind: &str) -> Duration {
 }
 
 /// Hourly: delete blobs nothing refers to that are older than an hour (left by
-/// processes killed between upload and commit).
+/// processes killed between upload and commit, deleted jobs, expired outputs),
+/// and webhook deliveries that ended more than a week ago.
 pub async fn collect_garbage(state: AppState) {
     let every = Duration::from_secs(3600);
     loop {
         tokio::time::sleep(every).await;
+        let week_ago = crate::db::now_ms() - 7 * 24 * 3600 * 1000;
+        if let Err(e) = crate::db::webhooks::prune(&state.db, week_ago).await {
+            tracing::warn!(error = %e, "pruning old webhook deliveries failed");
+        }
         match crate::gc::sweep(&state.db, &state.blobs, every.as_secs()).await {
             Ok(r) if r.deleted > 0 => {
                 tracing::info!(deleted = r.deleted, "collected orphaned blobs")

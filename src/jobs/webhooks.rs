@@ -165,7 +165,13 @@ async fn deliver_one(state: &AppState, d: Due) {
                 ("webhook-timestamp", ts.to_string()),
                 ("webhook-signature", signature),
             ];
-            post(state, &d.url, headers, d.payload.clone()).await
+            // DNS, connect and answer together: well inside the 60 s claim.
+            tokio::time::timeout(
+                Duration::from_secs(30),
+                post(state, &d.url, headers, d.payload.clone()),
+            )
+            .await
+            .unwrap_or_else(|_| Err("no answer within 30 s".to_string()))
         }
     };
     let attempts = d.attempts + 1;
