@@ -1,9 +1,11 @@
 //! Per-tenant quotas: stored bytes (507) and the rate of new uploads (429).
 //!
 //! The byte quota counts the tenant's assets, the derived data this process
-//! keeps for them (frame indexes), and unfinished resumable uploads (by
-//! declared length), so a tenant cannot reserve space with tus creations it
-//! never fills. The upload rate is a token bucket per tenant and process
+//! caches for them and for its outputs (frame indexes), unfinished resumable
+//! uploads (by declared length, so a tenant cannot reserve space with tus
+//! creations it never fills) and its jobs' outputs; when it is reached,
+//! uploads and new jobs are refused until assets or jobs are deleted (or
+//! outputs expire). The upload rate is a token bucket per tenant and process
 //! (with several API processes the effective rate is per process).
 
 use std::collections::HashMap;
@@ -13,27 +15,78 @@ use std::time::Instant;
 use crate::error::{ApiError, ApiResult};
 use crate::state::AppState;
 
-/// Bytes a tenant stores: its assets, their cached derived data, and the
-/// declared length of its unfinished uploads.
-pub async fn stored_bytes(state: &AppState, tenant_id: &str) -> ApiResult<u64> {
-    let assets: Option<i64> =
-        sqlx::query_scalar("SELECT CAST(SUM(bytes) AS BIGINT) FROM assets WHERE tenant_id = $1")
-            .bind(tenant_id)
-            .fetch_one(&state.db)
-            .await?;
-    let pending: Option<i64> = sqlx::query_scalar(
-        "SELECT CAST(SUM(length) AS BIGINT) FROM uploads WHERE tenant_id = $1 AND asset_id IS NULL",
+/// What a tenant stores, by kind. A new kind of stored data is one more
+/// field here and one more query in [`stored`].
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct StoredBytes {
+    pub assets: u64,
+    /// Declared length of unfinished resumable uploads.
+    pub pending_uploads: u64,
+    /// Outputs of the tenant's jobs (until deleted or expired).
+    pub outputs: u64,
+    /// Derived data this process caches for the tenant's assets and outputs.
+    pub cache: u64,
+}
+
+impl StoredBytes {
+    pub fn total(&self) -> u64 {
+        self.assets
+            .saturating_add(self.pending_uploads)
+            .saturating_add(self.outputs)
+            .saturating_add(self.cache)
+    }
+}
+
+async fn sum(state: &AppState, sql: &str, tenant_id: &str) -> ApiResult<u64> {
+    let n: Option<i64> = sqlx::query_scalar(sql)
+        .bind(tenant_id)
+        .fetch_one(&state.db)
+        .await?;
+    Ok(n.unwrap_or(0).max(0) as u64)
+}
+
+/// What the tenant stores.
+pub async fn stored(state: &AppState, tenant_id: &str) -> ApiResult<StoredBytes> {
+    Ok(StoredBytes {
+        assets: sum(
+            state,
+            "SELECT CAST(SUM(bytes) AS BIGINT) FROM assets WHERE tenant_id = $1",
+            tenant_id,
+        )
+        .await?,
+        pending_uploads: sum(
+            state,
+            "SELECT CAST(SUM(length) AS BIGINT) FROM uploads WHERE tenant_id = $1 AND asset_id IS NULL",
+            tenant_id,
+        )
+        .await?,
+        outputs: sum(
+            state,
+            "SELECT CAST(SUM(o.bytes) AS BIGINT) FROM job_outputs o JOIN jobs j ON j.id = o.job_id
+             WHERE j.tenant_id = $1",
+            tenant_id,
+        )
+        .await?,
+        cache: cached_bytes(state, tenant_id).await?,
+    })
+}
+
+/// Derived bytes cached for the blobs the tenant's assets and outputs name.
+async fn cached_bytes(state: &AppState, tenant_id: &str) -> ApiResult<u64> {
+    let shas: Vec<String> = sqlx::query_scalar(
+        "SELECT sha256 FROM assets WHERE tenant_id = $1
+         UNION SELECT o.sha256 FROM job_outputs o JOIN jobs j ON j.id = o.job_id
+         WHERE j.tenant_id = $1",
     )
     .bind(tenant_id)
-    .fetch_one(&state.db)
+    .fetch_all(&state.db)
     .await?;
-    let shas: Vec<String> =
-        sqlx::query_scalar("SELECT DISTINCT sha256 FROM assets WHERE tenant_id = $1")
-            .bind(tenant_id)
-            .fetch_all(&state.db)
-            .await?;
-    let cached: u64 = shas.iter().map(|s| state.blobs.derived_bytes(s)).sum();
-    Ok((assets.unwrap_or(0).max(0) + pending.unwrap_or(0).max(0)) as u64 + cached)
+    Ok(shas.iter().map(|s| state.blobs.derived_bytes(s)).sum())
+}
+
+/// Bytes a tenant stores: assets, unfinished uploads, job outputs and cache.
+pub async fn stored_bytes(state: &AppState, tenant_id: &str) -> ApiResult<u64> {
+    Ok(stored(state, tenant_id).await?.total())
 }
 
 /// The bytes the tenant may still upload (`u64::MAX` without a quota); a 507
@@ -57,7 +110,7 @@ pub async fn storage_headroom(
 
 pub fn quota_exceeded(quota: u64, used: u64) -> ApiError {
     ApiError::InsufficientStorage(format!(
-        "the tenant's storage quota of {quota} bytes is reached ({used} bytes in use); delete assets to make room"
+        "the tenant's storage quota of {quota} bytes is reached ({used} bytes in use); delete assets or jobs to make room"
     ))
 }
 
@@ -102,6 +155,23 @@ impl UploadRate {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stored_bytes_add_up_every_kind_without_overflowing() {
+        let s = StoredBytes {
+            assets: 10,
+            pending_uploads: 5,
+            outputs: 7,
+            cache: 3,
+        };
+        assert_eq!(s.total(), 25);
+        let big = StoredBytes {
+            assets: u64::MAX,
+            outputs: 1,
+            ..StoredBytes::default()
+        };
+        assert_eq!(big.total(), u64::MAX);
+    }
 
     #[test]
     fn a_bucket_allows_a_minutes_worth_then_refuses() {
