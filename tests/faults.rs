@@ -541,3 +541,118 @@ async fn a_locked_database_gives_503_or_waits_and_never_a_500() {
     assert_eq!(status, 202, "works again after the lock: {statuses:?}");
     println!("while locked: {statuses:?}");
 }
+
+#[tokio::test]
+async fn a_full_disk_while_a_job_encodes_fails_it_cleanly_and_loses_nothing() {
+    let ffmpeg = common::ffmpeg_available();
+    let require = std::env::var("VSYNTH_REQUIRE_ALL").as_deref() == Ok("1");
+    assert!(
+        ffmpeg || !require,
+        "ffmpeg is missing and VSYNTH_REQUIRE_ALL=1"
+    );
+    if !ffmpeg {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mnt = dir.path().join("small");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=48m", "tmpfs"])
+        .arg(&mnt)
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    assert!(
+        mounted || !require,
+        "cannot mount a tmpfs and VSYNTH_REQUIRE_ALL=1"
+    );
+    if !mounted {
+        eprintln!("skipping: cannot mount a tmpfs here (needs root)");
+        return;
+    }
+    struct Unmount(std::path::PathBuf);
+    impl Drop for Unmount {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("umount")
+                .arg("-l")
+                .arg(&self.0)
+                .status();
+        }
+    }
+    let _guard = Unmount(mnt.clone());
+    // 40 s of 640×360: tens of kB as H.264, 550 MB as Y4M.
+    let clip = dir.path().join("clip.mp4");
+    let st = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-y", "-f", "lavfi"])
+        .args(["-i", "testsrc2=size=640x360:rate=25", "-t", "40"])
+        .args([
+            "-c:v",
+            "libx264",
+            "-preset",
+            "ultrafast",
+            "-pix_fmt",
+            "yuv420p",
+        ])
+        .arg(&clip)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let data = mnt.join("data");
+    let server = vsynth::spawn::ServerProcess::start(&common::exe(), &data, &["--workers", "1"])
+        .expect("server starts");
+    let client = reqwest::Client::new();
+    let auth = format!("Bearer {}", server.key);
+    let asset: Value = client
+        .post(server.url("/v1/assets"))
+        .header("authorization", &auth)
+        .header("content-type", "video/mp4")
+        .body(std::fs::read(&clip).unwrap())
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let id = asset["id"].as_str().unwrap().to_string();
+    let submit = |params: Value| {
+        let client = client.clone();
+        let auth = auth.clone();
+        let url = server.url("/v1/jobs");
+        let id = id.clone();
+        async move {
+            let job: Value = client
+                .post(url)
+                .header("authorization", &auth)
+                .header("prefer", "wait=120")
+                .json(
+                    &json!({"kind": "media.transcode", "inputs": {"video": id}, "params": params}),
+                )
+                .send()
+                .await
+                .unwrap()
+                .json()
+                .await
+                .unwrap();
+            job
+        }
+    };
+    let job = submit(json!({"format": "y4m"})).await;
+    assert_eq!(job["status"], "failed", "{job}");
+    assert_eq!(problem_type(&job["error"]), "insufficient-storage", "{job}");
+    // The partial output is gone, the input and its index are intact, and
+    // the server goes on working.
+    let tmp: Vec<_> = std::fs::read_dir(data.join("tmp"))
+        .map(|d| d.flatten().map(|e| e.path()).collect())
+        .unwrap_or_default();
+    assert!(tmp.is_empty(), "{tmp:?}");
+    let frame = client
+        .get(server.url(&format!("/v1/assets/{id}/frames/999")))
+        .header("authorization", &auth)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(frame.status(), 200);
+    let small = submit(json!({"format": "mp4", "width": 160})).await;
+    assert_eq!(small["status"], "succeeded", "{small}");
+    drop(server);
+}

@@ -59,6 +59,10 @@ pub enum JobFailure {
     /// The attempt ran longer than its kind's maximum runtime.
     #[error("the job ran longer than its limit of {0} s and was stopped")]
     TimedOut(u64),
+    /// The data dir's disk (or quota) is full: the job stopped, its partial
+    /// outputs are gone, and it may succeed once space is freed.
+    #[error("{0}")]
+    StorageFull(String),
     /// An unexpected failure (I/O, bug); logged in full, shown briefly.
     #[error("{0}")]
     Internal(String),
@@ -79,6 +83,7 @@ impl JobFailure {
             JobFailure::Invalid { field, .. } => ("invalid-input", field.clone()),
             JobFailure::Dependency(_) => ("dependency-missing", None),
             JobFailure::TimedOut(_) => ("timed-out", None),
+            JobFailure::StorageFull(_) => ("insufficient-storage", None),
             JobFailure::Internal(_) => ("internal", None),
         };
         let mut v = serde_json::json!({
@@ -97,7 +102,7 @@ impl From<CoreError> for JobFailure {
         match e {
             CoreError::Canceled => JobFailure::Canceled,
             CoreError::FfmpegMissing => JobFailure::Dependency(e.to_string()),
-            CoreError::Io(io) => JobFailure::Internal(format!("i/o error: {io}")),
+            CoreError::Io(io) => io.into(),
             CoreError::InvalidInput { ref field, .. } => JobFailure::Invalid {
                 field: Some(field.clone()),
                 detail: e.to_string(),
@@ -112,8 +117,21 @@ impl From<CoreError> for JobFailure {
 
 impl From<std::io::Error> for JobFailure {
     fn from(e: std::io::Error) -> Self {
+        if disk_full(&e) {
+            return JobFailure::StorageFull(format!(
+                "the data directory is full ({e}); the job's partial outputs were removed"
+            ));
+        }
         JobFailure::Internal(format!("i/o error: {e}"))
     }
+}
+
+/// ENOSPC/EDQUOT from our own writes, or ffmpeg's account of one (its
+/// encoder reports the error in its message).
+fn disk_full(e: &std::io::Error) -> bool {
+    matches!(e.raw_os_error(), Some(libc::ENOSPC) | Some(libc::EDQUOT))
+        || e.kind() == std::io::ErrorKind::StorageFull
+        || e.to_string().contains("No space left on device")
 }
 
 /// A job kind: validation at submission, execution on the CPU pool.
