@@ -8,13 +8,16 @@
 //! Synthesis ([`synthesize`], §2.3.2): scenarios of vehicle instances with
 //! speed profiles, a car-following model, back-to-front rendering with soft
 //! masks and shadow maps, occlusion-map restoration and exact ground truth.
-//! Proposals ([`propose`]) suggest annotations from background differences.
+//! Proposals ([`propose`]) suggest annotations from background differences;
+//! [`cvat`] imports CVAT video polygon tracks as annotations. Ground truth
+//! is exported as MOT, COCO (RLE), KITTI and instance-mask PNGs ([`truth`]).
 
 pub mod analyze;
 pub mod annotation;
 pub mod ar;
 pub mod bench;
 pub mod blur;
+pub mod cvat;
 mod error;
 pub mod extract;
 pub mod follow;
@@ -40,4 +43,6 @@ pub use propose::{propose, propose_with_background, Proposal, ProposeParams};
 pub use render::{synthesize, SynthParams, SynthSummary};
 pub use scenario::{preset, PresetParams, Scenario, SpeedProfile, VehicleInstance};
 pub use scene::Scene;
-pub use truth::{export_coco, export_mot, FrameTruth, ObjectTruth};
+pub use truth::coco::export_coco;
+pub use truth::mot::export_mot;
+pub use truth::{FrameTruth, ObjectTruth};
