@@ -17,12 +17,12 @@ pub enum UploadClass {
     Media,
     /// A JSON document; must parse.
     Json,
-    /// A text document (BVH, ASF/AMC motion capture, CSV).
+    /// A text document (BVH, ASF/AMC motion capture, CSV, CVAT XML).
     Text,
 }
 
 /// Media types accepted for upload.
-pub const ACCEPTED: &str = "video/*, image/png, image/jpeg, application/zip, application/x-tar, application/octet-stream, application/json, text/plain";
+pub const ACCEPTED: &str = "video/*, image/png, image/jpeg, application/zip, application/x-tar, application/octet-stream, application/json, text/plain, application/xml";
 
 pub fn classify(content_type: &str) -> Result<(UploadClass, String), ApiError> {
     let essence = content_type
@@ -41,7 +41,8 @@ pub fn classify(content_type: &str) -> Result<(UploadClass, String), ApiError> {
         | "application/octet-stream"
         | "application/x-yuv4mpeg" => UploadClass::Media,
         "application/json" => UploadClass::Json,
-        "text/plain" | "application/x-bvh" | "text/x-bvh" | "text/csv" => UploadClass::Text,
+        "text/plain" | "application/x-bvh" | "text/x-bvh" | "text/csv" | "application/xml"
+        | "text/xml" => UploadClass::Text,
         "" => {
             return Err(ApiError::UnsupportedMediaType(format!(
                 "a Content-Type header is required; accepted: {ACCEPTED}"
@@ -98,7 +99,7 @@ fn probe_blocking(
         UploadClass::Text => {
             let bytes = std::fs::read(path)?;
             std::str::from_utf8(&bytes)
-                .map_err(|_| ApiError::validation("body", "a text/plain upload must be UTF-8"))?;
+                .map_err(|_| ApiError::validation("body", "a text upload must be UTF-8"))?;
             Ok((None, None))
         }
     }

@@ -2,19 +2,27 @@
 //! over `vsynth-traffic` (thesis ch. 2).
 
 use std::collections::BTreeMap;
+use std::io::Write;
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use vsynth_core::video;
+use vsynth_traffic::cvat::{import_cvat, CvatParams};
+use vsynth_traffic::truth::coco::CocoWriter;
+use vsynth_traffic::truth::kitti::kitti_lines;
+use vsynth_traffic::truth::masks::MaskZipWriter;
+use vsynth_traffic::truth::mot::{mot_lines, write_trackeval_zip, SeqInfo};
 use vsynth_traffic::{
-    analyze, analyze_with_background, export_coco, export_mot, preset, propose, AnalyzeParams,
-    FrameTruth, PresetParams, ProposeParams, Scenario, Scene, SynthParams, TrafficError,
-    VehicleAnnotation,
+    analyze, analyze_with_background, preset, propose, AnalyzeParams, FrameTruth, PresetParams,
+    ProposeParams, Scenario, Scene, SynthParams, TrafficError, VehicleAnnotation,
 };
 
 use super::{parse_params, VIDEO, VIDEO_ONLY};
 use crate::error::ApiError;
 use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind, VideoContent};
+
+/// Sequence name of the TrackEval layout (`<seq>/seqinfo.ini`, `<seq>/gt/gt.txt`).
+pub const MOT_SEQUENCE: &str = "vsynth-traffic";
 
 /// Media type of a stored traffic scene (background, occlusion map, vehicle models).
 pub const SCENE_MEDIA_TYPE: &str = "application/x-vsynth-traffic-scene";
@@ -97,7 +105,13 @@ impl JobKind for Propose {
 #[serde(deny_unknown_fields)]
 pub struct AnalyzeJobParams {
     /// Per vehicle: ≥ 3 keyframes {frame, window {x0,y0,x1,y1}, mask [[x,y],...]}.
+    /// Leave empty when the vehicles come from a `cvat` input.
+    #[serde(default)]
     pub vehicles: Vec<VehicleAnnotation>,
+    /// How a `cvat` input (CVAT for video 1.1 XML) becomes vehicles: `label`
+    /// filter, `window_margin` around each polygon.
+    #[serde(default)]
+    pub cvat: CvatParams,
     /// Analysis settings (PCA components, occlusion threshold, ...).
     #[serde(default)]
     pub options: AnalyzeParams,
@@ -123,6 +137,11 @@ impl JobKind for Analyze {
                 kind: InputKind::Video,
                 required: false,
             },
+            InputSpec {
+                name: "cvat",
+                kind: InputKind::Document,
+                required: false,
+            },
         ]
     }
     fn validate(
@@ -134,14 +153,16 @@ impl JobKind for Analyze {
         p.options
             .validate()
             .map_err(|e| problem(e, "params.options"))?;
+        p.cvat.validate().map_err(|e| problem(e, "params.cvat"))?;
         if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
+            let (vehicles, prefix) = analyze_vehicles(&p, inputs.get("cvat"), v.width, v.height)?;
             vsynth_traffic::annotation::validate_annotations(
-                &p.vehicles,
+                &vehicles,
                 v.width,
                 v.height,
                 v.frame_count,
             )
-            .map_err(|e| problem(e, "params.vehicles"))?;
+            .map_err(|e| problem(e, prefix))?;
             if let Some(o) = inputs.get("occlusion_map").and_then(|i| i.video.as_ref()) {
                 if (o.width, o.height) != (v.width, v.height) {
                     return Err(ApiError::validation(
@@ -157,8 +178,15 @@ impl JobKind for Analyze {
         Ok(serde_json::to_value(p).unwrap_or_default())
     }
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: AnalyzeJobParams = ctx.params()?;
+        let mut p: AnalyzeJobParams = ctx.params()?;
         let mut src = ctx.open_video("video")?;
+        let (w, h) = (src.info().width, src.info().height);
+        p.vehicles = analyze_vehicles(&p, ctx.inputs.get("cvat"), w, h)
+            .map_err(|e| match e {
+                ApiError::Validation { detail, field } => JobFailure::Invalid { detail, field },
+                other => JobFailure::invalid("inputs.cvat", other.to_string()),
+            })?
+            .0;
         let scene = if ctx.inputs.contains_key("occlusion_map") {
             let mut occ_src = ctx.open_video("occlusion_map")?;
             let occ_img = image::DynamicImage::ImageRgb8(occ_src.frame(0)?).to_luma8();
@@ -192,6 +220,38 @@ impl JobKind for Analyze {
         };
         store_scene(ctx, &scene)
     }
+}
+
+/// The vehicles of an analysis: inline `params.vehicles`, or imported from the
+/// `cvat` input; with the field prefix its errors are reported under.
+fn analyze_vehicles(
+    p: &AnalyzeJobParams,
+    cvat: Option<&InputFile>,
+    width: u32,
+    height: u32,
+) -> Result<(Vec<VehicleAnnotation>, &'static str), ApiError> {
+    let Some(input) = cvat else {
+        return Ok((p.vehicles.clone(), "params.vehicles"));
+    };
+    if !p.vehicles.is_empty() {
+        return Err(ApiError::validation(
+            "params.vehicles",
+            "give `vehicles` inline or a `cvat` input, not both",
+        ));
+    }
+    let xml = std::fs::read_to_string(&input.path).map_err(|e| {
+        ApiError::validation(
+            "inputs.cvat",
+            format!("the CVAT document is not readable UTF-8 text: {e}"),
+        )
+    })?;
+    let vehicles = import_cvat(&xml, width, height, &p.cvat).map_err(|e| match e {
+        TrafficError::InvalidInput { ref field, .. } => {
+            ApiError::validation(format!("inputs.cvat.{field}"), e.to_string())
+        }
+        other => ApiError::validation("inputs.cvat", other.to_string()),
+    })?;
+    Ok((vehicles, "inputs.cvat"))
 }
 
 /// Stage a scene and its viewable parts as the outputs of an analysis job.
@@ -339,6 +399,15 @@ impl JobKind for Synthesize {
             scenario.fps,
             VideoContent::Picture,
         )?;
+        // Ground truth is formatted frame by frame while synthesising: the
+        // per-pixel instance mask (8 MB a frame at 1080p) goes into the PNG ZIP
+        // and the COCO RLE at once and is never kept.
+        let masks_path = ctx.output_path("instance_masks.zip");
+        let mut masks = MaskZipWriter::new(std::io::BufWriter::new(std::fs::File::create(
+            &masks_path,
+        )?));
+        let mut coco = CocoWriter::new();
+        let (mut mot, mut kitti) = (String::new(), String::new());
         let mut truth = Vec::new();
         let summary = vsynth_traffic::synthesize(
             &scene,
@@ -348,8 +417,10 @@ impl JobKind for Synthesize {
             |_, frame, t| {
                 out.push(frame)
                     .map_err(|e| TrafficError::Sink(e.to_string()))?;
-                // The per-pixel instance mask (8 MB a frame at 1080p) is not
-                // part of the stored ground truth: keep the rest only.
+                masks.push(t)?;
+                coco.push(t);
+                mot.push_str(&mot_lines(t));
+                kitti.push_str(&kitti_lines(t));
                 truth.push(FrameTruth {
                     frame: t.frame,
                     time_s: t.time_s,
@@ -364,10 +435,36 @@ impl JobKind for Synthesize {
         )
         .map_err(failure)?;
         out.finish(ctx)?;
-        let mot = ctx.output_path("ground_truth_mot.csv");
-        std::fs::write(&mot, export_mot(&truth))?;
-        ctx.add_output("ground_truth_mot", "text/csv", &mot, None);
-        ctx.add_json_output("ground_truth_coco", &export_coco(&truth))?;
+        masks.finish().map_err(failure)?.flush()?;
+        ctx.add_output("instance_masks", "application/zip", &masks_path, None);
+        let mot_path = ctx.output_path("ground_truth_mot.csv");
+        std::fs::write(&mot_path, &mot)?;
+        ctx.add_output("ground_truth_mot", "text/csv", &mot_path, None);
+        let seq = SeqInfo {
+            name: MOT_SEQUENCE.into(),
+            frame_rate: scenario.fps,
+            length: summary.frames,
+            width: scene.width,
+            height: scene.height,
+        };
+        let te_path = ctx.output_path("ground_truth_mot_trackeval.zip");
+        write_trackeval_zip(
+            &seq,
+            &mot,
+            std::io::BufWriter::new(std::fs::File::create(&te_path)?),
+        )
+        .map_err(failure)?
+        .flush()?;
+        ctx.add_output(
+            "ground_truth_mot_trackeval",
+            "application/zip",
+            &te_path,
+            None,
+        );
+        let kitti_path = ctx.output_path("ground_truth_kitti.txt");
+        std::fs::write(&kitti_path, &kitti)?;
+        ctx.add_output("ground_truth_kitti", "text/plain", &kitti_path, None);
+        ctx.add_json_output("ground_truth_coco", &coco.finish())?;
         ctx.add_json_output(
             "ground_truth",
             &serde_json::to_value(&truth).map_err(|e| JobFailure::Internal(e.to_string()))?,
