@@ -105,8 +105,10 @@ async fn cvat_tracks_analyse_and_the_ground_truth_reads_back_in_pycocotools_and_
     let cvat = t.upload_ok(&p, "text/xml").await["id"].clone();
     let vehicles = serde_json::to_value(&clip.annotations).unwrap();
     let (s, b) = t
-        .submit(json!({"kind": "traffic.analyze", "inputs": {"video": aid, "cvat": cvat},
-            "params": {"vehicles": vehicles}}))
+        .submit(
+            json!({"kind": "traffic.analyze", "inputs": {"video": aid, "cvat": cvat},
+            "params": {"vehicles": vehicles}}),
+        )
         .await;
     assert_eq!(s, 422, "{b}");
     assert_eq!(b["field"], "params.vehicles", "{b}");
@@ -142,7 +144,10 @@ async fn cvat_tracks_analyse_and_the_ground_truth_reads_back_in_pycocotools_and_
         ("ground_truth", "ground_truth.json"),
         ("ground_truth_coco", "ground_truth_coco.json"),
         ("ground_truth_mot", "ground_truth_mot.csv"),
-        ("ground_truth_mot_trackeval", "ground_truth_mot_trackeval.zip"),
+        (
+            "ground_truth_mot_trackeval",
+            "ground_truth_mot_trackeval.zip",
+        ),
         ("ground_truth_kitti", "ground_truth_kitti.txt"),
         ("instance_masks", "instance_masks.zip"),
     ] {

@@ -129,9 +129,8 @@ fn shape(e: &BytesStart, tid: &str) -> Result<Option<Shape>, TrafficError> {
         vec![[c[0], c[1]], [c[2], c[1]], [c[2], c[3]], [c[0], c[3]]]
     } else {
         let text = attr(e, "points")?.unwrap_or_default();
-        parse_points(&text).ok_or_else(|| {
-            TrafficError::invalid(field.clone(), "points `x1,y1;x2,y2;...`", text)
-        })?
+        parse_points(&text)
+            .ok_or_else(|| TrafficError::invalid(field.clone(), "points `x1,y1;x2,y2;...`", text))?
     };
     Ok(Some(Shape {
         kind,
@@ -296,7 +295,10 @@ mod tests {
 
     #[test]
     fn a_track_with_two_keyframes_is_refused_naming_the_track() {
-        let two = CAR.replace(r#"<box frame="30" keyframe="1""#, r#"<box frame="30" keyframe="0""#);
+        let two = CAR.replace(
+            r#"<box frame="30" keyframe="1""#,
+            r#"<box frame="30" keyframe="0""#,
+        );
         match import_cvat(&doc(&two), 64, 48, &CvatParams::default()) {
             Err(TrafficError::InvalidInput { field, got, .. }) => {
                 assert_eq!(field, "track[7].keyframes");

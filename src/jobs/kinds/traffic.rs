@@ -403,9 +403,8 @@ impl JobKind for Synthesize {
         // per-pixel instance mask (8 MB a frame at 1080p) goes into the PNG ZIP
         // and the COCO RLE at once and is never kept.
         let masks_path = ctx.output_path("instance_masks.zip");
-        let mut masks = MaskZipWriter::new(std::io::BufWriter::new(std::fs::File::create(
-            &masks_path,
-        )?));
+        let mut masks =
+            MaskZipWriter::new(std::io::BufWriter::new(std::fs::File::create(&masks_path)?));
         let mut coco = CocoWriter::new();
         let (mut mot, mut kitti) = (String::new(), String::new());
         let mut truth = Vec::new();

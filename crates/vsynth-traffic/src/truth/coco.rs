@@ -238,10 +238,7 @@ mod tests {
             }
         }
         let counts = rle_counts(&labels, w, h, 1, [0, 0, 44, 29]);
-        assert_eq!(
-            rle_string(&counts),
-            format!("01a6c0SJ{}n5", "0".repeat(77))
-        );
+        assert_eq!(rle_string(&counts), format!("01a6c0SJ{}n5", "0".repeat(77)));
         let counts = [1000, 5, 2000, 3, 1];
         assert_eq!(decode_string(&rle_string(&counts)), counts);
     }

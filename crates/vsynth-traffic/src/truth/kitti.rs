@@ -8,7 +8,8 @@
 //! - `occluded`: 0 fully visible (≥ 95 % of the in-frame mask visible),
 //!   1 partly occluded (≥ 50 %), 2 largely occluded; from the exact masks.
 //! - the box: the whole vehicle box clipped to the frame (`left top right
-//!   bottom`, pixels); 2D only, so `alpha` = -10, dimensions -1, location
+//!   bottom` in 0-based pixel-corner coordinates, as COCO: vsynth's centre
+//!   coordinates + 0.5, clipped to `0..=width-1`, `0..=height-1` as the KITTI devkit); 2D only, so `alpha` = -10, dimensions -1, location
 //!   -1000 and `rotation_y` -10 (KITTI's "not available" values).
 
 use super::FrameTruth;
@@ -30,6 +31,7 @@ pub fn kitti_lines(t: &FrameTruth) -> String {
     let mut s = String::new();
     for o in t.objects.iter().filter(|o| o.bbox.is_some()) {
         let [x, y, w, h] = o.full_bbox;
+        let (x, y) = (x + 0.5, y + 0.5);
         let (l, tp) = (x.max(0.0), y.max(0.0));
         let (r, b) = ((x + w).min(fw - 1.0), (y + h).min(fh - 1.0));
         let full = (w * h).max(1e-9);
@@ -60,20 +62,20 @@ mod tests {
     fn a_kitti_line_names_a_car_with_its_box_and_occlusion() {
         assert_eq!(
             kitti_lines(&truth()),
-            "4 3 Car 0.00 1 -10 10.00 20.00 15.00 28.00 -1 -1 -1 -1000 -1000 -1000 -10\n"
+            "4 3 Car 0.00 1 -10 10.50 20.50 15.50 28.50 -1 -1 -1 -1000 -1000 -1000 -10\n"
         );
     }
 
     #[test]
     fn a_vehicle_half_out_of_the_frame_is_truncated_and_clipped() {
         let mut t = truth();
-        t.objects[0].full_bbox = [-5.0, 20.0, 10.0, 8.0];
+        t.objects[0].full_bbox = [-5.5, 20.0, 10.0, 8.0];
         t.objects[0].visible_fraction = 0.5;
         let line = kitti_lines(&t);
         let f: Vec<&str> = line.split_whitespace().collect();
         assert_eq!(f[3], "0.50");
         assert_eq!(f[4], "0", "the in-frame half is fully visible");
-        assert_eq!(&f[6..10], ["0.00", "20.00", "5.00", "28.00"]);
+        assert_eq!(&f[6..10], ["0.00", "20.50", "5.00", "28.50"]);
         assert_eq!(f.len(), 17);
     }
 }

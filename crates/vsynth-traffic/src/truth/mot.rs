@@ -4,7 +4,8 @@
 //! A line is `frame,id,bb_left,bb_top,bb_width,bb_height,conf,class,visibility`
 //! with 1-based frames, the public track id, the box of the *whole* vehicle
 //! (its mask polygon, unoccluded and unclipped, as MOT17 boxes cover occluded
-//! parts), `conf` = 1 (the row is evaluated), the MOT17 class and the
+//! parts) in MOTChallenge's 1-based pixel convention (the top-left pixel is
+//! (1, 1): vsynth's centre coordinates + 1.5; motmetrics subtracts 1 on load), `conf` = 1 (the row is evaluated), the MOT17 class and the
 //! visibility: visible mask pixels over the mask area, from the exact masks.
 //!
 //! MOT17 class ids: 1 pedestrian, 2 person on vehicle, **3 car**, 4 bicycle,
@@ -27,12 +28,13 @@ pub fn mot_lines(t: &FrameTruth) -> String {
     let mut s = String::new();
     for o in t.objects.iter().filter(|o| o.bbox.is_some()) {
         let b = o.full_bbox;
+        let (x, y) = (b[0] + 1.5, b[1] + 1.5);
         s.push_str(&format!(
             "{},{},{:.2},{:.2},{:.2},{:.2},1,{CLASS_CAR},{:.4}\n",
             t.frame + 1,
             o.public_id(),
-            b[0],
-            b[1],
+            x,
+            y,
             b[2],
             b[3],
             o.visible_fraction.clamp(0.0, 1.0)
@@ -103,7 +105,7 @@ mod tests {
     fn mot_lines_are_one_based_cars_with_the_whole_box_and_the_visibility() {
         assert_eq!(
             mot_lines(&truth()),
-            "5,3,10.00,20.00,5.00,8.00,1,3,0.7500\n"
+            "5,3,11.50,21.50,5.00,8.00,1,3,0.7500\n"
         );
     }
 
