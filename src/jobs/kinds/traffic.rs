@@ -463,7 +463,9 @@ impl JobKind for Synthesize {
         let kitti_path = ctx.output_path("ground_truth_kitti.txt");
         std::fs::write(&kitti_path, &kitti)?;
         ctx.add_output("ground_truth_kitti", "text/plain", &kitti_path, None);
-        ctx.add_json_output("ground_truth_coco", &coco.finish())?;
+        let coco_path = ctx.output_path("ground_truth_coco.json");
+        coco.write_to(std::io::BufWriter::new(std::fs::File::create(&coco_path)?))?;
+        ctx.add_output("ground_truth_coco", "application/json", &coco_path, None);
         ctx.add_json_output(
             "ground_truth",
             &serde_json::to_value(&truth).map_err(|e| JobFailure::Internal(e.to_string()))?,

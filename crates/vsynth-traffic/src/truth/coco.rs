@@ -12,6 +12,8 @@
 //! - `categories`: `car` with COCO's own id ([`CATEGORY_CAR`] = 3), so a
 //!   detector trained on COCO is evaluated without remapping.
 
+use std::io::Write;
+
 use serde_json::{json, Value};
 
 use super::FrameTruth;
@@ -95,11 +97,12 @@ pub fn rle_string(counts: &[u64]) -> String {
     s
 }
 
-/// Builds a COCO document frame by frame (only RLE strings are kept, never masks).
+/// Builds a COCO document frame by frame. Only each entry's compact JSON
+/// text is kept (never a mask, nor a `Value` tree: ~0.7 kB per annotation).
 #[derive(Debug, Default)]
 pub struct CocoWriter {
-    images: Vec<Value>,
-    annotations: Vec<Value>,
+    images: Vec<String>,
+    annotations: Vec<String>,
 }
 
 impl CocoWriter {
@@ -110,10 +113,13 @@ impl CocoWriter {
     /// Add one frame's image entry and annotations.
     pub fn push(&mut self, t: &FrameTruth) {
         let (w, h) = (t.width as usize, t.height as usize);
-        self.images.push(json!({
-            "id": t.frame + 1, "file_name": format!("{:06}.png", t.frame),
-            "width": t.width, "height": t.height, "frame_index": t.frame,
-        }));
+        self.images.push(
+            json!({
+                "id": t.frame + 1, "file_name": format!("{:06}.png", t.frame),
+                "width": t.width, "height": t.height, "frame_index": t.frame,
+            })
+            .to_string(),
+        );
         for o in &t.objects {
             let Some(b) = o.bbox else { continue };
             let bb = [
@@ -128,25 +134,45 @@ impl CocoWriter {
                 vec![(w * h) as u64]
             };
             let occluded = o.visible_fraction < 0.999;
-            self.annotations.push(json!({
+            let a = json!({
                 "id": self.annotations.len() + 1, "image_id": t.frame + 1, "category_id": CATEGORY_CAR,
                 "segmentation": {"size": [t.height, t.width], "counts": rle_string(&counts)},
                 "bbox": b, "area": o.visible_pixels, "iscrowd": 0,
                 "track_id": o.public_id(),
                 "attributes": {"track_id": o.public_id(), "occluded": occluded, "keyframe": true},
                 "visible_fraction": o.visible_fraction, "stopped": o.stopped, "reversing": o.reversing,
-            }));
+            });
+            self.annotations.push(a.to_string());
         }
     }
 
-    /// The finished document.
+    /// Write the finished document (compact JSON) to `out`.
+    pub fn write_to<W: Write>(self, mut out: W) -> std::io::Result<W> {
+        let list = |out: &mut W, name: &str, items: &[String]| -> std::io::Result<()> {
+            write!(out, ",\"{name}\":[")?;
+            for (i, item) in items.iter().enumerate() {
+                if i > 0 {
+                    out.write_all(b",")?;
+                }
+                out.write_all(item.as_bytes())?;
+            }
+            out.write_all(b"]")
+        };
+        out.write_all(
+            br#"{"info":{"description":"vsynth traffic.synthesize ground truth (exact masks)"}"#,
+        )?;
+        list(&mut out, "images", &self.images)?;
+        list(&mut out, "annotations", &self.annotations)?;
+        let cats = json!([{"id": CATEGORY_CAR, "name": "car", "supercategory": "vehicle"}]);
+        write!(out, ",\"categories\":{cats}}}")?;
+        out.flush()?;
+        Ok(out)
+    }
+
+    /// The finished document as a value.
     pub fn finish(self) -> Value {
-        json!({
-            "info": {"description": "vsynth traffic.synthesize ground truth (exact masks)"},
-            "images": self.images,
-            "annotations": self.annotations,
-            "categories": [{"id": CATEGORY_CAR, "name": "car", "supercategory": "vehicle"}],
-        })
+        let bytes = self.write_to(Vec::new()).unwrap_or_default();
+        serde_json::from_slice(&bytes).unwrap_or(Value::Null)
     }
 }
 
