@@ -1,6 +1,7 @@
 // The vsynth REST client used by the studio: Bearer key from session storage,
-// RFC 9457 problem+json errors, uploads with progress, SSE job events read
-// with fetch streaming (EventSource cannot send an Authorization header).
+// RFC 9457 problem+json errors, uploads with progress (de-duplicated by
+// sha256), SSE job events read with fetch streaming (EventSource cannot send
+// an Authorization header): one tenant-wide stream for all jobs, drafts.
 
 const KEY = 'vsynth.apiKey';
 
@@ -132,7 +133,8 @@ export function uploadAsset(file, { onProgress, filename, contentType } = {}) {
   return new Promise((resolve, reject) => {
     const xhr = new XMLHttpRequest();
     const name = filename || file.name || 'upload';
-    xhr.open('POST', `/v1/assets?filename=${encodeURIComponent(name)}`);
+    // reuse=true: the same bytes uploaded again come back as the existing asset (200).
+    xhr.open('POST', `/v1/assets?reuse=true&filename=${encodeURIComponent(name)}`);
     const k = getKey();
     if (k) xhr.setRequestHeader('Authorization', `Bearer ${k}`);
     xhr.setRequestHeader('Content-Type', contentType || contentTypeOf(file));
@@ -146,9 +148,10 @@ export function uploadAsset(file, { onProgress, filename, contentType } = {}) {
       } catch {
         body = null;
       }
-      if (xhr.status === 201 && body) {
+      if ((xhr.status === 201 || xhr.status === 200) && body) {
         if (onProgress) onProgress(1);
-        resolve(body);
+        // `reused`: the server already had these bytes as this asset.
+        resolve(xhr.status === 200 ? { ...body, reused: true } : body);
       } else if (body && (body.title || body.detail)) {
         reject(new ApiError({ status: xhr.status, ...body }));
       } else {
@@ -208,8 +211,11 @@ export async function watchJob(id, onUpdate, { signal } = {}) {
     last = job;
     if (onUpdate) onUpdate(job);
   };
+  // Stop reading as soon as the job is terminal (the caller's button is free at once).
+  const stop = new AbortController();
+  const both = signal ? AbortSignal.any([signal, stop.signal]) : stop.signal;
   try {
-    const resp = await request(`/v1/jobs/${id}/events`, { headers: { Accept: 'text/event-stream' }, signal });
+    const resp = await request(`/v1/jobs/${id}/events`, { headers: { Accept: 'text/event-stream' }, signal: both });
     await readSSE(resp, (ev) => {
       if (ev.event !== 'job') return;
       try {
@@ -217,8 +223,10 @@ export async function watchJob(id, onUpdate, { signal } = {}) {
       } catch {
         /* ignore a malformed event */
       }
-    }, signal);
+      if (last && isTerminal(last)) stop.abort();
+    }, both);
   } catch (e) {
+    if (last && isTerminal(last)) return last;
     if (e.name === 'AbortError') throw e;
     if (e instanceof ApiError && e.status === 404) throw e;
   }
@@ -228,6 +236,62 @@ export async function watchJob(id, onUpdate, { signal } = {}) {
     see(job);
   }
   return last;
+}
+
+/**
+ * Follow every job of the tenant over one SSE connection (`/v1/events`),
+ * reconnecting after a dropped stream. onJob(job) per event; onOpen() after
+ * each (re)connect. Returns a function that stops it.
+ */
+export function watchTenant(onJob, { onOpen } = {}) {
+  const ctl = new AbortController();
+  (async () => {
+    let delay = 500;
+    while (!ctl.signal.aborted) {
+      try {
+        const resp = await request('/v1/events', { headers: { Accept: 'text/event-stream' }, signal: ctl.signal });
+        delay = 500;
+        if (onOpen) onOpen();
+        await readSSE(resp, (ev) => {
+          if (ev.event !== 'job') return;
+          try {
+            onJob(JSON.parse(ev.data));
+          } catch {
+            /* ignore a malformed event */
+          }
+        }, ctl.signal);
+      } catch (e) {
+        if (e.name === 'AbortError' || ctl.signal.aborted) return;
+        if (e instanceof ApiError && e.status === 401) return;
+      }
+      await new Promise((r) => setTimeout(r, delay));
+      delay = Math.min(10000, delay * 2);
+    }
+  })();
+  return () => ctl.abort();
+}
+
+/** Save a draft (any JSON) under `key` for this tenant. */
+export async function putDraft(key, doc) {
+  return (await request(`/v1/drafts/${encodeURIComponent(key)}`, { method: 'PUT', json: doc })).json();
+}
+
+/** A saved draft, or null when there is none. */
+export async function getDraft(key) {
+  try {
+    return await getJSON(`/v1/drafts/${encodeURIComponent(key)}`);
+  } catch (e) {
+    if (e instanceof ApiError && e.status === 404) return null;
+    throw e;
+  }
+}
+
+export async function deleteDraft(key) {
+  try {
+    await request(`/v1/drafts/${encodeURIComponent(key)}`, { method: 'DELETE' });
+  } catch (e) {
+    if (!(e instanceof ApiError && e.status === 404)) throw e;
+  }
 }
 
 /** The URL of output `name` of a job resource (or null). */

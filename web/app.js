@@ -31,6 +31,7 @@ async function signIn(key) {
     throw e;
   }
   signedIn(true);
+  jobs.start();
   await Promise.all([assets.refresh(), jobs.refresh()]);
   route();
 }

@@ -7,6 +7,7 @@ import * as api from './api.js';
 import {
   el, field, numberInput, errorSlot, showError, action, status, section, figure,
   AssetPicker, FrameView, assetSource, Player, JobProgress, runJob,
+  Draft, lastChoice, rememberChoice, warningList, assets,
 } from './ui.js';
 import { NAMES, J, drawSkeleton, JointEditor, roundJoints, interpolatePoses } from './skeleton.js';
 
@@ -77,18 +78,52 @@ export function mount(root) {
   };
   const frameInfo = el('p', { class: 'hint', 'aria-live': 'polite' });
 
+  // Work that survives a reload: joints, corrections and the last tracking job, per video.
+  const draft = new Draft(root);
+  function saveDraft() {
+    if (!s.asset || s.restoring) return;
+    draft.save(() => ({ initial: s.initial, corrections: s.corrections, track_job: s.track ? s.track.id : null }));
+  }
+  async function restore(a, doc) {
+    s.restoring = true;
+    try {
+      if (Array.isArray(doc.initial) && doc.initial.length === J) s.initial = doc.initial.map((p) => (p ? [+p[0], +p[1]] : null));
+      if (Array.isArray(doc.corrections)) s.corrections = doc.corrections;
+      if (doc.track_job) {
+        const job = await api.getJSON(`/v1/jobs/${doc.track_job}`).catch(() => null);
+        const out = job && job.status === 'succeeded' ? api.outputOf(job, 'skeletons') : null;
+        if (out && s.asset === a) {
+          s.track = job;
+          s.tracked = await api.getJSON(out.url);
+          root.dataset.tracked = String(s.tracked.frames.length);
+        }
+      }
+      syncInitial();
+      syncCorrections();
+      editor.select(Math.max(0, s.initial.findIndex((p) => !p)));
+    } finally {
+      s.restoring = false;
+    }
+    status(`Restored the saved draft of ${a.filename || a.id}: ${s.initial.filter(Boolean).length} joints, ${s.corrections.length} correction(s)`);
+  }
   const picker = new AssetPicker({
-    label: 'Sprite video', kind: 'video', accept: 'video/*,.y4m,.zip,.tar',
+    label: 'Sprite video', kind: 'video', accept: 'video/*,.y4m,.zip,.tar,.avi,.mkv,.mp4',
     onChange: async (a) => {
       s.asset = a;
       s.track = null;
       s.tracked = null;
       s.corrections = [];
       syncCorrections();
+      if (a) rememberChoice('sprites.video', a.id);
       await view.setSource(assetSource(a));
       editor.refresh();
       poseView.setSource(assetSource(a));
+      const doc = await draft.open(a ? `sprites.${a.id}` : null);
+      if (doc && s.asset === a) await restore(a, doc);
     },
+  });
+  lastChoice('sprites.video').then((id) => {
+    if (id && !s.asset && assets.get(id)) picker.set(id);
   });
 
   const initialJson = field('Initial joints (JSON, 21 [x, y])', el('textarea', { rows: 3, spellcheck: 'false', class: 'json' }));
@@ -98,6 +133,7 @@ export function mount(root) {
   function syncInitial() {
     initialJson.input.value = JSON.stringify(roundJoints(s.initial));
     root.dataset.placed = String(s.initial.filter(Boolean).length);
+    saveDraft();
   }
   applyInitial.addEventListener('click', () => {
     showError(initErr, null);
@@ -127,7 +163,7 @@ export function mount(root) {
   const trackErr = errorSlot();
   const corrList = el('ul', { class: 'kf-list', 'aria-label': 'Corrections' });
   const preview = new Player({ label: 'Tracking preview video' });
-  const trackInfo = el('p', { class: 'hint', 'aria-live': 'polite' });
+  const trackInfo = el('div', { class: 'hint', 'aria-live': 'polite' });
   function syncCorrections() {
     corrList.replaceChildren(...s.corrections.map((c, i) => el('li', {}, `frame ${c.frame}: ${c.joint} ${NAMES[c.joint]} → (${c.position[0]}, ${c.position[1]}) `,
       el('button', { type: 'button', class: 'small', onclick: () => view.seek(c.frame) }, 'Go to'),
@@ -137,6 +173,7 @@ export function mount(root) {
       } }, 'Delete'))));
     trackBtn.textContent = s.corrections.length ? `Re-run tracking with ${s.corrections.length} correction(s)` : 'Track (sprites.track)';
     view.draw();
+    saveDraft();
   }
   trackBtn.addEventListener('click', () => action(trackBtn, trackErr, async () => {
     if (!s.asset) throw new Error('choose a video first');
@@ -149,7 +186,8 @@ export function mount(root) {
     s.track = job;
     s.tracked = await api.getJSON(api.outputOf(job, 'skeletons').url);
     const low = s.tracked.frames.reduce((n, f) => n + (f.confidence || []).filter((c) => c < 0.5).length, 0);
-    trackInfo.textContent = `Tracked ${s.tracked.frames.length} frames; ${low} joint-frames with low confidence (red).${job.warnings && job.warnings.length ? ` ${job.warnings.join(' ')}` : ''}`;
+    trackInfo.replaceChildren(`Tracked ${s.tracked.frames.length} frames; ${low} joint-frames with low confidence (red).`, warningList(job));
+    saveDraft();
     root.dataset.tracked = String(s.tracked.frames.length);
     root.dataset.trackRuns = String(+(root.dataset.trackRuns || 0) + 1);
     view.draw();
@@ -312,7 +350,7 @@ export function mount(root) {
   root.append(
     el('h2', {}, 'Articulated video sprites'),
     el('div', { class: 'cols' },
-      section('1 · Video and joints', picker.root, view.root, frameInfo),
+      section('1 · Video and joints', picker.root, view.root, frameInfo, draft.info),
       section('Joints on frame 0', editor.root, initialJson.wrap, el('div', { class: 'row' }, applyInitial, clearInitial), initErr)),
     section('2 · Tracking',
       el('div', { class: 'row' }, field('Track frames', maxFrames).wrap, trackBtn), trackProg.root, trackErr, trackInfo,

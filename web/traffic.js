@@ -8,6 +8,7 @@ import * as api from './api.js';
 import {
   el, field, numberInput, errorSlot, showError, action, status, section, figure,
   AssetPicker, FrameView, assetSource, Player, JobProgress, runJob, assets, downloadButton, nextId,
+  Draft, lastChoice, rememberChoice, warningList,
 } from './ui.js';
 
 const COLORS = ['#ffd400', '#00d1ff', '#ff5ad1', '#7dff5a', '#ff8a3d', '#b48cff', '#3dffc5', '#ff3d5a'];
@@ -97,13 +98,28 @@ export function mount(root) {
   }
 
   function drawAnnotations(ctx, n, sc) {
+    // Only this frame's keyframes; the others (ghosts) on demand.
+    const ghosts = showAll.checked;
+    let drawn = 0;
     s.vehicles.forEach((v, i) => {
       for (const k of v.keyframes) {
         const here = k.frame === n;
+        if (!here && !ghosts) continue;
+        if (here) drawn++;
         ctx.save();
         ctx.globalAlpha = here ? 1 : 0.25;
         ctx.strokeStyle = color(i);
-        ctx.lineWidth = (i === s.cur ? 2 : 1.2) * sc;
+        ctx.lineWidth = (i === s.cur ? 3 : 1.2) * sc;
+        if (i === s.cur && here) {
+          // The selected vehicle: a white halo under its colour.
+          ctx.save();
+          ctx.strokeStyle = '#fff';
+          ctx.lineWidth = 5 * sc;
+          ctx.globalAlpha = 0.6;
+          drawPoly(ctx, k.mask, true);
+          ctx.stroke();
+          ctx.restore();
+        }
         const w = k.window;
         ctx.strokeRect(w.x0 + 0.5, w.y0 + 0.5, w.x1 - w.x0, w.y1 - w.y0);
         drawPoly(ctx, k.mask, true);
@@ -118,6 +134,7 @@ export function mount(root) {
         ctx.restore();
       }
     });
+    ctx.canvas.dataset.polygons = String(drawn);
     const pw = s.pending.window;
     ctx.save();
     ctx.strokeStyle = '#fff';
@@ -134,6 +151,37 @@ export function mount(root) {
     }
     ctx.restore();
   }
+
+  const showAll = el('input', { type: 'checkbox', onchange: () => view.draw() });
+  const showAllLabel = el('label', { class: 'check' }, showAll, ' show every keyframe (all frames, faint)');
+
+  /** Copy the selected vehicle's previous keyframe (its shape) into the drawing, moved to the drawn window. */
+  function snapToPrevious() {
+    showError(kfError, null);
+    const v = s.vehicles[s.cur];
+    // The latest keyframe before this frame, else the nearest after it.
+    const others = v ? v.keyframes.filter((k) => k.frame !== view.n) : [];
+    const before = others.filter((k) => k.frame < view.n);
+    const prev = before.length ? before[before.length - 1] : others[0];
+    if (!prev) return showError(kfError, new Error('the selected vehicle has no other keyframe to copy'));
+    const pw = prev.window;
+    const w = s.pending.window || pw;
+    const dx = (w.x0 + w.x1) / 2 - (pw.x0 + pw.x1) / 2;
+    const dy = (w.y0 + w.y1) / 2 - (pw.y0 + pw.y1) / 2;
+    const moved = rect([pw.x0 + dx, pw.y0 + dy], [pw.x1 + dx, pw.y1 + dy]);
+    s.pending = {
+      window: moved,
+      mask: prev.mask.map((p) => {
+        const q = clampPt([p[0] + dx, p[1] + dy]);
+        return [Math.min(moved.x1, Math.max(moved.x0, q[0])), Math.min(moved.y1, Math.max(moved.y0, q[1]))];
+      }),
+    };
+    setTool('mask');
+    view.draw();
+    pendingInfo();
+    status(`Copied the shape of frame ${prev.frame}; adjust it and press Save keyframe`);
+  }
+  const snapBtn = el('button', { type: 'button', onclick: () => snapToPrevious(), title: 'Copy the previous keyframe of this vehicle (moved to the drawn window, if any)' }, 'Snap to previous keyframe');
 
   const toolName = nextId('tool');
   const toolWindow = el('input', { type: 'radio', name: toolName, value: 'window', checked: true });
@@ -234,6 +282,7 @@ export function mount(root) {
         syncVehicles();
       } }, 'Delete'))));
     json.input.value = JSON.stringify(annotations(), null, 1);
+    saveDraft();
     root.dataset.vehicles = String(s.vehicles.length);
     root.dataset.keyframes = String(s.vehicles.reduce((n, v2) => n + v2.keyframes.length, 0));
     pendingInfo();
@@ -267,6 +316,7 @@ export function mount(root) {
   const proposeBtn = el('button', { type: 'button' }, 'Propose vehicles (traffic.propose)');
   const proposeProg = new JobProgress();
   const proposeErr = errorSlot();
+  const proposeWarn = el('div');
   proposeBtn.addEventListener('click', () => action(proposeBtn, proposeErr, async () => {
     if (!s.asset) throw new Error('choose a video first');
     const job = await runJob({ kind: 'traffic.propose', inputs: { video: s.asset.id } }, proposeProg);
@@ -274,17 +324,45 @@ export function mount(root) {
     s.vehicles = (doc.vehicles || []).map((v) => ({ ...v }));
     s.cur = s.vehicles.length ? 0 : -1;
     syncVehicles();
+    proposeWarn.replaceChildren(warningList(job));
     status(`${s.vehicles.length} vehicle(s) proposed; edit or delete them before the analysis`);
   }));
 
+  // Work that survives a reload: vehicles and the timeline, per video, on the server.
+  const draft = new Draft(root);
+  function timelineRows() {
+    try {
+      return timeline.rows.map((r) => r.value());
+    } catch {
+      return [];
+    }
+  }
+  function saveDraft() {
+    if (!s.asset || s.restoring) return;
+    draft.save(() => ({ vehicles: annotations(), timeline: timelineRows() }));
+  }
   const picker = new AssetPicker({
     label: 'Traffic video', kind: 'video', accept: 'video/*,.y4m,.zip,.tar,.avi,.mkv',
     onChange: async (a) => {
       s.asset = a;
       s.pending = { window: null, mask: [] };
+      if (a) rememberChoice('traffic.video', a.id);
       await view.setSource(assetSource(a));
+      const doc = await draft.open(a ? `traffic.${a.id}` : null);
+      if (doc && Array.isArray(doc.vehicles) && s.asset === a) {
+        s.restoring = true;
+        s.vehicles = doc.vehicles.map((v) => ({ ...v, keyframes: v.keyframes || [] }));
+        s.cur = s.vehicles.length ? 0 : -1;
+        if (Array.isArray(doc.timeline) && doc.timeline.length) timeline.load(doc.timeline);
+        syncVehicles();
+        s.restoring = false;
+        status(`Restored the saved draft of ${a.filename || a.id}: ${s.vehicles.length} vehicle(s)`);
+      }
       pendingInfo();
     },
+  });
+  lastChoice('traffic.video').then((id) => {
+    if (id && !s.asset && assets.get(id)) picker.set(id);
   });
   view.onFrame = () => pendingInfo();
 
@@ -311,11 +389,11 @@ export function mount(root) {
   async function showScene(job) {
     const scene = await api.getJSON(`/v1/traffic/scenes/${job.id}`);
     s.scene = scene;
-    sceneBox.replaceChildren();
+    sceneBox.replaceChildren(warningList(job));
     const st = scene.stats || {};
     sceneBox.append(el('p', {}, `Scene ${job.id.slice(0, 13)}…: ${scene.width}×${scene.height}, ${scene.frame_count} frames at ${scene.fps} fps, ${scene.vehicles.length} vehicle model(s)` +
       (st.compression_ratio ? `, compression ${Number(st.compression_ratio).toFixed(3)}` : '')));
-    const figs = el('div', { class: 'figs' }, figure('Background', scene.background_url), figure('Occlusion map (white = occluder)', scene.occlusion_map_url));
+    const figs = el('div', { class: 'figs' }, figure('Background', scene.background_url), figure('Occlusion map (black = static: background or occluder, never drawn over; white = where vehicles may appear)', scene.occlusion_map_url));
     sceneBox.append(figs);
     const table = el('table', { class: 'vehicles' }, el('caption', {}, 'Vehicle models'),
       el('thead', {}, el('tr', {}, ...['Vehicle', 'Lane', 'Frames', 'Components', 'PSNR dB', 'Mean', 'At model time'].map((h) => el('th', { scope: 'col' }, h)))));
@@ -371,7 +449,7 @@ export function mount(root) {
   const seed = numberInput(7, { min: 0, step: 1 });
   const density = numberInput(1, { min: 0.1, max: 10, step: 0.1 });
   const allowOverlap = el('input', { type: 'checkbox' });
-  const timeline = new Timeline(() => (s.scene ? s.scene.vehicles : []), () => +duration.value || 4);
+  const timeline = new Timeline(() => (s.scene ? s.scene.vehicles : []), () => +duration.value || 4, () => saveDraft());
   duration.addEventListener('input', () => timeline.draw());
   function fillVehicleOptions() {
     timeline.refresh();
@@ -381,6 +459,7 @@ export function mount(root) {
   const renderErr = errorSlot();
   const toTimeline = el('button', { type: 'button', disabled: true }, 'Edit the rendered scenario on the timeline');
   const toTimelineErr = errorSlot();
+  const renderWarn = el('div');
   const player = new Player({ label: 'Synthesised traffic video', overlay: (ctx, n) => drawTruth(ctx, n) });
   const gtLinks = el('p', { class: 'links' });
   const truthInfo = el('p', { class: 'hint', 'aria-live': 'polite' });
@@ -405,6 +484,7 @@ export function mount(root) {
       downloadButton('Ground truth (COCO JSON)', api.outputOf(job, 'ground_truth_coco').url, 'gt_coco.json'), ' ',
       downloadButton('Per-frame truth (JSON)', api.outputOf(job, 'ground_truth').url, 'ground_truth.json'));
     toTimeline.disabled = false;
+    renderWarn.replaceChildren(warningList(job));
     await player.load(job, 'video');
   }));
   toTimeline.addEventListener('click', () => action(toTimeline, toTimelineErr, async () => {
@@ -449,13 +529,13 @@ export function mount(root) {
     el('h2', {}, 'Traffic synthesis'),
     el('div', { class: 'cols' },
       section('1 · Video and annotation', picker.root, view.root, tools,
-        el('div', { class: 'row' }, saveKf, clearKf), kfError, pendingText),
+        el('div', { class: 'row' }, saveKf, snapBtn, clearKf, showAllLabel), kfError, pendingText, draft.info),
       section('Vehicles',
         el('p', { class: 'hint' }, 'Per vehicle: on three or more frames drag a window around the car and its shadow, click the mask polygon, press Save keyframe (or Enter on the frame). Or let traffic.propose find vehicles and edit them.'),
         el('div', { class: 'row' }, addVehicle, delVehicle),
         field('Selected vehicle', vehicleSel).wrap,
         el('div', { class: 'row' }, field('Vehicle id', vehicleId).wrap, field('Lane', vehicleLane).wrap),
-        kfList, el('div', { class: 'row' }, proposeBtn), proposeProg.root, proposeErr,
+        kfList, el('div', { class: 'row' }, proposeBtn), proposeProg.root, proposeErr, proposeWarn,
         json.wrap, el('div', { class: 'row' }, applyJson), jsonError)),
     section('2 · Analysis', occPicker.root, el('div', { class: 'row' }, analyzeBtn), analyzeProg.root, analyzeErr, sceneBox, occEditor.root),
     section('3 · Scenario and rendering',
@@ -465,20 +545,25 @@ export function mount(root) {
       el('div', { class: 'row' }, field('Duration (s)', duration).wrap, field('Frame rate', fps).wrap, field('Seed', seed).wrap,
         el('label', { class: 'check' }, allowOverlap, ' allow overlap (timeline)')),
       timeline.root,
-      el('div', { class: 'row' }, renderBtn, toTimeline), renderProg.root, renderErr, toTimelineErr,
+      el('div', { class: 'row' }, renderBtn, toTimeline), renderProg.root, renderErr, renderWarn, toTimelineErr,
       player.root, truthInfo, gtLinks),
   );
   syncVehicles();
   setTool('window');
 }
 
-/** Brush editor for the occlusion map: paint occluders (white) or clear (black), upload. */
+/**
+ * Brush editor for the occlusion map, with the server's semantics
+ * (vsynth-traffic `OcclusionMap::from_image`): ≥ 128 (white) = possibly
+ * foreground, where vehicles are drawn; black = static, where the background
+ * (and any occluder in it) always stays on top. Paint occluders black.
+ */
 class OcclusionEditor {
   constructor(upload, rerun) {
     this.canvas = el('canvas', { class: 'occ-canvas', width: 320, height: 240, 'aria-label': 'Occlusion map editor (paint with the mouse)', role: 'img' });
     const name = nextId('brush');
-    this.paintWhite = el('input', { type: 'radio', name, value: 'white', checked: true });
-    this.paintBlack = el('input', { type: 'radio', name, value: 'black' });
+    this.paintBlack = el('input', { type: 'radio', name, value: 'black', checked: true });
+    this.paintWhite = el('input', { type: 'radio', name, value: 'white' });
     this.size = numberInput(6, { min: 1, max: 64, step: 1 });
     this.error = errorSlot();
     const up = el('button', { type: 'button' }, 'Upload edited map');
@@ -509,9 +594,9 @@ class OcclusionEditor {
     this.canvas.addEventListener('pointermove', (e) => down && paint(e));
     this.canvas.addEventListener('pointerup', () => (down = false));
     this.root = el('details', { class: 'occ-editor' }, el('summary', {}, 'Edit the occlusion map'),
-      el('p', { class: 'hint' }, 'Paint white where static objects (signs, trees, bridges) hide vehicles, black elsewhere; the next analysis uses the uploaded map. Or download it, edit it elsewhere, and upload it with the picker above.'),
+      el('p', { class: 'hint' }, 'Black = static: the background stays on top there, so vehicles pass behind it. Paint black over static objects (signs, trees, bridges, poles) that hide vehicles; white = possibly foreground, where vehicles are drawn (the road). The next analysis uses the uploaded map. Or download it, edit it elsewhere (≥ 128 counts as white), and upload it with the picker above.'),
       this.canvas,
-      el('div', { class: 'row' }, el('label', {}, this.paintWhite, ' occluder (white)'), el('label', {}, this.paintBlack, ' free (black)'), field('Brush radius', this.size).wrap),
+      el('div', { class: 'row' }, el('label', {}, this.paintBlack, ' occluder / static (black)'), el('label', {}, this.paintWhite, ' road / vehicles may appear (white)'), field('Brush radius', this.size).wrap),
       el('div', { class: 'row' }, reset, up, upRun), this.error);
   }
   async load(url, w, h) {
@@ -534,9 +619,10 @@ class OcclusionEditor {
  * and a drawing of the entries on a time axis.
  */
 class Timeline {
-  constructor(vehicles, duration) {
+  constructor(vehicles, duration, onChange) {
     this.vehicles = vehicles;
     this.duration = duration;
+    this.onChange = onChange;
     this.rows = [];
     this.list = el('ol', { class: 'timeline-rows', 'aria-label': 'Vehicle instances' });
     this.canvas = el('canvas', { class: 'timeline', width: 800, height: 60, role: 'img', 'aria-label': 'Timeline of vehicle entries' });
@@ -595,6 +681,7 @@ class Timeline {
     return this.rows.map((r) => r.value());
   }
   draw() {
+    if (this.onChange) this.onChange();
     const c = this.canvas;
     const w = c.width;
     const ctx = c.getContext('2d');

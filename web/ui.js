@@ -1,8 +1,9 @@
 // Shared studio widgets: DOM helpers, error display, the asset and job
-// stores, asset pickers with upload progress, a frame scrubber with an
-// annotation overlay, and a video player with an overlay canvas.
+// stores, asset pickers with upload progress, drafts, and a video player with
+// an overlay canvas. The frame view is in frameview.js.
 
 import * as api from './api.js';
+import { FrameView } from './frameview.js';
 
 export const $ = (sel, root = document) => root.querySelector(sel);
 export const $$ = (sel, root = document) => [...root.querySelectorAll(sel)];
@@ -61,8 +62,19 @@ export function showError(slot, err) {
   slot.textContent = err instanceof api.ApiError ? err.text : (err && err.message) || String(err);
 }
 
-/** Run an async action from a button: disables it, shows errors in `slot`. */
+/**
+ * Clear the messages of an earlier step: the status line and the error slots
+ * of the page `node` is on (a new step starts from a clean page).
+ */
+export function clearStale(node) {
+  status('');
+  const page = node && node.closest ? node.closest('.page') : null;
+  if (page) for (const e of page.querySelectorAll('.error')) showError(e, null);
+}
+
+/** Run an async action from a button: clears stale messages, disables it, shows errors in `slot`. */
 export async function action(button, slot, fn) {
+  clearStale(button);
   showError(slot, null);
   if (button) button.disabled = true;
   try {
@@ -126,50 +138,80 @@ export const assets = new (class extends Emitter {
   }
 })();
 
-/** Jobs seen in this session (listed, submitted), kept live over SSE. */
+/**
+ * Jobs seen in this session (listed, submitted), kept live over one
+ * tenant-wide SSE stream (`/v1/events`) instead of one connection per job.
+ */
 export const jobs = new (class extends Emitter {
   constructor() {
     super();
     this.map = new Map();
-    this.watching = new Map();
+    this.waiters = new Map(); // id → [resolve]
+    this.stop = null;
   }
   get list() {
     return [...this.map.values()].sort((a, b) => (a.created_at < b.created_at ? 1 : -1));
   }
   update(job) {
+    const old = this.map.get(job.id);
+    // Events and responses may cross: never go back to an older version.
+    if (old && old.version > job.version) return;
     this.map.set(job.id, job);
     this.emit(job);
+    if (api.isTerminal(job) && this.waiters.has(job.id)) {
+      for (const r of this.waiters.get(job.id)) r(job);
+      this.waiters.delete(job.id);
+    }
+  }
+  /** Open the tenant's event stream (once per sign-in). */
+  start() {
+    if (this.stop) return;
+    this.stop = api.watchTenant((j) => this.update(j), {
+      // After a (re)connect, events may have been missed: re-read what we wait for.
+      onOpen: () => this.recheck(),
+    });
+    document.body.dataset.events = 'open';
+  }
+  recheck() {
+    for (const id of this.waiters.keys()) api.getJSON(`/v1/jobs/${id}`).then((j) => this.update(j)).catch(() => {});
   }
   async refresh() {
     const p = await api.getJSON('/v1/jobs?limit=50');
-    for (const j of p.jobs) {
-      this.update(j);
-      if (!api.isTerminal(j)) this.follow(j.id);
-    }
+    for (const j of p.jobs) this.update(j);
   }
-  /** Follow a job over SSE; resolves to the final job (one watcher per job). */
+  /** Resolves to the job once it is terminal. */
   follow(id) {
-    if (!this.watching.has(id)) {
-      const p = api.watchJob(id, (j) => this.update(j)).finally(() => this.watching.delete(id));
-      this.watching.set(id, p);
-    }
-    return this.watching.get(id);
+    const known = this.map.get(id);
+    if (known && api.isTerminal(known)) return Promise.resolve(known);
+    this.start();
+    return new Promise((resolve) => {
+      if (!this.waiters.has(id)) this.waiters.set(id, []);
+      this.waiters.get(id).push(resolve);
+      // A slow safety net (the stream is the fast path): one short GET now and then.
+      const poll = setInterval(() => {
+        if (!this.waiters.has(id)) return clearInterval(poll);
+        api.getJSON(`/v1/jobs/${id}`).then((j) => this.update(j)).catch(() => {});
+      }, 15000);
+    });
   }
   /** Submit a job, follow it, resolve to the final job; onUpdate(job) on each change. */
   async run(body, onUpdate) {
+    this.start();
     const job = await api.submitJob(body);
     this.update(job);
-    const off = onUpdate ? this.on((j) => j.id === job.id && onUpdate(j)) : null;
-    if (onUpdate) onUpdate(job);
+    const off = onUpdate ? this.on((j) => j && j.id === job.id && onUpdate(j)) : null;
+    if (onUpdate) onUpdate(this.map.get(job.id) || job);
     try {
-      const done = api.isTerminal(job) ? job : await this.follow(job.id);
-      return done;
+      return await this.follow(job.id);
     } finally {
       if (off) off();
     }
   }
   clear() {
+    if (this.stop) this.stop();
+    this.stop = null;
     this.map.clear();
+    this.waiters.clear();
     this.emit(null);
   }
 })();
@@ -264,11 +306,12 @@ export class AssetPicker {
     this.bar.hidden = false;
     this.bar.value = 0;
     try {
-      const a = await api.uploadAsset(f, { onProgress: (x) => (this.bar.value = x) });
+      const { reused, ...a } = await api.uploadAsset(f, { onProgress: (x) => (this.bar.value = x) });
       assets.add(a);
       this.bar.hidden = true;
       this.set(a.id);
-      status(`Uploaded ${a.filename || a.id}`);
+      this.root.dataset.reused = reused ? a.id : '';
+      status(reused ? `${f.name} is already in the library as ${assetLabel(a)}; using that asset` : `Uploaded ${a.filename || a.id}`);
     } catch (e) {
       showError(this.error, e);
     } finally {
@@ -279,138 +322,9 @@ export class AssetPicker {
 
 // ---------------------------------------------------------------- frames
 
-/** A small LRU of decoded frames keyed by URL. */
-class FrameCache {
-  constructor(n = 48) {
-    this.n = n;
-    this.map = new Map();
-  }
-  async get(url) {
-    if (this.map.has(url)) {
-      const v = this.map.get(url);
-      this.map.delete(url);
-      this.map.set(url, v);
-      return v;
-    }
-    const p = api.fetchImage(url);
-    this.map.set(url, p);
-    p.catch(() => this.map.delete(url));
-    while (this.map.size > this.n) {
-      const [k, v] = this.map.entries().next().value;
-      this.map.delete(k);
-      v.then((b) => b.close && b.close()).catch(() => {});
-    }
-    return p;
-  }
-}
-
-/**
- * A canvas showing frame n of a video (asset or output) with a scrubber.
- * `overlay(ctx, n, view)` draws annotations in image coordinates;
- * pointer handlers get image coordinates.
- */
-export class FrameView {
-  constructor({ label = 'Frame', overlay, onFrame, pointer } = {}) {
-    this.overlay = overlay;
-    this.onFrame = onFrame;
-    this.pointer = pointer || {};
-    this.cache = new FrameCache();
-    this.n = 0;
-    this.count = 0;
-    this.canvas = el('canvas', { class: 'frame-canvas', width: 320, height: 240, tabindex: 0, role: 'img', 'aria-label': `${label}: no video` });
-    this.slider = el('input', { type: 'range', min: 0, max: 0, value: 0, step: 1, disabled: true });
-    this.num = el('input', { type: 'number', min: 0, value: 0, step: 1, class: 'frame-num', disabled: true });
-    this.prev = el('button', { type: 'button', title: 'Previous frame (←)', disabled: true, onclick: () => this.seek(this.n - 1) }, '◀');
-    this.next = el('button', { type: 'button', title: 'Next frame (→)', disabled: true, onclick: () => this.seek(this.n + 1) }, '▶');
-    this.prev.setAttribute('aria-label', 'previous frame');
-    this.next.setAttribute('aria-label', 'next frame');
-    this.error = errorSlot();
-    const sid = nextId('s');
-    this.slider.id = sid;
-    this.num.setAttribute('aria-label', `${label} number`);
-    this.slider.addEventListener('input', () => this.seek(+this.slider.value));
-    this.num.addEventListener('change', () => this.seek(+this.num.value));
-    this.canvas.addEventListener('keydown', (e) => {
-      if (e.key === 'ArrowLeft') {
-        this.seek(this.n - 1);
-        e.preventDefault();
-      } else if (e.key === 'ArrowRight') {
-        this.seek(this.n + 1);
-        e.preventDefault();
-      } else if (this.pointer.key) this.pointer.key(e);
-    });
-    for (const t of ['pointerdown', 'pointermove', 'pointerup', 'dblclick']) {
-      this.canvas.addEventListener(t, (e) => {
-        const h = this.pointer[t === 'pointerdown' ? 'down' : t === 'pointermove' ? 'move' : t === 'pointerup' ? 'up' : 'dbl'];
-        if (!h || !this.img) return;
-        if (t === 'pointerdown') this.canvas.setPointerCapture(e.pointerId);
-        const p = this.toImage(e);
-        if (h(p, e) !== false) this.draw();
-      });
-    }
-    this.controls = el('div', { class: 'scrub' }, this.prev,
-      el('label', { for: sid, class: 'sr-only' }, `${label} slider`), this.slider, this.next, this.num);
-    this.root = el('div', { class: 'frame-view' }, this.canvas, this.controls, this.error);
-    this.label = label;
-  }
-  /** source: {frameURL(n), count, width, height, fps} */
-  async setSource(src) {
-    this.src = src;
-    this.cache = new FrameCache();
-    this.count = src ? src.count : 0;
-    const on = !!src && this.count > 0;
-    for (const c of [this.slider, this.num, this.prev, this.next]) c.disabled = !on || this.count < 2;
-    this.controls.hidden = on && this.count < 2;
-    this.slider.max = String(Math.max(0, this.count - 1));
-    this.num.max = String(Math.max(0, this.count - 1));
-    this.img = null;
-    if (src) {
-      this.canvas.width = src.width;
-      this.canvas.height = src.height;
-      fitWidth(this.canvas, src.width, src.height);
-      await this.seek(0, true);
-    } else {
-      this.canvas.getContext('2d').clearRect(0, 0, this.canvas.width, this.canvas.height);
-    }
-  }
-  async seek(n, force = false) {
-    if (!this.src) return;
-    n = Math.max(0, Math.min(this.count - 1, Math.round(n)));
-    if (n === this.n && this.img && !force) return;
-    this.n = n;
-    this.slider.value = String(n);
-    this.num.value = String(n);
-    const want = n;
-    showError(this.error, null);
-    try {
-      const img = await this.cache.get(this.src.frameURL(n));
-      if (this.n !== want) return;
-      this.img = img;
-      this.canvas.setAttribute('aria-label', `${this.label} ${n} of ${this.count}`);
-      this.canvas.dataset.frame = String(n);
-      this.draw();
-      if (this.onFrame) this.onFrame(n);
-    } catch (e) {
-      showError(this.error, e);
-    }
-  }
-  draw() {
-    const ctx = this.canvas.getContext('2d');
-    ctx.setTransform(1, 0, 0, 1, 0, 0);
-    ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
-    if (this.img) ctx.drawImage(this.img, 0, 0, this.canvas.width, this.canvas.height);
-    if (this.overlay) this.overlay(ctx, this.n, this);
-  }
-  /** Pixels of the drawn canvas per CSS pixel (for line widths). */
-  get scale() {
-    const r = this.canvas.getBoundingClientRect();
-    return r.width ? this.canvas.width / r.width : 1;
-  }
-  toImage(e) {
-    const r = this.canvas.getBoundingClientRect();
-    return [((e.clientX - r.left) / r.width) * this.canvas.width - 0.5, ((e.clientY - r.top) / r.height) * this.canvas.height - 0.5];
-  }
-}
+// The frame view (scrubber, zoom and pan, pointer in image coordinates) is
+// its own module; every page uses that one widget.
+export { FrameView } from './frameview.js';
 
 /** Display an element of intrinsic size w×h as wide as its column allows, at most MAX_H tall. */
 const MAX_H = 380;
@@ -566,4 +480,95 @@ export function figure(title, url) {
 export function section(title, ...children) {
   const id = nextId('sec');
   return el('section', { class: 'card', 'aria-labelledby': id }, el('h3', { id }, title), ...children);
+}
+
+// ---------------------------------------------------------------- drafts
+
+/**
+ * Unfinished work of a page saved on the server (`PUT /v1/drafts/{key}`),
+ * debounced, so a reload or another machine finds it. `info` shows when it
+ * was last saved or restored; `root.dataset.draft` is `saved`, `restored` or
+ * `error` (for tests and screen readers).
+ */
+export class Draft {
+  constructor(root, { delay = 800 } = {}) {
+    this.root = root;
+    this.delay = delay;
+    this.key = null;
+    this.timer = null;
+    this.info = el('p', { class: 'hint draft-info', 'aria-live': 'polite' });
+    this.pending = null;
+  }
+  /** Switch to `key` (e.g. `traffic.<asset id>`); saves anything pending first. Resolves to the saved document or null. */
+  async open(key) {
+    await this.flush();
+    this.key = key;
+    if (!key) return null;
+    try {
+      const doc = await api.getDraft(key);
+      if (doc && this.key === key) {
+        this.info.textContent = `Draft restored (${key})`;
+        this.root.dataset.draft = 'restored';
+      }
+      return doc;
+    } catch (e) {
+      this.info.textContent = `Could not load the draft: ${e.text || e.message}`;
+      this.root.dataset.draft = 'error';
+      return null;
+    }
+  }
+  /** Save `doc` (or a function returning it) soon. */
+  save(doc) {
+    if (!this.key) return;
+    this.pending = { key: this.key, doc };
+    clearTimeout(this.timer);
+    this.timer = setTimeout(() => this.flush(), this.delay);
+  }
+  async flush() {
+    clearTimeout(this.timer);
+    const p = this.pending;
+    this.pending = null;
+    if (!p) return;
+    try {
+      await api.putDraft(p.key, typeof p.doc === 'function' ? p.doc() : p.doc);
+      this.info.textContent = `Draft saved on the server at ${new Date().toLocaleTimeString()}`;
+      this.root.dataset.draft = 'saved';
+    } catch (e) {
+      this.info.textContent = `Could not save the draft: ${e.text || e.message}`;
+      this.root.dataset.draft = 'error';
+    }
+  }
+  async discard() {
+    clearTimeout(this.timer);
+    this.pending = null;
+    if (this.key) await api.deleteDraft(this.key);
+    this.info.textContent = 'Draft discarded';
+  }
+}
+
+/** The last value a page saved under `name` (e.g. its chosen asset), kept as a draft. */
+export async function lastChoice(name) {
+  try {
+    const d = await api.getDraft(`studio.${name}`);
+    return d && d.value !== undefined ? d.value : null;
+  } catch {
+    return null;
+  }
+}
+
+export function rememberChoice(name, value) {
+  api.putDraft(`studio.${name}`, { value }).catch(() => {});
+}
+
+/** Job warnings as a list next to the control (nothing when there are none). */
+export function warningList(job) {
+  const w = (job && job.warnings) || [];
+  return w.length ? el('ul', { class: 'warnings', 'aria-label': 'Job warnings' }, ...w.map((t) => el('li', {}, `⚠ ${t}`))) : '';
+}
+
+/** An object (a job summary) as a two-column table; nested values as compact JSON. */
+export function summaryTable(obj, caption) {
+  const rows = Object.entries(obj || {}).map(([k, v]) => el('tr', {}, el('th', { scope: 'row' }, k),
+    el('td', {}, v !== null && typeof v === 'object' ? JSON.stringify(v) : typeof v === 'number' ? String(Math.round(v * 1000) / 1000) : String(v))));
+  return el('table', { class: 'summary' }, caption ? el('caption', {}, caption) : '', el('tbody', {}, ...rows));
 }

@@ -130,6 +130,23 @@ pub async fn get(db: &Db, tenant_id: &str, id: &str) -> Result<Option<AssetRow>,
         .await
 }
 
+/// The tenant's oldest asset with these bytes and this media type (upload de-duplication).
+pub async fn find_by_content(
+    db: &Db,
+    tenant_id: &str,
+    sha256: &str,
+    media_type: &str,
+) -> Result<Option<AssetRow>, sqlx::Error> {
+    sqlx::query_as(
+        "SELECT * FROM assets WHERE tenant_id = $1 AND sha256 = $2 AND media_type = $3 ORDER BY id LIMIT 1",
+    )
+    .bind(tenant_id)
+    .bind(sha256)
+    .bind(media_type)
+    .fetch_optional(db)
+    .await
+}
+
 pub async fn list(
     db: &Db,
     tenant_id: &str,

@@ -7,6 +7,7 @@
 //! job) ask [`backend`]. Each backend has its own migrations folder.
 
 pub mod assets;
+pub mod drafts;
 pub mod idempotency;
 pub mod jobs;
 pub mod keys;

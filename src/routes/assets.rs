@@ -30,16 +30,29 @@ pub fn router() -> OpenApiRouter<AppState> {
 pub struct CreateAssetQuery {
     /// Original file name, kept for display.
     pub filename: Option<String>,
+    /// When the tenant already has an asset with the same bytes (sha256) and
+    /// media type, return that one (200) instead of storing a duplicate.
+    pub reuse: Option<bool>,
 }
+
+/// Response header naming the tenant's existing asset with the same bytes.
+pub const DUPLICATE_OF: &str = "vsynth-duplicate-of";
 
 /// Upload a file as the request body. The body is streamed to disk (never held
 /// in memory), hashed, and probed: videos (MP4/MOV/MKV/WebM/AVI via ffmpeg, Y4M),
 /// ZIP/TAR of numbered PNG/JPEG frames, single PNG/JPEG images; JSON and text
 /// documents (annotations, motion capture) are stored as documents.
+///
+/// De-duplication: when the tenant already has an asset with the same sha256
+/// and media type, the `Vsynth-Duplicate-Of` header names it; with
+/// `?reuse=true` that asset is returned (200) and nothing new is stored.
 #[utoipa::path(post, path = "/v1/assets", tag = "assets", params(CreateAssetQuery),
     request_body(content = Vec<u8>, description = "The file", content_type = "application/octet-stream"),
     responses(
-        (status = 201, body = Asset, description = "Stored"),
+        (status = 201, body = Asset, description = "Stored",
+            headers(("Vsynth-Duplicate-Of" = String, description = "An existing asset of the tenant with the same bytes"))),
+        (status = 200, body = Asset, description = "With `reuse=true`: the existing asset with the same bytes",
+            headers(("Vsynth-Duplicate-Of" = String, description = "Its id"))),
         (status = 413, body = Problem, content_type = "application/problem+json"),
         (status = 415, body = Problem, content_type = "application/problem+json"),
         (status = 422, body = Problem, content_type = "application/problem+json", description = "Corrupt, truncated or empty media")
@@ -84,6 +97,15 @@ async fn create_asset(
             return Err(e);
         }
     };
+    let existing = assets::find_by_content(&state.db, &tenant.tenant_id, &sha, &media_type).await?;
+    if let (Some(row), Some(true)) = (&existing, q.reuse) {
+        let _ = tokio::fs::remove_file(&tmp).await;
+        let mut resp = (StatusCode::OK, Json(row.view())).into_response();
+        if let Ok(v) = HeaderValue::from_str(&row.id) {
+            resp.headers_mut().insert(DUPLICATE_OF, v);
+        }
+        return Ok(resp);
+    }
     let filename = q.filename.as_deref().map(sanitize_filename);
     let row = media::ingest_asset(
         &state,
@@ -98,6 +120,9 @@ async fn create_asset(
     let mut resp = (StatusCode::CREATED, Json(row.view())).into_response();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/assets/{}", row.id)) {
         resp.headers_mut().insert(header::LOCATION, v);
+    }
+    if let Some(Ok(v)) = existing.map(|e| HeaderValue::from_str(&e.id)) {
+        resp.headers_mut().insert(DUPLICATE_OF, v);
     }
     Ok(resp)
 }

@@ -1,6 +1,8 @@
 //! HTTP routes, one module per resource, assembled with their OpenAPI docs.
 
 pub mod assets;
+pub mod drafts;
+pub mod events;
 pub mod guard;
 pub mod health;
 pub mod jobs;
@@ -38,6 +40,7 @@ use crate::state::AppState;
         (name = "jobs", description = "The job queue"),
         (name = "outputs", description = "Job outputs"),
         (name = "traffic", description = "Traffic scenes from traffic.analyze (thesis ch. 2)"),
+        (name = "drafts", description = "Unfinished studio work saved per tenant (small JSON documents)"),
         (name = "service", description = "Health and metrics")
     )
 )]
@@ -146,6 +149,8 @@ pub fn api() -> OpenApiRouter<AppState> {
         .merge(jobs::router())
         .merge(outputs::router())
         .merge(traffic::router())
+        .merge(drafts::router())
+        .merge(events::router())
 }
 
 /// The routes and their OpenAPI document (common responses added once all

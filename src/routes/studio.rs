@@ -49,6 +49,11 @@ const ASSETS: &[Asset] = &[
         body: include_str!("../../web/ui.js"),
     },
     Asset {
+        name: "frameview.js",
+        content_type: JS,
+        body: include_str!("../../web/frameview.js"),
+    },
+    Asset {
         name: "skeleton.js",
         content_type: JS,
         body: include_str!("../../web/skeleton.js"),

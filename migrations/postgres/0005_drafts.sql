@@ -1,0 +1,10 @@
+-- Studio drafts: small JSON documents per tenant and key (annotations,
+-- joints, timelines, camera keyframes), kept until deleted.
+CREATE TABLE drafts (
+    tenant_id TEXT NOT NULL REFERENCES tenants(id),
+    draft_key TEXT NOT NULL,
+    body TEXT NOT NULL,
+    bytes BIGINT NOT NULL,
+    updated_at BIGINT NOT NULL,
+    PRIMARY KEY (tenant_id, draft_key)
+);
