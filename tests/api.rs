@@ -808,3 +808,192 @@ async fn a_job_out_of_attempts_after_its_worker_died_fails_with_the_reason() {
     assert_eq!(problem_type(&job["error"]), "worker-lost", "{job}");
     assert!(job["outputs"].as_array().unwrap().is_empty());
 }
+
+#[tokio::test]
+async fn drafts_are_saved_replaced_listed_and_deleted_per_tenant_within_limits() {
+    let t = TestServer::start();
+    let put = |key: &str, body: Value| {
+        t.client
+            .put(t.url(&format!("/v1/drafts/{key}")))
+            .header("authorization", t.auth())
+            .json(&body)
+    };
+    let doc = json!({"vehicles": [{"keyframes": [{"frame": 3, "mask": [[1, 2], [3, 4], [5, 1]]}]}], "timeline": []});
+    let r = put("traffic:abc", doc.clone()).send().await.unwrap();
+    assert_eq!(r.status(), 201);
+    let info: Value = r.json().await.unwrap();
+    assert_eq!(info["key"], "traffic:abc");
+    assert_eq!(info["bytes"], serde_json::to_string(&doc).unwrap().len());
+    assert_eq!(t.get_json("/v1/drafts/traffic:abc").await, doc);
+
+    let doc2 = json!({"vehicles": []});
+    let r = put("traffic:abc", doc2.clone()).send().await.unwrap();
+    assert_eq!(r.status(), 200, "replacing is not creating");
+    assert_eq!(t.get_json("/v1/drafts/traffic:abc").await, doc2);
+    let r = put("sprites.x", json!([1, 2, 3])).send().await.unwrap();
+    assert_eq!(r.status(), 201);
+    let list = t.get_json("/v1/drafts").await;
+    let keys: Vec<&str> = list["drafts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["key"].as_str().unwrap())
+        .collect();
+    assert_eq!(keys, ["sprites.x", "traffic:abc"]);
+
+    // Another tenant sees none of it.
+    let other = t.create_key("other");
+    let r = t
+        .client
+        .get(t.url("/v1/drafts/traffic:abc"))
+        .header("authorization", format!("Bearer {other}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
+
+    // Bad keys, bodies and sizes are problems.
+    let r = put("no%20spaces", json!({})).send().await.unwrap();
+    assert_eq!(r.status(), 422);
+    let p: Value = r.json().await.unwrap();
+    assert_eq!(p["field"], "key", "{p}");
+    let r = put(&"k".repeat(129), json!({})).send().await.unwrap();
+    assert_eq!(r.status(), 422);
+    let big = json!({"blob": "x".repeat(vsynth::routes::drafts::MAX_DRAFT_BYTES)});
+    let r = put("big", big).send().await.unwrap();
+    assert_eq!(r.status(), 413);
+    let r = t
+        .client
+        .put(t.url("/v1/drafts/plain"))
+        .header("authorization", t.auth())
+        .header("content-type", "text/plain")
+        .body("hello")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 415);
+    let r = put("broken", json!(null))
+        .body("{not json")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+
+    let r = t
+        .client
+        .delete(t.url("/v1/drafts/traffic:abc"))
+        .header("authorization", t.auth())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let r = t.get("/v1/drafts/traffic:abc").send().await.unwrap();
+    assert_eq!(r.status(), 404);
+    assert_eq!(r.headers()["content-type"], "application/problem+json");
+}
+
+#[tokio::test]
+async fn a_repeated_upload_names_the_existing_asset_and_reuse_returns_it() {
+    let t = TestServer::start();
+    let path = t.dir.path().join("notes.json");
+    std::fs::write(&path, br#"{"vehicles": []}"#).unwrap();
+    let first = t.upload_ok(&path, "application/json").await;
+    let r = t.upload(&path, "application/json").await;
+    assert_eq!(r.status(), 201);
+    assert_eq!(
+        r.headers()["vsynth-duplicate-of"],
+        first["id"].as_str().unwrap(),
+        "a second upload of the same bytes names the first"
+    );
+    let second: Value = r.json().await.unwrap();
+    assert_ne!(second["id"], first["id"]);
+
+    let r = t
+        .post("/v1/assets?reuse=true&filename=again.json")
+        .header("content-type", "application/json")
+        .body(std::fs::read(&path).unwrap())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200, "reuse returns the existing asset");
+    let reused: Value = r.json().await.unwrap();
+    assert_eq!(reused["id"], first["id"]);
+    let all = t.get_json("/v1/assets").await;
+    assert_eq!(all["assets"].as_array().unwrap().len(), 2, "reuse stored nothing");
+
+    // Other bytes, or another tenant's copy, match nothing.
+    std::fs::write(&path, br#"{"vehicles": [1]}"#).unwrap();
+    let r = t.upload(&path, "application/json").await;
+    assert!(r.headers().get("vsynth-duplicate-of").is_none());
+    let other = t.create_key("other");
+    let r = t.upload_as(&other, &path, "application/json").await;
+    assert_eq!(r.status(), 201);
+    assert!(r.headers().get("vsynth-duplicate-of").is_none());
+}
+
+#[tokio::test]
+async fn the_tenant_event_stream_carries_every_job_of_the_tenant_and_no_other() {
+    let t = TestServer::start();
+    let (_, asset) = t.upload_scene(64, 48, 15, OutputFormat::Zip).await;
+    let asset = asset["id"].as_str().unwrap().to_string();
+    let other = t.create_key("other");
+    let path = t.dir.path().join("clip.zip");
+    let theirs: Value = t
+        .upload_as(&other, &path, "application/zip")
+        .await
+        .json()
+        .await
+        .unwrap();
+
+    let mut resp = t.get("/v1/events").send().await.unwrap();
+    assert_eq!(resp.status(), 200);
+    assert_eq!(resp.headers()["content-type"], "text/event-stream");
+    let mut mine = Vec::new();
+    for _ in 0..3 {
+        let (s, job) = t.submit(median_job(&asset)).await;
+        assert_eq!(s, 202);
+        mine.push(job["id"].as_str().unwrap().to_string());
+    }
+    let (s, job) = t
+        .submit_as(&other, &median_job(theirs["id"].as_str().unwrap()))
+        .await;
+    assert_eq!(s, 202, "{job}");
+    let foreign = job["id"].as_str().unwrap().to_string();
+
+    // Read until each of the three has been seen succeeded.
+    let mut buf = String::new();
+    let mut done = std::collections::BTreeSet::new();
+    let mut seen: Vec<Value> = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while done.len() < mine.len() {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let chunk = tokio::time::timeout(left, resp.chunk())
+            .await
+            .expect("every job finished on the stream within 2 minutes")
+            .unwrap()
+            .expect("the stream stays open");
+        buf.push_str(std::str::from_utf8(&chunk).unwrap());
+        while let Some(cut) = buf.find("\n\n") {
+            let event: String = buf.drain(..cut + 2).collect();
+            if let Some(data) = event.lines().find_map(|l| l.strip_prefix("data: ")) {
+                let job: Value = serde_json::from_str(data).unwrap();
+                if job["status"] == "succeeded" {
+                    done.insert(job["id"].as_str().unwrap().to_string());
+                }
+                seen.push(job);
+            }
+        }
+    }
+    assert!(
+        seen.iter().all(|j| j["id"] != foreign.as_str()),
+        "another tenant's job is not on this stream"
+    );
+    for id in &mine {
+        let versions: Vec<i64> = seen
+            .iter()
+            .filter(|j| j["id"] == id.as_str())
+            .map(|j| j["version"].as_i64().unwrap())
+            .collect();
+        assert!(versions.windows(2).all(|w| w[0] < w[1]), "{id}: {versions:?}");
+    }
+}

@@ -52,7 +52,16 @@ async fn every_documented_path_is_routed() {
                 .await
                 .unwrap();
             let status = r.status();
-            let body = r.text().await.unwrap_or_default();
+            // An event stream never ends: being answered with one is being routed.
+            let streaming = r
+                .headers()
+                .get("content-type")
+                .is_some_and(|v| v.as_bytes().starts_with(b"text/event-stream"));
+            let body = if streaming {
+                String::new()
+            } else {
+                r.text().await.unwrap_or_default()
+            };
             assert!(
                 !body.contains("route-not-found") && status != 405,
                 "{m} {path} is documented but not routed ({status}: {body})"

@@ -1,8 +1,11 @@
 //! The web studio: embedded files served with the right types and security
 //! headers, and an end-to-end run in headless Chromium (playwright-core, see
 //! tests/browser) against a real server: traffic annotate → analyze →
-//! sudden_stop synthesis → playback with boxes, and sprite joint marking →
-//! tracking → skeleton overlay.
+//! sudden_stop synthesis → playback with boxes → a painted occluder hides
+//! the vehicles behind it in a second render, sprite joint marking →
+//! tracking → skeleton overlay; and the work flow on the shared pedestrian
+//! clip: zoom and place joints, reload and find the draft, re-upload without
+//! a duplicate, seven jobs over one event stream.
 
 mod common;
 
@@ -122,17 +125,89 @@ fn write_json(path: &Path, v: &Value) {
     std::fs::write(path, serde_json::to_vec(v).unwrap()).unwrap();
 }
 
-#[tokio::test]
-async fn studio_runs_the_traffic_and_sprites_flows_in_headless_chromium() {
-    let chromium = match browser_setup() {
-        Ok(c) => c,
-        Err(why) if std::env::var_os("CI").is_some() => {
-            panic!("CI is set but the browser test cannot run: {why}")
+/// Whether a missing tool or data set must fail the test instead of skipping it.
+fn require_all() -> bool {
+    std::env::var_os("CI").is_some() || std::env::var("VSYNTH_REQUIRE_ALL").as_deref() == Ok("1")
+}
+
+/// Chromium for a browser test, or None (with a notice) when it may be skipped.
+fn chromium_or_skip() -> Option<PathBuf> {
+    match browser_setup() {
+        Ok(c) => Some(c),
+        Err(why) if require_all() => {
+            panic!("CI or VSYNTH_REQUIRE_ALL=1 is set but the browser test cannot run: {why}")
         }
         Err(why) => {
             eprintln!("notice: skipping the studio browser test: {why}");
-            return;
+            None
         }
+    }
+}
+
+fn screenshot_dir() -> PathBuf {
+    let shots = std::env::var_os("STUDIO_SCREENSHOTS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/studio-screenshots")
+        });
+    std::fs::create_dir_all(&shots).unwrap();
+    shots
+}
+
+fn shared_clip(name: &str) -> Option<PathBuf> {
+    let rel = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    [rel, PathBuf::from("/work/shared/data")]
+        .into_iter()
+        .map(|p| p.join("video").join(name))
+        .find(|p| p.is_file())
+}
+
+#[tokio::test]
+async fn studio_keeps_real_work_zoomed_joints_drafts_one_asset_and_one_event_stream() {
+    let Some(chromium) = chromium_or_skip() else {
+        return;
+    };
+    let Some(clip) = shared_clip("pedestrians_vtest.avi") else {
+        assert!(
+            !require_all(),
+            "VSYNTH_REQUIRE_ALL=1 but ../shared/data/video/pedestrians_vtest.avi is absent"
+        );
+        eprintln!("notice: ../shared/data is absent; skipping the studio work test");
+        return;
+    };
+    if Command::new("ffmpeg").arg("-version").output().is_err() {
+        assert!(!require_all(), "ffmpeg is missing and VSYNTH_REQUIRE_ALL=1");
+        eprintln!("notice: ffmpeg is missing; skipping the studio work test");
+        return;
+    }
+    let t = TestServer::start();
+    let start = Instant::now();
+    let mut child = tokio::process::Command::new("node")
+        .arg(browser_tests_dir().join("studio-work.e2e.mjs"))
+        .current_dir(browser_tests_dir())
+        .env("STUDIO_URL", t.url(""))
+        .env("STUDIO_KEY", &t.server.key)
+        .env("CHROMIUM", &chromium)
+        .env("PEDESTRIAN_CLIP", &clip)
+        .env("SCREENSHOT_DIR", screenshot_dir())
+        .kill_on_drop(true)
+        .spawn()
+        .expect("node runs");
+    let status = tokio::time::timeout(Duration::from_secs(480), child.wait())
+        .await
+        .expect("the browser test finished within 8 minutes")
+        .expect("node exit status");
+    eprintln!(
+        "studio work browser test: {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    assert!(status.success(), "studio-work.e2e.mjs failed: {status}");
+}
+
+#[tokio::test]
+async fn studio_runs_the_traffic_and_sprites_flows_in_headless_chromium() {
+    let Some(chromium) = chromium_or_skip() else {
+        return;
     };
     let t = TestServer::start();
     let dir = t.dir.path();
@@ -163,12 +238,7 @@ async fn studio_runs_the_traffic_and_sprites_flows_in_headless_chromium() {
     let joints = dir.join("puppet-joints.json");
     write_json(&joints, &serde_json::to_value(poses[0].to_vec()).unwrap());
 
-    let shots = std::env::var_os("STUDIO_SCREENSHOTS")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/studio-screenshots")
-        });
-    std::fs::create_dir_all(&shots).unwrap();
+    let shots = screenshot_dir();
 
     let start = Instant::now();
     let script = browser_tests_dir().join("studio.e2e.mjs");
@@ -186,9 +256,9 @@ async fn studio_runs_the_traffic_and_sprites_flows_in_headless_chromium() {
         .kill_on_drop(true)
         .spawn()
         .expect("node runs");
-    let status = tokio::time::timeout(Duration::from_secs(420), child.wait())
+    let status = tokio::time::timeout(Duration::from_secs(600), child.wait())
         .await
-        .expect("the browser test finished within 7 minutes")
+        .expect("the browser test finished within 10 minutes")
         .expect("node exit status");
     eprintln!(
         "studio browser test: {:.1} s, screenshots in {}",

@@ -67,7 +67,7 @@ function authHeaders(extra = {}) {
 }
 
 /** fetch with the key; throws ApiError on 4xx/5xx; returns the Response. */
-export async function request(path, { method = 'GET', json, body, headers = {}, signal } = {}) {
+export async function request(path, { method = 'GET', json, body, headers = {}, signal, keepalive } = {}) {
   const h = authHeaders(headers);
   let b = body;
   if (json !== undefined) {
@@ -76,7 +76,7 @@ export async function request(path, { method = 'GET', json, body, headers = {}, 
   }
   let resp;
   try {
-    resp = await fetch(path, { method, headers: h, body: b, signal });
+    resp = await fetch(path, { method, headers: h, body: b, signal, keepalive });
   } catch (e) {
     if (e.name === 'AbortError') throw e;
     throw new ApiError({ title: 'Network error', detail: `could not reach the server (${e.message})` });
@@ -272,8 +272,8 @@ export function watchTenant(onJob, { onOpen } = {}) {
 }
 
 /** Save a draft (any JSON) under `key` for this tenant. */
-export async function putDraft(key, doc) {
-  return (await request(`/v1/drafts/${encodeURIComponent(key)}`, { method: 'PUT', json: doc })).json();
+export async function putDraft(key, doc, { keepalive = false } = {}) {
+  return (await request(`/v1/drafts/${encodeURIComponent(key)}`, { method: 'PUT', json: doc, keepalive })).json();
 }
 
 /** A saved draft, or null when there is none. */

@@ -7,6 +7,7 @@ import * as api from './api.js';
 import {
   el, field, numberInput, errorSlot, showError, action, section, figure,
   AssetPicker, FrameView, assetSource, Player, JobProgress, runJob,
+  summaryTable, warningList,
 } from './ui.js';
 
 export function mount(root) {
@@ -36,7 +37,7 @@ export function mount(root) {
   const regBtn = el('button', { type: 'button', class: 'primary' }, 'Register (panorama.register)');
   const regProg = new JobProgress();
   const regErr = errorSlot();
-  const regState = el('p', { class: 'hint', 'aria-live': 'polite' }, 'Not registered yet.');
+  const regState = el('div', { class: 'hint', 'aria-live': 'polite' }, 'Not registered yet.');
   const regOut = el('div', { class: 'figs' });
   regBtn.addEventListener('click', () => action(regBtn, regErr, async () => {
     if (!s.asset) throw new Error('choose a video first');
@@ -44,7 +45,8 @@ export function mount(root) {
       params: { reference: +reference.value || 0, relink: relink.checked, bundle_adjust: bundle.checked, preview_width: +previewWidth.value || 1200 } }, regProg);
     s.reg = job;
     const doc = await api.getJSON(api.outputOf(job, 'registration').url);
-    regState.textContent = `Registered to frame ${doc.reference}; ${doc.unlinked.length} unlinked frame(s)${doc.warnings.length ? `; warnings: ${doc.warnings.join('; ')}` : ''}.`;
+    regState.replaceChildren(`Registered to frame ${doc.reference}; ${doc.unlinked.length} unlinked frame(s).`,
+      warningList({ warnings: [...new Set([...(doc.warnings || []), ...(job.warnings || [])])] }));
     regOut.replaceChildren(figure('Topology (frame outlines and links)', api.outputOf(job, 'topology').url), figure('Mosaic', api.outputOf(job, 'mosaic').url));
   }));
 
@@ -144,8 +146,9 @@ export function mount(root) {
     const sum = api.outputOf(job, 'summary');
     if (sum) {
       const d = await api.getJSON(sum.url);
-      augOut.append(el('pre', { class: 'meta' }, JSON.stringify(d, null, 1).slice(0, 2000)));
+      augOut.append(summaryTable(d, 'Summary'));
     }
+    augOut.append(warningList(job));
     await player.load(job, 'video');
   }));
 

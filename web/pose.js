@@ -6,6 +6,7 @@ import * as api from './api.js';
 import {
   el, field, numberInput, errorSlot, showError, action, section, figure,
   AssetPicker, FrameView, assetSource, JobProgress, runJob, nextId,
+  summaryTable, warningList,
 } from './ui.js';
 import { J, drawSkeleton, JointEditor, roundJoints } from './skeleton.js';
 
@@ -147,8 +148,9 @@ export function mount(root) {
     const r = api.outputOf(job, 'result');
     if (r) {
       const doc = await api.getJSON(r.url);
-      results.append(el('pre', { class: 'meta' }, JSON.stringify(doc, null, 1).slice(0, 3000)));
+      results.append(summaryTable(doc, 'Result'));
     }
+    results.append(warningList(job));
   }));
 
   root.append(el('h2', {}, 'Image-based pose synthesis'),

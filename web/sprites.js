@@ -81,7 +81,8 @@ export function mount(root) {
   // Work that survives a reload: joints, corrections and the last tracking job, per video.
   const draft = new Draft(root);
   function saveDraft() {
-    if (!s.asset || s.restoring) return;
+    // Only into this video's draft (not while switching or restoring).
+    if (!s.asset || s.restoring || draft.key !== `sprites.${s.asset.id}`) return;
     draft.save(() => ({ initial: s.initial, corrections: s.corrections, track_job: s.track ? s.track.id : null }));
   }
   async function restore(a, doc) {

@@ -338,7 +338,8 @@ export function mount(root) {
     }
   }
   function saveDraft() {
-    if (!s.asset || s.restoring) return;
+    // Only into this video's draft (not while switching or restoring).
+    if (!s.asset || s.restoring || draft.key !== `traffic.${s.asset.id}`) return;
     draft.save(() => ({ vehicles: annotations(), timeline: timelineRows() }));
   }
   const picker = new AssetPicker({

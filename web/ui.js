@@ -498,6 +498,8 @@ export class Draft {
     this.timer = null;
     this.info = el('p', { class: 'hint draft-info', 'aria-live': 'polite' });
     this.pending = null;
+    // Leaving the page saves what is pending (keepalive outlives the page).
+    window.addEventListener('pagehide', () => this.flush({ keepalive: true }));
   }
   /** Switch to `key` (e.g. `traffic.<asset id>`); saves anything pending first. Resolves to the saved document or null. */
   async open(key) {
@@ -521,16 +523,18 @@ export class Draft {
   save(doc) {
     if (!this.key) return;
     this.pending = { key: this.key, doc };
+    this.root.dataset.draft = 'pending';
     clearTimeout(this.timer);
     this.timer = setTimeout(() => this.flush(), this.delay);
   }
-  async flush() {
+  async flush({ keepalive = false } = {}) {
     clearTimeout(this.timer);
     const p = this.pending;
     this.pending = null;
     if (!p) return;
     try {
-      await api.putDraft(p.key, typeof p.doc === 'function' ? p.doc() : p.doc);
+      await api.putDraft(p.key, typeof p.doc === 'function' ? p.doc() : p.doc, { keepalive });
+      if (this.pending) return; // a newer change is on its way
       this.info.textContent = `Draft saved on the server at ${new Date().toLocaleTimeString()}`;
       this.root.dataset.draft = 'saved';
     } catch (e) {

@@ -22,6 +22,15 @@ pub fn router() -> OpenApiRouter<AppState> {
 
 /// How many unfinished jobs the stream announces when it opens.
 const SNAPSHOT: i64 = 200;
+/// Jobs whose last sent version one stream remembers.
+const MAX_TRACKED: usize = 4096;
+
+fn unfinished(seen: &HashMap<String, (i64, bool)>) -> Vec<String> {
+    seen.iter()
+        .filter(|(_, (_, done))| !*done)
+        .map(|(id, _)| id.clone())
+        .collect()
+}
 
 /// Server-sent events for all of the caller's jobs: on connect a `job` event
 /// per queued or running job, then a `job` event with the full job resource
@@ -36,47 +45,29 @@ async fn tenant_events(
 ) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
     // Subscribe before reading the snapshot so no change falls in between.
     let rx = state.job_changes.subscribe();
-    let mut pending = Vec::new();
-    for status in ["running", "queued"] {
-        let rows = jobdb::list(
-            &state.db,
-            &tenant.tenant_id,
-            &ListFilter {
-                status: Some(status),
-                kind: None,
-                cursor: None,
-                limit: SNAPSHOT,
-            },
-        )
-        .await?;
-        pending.extend(rows);
-    }
-    let seen: HashMap<String, i64> = HashMap::new();
+    let pending = active(&state, &tenant.tenant_id).await?;
+    // Last version sent per job, and whether it was terminal.
+    let seen: HashMap<String, (i64, bool)> = HashMap::new();
     let stream = futures_util::stream::unfold(
         (state, rx, tenant.tenant_id, pending, seen),
         |(state, mut rx, tenant_id, mut pending, mut seen)| async move {
             loop {
                 if let Some(r) = pending.pop() {
-                    if seen.get(&r.id) == Some(&r.version) {
+                    if seen.get(&r.id).is_some_and(|(v, _)| *v >= r.version) {
                         continue;
                     }
-                    seen.insert(r.id.clone(), r.version);
-                    if r.is_terminal() {
-                        // Its last event is sent; forget it (bounded memory).
-                        seen.remove(&r.id);
+                    if seen.len() >= MAX_TRACKED {
+                        // Bounded memory: forget finished jobs first.
+                        seen.retain(|_, (_, done)| !*done);
                     }
+                    seen.insert(r.id.clone(), (r.version, r.is_terminal()));
                     let event = job_event(&state, &r).await;
                     return Some((Ok(event), (state, rx, tenant_id, pending, seen)));
                 }
                 match rx.recv().await {
                     Ok(id) if id == crate::notify::ANY_JOB => {
-                        // Notifications may have been missed: re-read the unfinished jobs we know.
-                        let ids: Vec<String> = seen.keys().cloned().collect();
-                        for id in ids {
-                            if let Ok(Some(r)) = jobdb::get(&state.db, &tenant_id, &id).await {
-                                pending.push(r);
-                            }
-                        }
+                        // Notifications may have been missed: re-read what may have changed.
+                        pending.extend(resync(&state, &tenant_id, &seen).await);
                     }
                     Ok(id) => {
                         if let Ok(Some(r)) = jobdb::get(&state.db, &tenant_id, &id).await {
@@ -84,12 +75,7 @@ async fn tenant_events(
                         }
                     }
                     Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {
-                        let ids: Vec<String> = seen.keys().cloned().collect();
-                        for id in ids {
-                            if let Ok(Some(r)) = jobdb::get(&state.db, &tenant_id, &id).await {
-                                pending.push(r);
-                            }
-                        }
+                        pending.extend(resync(&state, &tenant_id, &seen).await);
                     }
                     Err(_) => return None,
                 }
@@ -97,6 +83,36 @@ async fn tenant_events(
         },
     );
     Ok(Sse::new(stream).keep_alive(KeepAlive::new().interval(Duration::from_secs(15))))
+}
+
+/// The tenant's queued and running jobs (at most [`SNAPSHOT`] of each).
+async fn active(state: &AppState, tenant_id: &str) -> Result<Vec<JobRow>, sqlx::Error> {
+    let mut rows = Vec::new();
+    for status in ["running", "queued"] {
+        let filter = ListFilter {
+            status: Some(status),
+            kind: None,
+            cursor: None,
+            limit: SNAPSHOT,
+        };
+        rows.extend(jobdb::list(&state.db, tenant_id, &filter).await?);
+    }
+    Ok(rows)
+}
+
+/// After missed notifications: the jobs this stream knows unfinished, and the active ones.
+async fn resync(
+    state: &AppState,
+    tenant_id: &str,
+    seen: &HashMap<String, (i64, bool)>,
+) -> Vec<JobRow> {
+    let mut rows = active(state, tenant_id).await.unwrap_or_default();
+    for id in unfinished(seen) {
+        if let Ok(Some(r)) = jobdb::get(&state.db, tenant_id, &id).await {
+            rows.push(r);
+        }
+    }
+    rows
 }
 
 async fn job_event(state: &AppState, r: &JobRow) -> Event {

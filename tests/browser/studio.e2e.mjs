@@ -93,6 +93,11 @@ try {
   const analysisCard = traffic.locator('section', { has: page.getByRole('button', { name: /Run analysis/ }) });
   await analysisCard.locator('.error:not(:empty)').first().waitFor({ timeout: 10000 });
   assert.match(await analysisCard.locator('.error:not(:empty)').first().textContent(), /at least one vehicle/);
+  // Starting another step clears that stale message (and shows its own).
+  await traffic.getByRole('button', { name: /Render/ }).click();
+  const renderCard = traffic.locator('section', { has: page.getByRole('button', { name: /Render/ }) });
+  await renderCard.locator('.error:not(:empty)').first().waitFor({ timeout: 10000 });
+  assert.equal(await analysisCard.locator('.error:not(:empty)').count(), 0, 'the old analysis error is gone once a later step starts');
 
   for (const [vi, v] of vehicles.entries()) {
     await traffic.getByRole('button', { name: 'Add vehicle', exact: true }).click();
@@ -117,6 +122,18 @@ try {
   }
   const kfs = vehicles.reduce((n, v) => n + v.keyframes.length, 0);
   assert.equal(await traffic.getAttribute('data-keyframes'), String(kfs));
+  // Only the current frame's polygons are drawn (no ghosts of other keyframes).
+  {
+    const k0 = vehicles[0].keyframes[0].frame;
+    await seek(traffic, k0);
+    const here = vehicles.filter((v) => v.keyframes.some((k) => k.frame === k0)).length;
+    assert.equal(await canvas.getAttribute('data-polygons'), String(here), `polygons drawn on keyframe ${k0}`);
+    const frames = new Set(vehicles.flatMap((v) => v.keyframes.map((k) => k.frame)));
+    let empty = 0;
+    while (frames.has(empty)) empty++;
+    await seek(traffic, empty);
+    assert.equal(await canvas.getAttribute('data-polygons'), '0', `no polygons on frame ${empty}, which has no keyframe`);
+  }
   await shot('traffic-annotated');
 
   await traffic.getByRole('button', { name: /Run analysis/ }).click();
@@ -162,6 +179,95 @@ try {
   log(`overlay box pixels: ${await boxed.jsonValue()}`);
   await player.scrollIntoViewIfNeeded();
   await shot('traffic-synthesis');
+  // The render button is free as soon as the job is terminal.
+  assert.equal(await traffic.getByRole('button', { name: /Render/ }).isDisabled(), false, 'render button not busy after the job');
+
+  // ---------------------------------------------------------------- occluder
+  // Paint a static occluder (black, as the server reads the map: < 128 = static)
+  // as a vertical band across the road, re-run the analysis with it and render
+  // again: no vehicle pixel may appear in the band, while the first render had
+  // vehicles crossing it.
+  const firstSynth = await traffic.getAttribute('data-synth');
+  const firstScene = await traffic.getAttribute('data-scene');
+  await traffic.locator('details.occ-editor summary').click();
+  const occ = traffic.locator('canvas.occ-canvas');
+  await occ.scrollIntoViewIfNeeded();
+  assert.match(await traffic.locator('details.occ-editor').textContent(), /Black = static/, 'the legend says black is static');
+  assert.equal(await traffic.getByLabel(/occluder \/ static \(black\)/).isChecked(), true, 'the occluder brush is the default');
+  await traffic.getByLabel('Brush radius').fill('12');
+  const BAND = [148, 172];
+  const occBox = await occ.boundingBox();
+  const [ow, oh] = await occ.evaluate((c) => [c.width, c.height]);
+  const occPt = (x, y) => [occBox.x + (x / ow) * occBox.width, occBox.y + (y / oh) * occBox.height];
+  let q = occPt(160, 0);
+  await page.mouse.move(q[0], q[1]);
+  await page.mouse.down();
+  for (let y = 0; y <= oh; y += 4) {
+    q = occPt(160, y);
+    await page.mouse.move(q[0], q[1]);
+  }
+  await page.mouse.up();
+  const painted = await occ.evaluate((c, band) => {
+    const d = c.getContext('2d').getImageData(band[0] + 4, 0, band[1] - band[0] - 8, c.height).data;
+    let black = 0;
+    for (let i = 0; i < d.length; i += 4) if (d[i] < 128) black++;
+    return black / (d.length / 4);
+  }, BAND);
+  assert.ok(painted > 0.99, `the band is painted black on the editor (${painted})`);
+  await traffic.getByRole('button', { name: 'Upload and re-run analysis' }).click();
+  await page.waitForFunction((old) => {
+    const d = document.querySelector('#page-traffic').dataset.scene;
+    return d && d !== old;
+  }, firstScene, { timeout: 120000 });
+  await traffic.getByRole('button', { name: /Render/ }).click();
+  await page.waitForFunction((old) => {
+    const d = document.querySelector('#page-traffic').dataset.synth;
+    return d && d !== old;
+  }, firstSynth, { timeout: 120000 });
+  const secondSynth = await traffic.getAttribute('data-synth');
+  const secondScene = await traffic.getAttribute('data-scene');
+  // Per render: over frames, the largest fraction of band pixels that differ
+  // from the background by more than 40 in some channel (the MP4 is lossy).
+  const bandChange = await page.evaluate(async ({ key, jobs, scene, band }) => {
+    const h = { Authorization: `Bearer ${key}` };
+    const img = async (url) => {
+      const b = await (await fetch(url, { headers: h })).blob();
+      const bm = await createImageBitmap(b);
+      const c = new OffscreenCanvas(bm.width, bm.height);
+      const ctx = c.getContext('2d');
+      ctx.drawImage(bm, 0, 0);
+      return ctx.getImageData(0, 0, bm.width, bm.height);
+    };
+    const sc = await (await fetch(`/v1/traffic/scenes/${scene}`, { headers: h })).json();
+    const bg = await img(sc.background_url);
+    const out = [];
+    for (const id of jobs) {
+      const job = await (await fetch(`/v1/jobs/${id}`, { headers: h })).json();
+      const o = job.outputs.find((x) => x.name === 'video');
+      let worst = 0;
+      for (let n = 0; n < o.video.frame_count; n += 3) {
+        const f = await img(`${o.url}/frames/${n}`);
+        let changed = 0;
+        let total = 0;
+        for (let y = 0; y < f.height; y++) {
+          for (let x = band[0] + 4; x < band[1] - 4; x++) {
+            const i = 4 * (y * f.width + x);
+            const d = Math.max(Math.abs(f.data[i] - bg.data[i]), Math.abs(f.data[i + 1] - bg.data[i + 1]), Math.abs(f.data[i + 2] - bg.data[i + 2]));
+            if (d > 40) changed++;
+            total++;
+          }
+        }
+        worst = Math.max(worst, changed / total);
+      }
+      out.push(worst);
+    }
+    return out;
+  }, { key: KEY, jobs: [firstSynth, secondSynth], scene: secondScene, band: BAND });
+  log(`band pixels changed by vehicles: without occluder ${bandChange[0].toFixed(4)}, with ${bandChange[1].toFixed(4)}`);
+  assert.ok(bandChange[0] > 0.02, `vehicles cross the band without the occluder (${bandChange[0]})`);
+  assert.ok(bandChange[1] < 0.002, `no vehicle is drawn over the painted occluder (${bandChange[1]})`);
+  await player.scrollIntoViewIfNeeded();
+  await shot('traffic-occluder-render');
 
   // ---------------------------------------------------------------- sprites
   await page.getByRole('link', { name: 'Sprites' }).click();
