@@ -93,7 +93,8 @@ try {
     const cy = ((pt[1] - r.top) / r.height) * c.height;
     return [+c.dataset.ox + cx / +c.dataset.zoom - 0.5, +c.dataset.oy + cy / +c.dataset.zoom - 0.5];
   }, q);
-  assert.ok(Math.hypot(under[0] - centre[0], under[1] - centre[1]) < 1, `wheel zoom keeps the point under the cursor: ${under}`);
+  // (Within about one CSS pixel: wheel events carry whole-pixel positions.)
+  assert.ok(Math.hypot(under[0] - centre[0], under[1] - centre[1]) < 1.6, `wheel zoom keeps the point under the cursor: ${under}`);
   // Keyboard: + zooms in, arrows pan, − zooms out.
   await sc.focus();
   await page.keyboard.press('+');

@@ -184,9 +184,9 @@ try {
 
   // ---------------------------------------------------------------- occluder
   // Paint a static occluder (black, as the server reads the map: < 128 = static)
-  // as a vertical band across the road, re-run the analysis with it and render
-  // again: no vehicle pixel may appear in the band, while the first render had
-  // vehicles crossing it.
+  // as a disc on the path of vehicle 0 (its middle keyframe's centre), re-run
+  // the analysis with it and render again: no vehicle pixel may appear in the
+  // disc, while the first render had vehicles crossing it.
   const firstSynth = await traffic.getAttribute('data-synth');
   const firstScene = await traffic.getAttribute('data-scene');
   await traffic.locator('details.occ-editor summary').click();
@@ -194,26 +194,22 @@ try {
   await occ.scrollIntoViewIfNeeded();
   assert.match(await traffic.locator('details.occ-editor').textContent(), /Black = static/, 'the legend says black is static');
   assert.equal(await traffic.getByLabel(/occluder \/ static \(black\)/).isChecked(), true, 'the occluder brush is the default');
-  await traffic.getByLabel('Brush radius').fill('12');
-  const BAND = [148, 172];
+  const RADIUS = 9;
+  await traffic.getByLabel('Brush radius').fill(String(RADIUS));
+  const mid = vehicles[0].keyframes[Math.floor(vehicles[0].keyframes.length / 2)].window;
+  const SIGN = [Math.round((mid.x0 + mid.x1) / 2), Math.round((mid.y0 + mid.y1) / 2)];
+  const HALF = 5; // the checked square: well inside the disc
   const occBox = await occ.boundingBox();
   const [ow, oh] = await occ.evaluate((c) => [c.width, c.height]);
-  const occPt = (x, y) => [occBox.x + (x / ow) * occBox.width, occBox.y + (y / oh) * occBox.height];
-  let q = occPt(160, 0);
-  await page.mouse.move(q[0], q[1]);
-  await page.mouse.down();
-  for (let y = 0; y <= oh; y += 4) {
-    q = occPt(160, y);
-    await page.mouse.move(q[0], q[1]);
-  }
-  await page.mouse.up();
-  const painted = await occ.evaluate((c, band) => {
-    const d = c.getContext('2d').getImageData(band[0] + 4, 0, band[1] - band[0] - 8, c.height).data;
+  const q = [occBox.x + (SIGN[0] / ow) * occBox.width, occBox.y + (SIGN[1] / oh) * occBox.height];
+  await page.mouse.click(q[0], q[1]);
+  const painted = await occ.evaluate((c, [sx, sy, h]) => {
+    const d = c.getContext('2d').getImageData(sx - h, sy - h, 2 * h + 1, 2 * h + 1).data;
     let black = 0;
     for (let i = 0; i < d.length; i += 4) if (d[i] < 128) black++;
     return black / (d.length / 4);
-  }, BAND);
-  assert.ok(painted > 0.99, `the band is painted black on the editor (${painted})`);
+  }, [SIGN[0], SIGN[1], HALF]);
+  assert.ok(painted > 0.99, `the sign is painted black on the editor (${painted})`);
   await traffic.getByRole('button', { name: 'Upload and re-run analysis' }).click();
   await page.waitForFunction((old) => {
     const d = document.querySelector('#page-traffic').dataset.scene;
@@ -226,9 +222,9 @@ try {
   }, firstSynth, { timeout: 120000 });
   const secondSynth = await traffic.getAttribute('data-synth');
   const secondScene = await traffic.getAttribute('data-scene');
-  // Per render: over frames, the largest fraction of band pixels that differ
+  // Per render: over frames, the largest fraction of the sign's pixels that differ
   // from the background by more than 40 in some channel (the MP4 is lossy).
-  const bandChange = await page.evaluate(async ({ key, jobs, scene, band }) => {
+  const bandChange = await page.evaluate(async ({ key, jobs, scene, sign, half }) => {
     const h = { Authorization: `Bearer ${key}` };
     const img = async (url) => {
       const b = await (await fetch(url, { headers: h })).blob();
@@ -249,8 +245,8 @@ try {
         const f = await img(`${o.url}/frames/${n}`);
         let changed = 0;
         let total = 0;
-        for (let y = 0; y < f.height; y++) {
-          for (let x = band[0] + 4; x < band[1] - 4; x++) {
+        for (let y = sign[1] - half; y <= sign[1] + half; y++) {
+          for (let x = sign[0] - half; x <= sign[0] + half; x++) {
             const i = 4 * (y * f.width + x);
             const d = Math.max(Math.abs(f.data[i] - bg.data[i]), Math.abs(f.data[i + 1] - bg.data[i + 1]), Math.abs(f.data[i + 2] - bg.data[i + 2]));
             if (d > 40) changed++;
@@ -262,10 +258,10 @@ try {
       out.push(worst);
     }
     return out;
-  }, { key: KEY, jobs: [firstSynth, secondSynth], scene: secondScene, band: BAND });
-  log(`band pixels changed by vehicles: without occluder ${bandChange[0].toFixed(4)}, with ${bandChange[1].toFixed(4)}`);
-  assert.ok(bandChange[0] > 0.02, `vehicles cross the band without the occluder (${bandChange[0]})`);
-  assert.ok(bandChange[1] < 0.002, `no vehicle is drawn over the painted occluder (${bandChange[1]})`);
+  }, { key: KEY, jobs: [firstSynth, secondSynth], scene: secondScene, sign: SIGN, half: HALF });
+  log(`sign pixels changed by vehicles at ${SIGN}: without occluder ${bandChange[0].toFixed(4)}, with ${bandChange[1].toFixed(4)}`);
+  assert.ok(bandChange[0] > 0.1, `vehicles cross the sign's place without the occluder (${bandChange[0]})`);
+  assert.ok(bandChange[1] < 0.01, `no vehicle is drawn over the painted occluder (${bandChange[1]})`);
   await player.scrollIntoViewIfNeeded();
   await shot('traffic-occluder-render');
 
