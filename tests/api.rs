@@ -919,7 +919,11 @@ async fn a_repeated_upload_names_the_existing_asset_and_reuse_returns_it() {
     let reused: Value = r.json().await.unwrap();
     assert_eq!(reused["id"], first["id"]);
     let all = t.get_json("/v1/assets").await;
-    assert_eq!(all["assets"].as_array().unwrap().len(), 2, "reuse stored nothing");
+    assert_eq!(
+        all["assets"].as_array().unwrap().len(),
+        2,
+        "reuse stored nothing"
+    );
 
     // Other bytes, or another tenant's copy, match nothing.
     std::fs::write(&path, br#"{"vehicles": [1]}"#).unwrap();
@@ -994,6 +998,9 @@ async fn the_tenant_event_stream_carries_every_job_of_the_tenant_and_no_other() 
             .filter(|j| j["id"] == id.as_str())
             .map(|j| j["version"].as_i64().unwrap())
             .collect();
-        assert!(versions.windows(2).all(|w| w[0] < w[1]), "{id}: {versions:?}");
+        assert!(
+            versions.windows(2).all(|w| w[0] < w[1]),
+            "{id}: {versions:?}"
+        );
     }
 }
