@@ -149,7 +149,8 @@ export function mount(root) {
       augOut.append(summaryTable(d, 'Summary'));
     }
     augOut.append(warningList(job));
-    await player.load(job, 'video');
+    // Not awaited: the button is free once the job is done; the player shows its own loading and errors.
+    player.load(job, 'video');
   }));
 
   root.append(el('h2', {}, 'Augmented panoramic video'),

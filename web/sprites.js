@@ -335,7 +335,8 @@ export function mount(root) {
     const order = await api.getJSON(api.outputOf(job, 'frame_order').url);
     results.append(el('p', { class: 'hint' }, `Total cost ${Number(order.total_cost).toFixed(3)}, longest freeze ${order.max_freeze_frames} frames.`));
     root.dataset.animated = job.id;
-    await player.load(job, 'video');
+    // Not awaited: the button is free once the job is done; the player shows its own loading and errors.
+    player.load(job, 'video');
   }));
 
   const side = el('div', { class: 'side-by-side' }, player.root, el('div', {}, targetCanvas, field('Target frame', targetSlider).wrap, targetInfo));

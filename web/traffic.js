@@ -486,7 +486,8 @@ export function mount(root) {
       downloadButton('Per-frame truth (JSON)', api.outputOf(job, 'ground_truth').url, 'ground_truth.json'));
     toTimeline.disabled = false;
     renderWarn.replaceChildren(warningList(job));
-    await player.load(job, 'video');
+    // Not awaited: the button is free once the job is done; the player shows its own loading and errors.
+    player.load(job, 'video');
   }));
   toTimeline.addEventListener('click', () => action(toTimeline, toTimelineErr, async () => {
     const sum = await api.getJSON(api.outputOf(s.synth, 'summary').url);
