@@ -79,8 +79,9 @@ try {
   assert.deepEqual([W, H], [768, 576], 'the pedestrian clip at its size');
   log('pedestrian clip uploaded');
   await sc.scrollIntoViewIfNeeded();
-  // A walker about 80 px tall near (384, 300): zoom in with the wheel there.
-  const centre = [384, 300];
+  // The man standing on the left of frame 0, about 84 px tall (head top near
+  // y = 222, feet near y = 306, x ≈ 267): zoom in with the wheel on him.
+  const centre = [267, 264];
   let q = await toPage(sc, centre);
   await page.mouse.move(q[0], q[1]);
   for (let i = 0; i < 6; i++) await page.mouse.wheel(0, -200);
@@ -109,7 +110,7 @@ try {
   assert.equal(await sc.getAttribute('data-frame'), '0', 'arrows panned instead of stepping frames');
   log(`zoom ${await sc.getAttribute('data-zoom')}`);
 
-  // 21 joints of a small stick figure (about 80 px tall), clicked at the zoom.
+  // His 21 joints (a stick figure over him, head top to feet), clicked at the zoom.
   const [cx, cy] = centre;
   const targets = [
     [cx, cy], [cx, cy - 12], [cx, cy - 24], [cx, cy - 30], [cx, cy - 37],
