@@ -16,6 +16,7 @@ pub mod mrf;
 pub mod optim;
 pub mod poisson;
 pub mod progress;
+pub mod testing;
 pub mod track;
 pub mod video;
 
