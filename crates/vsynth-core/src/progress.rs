@@ -26,6 +26,30 @@ impl Progress for NoProgress {
     }
 }
 
+/// A progress handle that ignores reports, never cancels and keeps the warnings
+/// (for callers outside the server that want to show or count them).
+#[derive(Debug, Default)]
+pub struct WarningLog(std::sync::Mutex<Vec<String>>);
+
+impl WarningLog {
+    /// The warnings so far, oldest first.
+    pub fn warnings(&self) -> Vec<String> {
+        self.0.lock().map(|w| w.clone()).unwrap_or_default()
+    }
+}
+
+impl Progress for WarningLog {
+    fn report(&self, _: &str, _: f64, _: &str) {}
+    fn is_canceled(&self) -> bool {
+        false
+    }
+    fn warn(&self, message: &str) {
+        if let Ok(mut w) = self.0.lock() {
+            w.push(message.to_string());
+        }
+    }
+}
+
 /// Return `Err(CoreError::Canceled)` when the work was canceled.
 pub fn checkpoint(progress: &dyn Progress) -> Result<(), CoreError> {
     if progress.is_canceled() {

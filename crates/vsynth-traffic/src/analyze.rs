@@ -67,6 +67,11 @@ pub struct AnalyzeParams {
     pub focal_px: Option<f64>,
     /// Camera height above the road, metres (scales gaps for car following).
     pub camera_height_m: f64,
+    /// All or nothing: any vehicle whose trajectory (eq. 2.1) or model cannot be fitted
+    /// fails the whole analysis. When false (the default) such a vehicle falls back to a
+    /// piecewise-linear path through its keyframes, or is skipped with a warning naming it.
+    #[serde(default)]
+    pub strict: bool,
 }
 
 impl Default for AnalyzeParams {
@@ -88,6 +93,7 @@ impl Default for AnalyzeParams {
             horizon_y: None,
             focal_px: None,
             camera_height_m: 6.0,
+            strict: false,
         }
     }
 }
@@ -261,11 +267,29 @@ pub fn analyze_with_background(
             &SubProgress::new(progress, 0.0, 0.3),
         )?,
     };
-    let mut plans = vehicles
-        .iter()
-        .enumerate()
-        .map(|(i, v)| plan_vehicle(i, v, &occ, params, info.frame_count))
-        .collect::<Result<Vec<_>, _>>()?;
+    // Per vehicle: a plan, or (unless strict) a warning saying why it was left out.
+    let mut warnings = Vec::new();
+    let mut plans = Vec::with_capacity(vehicles.len());
+    let mut kept: Vec<usize> = Vec::with_capacity(vehicles.len());
+    for (i, v) in vehicles.iter().enumerate() {
+        match plan_vehicle(i, v, &occ, params, info.frame_count, &mut warnings) {
+            Ok(p) => {
+                plans.push(p);
+                kept.push(i);
+            }
+            Err(e) if !params.strict && is_per_vehicle(&e) => {
+                warnings.push(format!("vehicle {} skipped: {e}", v.name(i)));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    for w in &warnings {
+        progress.warn(w);
+    }
+    let mut warnings = Vec::new();
+    if plans.is_empty() {
+        return Err(no_vehicle_left(vehicles.len()));
+    }
 
     exclude_overlaps(&mut plans, params);
 
@@ -355,11 +379,31 @@ pub fn analyze_with_background(
     }
     checkpoint(progress)?;
     progress.report("analysis: PCA", 0.85, "");
-    let mut models = plans
+    let built: Vec<Result<VehicleModel, TrafficError>> = plans
         .into_par_iter()
         .map(|p| build_model(p, background, params))
-        .collect::<Result<Vec<_>, _>>()?;
-    let road = assign_lanes(&mut models, vehicles, params, info.width, info.height);
+        .collect();
+    let mut models = Vec::with_capacity(built.len());
+    let mut annotations = Vec::with_capacity(built.len());
+    for (m, &i) in built.into_iter().zip(&kept) {
+        match m {
+            Ok(m) => {
+                models.push(m);
+                annotations.push(vehicles[i].clone());
+            }
+            Err(e) if !params.strict && is_per_vehicle(&e) => {
+                warnings.push(format!("vehicle {} skipped: {e}", vehicles[i].name(i)));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    for w in &warnings {
+        progress.warn(w);
+    }
+    if models.is_empty() {
+        return Err(no_vehicle_left(vehicles.len()));
+    }
+    let road = assign_lanes(&mut models, &annotations, params, info.width, info.height);
     let (background_png, occlusion_png) = Scene::encode_images(background, &occ)?;
     let raw: u64 = models.iter().map(|m| m.raw_window_bytes).sum();
     let mb: u64 = models.iter().map(|m| m.model_bytes()).sum();
@@ -570,20 +614,65 @@ fn covered_fraction(poly: &[Point], others: &[Vec<Point>]) -> f64 {
     }
 }
 
-fn plan_vehicle(
+/// True for the errors that concern one vehicle (the others can still be analysed).
+fn is_per_vehicle(e: &TrafficError) -> bool {
+    matches!(
+        e,
+        TrafficError::Numerical {
+            vehicle: Some(_),
+            ..
+        } | TrafficError::InvalidInput {
+            vehicle: Some(_),
+            ..
+        }
+    )
+}
+
+fn no_vehicle_left(n: usize) -> TrafficError {
+    TrafficError::invalid(
+        "vehicles",
+        "at least one vehicle that can be analysed",
+        format!("all {n} were skipped (see the warnings)"),
+    )
+}
+
+/// A vehicle's analysed span (frames `first..=last`) and window trajectory.
+#[derive(Debug, Clone)]
+pub struct FittedSpan {
+    pub first: i64,
+    pub last: i64,
+    pub trajectory: WindowTrajectory,
+}
+
+/// The span [`analyze`] gives vehicle `v`: its keyframes widened by `extend_frames`.
+fn span_of(v: &VehicleAnnotation, params: &AnalyzeParams, frame_count: u64) -> (i64, i64) {
+    let kf = &v.keyframes;
+    let (Some(k0), Some(kn)) = (kf.first(), kf.last()) else {
+        return (0, -1);
+    };
+    let first = k0.frame.saturating_sub(params.extend_frames) as i64;
+    let last = (kn.frame.saturating_add(params.extend_frames)).min(frame_count.saturating_sub(1))
+        as i64;
+    (first, last)
+}
+
+/// The trajectory check of [`analyze`], shared with [`crate::propose`]: fit the window
+/// trajectory of eq. 2.1 over the vehicle's span and require a proper window (wider and
+/// taller than a pixel) in every frame of it. Errors name the vehicle (`index` when it
+/// has no id) and the reason. `v` must have passed [`validate_annotations`].
+pub fn fit_trajectory(
     index: usize,
     v: &VehicleAnnotation,
-    occ: &OcclusionMap,
     params: &AnalyzeParams,
     frame_count: u64,
-) -> Result<Plan, TrafficError> {
+) -> Result<FittedSpan, TrafficError> {
     let name = v.name(index);
-    let id = v.id.clone().unwrap_or_else(|| format!("#{index}"));
-    let kf = &v.keyframes;
-    let first = kf[0].frame.saturating_sub(params.extend_frames) as i64;
-    let last =
-        (kf[kf.len() - 1].frame.saturating_add(params.extend_frames)).min(frame_count - 1) as i64;
-    let keys: Vec<(f64, Rect)> = kf.iter().map(|k| (k.frame as f64, k.window)).collect();
+    let (first, last) = span_of(v, params, frame_count);
+    let keys: Vec<(f64, Rect)> = v
+        .keyframes
+        .iter()
+        .map(|k| (k.frame as f64, k.window))
+        .collect();
     let traj =
         WindowTrajectory::fit(&keys, (first as f64, last as f64)).map_err(|(field, msg)| {
             TrafficError::Numerical {
@@ -591,6 +680,70 @@ fn plan_vehicle(
                 message: format!("{field}: {msg}"),
             }
         })?;
+    for t in first..=last {
+        let win = traj.at(t as f64);
+        if !(win.width() > 1.0 && win.height() > 1.0) {
+            return Err(TrafficError::Numerical {
+                vehicle: Some(name),
+                message: format!("the fitted window collapses at frame {t}: {win:?}"),
+            });
+        }
+    }
+    Ok(FittedSpan {
+        first,
+        last,
+        trajectory: traj,
+    })
+}
+
+/// [`fit_trajectory`], or unless `params.strict` the piecewise-linear path through the
+/// keyframes (which cannot fail), noting the fallback in `warnings`.
+fn trajectory_or_fallback(
+    index: usize,
+    v: &VehicleAnnotation,
+    params: &AnalyzeParams,
+    frame_count: u64,
+    warnings: &mut Vec<String>,
+) -> Result<FittedSpan, TrafficError> {
+    match fit_trajectory(index, v, params, frame_count) {
+        Ok(s) => Ok(s),
+        Err(e) if params.strict => Err(e),
+        Err(e) => {
+            warnings.push(format!(
+                "{e}; vehicle {} follows a piecewise-linear path through its keyframes instead",
+                v.name(index)
+            ));
+            let keys: Vec<(f64, Rect)> = v
+                .keyframes
+                .iter()
+                .map(|k| (k.frame as f64, k.window))
+                .collect();
+            let (first, last) = span_of(v, params, frame_count);
+            Ok(FittedSpan {
+                first,
+                last,
+                trajectory: WindowTrajectory::through_keyframes(&keys),
+            })
+        }
+    }
+}
+
+fn plan_vehicle(
+    index: usize,
+    v: &VehicleAnnotation,
+    occ: &OcclusionMap,
+    params: &AnalyzeParams,
+    frame_count: u64,
+    warnings: &mut Vec<String>,
+) -> Result<Plan, TrafficError> {
+    let name = v.name(index);
+    let id = v.id.clone().unwrap_or_else(|| format!("#{index}"));
+    let kf = &v.keyframes;
+    let FittedSpan {
+        first,
+        last,
+        trajectory: traj,
+    } = trajectory_or_fallback(index, v, params, frame_count, warnings)?;
     let max_w = kf.iter().map(|k| k.window.width()).fold(0.0, f64::max);
     let max_h = kf.iter().map(|k| k.window.height()).fold(0.0, f64::max);
     let s = (params.max_sprite_side as f64 / max_w.max(max_h)).min(1.0);
@@ -613,12 +766,6 @@ fn plan_vehicle(
     let mut raw = 0u64;
     for t in first..=last {
         let win = traj.at(t as f64);
-        if !(win.width() > 1.0 && win.height() > 1.0) {
-            return Err(TrafficError::Numerical {
-                vehicle: Some(name.clone()),
-                message: format!("the fitted window collapses at frame {t}: {win:?}"),
-            });
-        }
         let poly = interpolate_polygon(&times, &eq, t as f64);
         let img_poly = to_image_coords(&poly, &win);
         let b = polygon_bounds(&img_poly).unwrap_or((0.0, 0.0, 0.0, 0.0));

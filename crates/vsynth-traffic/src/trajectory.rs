@@ -9,6 +9,11 @@
 //! `t = −c` lies inside the vehicle's time span are rejected and replaced by
 //! the best least-squares fit with its pole outside the span (or a line);
 //! when none comes close to the data the fit fails.
+//!
+//! [`WindowTrajectory::through_keyframes`] is the model that cannot fail: each
+//! edge interpolated piecewise linearly through the keyframes (monotone where
+//! the keyframes are) and held at the end keyframes outside them. Every window
+//! it yields is a convex combination of keyframe windows, so it never collapses.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -16,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::annotation::Rect;
 
 /// One coordinate of a trajectory as a function of the frame index.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Curve {
     /// `x(s) = (a·s + b) / (s + c)` with `s = (t − t0) / scale`.
     Hyperbolic {
@@ -28,6 +33,8 @@ pub enum Curve {
     },
     /// `x(s) = p·s + q` with `s = (t − t0) / scale`.
     Linear { p: f64, q: f64, t0: f64, scale: f64 },
+    /// Linear interpolation through `(t, x)` knots (increasing t), constant outside them.
+    Piecewise { knots: Vec<(f64, f64)> },
 }
 
 impl Curve {
@@ -39,6 +46,7 @@ impl Curve {
                 (a * s + b) / (s + c)
             }
             Curve::Linear { p, q, t0, scale } => p * (t - t0) / scale + q,
+            Curve::Piecewise { ref knots } => piecewise_eval(knots, t),
         }
     }
 
@@ -46,7 +54,7 @@ impl Curve {
     pub fn pole(&self) -> Option<f64> {
         match *self {
             Curve::Hyperbolic { c, t0, scale, .. } => Some(t0 - c * scale),
-            Curve::Linear { .. } => None,
+            Curve::Linear { .. } | Curve::Piecewise { .. } => None,
         }
     }
 
@@ -54,7 +62,7 @@ impl Curve {
     pub fn asymptote(&self) -> Option<f64> {
         match *self {
             Curve::Hyperbolic { a, .. } => Some(a),
-            Curve::Linear { .. } => None,
+            Curve::Linear { .. } | Curve::Piecewise { .. } => None,
         }
     }
 
@@ -188,6 +196,26 @@ impl Curve {
     }
 }
 
+/// Linear interpolation through `knots` (increasing t), constant outside them.
+fn piecewise_eval(knots: &[(f64, f64)], t: f64) -> f64 {
+    let (Some(first), Some(last)) = (knots.first(), knots.last()) else {
+        return 0.0;
+    };
+    if t <= first.0 {
+        return first.1;
+    }
+    if t >= last.0 {
+        return last.1;
+    }
+    let i = knots.partition_point(|k| k.0 <= t).clamp(1, knots.len() - 1);
+    let ((ta, xa), (tb, xb)) = (knots[i - 1], knots[i]);
+    if tb > ta {
+        xa + (xb - xa) * (t - ta) / (tb - ta)
+    } else {
+        xb
+    }
+}
+
 /// The four window edges as functions of time.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WindowTrajectory {
@@ -212,6 +240,27 @@ impl WindowTrajectory {
             x1: f("window.x1", &|r| r.x1)?,
             y1: f("window.y1", &|r| r.y1)?,
         })
+    }
+
+    /// The fallback that cannot fail: each edge piecewise linear through the
+    /// keyframes `(frame, window)` (increasing frames), held constant outside them.
+    pub fn through_keyframes(keys: &[(f64, Rect)]) -> Self {
+        let edge = |g: &dyn Fn(&Rect) -> f64| Curve::Piecewise {
+            knots: keys.iter().map(|k| (k.0, g(&k.1))).collect(),
+        };
+        Self {
+            x0: edge(&|r| r.x0),
+            y0: edge(&|r| r.y0),
+            x1: edge(&|r| r.x1),
+            y1: edge(&|r| r.y1),
+        }
+    }
+
+    /// True when any edge is the piecewise fallback.
+    pub fn is_fallback(&self) -> bool {
+        [&self.x0, &self.y0, &self.x1, &self.y1]
+            .iter()
+            .any(|c| matches!(c, Curve::Piecewise { .. }))
     }
 
     /// The window at (fractional) frame `t`.
@@ -267,6 +316,29 @@ mod tests {
         let c = Curve::fit(&[0.0, 1.0, 2.0, 3.0], &[5.0, 7.0, 9.0, 11.0], (0.0, 3.0)).unwrap();
         assert!(matches!(c, Curve::Linear { .. }));
         assert!((c.eval(10.0) - 25.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_keyframe_fallback_passes_through_every_keyframe_and_never_collapses() {
+        let keys = [
+            (0.0, Rect::new(0.0, 0.0, 10.0, 8.0)),
+            (10.0, Rect::new(30.0, 5.0, 32.5, 7.5)),
+            (30.0, Rect::new(5.0, 2.0, 40.0, 30.0)),
+        ];
+        let tr = WindowTrajectory::through_keyframes(&keys);
+        assert!(tr.is_fallback());
+        for (t, r) in &keys {
+            assert_eq!(tr.at(*t), *r);
+        }
+        let mid = tr.at(5.0);
+        assert!((mid.x0 - 15.0).abs() < 1e-12 && (mid.x1 - 21.25).abs() < 1e-12);
+        // Held outside the keyframes; at least as wide as the narrowest keyframe between.
+        assert_eq!(tr.at(-7.0), keys[0].1);
+        assert_eq!(tr.at(99.0), keys[2].1);
+        for i in 0..=300 {
+            let w = tr.at(i as f64 / 10.0);
+            assert!(w.width() >= 2.5 - 1e-9 && w.height() >= 2.5 - 1e-9, "{w:?}");
+        }
     }
 
     #[test]
