@@ -5,7 +5,11 @@
 //! around vehicle and shadow and a Douglas–Peucker-simplified traced contour
 //! as the mask polygon, ranked by isolation from other vehicles (weighted by
 //! track length). The output
-//! annotations are valid [`crate::analyze`] input.
+//! annotations are valid [`crate::analyze`] input: every proposal passes the
+//! checks analysis makes ([`crate::analyze::fit_trajectory`], the same code),
+//! repaired by leaving out keyframes when needed, and proposals whose window
+//! does not move (static structures: posts, facades) are dropped; each drop is
+//! a warning on the `progress` handle.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -18,7 +22,8 @@ use vsynth_core::progress::SubProgress;
 use vsynth_core::video::FrameSource;
 use vsynth_core::{Frame, Progress};
 
-use crate::annotation::{Keyframe, Rect, VehicleAnnotation};
+use crate::analyze::{fit_trajectory, AnalyzeParams};
+use crate::annotation::{validate_annotations, Keyframe, Rect, VehicleAnnotation};
 use crate::occlusion::ssd;
 use crate::{checkpoint, TrafficError};
 
@@ -134,31 +139,31 @@ pub fn propose(
             max_analysis_width: 0,
             ..params.clone()
         };
-        let found = propose_full(small.as_mut(), &scaled, progress)?;
-        let (sx, sy) = (
-            f64::from(w) / f64::from(max_w),
-            f64::from(h) / f64::from(small_h),
+        let bg = temporal_median(
+            small.as_mut(),
+            &scaled.background,
+            &SubProgress::new(progress, 0.0, 0.3),
+        )?;
+        return propose_at(
+            small.as_mut(),
+            &bg,
+            &scaled,
+            Some((w, h)),
+            &SubProgress::new(progress, 0.3, 1.0),
         );
-        return Ok(found
-            .into_iter()
-            .map(|p| scale_proposal(p, sx, sy, w, h))
-            .collect());
     }
-    propose_full(source, params, progress)
-}
-
-/// [`propose`] at the source's own resolution.
-fn propose_full(
-    source: &mut dyn FrameSource,
-    params: &ProposeParams,
-    progress: &dyn Progress,
-) -> Result<Vec<Proposal>, TrafficError> {
     let bg = temporal_median(
         source,
         &params.background,
         &SubProgress::new(progress, 0.0, 0.3),
     )?;
-    propose_with_background(source, &bg, params, &SubProgress::new(progress, 0.3, 1.0))
+    propose_at(
+        source,
+        &bg,
+        params,
+        None,
+        &SubProgress::new(progress, 0.3, 1.0),
+    )
 }
 
 /// A proposal found at reduced resolution, in full-resolution pixels
@@ -276,6 +281,18 @@ pub fn propose_with_background(
     params: &ProposeParams,
     progress: &dyn Progress,
 ) -> Result<Vec<Proposal>, TrafficError> {
+    propose_at(source, bg, params, None, progress)
+}
+
+/// Proposals found on `source` (against `bg`), given in `full` resolution pixels when set
+/// (the source is then a reduced copy), checked against what analysis accepts.
+fn propose_at(
+    source: &mut dyn FrameSource,
+    bg: &Frame,
+    params: &ProposeParams,
+    full: Option<(u32, u32)>,
+    progress: &dyn Progress,
+) -> Result<Vec<Proposal>, TrafficError> {
     params.validate()?;
     let info = source.info().clone();
     if bg.dimensions() != (info.width, info.height) {
@@ -313,21 +330,102 @@ pub fn propose_with_background(
             "",
         );
     }
-    let mut out: Vec<Proposal> = tracks
+    let (fw, fh) = full.unwrap_or((info.width, info.height));
+    let (sx, sy) = (
+        f64::from(fw) / f64::from(info.width),
+        f64::from(fh) / f64::from(info.height),
+    );
+    let mut found: Vec<Proposal> = tracks
         .iter()
         .filter_map(|t| proposal_of(t, params, info.width, info.height))
+        .map(|p| match full {
+            Some(_) => scale_proposal(p, sx, sy, fw, fh),
+            None => p,
+        })
         .collect();
-    out.sort_by(|a, b| {
+    found.sort_by(|a, b| {
         b.score
             .total_cmp(&a.score)
             .then(b.track_len.cmp(&a.track_len))
     });
-    out.truncate(params.max_proposals);
+    // In rank order, keep what analysis accepts until `max_proposals` are kept.
+    let mut out = Vec::with_capacity(params.max_proposals);
+    for p in found {
+        if out.len() == params.max_proposals {
+            break;
+        }
+        match accepted(p, fw, fh, info.frame_count) {
+            Ok(p) => out.push(p),
+            Err(why) => progress.warn(&why),
+        }
+    }
     for (i, p) in out.iter_mut().enumerate() {
         p.annotation.id = Some(format!("proposal{i}"));
     }
     progress.report("proposals", 1.0, "done");
     Ok(out)
+}
+
+/// Smallest movement (pixels, and fraction of the window's size) of some window edge
+/// between a proposal's first and last keyframes; below both it is a static structure.
+const MIN_MOVE_PX: f64 = 3.0;
+const MIN_MOVE_FRACTION: f64 = 0.2;
+
+/// `p` as analysis accepts it (possibly with keyframes left out), or why it cannot be.
+/// The checks are analysis's own: [`validate_annotations`] and [`fit_trajectory`] with
+/// the default [`AnalyzeParams`].
+fn accepted(mut p: Proposal, w: u32, h: u32, frame_count: u64) -> Result<Proposal, String> {
+    let what = format!(
+        "dropped a proposal over frames {}..{} (track of {} observations)",
+        p.first_frame, p.last_frame, p.track_len
+    );
+    let kf = &p.annotation.keyframes;
+    let (Some(a), Some(b)) = (kf.first(), kf.last()) else {
+        return Err(format!("{what}: no keyframes"));
+    };
+    let size = (a.window.width() + a.window.height() + b.window.width() + b.window.height()) / 4.0;
+    let moved = [
+        b.window.x0 - a.window.x0,
+        b.window.y0 - a.window.y0,
+        b.window.x1 - a.window.x1,
+        b.window.y1 - a.window.y1,
+    ]
+    .iter()
+    .fold(0.0f64, |m, d| m.max(d.abs()));
+    if moved < MIN_MOVE_PX.max(MIN_MOVE_FRACTION * size) {
+        return Err(format!(
+            "{what}: a static structure, not a vehicle (its window moves {moved:.1} px between frames {} and {})",
+            a.frame, b.frame
+        ));
+    }
+    let params = AnalyzeParams::default();
+    let check = |v: &VehicleAnnotation| -> Result<(), TrafficError> {
+        validate_annotations(std::slice::from_ref(v), w, h, frame_count)?;
+        fit_trajectory(0, v, &params, frame_count).map(|_| ())
+    };
+    let first_error = match check(&p.annotation) {
+        Ok(()) => return Ok(p),
+        Err(e) => e,
+    };
+    // Repair: the largest subset of the keyframes (at least 3, widest span first) that passes.
+    let n = kf.len();
+    let mut subsets: Vec<Vec<usize>> = (1u32..(1 << n))
+        .map(|m| (0..n).filter(|i| m & (1 << i) != 0).collect::<Vec<_>>())
+        .filter(|s: &Vec<usize>| s.len() >= 3 && s.len() < n)
+        .collect();
+    let span = |s: &Vec<usize>| kf[s[s.len() - 1]].frame - kf[s[0]].frame;
+    subsets.sort_by(|x, y| y.len().cmp(&x.len()).then(span(y).cmp(&span(x))));
+    for s in subsets {
+        let trial = VehicleAnnotation {
+            keyframes: s.iter().map(|&i| kf[i].clone()).collect(),
+            ..p.annotation.clone()
+        };
+        if check(&trial).is_ok() {
+            p.annotation = trial;
+            return Ok(p);
+        }
+    }
+    Err(format!("{what}: analysis would refuse it ({first_error})"))
 }
 
 /// The vehicle blobs of frame `f`, with their crowding flags.
@@ -509,4 +607,76 @@ fn proposal_of(t: &Track, p: &ProposeParams, w: u32, h: u32) -> Option<Proposal>
         first_frame: t.obs[0].frame,
         last_frame: t.obs[t.obs.len() - 1].frame,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A proposal whose windows follow `xs` (left edge per keyframe, 10 frames apart).
+    fn moving(xs: &[f64]) -> Proposal {
+        let keyframes = xs
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| Keyframe {
+                frame: 10 + 10 * i as u64,
+                window: Rect::new(x, 20.0 + 4.0 * i as f64, x + 30.0, 45.0 + 6.0 * i as f64),
+                mask: vec![
+                    [x + 3.0, 24.0 + 4.0 * i as f64],
+                    [x + 27.0, 24.0 + 4.0 * i as f64],
+                    [x + 27.0, 41.0 + 6.0 * i as f64],
+                    [x + 3.0, 41.0 + 6.0 * i as f64],
+                ],
+            })
+            .collect();
+        Proposal {
+            annotation: VehicleAnnotation {
+                id: None,
+                lane: None,
+                keyframes,
+            },
+            isolation: 1.0,
+            track_len: 40,
+            score: 1.0,
+            first_frame: 10,
+            last_frame: 10 + 10 * (xs.len() as u64 - 1),
+        }
+    }
+
+    #[test]
+    fn a_proposal_analysis_accepts_is_kept_unchanged() {
+        let p = moving(&[10.0, 20.0, 30.0, 40.0, 50.0]);
+        assert_eq!(accepted(p.clone(), 200, 150, 100).unwrap(), p);
+    }
+
+    #[test]
+    fn one_wild_keyframe_is_left_out_so_that_analysis_accepts_the_rest() {
+        let p = moving(&[10.0, 20.0, 120.0, 40.0, 50.0]);
+        let v = &p.annotation;
+        assert!(fit_trajectory(0, v, &AnalyzeParams::default(), 100).is_err());
+        let fixed = accepted(p.clone(), 200, 150, 100).unwrap();
+        let frames: Vec<u64> = fixed.annotation.keyframes.iter().map(|k| k.frame).collect();
+        assert_eq!(frames, vec![10, 20, 40, 50]);
+        assert!(fit_trajectory(0, &fixed.annotation, &AnalyzeParams::default(), 100).is_ok());
+    }
+
+    #[test]
+    fn a_proposal_no_keyframe_subset_can_fix_is_dropped_with_the_reason() {
+        let p = moving(&[10.0, 150.0, 0.0]);
+        let why = accepted(p, 200, 150, 100).unwrap_err();
+        assert!(why.contains("frames 10..30") && why.contains("refuse"), "{why}");
+    }
+
+    #[test]
+    fn a_proposal_whose_window_does_not_move_is_dropped_as_a_static_structure() {
+        let mut p = moving(&[40.0, 40.0, 40.0]);
+        for k in &mut p.annotation.keyframes {
+            k.window = Rect::new(40.0, 20.0, 70.0, 45.0);
+            k.mask = vec![[43.0, 24.0], [67.0, 24.0], [67.0, 41.0], [43.0, 41.0]];
+        }
+        let why = accepted(p, 200, 150, 100).unwrap_err();
+        assert!(why.contains("static structure"), "{why}");
+        // A slow but real mover is kept.
+        assert!(accepted(moving(&[40.0, 43.0, 46.0, 49.0, 52.0]), 200, 150, 100).is_ok());
+    }
 }
