@@ -17,6 +17,7 @@ use crate::analyze::{
 };
 use crate::extract::WindowMap;
 use crate::long_clip::LongClip;
+use crate::propose::{propose, ProposeParams};
 use crate::procedural::{procedural_clip, procedural_clip_with_keyframes, ProceduralClip};
 use crate::render::{synthesize, SynthParams};
 use crate::scenario::{preset, PresetParams, Scenario, SpeedProfile, VehicleInstance};
@@ -191,10 +192,97 @@ pub fn render_speed(
 /// `VSYNTH_BENCH_LONG` set, the long analysis ([`long_analysis_metrics`]) is added.
 pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError> {
     let mut m = bench_metrics_with(quick, 3)?;
+    m.extend(proposal_metrics(quick)?);
     if std::env::var_os("VSYNTH_BENCH_LONG").is_some() {
         m.extend(long_analysis_metrics(quick)?);
     }
     Ok(m)
+}
+
+/// Proposals of `source` that a (lenient) analysis of all of them does not take as
+/// given (skipped, or moved to the keyframe fallback path), and the proposal count.
+fn refused_by_analyze(
+    source: &mut dyn FrameSource,
+    params: &ProposeParams,
+) -> Result<(usize, usize), TrafficError> {
+    let props = propose(source, params, &NoProgress)?;
+    if props.is_empty() {
+        return Ok((0, 0));
+    }
+    let vehicles: Vec<_> = props.iter().map(|p| p.annotation.clone()).collect();
+    let scene = analyze(source, &vehicles, &AnalyzeParams::default(), &NoProgress)?;
+    let fine = scene
+        .vehicles
+        .iter()
+        .filter(|v| !v.trajectory.is_fallback())
+        .count();
+    Ok((vehicles.len() - fine, vehicles.len()))
+}
+
+/// The shared real clip `traffic_overpass.avi` (`../shared/data` next to the repository,
+/// else `/work/shared/data`), when present.
+fn shared_overpass_clip() -> Option<std::path::PathBuf> {
+    let rel = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/video/traffic_overpass.avi");
+    [
+        rel,
+        std::path::PathBuf::from("/work/shared/data/video/traffic_overpass.avi"),
+    ]
+    .into_iter()
+    .find(|p| p.exists())
+}
+
+/// Issue #16's walkthrough, propose → analyze every proposal: `proposals_refused_by_analyze`
+/// (goal 0) over procedural scenes and, when present, the shared real clip (its part also
+/// as `..._real`; absent: a notice on stderr and no `_real` metrics).
+pub fn proposal_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError> {
+    let mut out = BTreeMap::new();
+    let scenes: &[(usize, usize, u64)] = if quick {
+        &[(3, 110, 3), (4, 150, 11)]
+    } else {
+        &[(3, 110, 3), (5, 200, 7), (4, 150, 11), (6, 240, 19)]
+    };
+    let params = ProposeParams {
+        min_area: 30,
+        ..ProposeParams::default()
+    };
+    let (mut refused, mut total) = (0, 0);
+    for &(n, frames, seed) in scenes {
+        let clip = procedural_clip(240, 180, n, frames, seed);
+        let mut src = clip.source(25.0)?;
+        let (r, t) = refused_by_analyze(&mut src, &params)?;
+        refused += r;
+        total += t;
+    }
+    out.insert(
+        "proposals_refused_by_analyze_procedural".into(),
+        refused as f64,
+    );
+    out.insert("proposals_procedural".into(), total as f64);
+    match shared_overpass_clip() {
+        Some(path) => {
+            let cache = std::env::temp_dir().join(format!("vsynth_bench_{}", std::process::id()));
+            std::fs::create_dir_all(&cache).map_err(vsynth_core::CoreError::from)?;
+            let opened = vsynth_core::video::open(
+                &path,
+                &vsynth_core::video::MediaLimits::default(),
+                &cache,
+            );
+            match opened {
+                Ok(mut src) => {
+                    let (r, t) = refused_by_analyze(src.as_mut(), &ProposeParams::default())?;
+                    out.insert("proposals_refused_by_analyze_real".into(), r as f64);
+                    out.insert("proposals_real".into(), t as f64);
+                    refused += r;
+                }
+                Err(e) => eprintln!("notice: cannot decode {} ({e}); no _real metrics", path.display()),
+            }
+            let _ = std::fs::remove_dir_all(&cache);
+        }
+        None => eprintln!("notice: shared/data/video/traffic_overpass.avi not found; proposals_refused_by_analyze covers the procedural scenes only"),
+    }
+    out.insert("proposals_refused_by_analyze".into(), refused as f64);
+    Ok(out)
 }
 
 /// Peak resident set size of this process (Linux `VmHWM`), in MB.

@@ -167,13 +167,14 @@ impl JobKind for Analyze {
                 &p.options.background,
                 ctx.progress,
             )?;
+            // The probe only decodes the user's map; its warnings come again below.
             let mut probe_scene = analyze_with_background(
                 src.as_mut(),
                 &bg,
                 None,
                 &p.vehicles,
                 &p.options,
-                ctx.progress,
+                &NoWarnings(ctx.progress),
             )
             .map_err(failure)?;
             probe_scene.set_occlusion_map(&occ_img).map_err(failure)?;
@@ -191,6 +192,18 @@ impl JobKind for Analyze {
             analyze(src.as_mut(), &p.vehicles, &p.options, ctx.progress).map_err(failure)?
         };
         store_scene(ctx, &scene)
+    }
+}
+
+/// Forwards progress and cancel, drops warnings (for a run whose warnings repeat).
+struct NoWarnings<'a>(&'a dyn vsynth_core::Progress);
+
+impl vsynth_core::Progress for NoWarnings<'_> {
+    fn report(&self, stage: &str, fraction: f64, message: &str) {
+        self.0.report(stage, fraction, message);
+    }
+    fn is_canceled(&self) -> bool {
+        self.0.is_canceled()
     }
 }
 
