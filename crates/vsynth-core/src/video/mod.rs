@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 use crate::{CoreError, Frame, Progress};
 
 mod archive;
+pub mod checks;
 mod ffmpeg;
 mod ffmpeg_source;
 mod image_check;
