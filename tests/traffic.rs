@@ -177,3 +177,82 @@ async fn real_traffic_footage_runs_propose_analyze_and_all_presets() {
         assert!(!mot.is_empty(), "{preset}");
     }
 }
+
+#[tokio::test]
+async fn one_unfittable_vehicle_does_not_fail_the_analysis_and_a_scene_cut_is_warned_about() {
+    let t = TestServer::start();
+    let clip = vsynth_traffic::procedural::procedural_clip(240, 180, 3, 90, 5);
+    let aid = &t.upload_frames(&clip.frames, 25.0, "road").await;
+    // A zig-zag vehicle no trajectory of eq. 2.1 follows (middle keyframe right, last left).
+    let mut vehicles = serde_json::to_value(&clip.annotations).unwrap();
+    let mut zz = vehicles[0].clone();
+    zz["id"] = json!("zigzag");
+    let kf = zz["keyframes"].as_array_mut().unwrap();
+    let n = kf.len();
+    for (i, dx) in [(n / 2, 50.0f64), (n - 1, -40.0)] {
+        let x0 = kf[i]["window"]["x0"].as_f64().unwrap();
+        let x1 = kf[i]["window"]["x1"].as_f64().unwrap();
+        let dx: f64 = if dx > 0.0 { dx.min(238.0 - x1) } else { dx.max(-x0) };
+        kf[i]["window"]["x0"] = json!(x0 + dx);
+        kf[i]["window"]["x1"] = json!(x1 + dx);
+        for p in kf[i]["mask"].as_array_mut().unwrap() {
+            p[0] = json!(p[0].as_f64().unwrap() + dx);
+        }
+    }
+    vehicles.as_array_mut().unwrap().push(zz);
+    let job = t
+        .run_ok(
+            json!({"kind": "traffic.analyze", "inputs": {"video": aid}, "params": {"vehicles": vehicles}}),
+            Duration::from_secs(600),
+        )
+        .await;
+    let warnings = job["warnings"].as_array().unwrap();
+    assert_eq!(warnings.len(), 1, "{job}");
+    assert!(warnings[0].as_str().unwrap().contains("zigzag"), "{job}");
+    let sid = job["id"].as_str().unwrap();
+    let scene: Value = t.get_json(&format!("/v1/traffic/scenes/{sid}")).await;
+    assert_eq!(scene["vehicles"].as_array().unwrap().len(), 4, "{scene}");
+    // strict: the same vehicles fail the job, naming the vehicle.
+    let (s, b) = t
+        .submit(json!({"kind": "traffic.analyze", "inputs": {"video": aid},
+            "params": {"vehicles": vehicles, "options": {"strict": true}}}))
+        .await;
+    assert_eq!(s, 202, "{b}");
+    let done = t
+        .wait_done(b["id"].as_str().unwrap(), Duration::from_secs(600))
+        .await;
+    assert_eq!(done["status"], "failed", "{done}");
+    assert!(done.to_string().contains("zigzag"), "{done}");
+
+    // Two shots in one video (the second another road, seen upside down so that it
+    // certainly differs): the proposals job says so.
+    let other = vsynth_traffic::procedural::procedural_clip(240, 180, 2, 40, 9);
+    let mut frames = clip.frames.clone();
+    frames.extend(other.frames.iter().map(image::imageops::flip_vertical));
+    let cut = &t.upload_frames(&frames, 25.0, "two-shots").await;
+    let job = t
+        .run_ok(
+            json!({"kind": "traffic.propose", "inputs": {"video": cut}}),
+            Duration::from_secs(300),
+        )
+        .await;
+    assert!(
+        job["warnings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|w| w.as_str().unwrap().contains("scene cut") && w.as_str().unwrap().contains("frame 90")),
+        "{job}"
+    );
+    let job = t
+        .run_ok(
+            json!({"kind": "traffic.propose", "inputs": {"video": aid}}),
+            Duration::from_secs(300),
+        )
+        .await;
+    assert!(
+        !job["warnings"].to_string().contains("scene cut")
+            && !job["warnings"].to_string().contains("camera"),
+        "{job}"
+    );
+}

@@ -80,6 +80,7 @@ impl JobKind for Median {
             max_frames: p.max_frames,
             ..MedianParams::default()
         };
+        super::warn_static_camera(ctx, src.as_mut(), Some(&params))?;
         let bg = temporal_median(src.as_mut(), &params, ctx.progress)?;
         ctx.add_png_output("background", &bg)?;
         Ok(())

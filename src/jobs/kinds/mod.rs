@@ -9,7 +9,45 @@ pub mod traffic;
 
 use std::sync::Arc;
 
-use super::{InputKind, InputSpec, JobKind};
+use vsynth_core::background::MedianParams;
+use vsynth_core::progress::SubProgress;
+use vsynth_core::video::checks::{self, InputCheckParams};
+use vsynth_core::video::FrameSource;
+
+use super::{InputKind, InputSpec, JobContext, JobFailure, JobKind};
+
+/// The input checks of a static-camera pipeline as job warnings: scene cuts, a
+/// moving camera and (given the median's settings) too few frames for the median.
+pub(crate) fn warn_static_camera(
+    ctx: &JobContext,
+    src: &mut dyn FrameSource,
+    median: Option<&MedianParams>,
+) -> Result<(), JobFailure> {
+    let p = InputCheckParams::default();
+    // The checks run before the work: their progress stays at 0 %.
+    let quiet = SubProgress::new(ctx.progress, 0.0, 0.0);
+    for w in checks::static_camera_warnings(src, &p, &quiet)? {
+        ctx.progress.warn(&w);
+    }
+    if let Some(m) = median {
+        if let Some(w) = checks::median_frames_warning(src.info().frame_count, m, &p) {
+            ctx.progress.warn(&w);
+        }
+    }
+    Ok(())
+}
+
+/// The input check of a pipeline that needs camera motion, as a job warning.
+pub(crate) fn warn_no_camera_motion(
+    ctx: &JobContext,
+    src: &mut dyn FrameSource,
+) -> Result<(), JobFailure> {
+    let quiet = SubProgress::new(ctx.progress, 0.0, 0.0);
+    if let Some(w) = checks::moving_camera_warning(src, &InputCheckParams::default(), &quiet)? {
+        ctx.progress.warn(&w);
+    }
+    Ok(())
+}
 
 /// The required `video` input most kinds take.
 pub(crate) const VIDEO: InputSpec = InputSpec {

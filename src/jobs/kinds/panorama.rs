@@ -241,6 +241,7 @@ impl JobKind for Register {
         let p: RegisterJobParams = ctx.params()?;
         let params = p.register_params();
         let mut src = ctx.open_video("video")?;
+        super::warn_no_camera_motion(ctx, src.as_mut())?;
         let reg = register(src.as_mut(), &params, ctx.progress).map_err(failure)?;
         let preview = render_mosaic_preview(src.as_mut(), &reg, p.preview_width, ctx.progress)
             .map_err(failure)?;

@@ -79,6 +79,7 @@ impl JobKind for Propose {
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let p: ProposeParams = ctx.params()?;
         let mut src = ctx.open_video("video")?;
+        super::warn_static_camera(ctx, src.as_mut(), Some(&p.background))?;
         let proposals = propose(src.as_mut(), &p, ctx.progress).map_err(failure)?;
         let doc =
             serde_json::to_value(&proposals).map_err(|e| JobFailure::Internal(e.to_string()))?;
@@ -159,6 +160,7 @@ impl JobKind for Analyze {
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let p: AnalyzeJobParams = ctx.params()?;
         let mut src = ctx.open_video("video")?;
+        super::warn_static_camera(ctx, src.as_mut(), Some(&p.options.background))?;
         let scene = if ctx.inputs.contains_key("occlusion_map") {
             let mut occ_src = ctx.open_video("occlusion_map")?;
             let occ_img = image::DynamicImage::ImageRgb8(occ_src.frame(0)?).to_luma8();
