@@ -193,6 +193,7 @@ pub fn render_speed(
 pub fn bench_metrics(quick: bool) -> Result<BTreeMap<String, f64>, TrafficError> {
     let mut m = bench_metrics_with(quick, 3)?;
     m.extend(proposal_metrics(quick)?);
+    m.extend(crate::checks_bench::input_check_metrics(quick)?);
     if std::env::var_os("VSYNTH_BENCH_LONG").is_some() {
         m.extend(long_analysis_metrics(quick)?);
     }

@@ -15,6 +15,7 @@ pub mod annotation;
 pub mod ar;
 pub mod bench;
 pub mod blur;
+pub mod checks_bench;
 mod error;
 pub mod extract;
 pub mod follow;

@@ -60,21 +60,25 @@ fn every_proposal_on_the_real_overpass_clip_is_accepted_by_a_strict_analysis() {
 }
 
 #[test]
-fn the_real_static_overpass_camera_raises_no_cut_or_camera_motion_warning() {
+fn the_real_static_cameras_raise_no_cut_or_camera_motion_warning() {
     use vsynth_core::video::checks::{camera_motion, scene_cuts, InputCheckParams};
-    let Some(path) = clip() else { return };
+    let Some(overpass) = clip() else { return };
     let cache = std::env::temp_dir().join(format!("vsynth_checks_real_{}", std::process::id()));
     std::fs::create_dir_all(&cache).unwrap();
-    let Ok(mut src) = open(&path, &MediaLimits::default(), &cache) else {
-        assert!(std::env::var("VSYNTH_REQUIRE_ALL").as_deref() != Ok("1"));
-        return;
-    };
-    let p = InputCheckParams::default();
-    let np = vsynth_core::NoProgress;
-    let cuts = scene_cuts(src.as_mut(), &p, &np).unwrap();
-    let motion = camera_motion(src.as_mut(), &p, &np).unwrap();
-    println!("cuts {cuts:?}, motion {motion:?}");
-    assert!(cuts.is_empty(), "{cuts:?}");
-    assert!(!motion.is_moving() && motion.moving_pairs <= 1, "{motion:?}");
+    // Both shared clips are one shot from a fixed camera (waving trees, cars, pedestrians).
+    let pedestrians = overpass.with_file_name("pedestrians_vtest.avi");
+    for path in [overpass, pedestrians] {
+        let Ok(mut src) = open(&path, &MediaLimits::default(), &cache) else {
+            assert!(std::env::var("VSYNTH_REQUIRE_ALL").as_deref() != Ok("1"));
+            return;
+        };
+        let p = InputCheckParams::default();
+        let np = vsynth_core::NoProgress;
+        let cuts = scene_cuts(src.as_mut(), &p, &np).unwrap();
+        let motion = camera_motion(src.as_mut(), &p, &np).unwrap();
+        println!("{}: cuts {cuts:?}, motion {motion:?}", path.display());
+        assert!(cuts.is_empty(), "{cuts:?}");
+        assert!(!motion.is_moving() && motion.moving_pairs <= 1, "{motion:?}");
+    }
     let _ = std::fs::remove_dir_all(&cache);
 }

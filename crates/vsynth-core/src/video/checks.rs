@@ -6,16 +6,18 @@
 //!
 //! Both detectors work on small grey thumbnails (the luma halved until at most
 //! [`InputCheckParams::thumb_width`] wide):
-//! * **Scene cut** at frame `t`: the mean absolute difference of thumbnails
-//!   `t − 1` and `t` is at least `cut_min_difference` and `cut_ratio` times the
-//!   median difference of all examined consecutive pairs (so steady motion or
-//!   noise does not count).
-//! * **Camera motion** between frames `t` and `t + motion_gap`, for
-//!   `motion_pairs` pairs spread over the clip: the best integer shift of the
-//!   thumbnails (|dx|, |dy| ≤ `max_shift`) explains the change markedly better
-//!   than no shift, or most pixels changed (a zoom or a fast pan). Moving
-//!   objects over a static background change a minority of pixels and are best
-//!   explained by no shift. The camera moves when most pairs say so.
+//! * **Scene cut** at frame `t`: the motion-compensated difference of thumbnails
+//!   `t − 1` and `t` (the least mean absolute difference over small shifts, on
+//!   half-size thumbnails) is at least `cut_min_difference` and `cut_ratio`
+//!   times the median of all examined consecutive pairs (so panning, steady
+//!   motion or noise does not count).
+//! * **Camera motion** at `motion_pairs` frames `t` spread over the clip: the
+//!   best integer shift (|dx|, |dy| ≤ `max_shift`) of thumbnail `t` onto `t + 1`
+//!   explains the change markedly better than no shift, or more than
+//!   `changed_fraction` of the pixels changed between `t` and `t + motion_gap`
+//!   (a zoom, a fast pan). Moving objects over a static background change a
+//!   minority of pixels and are best explained by no shift. The camera moves
+//!   when most examined frames say so.
 
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +37,8 @@ pub struct InputCheckParams {
     /// Most consecutive frame pairs examined for cuts (spread evenly; every pair when the
     /// clip is shorter).
     pub max_cut_pairs: usize,
+    /// Largest shift (half-size thumbnail pixels) compensated before comparing frames for cuts.
+    pub cut_max_shift: usize,
     /// Smallest mean absolute thumbnail difference (0..1) of a cut.
     pub cut_min_difference: f64,
     /// A cut's difference is at least this many times the median pair difference.
@@ -47,7 +51,8 @@ pub struct InputCheckParams {
     pub max_shift: usize,
     /// A pair moves when the best shift leaves at most this fraction of the unshifted difference.
     pub shift_gain: f64,
-    /// ...or when more than this fraction of the pixels changed (by more than 6 % of full scale).
+    /// ...or when more than this fraction of the pixels changed (by more than 6 % of full
+    /// scale) over `motion_gap` frames.
     pub changed_fraction: f64,
     /// Fewest frames the temporal median should see to be reliable.
     pub min_median_frames: u64,
@@ -58,13 +63,14 @@ impl Default for InputCheckParams {
         Self {
             thumb_width: 96,
             max_cut_pairs: 400,
+            cut_max_shift: 3,
             cut_min_difference: 0.06,
             cut_ratio: 4.0,
             motion_pairs: 9,
             motion_gap: 4,
             max_shift: 6,
             shift_gain: 0.75,
-            changed_fraction: 0.5,
+            changed_fraction: 0.25,
             min_median_frames: 15,
         }
     }
@@ -84,7 +90,7 @@ impl InputCheckParams {
                 format!("{} / {}", self.max_cut_pairs, self.motion_pairs),
             ));
         }
-        if self.motion_gap == 0 || self.max_shift > 64 {
+        if self.motion_gap == 0 || self.max_shift > 64 || self.cut_max_shift > 64 {
             return Err(bad(
                 "motion_gap/max_shift",
                 "a gap >= 1 and a shift <= 64",
@@ -155,6 +161,24 @@ fn shifted_difference(a: &Plane, b: &Plane, dx: isize, dy: isize) -> (f64, f64) 
     }
 }
 
+/// The least [`shifted_difference`] of `a` onto `b` over shifts up to `r`: the
+/// difference and the shift.
+fn best_shift(a: &Plane, b: &Plane, r: usize) -> (f64, isize, isize) {
+    let r = r as isize;
+    let mut best = (shifted_difference(a, b, 0, 0).0, 0, 0);
+    for dy in -r..=r {
+        for dx in -r..=r {
+            if (dx, dy) != (0, 0) {
+                let d = shifted_difference(a, b, dx, dy).0;
+                if d < best.0 {
+                    best = (d, dx, dy);
+                }
+            }
+        }
+    }
+    best
+}
+
 /// Frames `t` where a new shot starts (a cut between `t − 1` and `t`).
 pub fn scene_cuts(
     source: &mut dyn FrameSource,
@@ -169,16 +193,17 @@ pub fn scene_cuts(
     let pairs = (n - 1).min(params.max_cut_pairs as u64);
     let mut diffs: Vec<(u64, f64)> = Vec::with_capacity(pairs as usize);
     let mut prev: Option<(u64, Plane)> = None;
+    let tw = (params.thumb_width / 2).max(8);
     for i in 0..pairs {
         checkpoint(progress)?;
         // Pair i ends at frame t (evenly spread over 1..n).
         let t = 1 + i * (n - 1) / pairs;
         let a = match prev.take() {
             Some((f, p)) if f == t - 1 => p,
-            _ => thumb(source, t - 1, params.thumb_width)?.0,
+            _ => thumb(source, t - 1, tw)?.0,
         };
-        let b = thumb(source, t, params.thumb_width)?.0;
-        diffs.push((t, shifted_difference(&a, &b, 0, 0).0));
+        let b = thumb(source, t, tw)?.0;
+        diffs.push((t, best_shift(&a, &b, params.cut_max_shift).0));
         prev = Some((t, b));
         progress.report("checks: scene cuts", (i + 1) as f64 / pairs as f64, "");
     }
@@ -210,32 +235,26 @@ pub fn camera_motion(
     }
     let starts = n - gap;
     let count = (params.motion_pairs as u64).min(starts);
-    let r = params.max_shift as isize;
     let (mut moving, mut shifts) = (0usize, Vec::with_capacity(count as usize));
     for i in 0..count {
         checkpoint(progress)?;
         let t = (2 * i + 1) * starts / (2 * count);
         let (a, scale) = thumb(source, t, params.thumb_width)?;
-        let (b, _) = thumb(source, t + gap, params.thumb_width)?;
-        let (still, changed) = shifted_difference(&a, &b, 0, 0);
-        let mut best = (still, 0isize, 0isize);
-        for dy in -r..=r {
-            for dx in -r..=r {
-                if dx == 0 && dy == 0 {
-                    continue;
-                }
-                let (d, _) = shifted_difference(&a, &b, dx, dy);
-                if d < best.0 {
-                    best = (d, dx, dy);
-                }
-            }
-        }
+        let (next, _) = thumb(source, t + 1, params.thumb_width)?;
+        let still = shifted_difference(&a, &next, 0, 0).0;
+        let best = best_shift(&a, &next, params.max_shift);
+        let changed = if gap > 1 {
+            let (b, _) = thumb(source, t + gap, params.thumb_width)?;
+            shifted_difference(&a, &b, 0, 0).1
+        } else {
+            shifted_difference(&a, &next, 0, 0).1
+        };
         let shifted = (best.1, best.2) != (0, 0) && best.0 <= params.shift_gain * still;
         if shifted || changed > params.changed_fraction {
             moving += 1;
         }
         let len = ((best.1 * best.1 + best.2 * best.2) as f64).sqrt();
-        shifts.push(if shifted { len * scale / gap as f64 } else { 0.0 });
+        shifts.push(if shifted { len * scale } else { 0.0 });
         progress.report("checks: camera motion", (i + 1) as f64 / count as f64, "");
     }
     shifts.sort_by(f64::total_cmp);
