@@ -192,7 +192,11 @@ async fn one_unfittable_vehicle_does_not_fail_the_analysis_and_a_scene_cut_is_wa
     for (i, dx) in [(n / 2, 50.0f64), (n - 1, -40.0)] {
         let x0 = kf[i]["window"]["x0"].as_f64().unwrap();
         let x1 = kf[i]["window"]["x1"].as_f64().unwrap();
-        let dx: f64 = if dx > 0.0 { dx.min(238.0 - x1) } else { dx.max(-x0) };
+        let dx: f64 = if dx > 0.0 {
+            dx.min(238.0 - x1)
+        } else {
+            dx.max(-x0)
+        };
         kf[i]["window"]["x0"] = json!(x0 + dx);
         kf[i]["window"]["x1"] = json!(x1 + dx);
         for p in kf[i]["mask"].as_array_mut().unwrap() {
@@ -237,11 +241,11 @@ async fn one_unfittable_vehicle_does_not_fail_the_analysis_and_a_scene_cut_is_wa
         )
         .await;
     assert!(
-        job["warnings"]
-            .as_array()
+        job["warnings"].as_array().unwrap().iter().any(|w| w
+            .as_str()
             .unwrap()
-            .iter()
-            .any(|w| w.as_str().unwrap().contains("scene cut") && w.as_str().unwrap().contains("frame 90")),
+            .contains("scene cut")
+            && w.as_str().unwrap().contains("frame 90")),
         "{job}"
     );
     let job = t

@@ -55,6 +55,13 @@ pub enum SpritesError {
     #[error("{what} exceeds the limit: limit {limit}, got {got}")]
     LimitExceeded { what: String, limit: u64, got: u64 },
     /// An error from vsynth-core (video I/O, tracking kernels, cancellation).
+    /// Tracking kept fewer joint-frames than [`crate::track::TrackParams::min_tracked_fraction`].
+    #[error("tracking lost too much: {tracked:.1} % of joint-frames tracked, below the required {required:.1} % (first failures: {first})")]
+    TrackingLost {
+        tracked: f64,
+        required: f64,
+        first: String,
+    },
     #[error(transparent)]
     Core(#[from] CoreError),
     #[error("json: {0}")]

@@ -70,6 +70,10 @@ pub struct TrackParams {
     /// Least fraction of the window that must match the key template
     /// (intensity residual < 0.03) for a drift correction to be trusted.
     pub min_key_support: f32,
+    /// Fail (rather than succeed with a warning) when the fraction of tracked
+    /// joint-frames ([`TrackResult::tracked_fraction`]) is below this (0..=1).
+    #[serde(default)]
+    pub min_tracked_fraction: Option<f64>,
 }
 
 impl Default for TrackParams {
@@ -91,6 +95,7 @@ impl Default for TrackParams {
             drift_correction: true,
             max_drift_correction: 2.0,
             min_key_support: 0.5,
+            min_tracked_fraction: None,
         }
     }
 }
@@ -122,6 +127,16 @@ impl TrackParams {
                     v,
                 ));
             }
+        }
+        if let Some(m) = self
+            .min_tracked_fraction
+            .filter(|m| !(0.0..=1.0).contains(m))
+        {
+            return Err(SpritesError::invalid(
+                "min_tracked_fraction",
+                "a fraction in 0..=1",
+                m,
+            ));
         }
         if !(0.0..=1.0).contains(&self.min_key_support) {
             return Err(SpritesError::invalid(
@@ -175,6 +190,11 @@ pub struct TrackResult {
     pub sources: Vec<Vec<JointSource>>,
     /// Number of joint-frames where tracking failed.
     pub failures: usize,
+    /// Fraction of the joint-frames tracked after the first frame (neither failed nor
+    /// marked occluded count as examined; 1 when none was).
+    pub tracked_fraction: f64,
+    /// Per joint, the first frame where its tracking failed (None = never).
+    pub first_failure: Vec<Option<usize>>,
 }
 
 const CONF_INTERPOLATED: f32 = 0.3;
@@ -327,6 +347,8 @@ pub fn track(
         )
         .collect();
     let mut failures = 0;
+    let mut examined = 0usize;
+    let mut first_failure: Vec<Option<usize>> = vec![None; nj];
     for f in 1..n_frames {
         crate::checkpoint(progress)?;
         if f % 8 == 0 {
@@ -342,6 +364,7 @@ pub fn track(
             if occluded[f][j] {
                 continue;
             }
+            examined += 1;
             let (a, af, ap) = (anchor[j].0.clone(), anchor[j].1, anchor[j].2);
             let gap = (f - af) as f32;
             let mut guesses = vec![ap];
@@ -412,7 +435,10 @@ pub fn track(
                         (1.0 - r.fb_error / params.lk.max_fb_error.max(1e-6) * 0.5).clamp(0.5, 1.0);
                     src[f][j] = JointSource::Tracked;
                 }
-                None => failures += 1,
+                None => {
+                    failures += 1;
+                    first_failure[j].get_or_insert(f);
+                }
             }
         }
         for &(j, p) in &corrections[f] {
@@ -474,10 +500,34 @@ pub fn track(
             confidence: Some(c),
         })
         .collect();
+    let tracked_fraction = if examined == 0 {
+        1.0
+    } else {
+        1.0 - failures as f64 / examined as f64
+    };
+    if let Some(min) = params
+        .min_tracked_fraction
+        .filter(|m| tracked_fraction < *m)
+    {
+        let first: Vec<String> = (0..nj)
+            .filter_map(|j| first_failure[j].map(|f| (f, j)))
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .take(5)
+            .map(|(f, j)| format!("`{}` at frame {f}", topology.joints[j].name))
+            .collect();
+        return Err(SpritesError::TrackingLost {
+            tracked: 100.0 * tracked_fraction,
+            required: 100.0 * min,
+            first: first.join(", "),
+        });
+    }
     Ok(TrackResult {
         sequence: SkeletonSequence::new(topology.clone(), info.fps, frames),
         sources: src,
         failures,
+        tracked_fraction,
+        first_failure,
     })
 }
 
@@ -690,6 +740,53 @@ mod tests {
             MemorySource::new(frames, 25.0).unwrap(),
             poses.iter().map(|p| p.to_vec()).collect(),
         )
+    }
+
+    #[test]
+    fn lost_joint_frames_are_counted_with_each_joints_first_failure_and_can_fail_the_track() {
+        let (frames, poses) = puppet::clip(puppet::Motion::Wave, 24, 192, 160, 25.0);
+        let init = SkeletonFrame::from_points(&poses[0]);
+        // A clean clip tracks (nearly) everything and passes a high bar.
+        let strict = TrackParams {
+            min_tracked_fraction: Some(0.9),
+            ..TrackParams::default()
+        };
+        let mut src = MemorySource::new(frames.clone(), 25.0).unwrap();
+        let r = track(&mut src, &human21(), &init, &strict, &NoProgress).unwrap();
+        assert!(r.tracked_fraction >= 0.9, "{}", r.tracked_fraction);
+        assert_eq!(r.first_failure.len(), 21);
+        // The puppet vanishes (a flat frame) from frame 12 on: every joint fails there.
+        let mut gone = frames;
+        for f in gone.iter_mut().skip(12) {
+            *f = image::RgbImage::from_pixel(192, 160, image::Rgb([128, 128, 128]));
+        }
+        let mut src = MemorySource::new(gone.clone(), 25.0).unwrap();
+        let r = track(
+            &mut src,
+            &human21(),
+            &init,
+            &TrackParams::default(),
+            &NoProgress,
+        )
+        .unwrap();
+        assert!(r.tracked_fraction < 0.7, "{}", r.tracked_fraction);
+        assert!(
+            r.first_failure.iter().all(|f| f.is_some_and(|f| f <= 12)),
+            "{:?}",
+            r.first_failure
+        );
+        assert!((r.failures as f64 / (23.0 * 21.0) - (1.0 - r.tracked_fraction)).abs() < 1e-9);
+        let mut src = MemorySource::new(gone, 25.0).unwrap();
+        match track(&mut src, &human21(), &init, &strict, &NoProgress) {
+            Err(e @ SpritesError::TrackingLost { .. }) => {
+                let msg = e.to_string();
+                assert!(
+                    msg.contains("below the required 90.0 %") && msg.contains("at frame"),
+                    "{msg}"
+                );
+            }
+            other => panic!("unexpected {:?}", other.map(|r| r.tracked_fraction)),
+        }
     }
 
     #[test]

@@ -651,8 +651,8 @@ fn span_of(v: &VehicleAnnotation, params: &AnalyzeParams, frame_count: u64) -> (
         return (0, -1);
     };
     let first = k0.frame.saturating_sub(params.extend_frames) as i64;
-    let last = (kn.frame.saturating_add(params.extend_frames)).min(frame_count.saturating_sub(1))
-        as i64;
+    let last =
+        (kn.frame.saturating_add(params.extend_frames)).min(frame_count.saturating_sub(1)) as i64;
     (first, last)
 }
 

@@ -17,8 +17,8 @@ use crate::analyze::{
 };
 use crate::extract::WindowMap;
 use crate::long_clip::LongClip;
-use crate::propose::{propose, ProposeParams};
 use crate::procedural::{procedural_clip, procedural_clip_with_keyframes, ProceduralClip};
+use crate::propose::{propose, ProposeParams};
 use crate::render::{synthesize, SynthParams};
 use crate::scenario::{preset, PresetParams, Scenario, SpeedProfile, VehicleInstance};
 use crate::scene::Scene;

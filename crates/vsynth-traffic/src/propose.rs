@@ -664,7 +664,10 @@ mod tests {
     fn a_proposal_no_keyframe_subset_can_fix_is_dropped_with_the_reason() {
         let p = moving(&[10.0, 150.0, 0.0]);
         let why = accepted(p, 200, 150, 100).unwrap_err();
-        assert!(why.contains("frames 10..30") && why.contains("refuse"), "{why}");
+        assert!(
+            why.contains("frames 10..30") && why.contains("refuse"),
+            "{why}"
+        );
     }
 
     #[test]

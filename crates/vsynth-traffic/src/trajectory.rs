@@ -207,7 +207,9 @@ fn piecewise_eval(knots: &[(f64, f64)], t: f64) -> f64 {
     if t >= last.0 {
         return last.1;
     }
-    let i = knots.partition_point(|k| k.0 <= t).clamp(1, knots.len() - 1);
+    let i = knots
+        .partition_point(|k| k.0 <= t)
+        .clamp(1, knots.len() - 1);
     let ((ta, xa), (tb, xb)) = (knots[i - 1], knots[i]);
     if tb > ta {
         xa + (xb - xa) * (t - ta) / (tb - ta)

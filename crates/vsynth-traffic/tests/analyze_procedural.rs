@@ -128,10 +128,7 @@ fn lanes_and_horizon_follow_where_the_vehicles_were_filmed() {
 }
 
 /// A copy of `v` whose keyframe windows (and masks) are shifted by `dx[i]` pixels.
-fn shifted(
-    v: &vsynth_traffic::VehicleAnnotation,
-    dx: &[f64],
-) -> vsynth_traffic::VehicleAnnotation {
+fn shifted(v: &vsynth_traffic::VehicleAnnotation, dx: &[f64]) -> vsynth_traffic::VehicleAnnotation {
     let mut v = v.clone();
     for (k, d) in v.keyframes.iter_mut().zip(dx) {
         k.window.x0 += d;
@@ -212,7 +209,10 @@ fn a_vehicle_that_cannot_be_fitted_falls_back_and_one_that_cannot_be_analysed_is
     assert!(warnings[1].contains("lamp-post") && warnings[1].contains("skipped"));
     // Each model keeps its own annotation's keyframes (skipping does not shift them).
     for m in &scene.vehicles {
-        let v = vehicles.iter().find(|v| v.id.as_deref() == Some(&m.id)).unwrap();
+        let v = vehicles
+            .iter()
+            .find(|v| v.id.as_deref() == Some(&m.id))
+            .unwrap();
         assert_eq!(m.keyframes, v.keyframes, "{}", m.id);
     }
     // strict: the first unfittable vehicle fails the whole analysis, naming it.

@@ -12,9 +12,12 @@ use vsynth_traffic::{analyze, propose, AnalyzeParams, ProposeParams};
 fn clip() -> Option<PathBuf> {
     let rel = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../../../shared/data/video/traffic_overpass.avi");
-    let found = [rel, PathBuf::from("/work/shared/data/video/traffic_overpass.avi")]
-        .into_iter()
-        .find(|p| p.exists());
+    let found = [
+        rel,
+        PathBuf::from("/work/shared/data/video/traffic_overpass.avi"),
+    ]
+    .into_iter()
+    .find(|p| p.exists());
     if found.is_none() {
         assert!(
             std::env::var("VSYNTH_REQUIRE_ALL").as_deref() != Ok("1"),
@@ -78,7 +81,10 @@ fn the_real_static_cameras_raise_no_cut_or_camera_motion_warning() {
         let motion = camera_motion(src.as_mut(), &p, &np).unwrap();
         println!("{}: cuts {cuts:?}, motion {motion:?}", path.display());
         assert!(cuts.is_empty(), "{cuts:?}");
-        assert!(!motion.is_moving() && motion.moving_pairs <= 1, "{motion:?}");
+        assert!(
+            !motion.is_moving() && motion.moving_pairs <= 1,
+            "{motion:?}"
+        );
     }
     let _ = std::fs::remove_dir_all(&cache);
 }

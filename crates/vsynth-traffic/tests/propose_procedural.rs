@@ -105,18 +105,21 @@ fn a_static_structure_missing_from_the_background_is_not_proposed_and_is_reporte
     );
     let mut src = vsynth_core::video::MemorySource::new(frames, 25.0).unwrap();
     let log = WarningLog::default();
-    let props =
-        propose_with_background(&mut src, clip.scene.background(), &params, &log).unwrap();
+    let props = propose_with_background(&mut src, clip.scene.background(), &params, &log).unwrap();
     let on_box = |p: &vsynth_traffic::Proposal| {
         p.annotation.keyframes.iter().all(|k| {
             let c = k.window.centre();
-            c[0] > bx0 as f64 - 5.0 && c[0] < bx1 as f64 + 5.0 && c[1] > by0 as f64 - 5.0
+            c[0] > bx0 as f64 - 5.0
+                && c[0] < bx1 as f64 + 5.0
+                && c[1] > by0 as f64 - 5.0
                 && c[1] < by1 as f64 + 5.0
         })
     };
     assert!(!props.iter().any(on_box));
     assert!(
-        log.warnings().iter().any(|w| w.contains("static structure")),
+        log.warnings()
+            .iter()
+            .any(|w| w.contains("static structure")),
         "{:?}",
         log.warnings()
     );

@@ -35,6 +35,11 @@ fn error_field(e: &SpritesError, prefix: &str) -> String {
 fn failure(e: SpritesError, prefix: &str) -> JobFailure {
     match e {
         SpritesError::Core(c) => c.into(),
+        // Not a bad field: the video defeated the tracker.
+        e @ SpritesError::TrackingLost { .. } => JobFailure::Invalid {
+            field: None,
+            detail: e.to_string(),
+        },
         other => JobFailure::Invalid {
             field: Some(error_field(&other, prefix)),
             detail: other.to_string(),
@@ -216,8 +221,9 @@ impl JobKind for Track {
             .map_err(|e| failure(e, "params"))?;
         if result.failures > 0 {
             ctx.progress.warn(&format!(
-                "{} joint-frames lost track and were interpolated or held; add corrections where confidence is low",
-                result.failures
+                "{} joint-frames ({:.1} %) lost track and were interpolated or held; add corrections where confidence is low (first failures in `tracking.first_failure`)",
+                result.failures,
+                100.0 * (1.0 - result.tracked_fraction)
             ));
         }
         let mut doc: Value = serde_json::from_str(
@@ -228,6 +234,18 @@ impl JobKind for Track {
         )
         .map_err(|e| JobFailure::Internal(e.to_string()))?;
         doc["sources"] = serde_json::to_value(&result.sources).unwrap_or(Value::Null);
+        let first: serde_json::Map<String, Value> = topology
+            .joints
+            .iter()
+            .zip(&result.first_failure)
+            .map(|(j, f)| (j.name.clone(), serde_json::json!(f)))
+            .collect();
+        doc["tracking"] = serde_json::json!({
+            "tracked_fraction": result.tracked_fraction,
+            "lost_fraction": 1.0 - result.tracked_fraction,
+            "failures": result.failures,
+            "first_failure": first,
+        });
         ctx.add_json_output("skeletons", &doc)?;
         let mut preview = ctx.start_video_output(
             "preview",

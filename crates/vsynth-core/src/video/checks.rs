@@ -79,7 +79,8 @@ impl Default for InputCheckParams {
 impl InputCheckParams {
     /// Check the settings.
     pub fn validate(&self) -> Result<(), CoreError> {
-        let bad = |field: &str, expected: &str, got: String| CoreError::invalid(field, expected, got);
+        let bad =
+            |field: &str, expected: &str, got: String| CoreError::invalid(field, expected, got);
         if !(8..=1024).contains(&self.thumb_width) {
             return Err(bad("thumb_width", "8..=1024", self.thumb_width.to_string()));
         }
@@ -130,7 +131,11 @@ impl CameraMotion {
 }
 
 /// A grey thumbnail of frame `index` and its scale (source pixels per thumbnail pixel).
-fn thumb(source: &mut dyn FrameSource, index: u64, max_w: usize) -> Result<(Plane, f64), CoreError> {
+fn thumb(
+    source: &mut dyn FrameSource,
+    index: u64,
+    max_w: usize,
+) -> Result<(Plane, f64), CoreError> {
     let mut p = Plane::luma(&source.frame(index)?);
     let w0 = p.width as f64;
     while p.width > max_w && p.height > 8 {
@@ -143,7 +148,10 @@ fn thumb(source: &mut dyn FrameSource, index: u64, max_w: usize) -> Result<(Plan
 /// Mean absolute difference of `a` shifted by `(dx, dy)` against `b`, over the overlap,
 /// and the fraction of overlap pixels differing by more than `0.06`.
 fn shifted_difference(a: &Plane, b: &Plane, dx: isize, dy: isize) -> (f64, f64) {
-    let (w, h) = (a.width.min(b.width) as isize, a.height.min(b.height) as isize);
+    let (w, h) = (
+        a.width.min(b.width) as isize,
+        a.height.min(b.height) as isize,
+    );
     let (mut sum, mut changed, mut n) = (0.0f64, 0usize, 0usize);
     for y in dy.max(0)..(h + dy.min(0)) {
         for x in dx.max(0)..(w + dx.min(0)) {
@@ -388,7 +396,9 @@ mod tests {
         assert!(!m.is_moving() && m.moving_pairs == 0, "{m:?}");
         // The warnings follow: a static pipeline warns on the pan, panorama on the still.
         assert_eq!(
-            static_camera_warnings(&mut pan, &p, &NoProgress).unwrap().len(),
+            static_camera_warnings(&mut pan, &p, &NoProgress)
+                .unwrap()
+                .len(),
             1
         );
         assert!(static_camera_warnings(&mut still, &p, &NoProgress)
@@ -406,7 +416,9 @@ mod tests {
     fn a_median_over_few_frames_is_warned_about_and_one_over_many_is_not() {
         let p = InputCheckParams::default();
         let m = MedianParams::default();
-        assert!(median_frames_warning(8, &m, &p).unwrap().contains("only 8 frames"));
+        assert!(median_frames_warning(8, &m, &p)
+            .unwrap()
+            .contains("only 8 frames"));
         assert!(median_frames_warning(300, &m, &p).is_none());
         let sparse = MedianParams {
             max_frames: Some(10),
