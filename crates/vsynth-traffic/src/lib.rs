@@ -17,6 +17,7 @@ pub mod annotation;
 pub mod ar;
 pub mod bench;
 pub mod blur;
+pub mod checks_bench;
 pub mod cvat;
 mod error;
 pub mod extract;

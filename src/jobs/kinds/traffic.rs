@@ -87,6 +87,7 @@ impl JobKind for Propose {
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let p: ProposeParams = ctx.params()?;
         let mut src = ctx.open_video("video")?;
+        super::warn_static_camera(ctx, src.as_mut(), Some(&p.background))?;
         let proposals = propose(src.as_mut(), &p, ctx.progress).map_err(failure)?;
         let doc =
             serde_json::to_value(&proposals).map_err(|e| JobFailure::Internal(e.to_string()))?;
@@ -187,6 +188,7 @@ impl JobKind for Analyze {
                 other => JobFailure::invalid("inputs.cvat", other.to_string()),
             })?
             .0;
+        super::warn_static_camera(ctx, src.as_mut(), Some(&p.options.background))?;
         let scene = if ctx.inputs.contains_key("occlusion_map") {
             let mut occ_src = ctx.open_video("occlusion_map")?;
             let occ_img = image::DynamicImage::ImageRgb8(occ_src.frame(0)?).to_luma8();
@@ -195,13 +197,14 @@ impl JobKind for Analyze {
                 &p.options.background,
                 ctx.progress,
             )?;
+            // The probe only decodes the user's map; its warnings come again below.
             let mut probe_scene = analyze_with_background(
                 src.as_mut(),
                 &bg,
                 None,
                 &p.vehicles,
                 &p.options,
-                ctx.progress,
+                &NoWarnings(ctx.progress),
             )
             .map_err(failure)?;
             probe_scene.set_occlusion_map(&occ_img).map_err(failure)?;
@@ -252,6 +255,18 @@ fn analyze_vehicles(
         other => ApiError::validation("inputs.cvat", other.to_string()),
     })?;
     Ok((vehicles, "inputs.cvat"))
+}
+
+/// Forwards progress and cancel, drops warnings (for a run whose warnings repeat).
+struct NoWarnings<'a>(&'a dyn vsynth_core::Progress);
+
+impl vsynth_core::Progress for NoWarnings<'_> {
+    fn report(&self, stage: &str, fraction: f64, message: &str) {
+        self.0.report(stage, fraction, message);
+    }
+    fn is_canceled(&self) -> bool {
+        self.0.is_canceled()
+    }
 }
 
 /// Stage a scene and its viewable parts as the outputs of an analysis job.
