@@ -335,8 +335,7 @@ async fn a_full_disk_during_an_upload_is_a_507_and_leaves_no_partial_asset() {
         .status()
         .map(|s| s.success())
         .unwrap_or(false);
-    if !mounted {
-        eprintln!("skipping: cannot mount a tmpfs here (needs root)");
+    if !vsynth_core::testing::require("a tmpfs mount (root)", mounted) {
         return;
     }
     struct Unmount(std::path::PathBuf);
@@ -566,8 +565,7 @@ async fn a_full_disk_while_a_job_encodes_fails_it_cleanly_and_loses_nothing() {
         mounted || !require,
         "cannot mount a tmpfs and VSYNTH_REQUIRE_ALL=1"
     );
-    if !mounted {
-        eprintln!("skipping: cannot mount a tmpfs here (needs root)");
+    if !vsynth_core::testing::require("a tmpfs mount (root)", mounted) {
         return;
     }
     struct Unmount(std::path::PathBuf);

@@ -162,12 +162,10 @@ async fn cvat_tracks_analyse_and_the_ground_truth_reads_back_in_pycocotools_and_
         "every MOT row is a car (class 3): {mot}"
     );
 
-    if !python_has_the_parsers() {
-        assert!(
-            std::env::var("VSYNTH_REQUIRE_ALL").as_deref() != Ok("1"),
-            "pycocotools/motmetrics/pillow are missing (pip install pycocotools motmetrics pillow) and VSYNTH_REQUIRE_ALL=1"
-        );
-        eprintln!("skipping the read-back: pip install pycocotools motmetrics pillow");
+    if !vsynth_core::testing::require(
+        "pycocotools/motmetrics/pillow (pip install pycocotools motmetrics pillow)",
+        python_has_the_parsers(),
+    ) {
         return;
     }
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/check_ground_truth.py");

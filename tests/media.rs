@@ -11,12 +11,7 @@ use serde_json::json;
 use vsynth::storage::dir_bytes;
 
 fn require_ffmpeg() -> bool {
-    let ok = ffmpeg_available();
-    assert!(
-        ok || std::env::var("VSYNTH_REQUIRE_ALL").as_deref() != Ok("1"),
-        "ffmpeg is missing and VSYNTH_REQUIRE_ALL=1"
-    );
-    ok
+    vsynth_core::testing::require("ffmpeg", ffmpeg_available())
 }
 
 #[tokio::test]
@@ -76,21 +71,12 @@ async fn a_tiny_upload_that_decodes_to_gigabytes_costs_no_disk() {
     );
 }
 
-fn shared_avi() -> Option<PathBuf> {
-    let rel = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    [rel, PathBuf::from("/work/shared/data")]
-        .into_iter()
-        .map(|p| p.join("video/traffic_overpass.avi"))
-        .find(|p| p.is_file())
-}
-
 #[tokio::test]
 async fn an_asset_counts_the_frames_that_decode_and_serves_every_one() {
     if !require_ffmpeg() {
         return;
     }
-    let Some(avi) = shared_avi() else {
-        eprintln!("notice: ../shared/data is absent; skipping the exact frame count test");
+    let Some(avi) = vsynth_core::testing::shared_file("video/traffic_overpass.avi") else {
         return;
     };
     let t = TestServer::start();

@@ -3,7 +3,6 @@
 
 mod common;
 
-use std::path::PathBuf;
 use std::time::Duration;
 
 use common::*;
@@ -133,17 +132,11 @@ async fn a_puppet_is_tracked_and_animated_into_a_new_motion() {
     assert_eq!(s, 422, "{b}");
 }
 
-fn shared_data() -> Option<PathBuf> {
-    let rel = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    [rel, PathBuf::from("/work/shared/data")]
-        .into_iter()
-        .find(|p| p.join("mocap").is_dir())
-}
-
 #[tokio::test]
 async fn real_motion_capture_imports_through_the_api() {
-    let Some(data) = shared_data() else {
-        eprintln!("notice: ../shared/data is absent; skipping the motion-capture import test");
+    let Some(data) = vsynth_core::testing::shared_data_dir().filter(|d| d.join("mocap").is_dir())
+    else {
+        let _ = vsynth_core::testing::shared_file("mocap");
         return;
     };
     let t = TestServer::start();

@@ -127,7 +127,7 @@ fn write_json(path: &Path, v: &Value) {
 
 /// Whether a missing tool or data set must fail the test instead of skipping it.
 fn require_all() -> bool {
-    std::env::var_os("CI").is_some() || std::env::var("VSYNTH_REQUIRE_ALL").as_deref() == Ok("1")
+    vsynth_core::testing::require_all()
 }
 
 /// Chromium for a browser test, or None (with a notice) when it may be skipped.
@@ -155,11 +155,7 @@ fn screenshot_dir() -> PathBuf {
 }
 
 fn shared_clip(name: &str) -> Option<PathBuf> {
-    let rel = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    [rel, PathBuf::from("/work/shared/data")]
-        .into_iter()
-        .map(|p| p.join("video").join(name))
-        .find(|p| p.is_file())
+    vsynth_core::testing::shared_file(&format!("video/{name}"))
 }
 
 #[tokio::test]
@@ -168,11 +164,6 @@ async fn studio_keeps_real_work_zoomed_joints_drafts_one_asset_and_one_event_str
         return;
     };
     let Some(clip) = shared_clip("pedestrians_vtest.avi") else {
-        assert!(
-            !require_all(),
-            "VSYNTH_REQUIRE_ALL=1 but ../shared/data/video/pedestrians_vtest.avi is absent"
-        );
-        eprintln!("notice: ../shared/data is absent; skipping the studio work test");
         return;
     };
     if Command::new("ffmpeg").arg("-version").output().is_err() {

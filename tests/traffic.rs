@@ -3,7 +3,6 @@
 
 mod common;
 
-use std::path::PathBuf;
 use std::time::Duration;
 
 use common::*;
@@ -112,26 +111,16 @@ async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_t
     }
 }
 
-fn shared_data() -> Option<PathBuf> {
-    let rel = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    [rel, PathBuf::from("/work/shared/data")]
-        .into_iter()
-        .find(|p| p.join("video/traffic_overpass.avi").is_file())
-}
-
 #[tokio::test]
 async fn real_traffic_footage_runs_propose_analyze_and_all_presets() {
-    let Some(data) = shared_data() else {
-        eprintln!("notice: ../shared/data is absent; skipping the real-footage traffic test");
+    let Some(avi) = vsynth_core::testing::shared_file("video/traffic_overpass.avi") else {
         return;
     };
-    if !ffmpeg_available() {
+    if !vsynth_core::testing::require("ffmpeg", ffmpeg_available()) {
         return;
     }
     let t = TestServer::start();
-    let asset = t
-        .upload_ok(&data.join("video/traffic_overpass.avi"), "video/x-msvideo")
-        .await;
+    let asset = t.upload_ok(&avi, "video/x-msvideo").await;
     assert_eq!(asset["video"]["width"], 320);
     let aid = asset["id"].as_str().unwrap();
     let job = t

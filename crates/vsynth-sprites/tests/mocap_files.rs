@@ -1,22 +1,14 @@
 //! Every real mocap file in the shared data folder imports with the right
 //! joint and frame counts and plausible 2D bone lengths.
 
-use vsynth_sprites::import::{self, asf, bvh, shared_data_dir, Camera, Motion3d};
+use vsynth_sprites::import::{self, asf, bvh, Camera, Motion3d};
 use vsynth_sprites::skeleton::{joints as J, SkeletonSequence};
 
 fn data(name: &str) -> Option<String> {
-    let Some(dir) = shared_data_dir() else {
-        println!("skipping: shared data folder not found (../shared/data or /work/shared/data)");
-        return None;
-    };
-    let p = dir.join("mocap").join(name);
-    match std::fs::read(&p) {
-        Ok(b) => Some(String::from_utf8_lossy(&b).into_owned()),
-        Err(_) => {
-            println!("skipping: {} not found", p.display());
-            None
-        }
-    }
+    let p = vsynth_core::testing::shared_file(&format!("mocap/{name}"))?;
+    std::fs::read(&p)
+        .ok()
+        .map(|b| String::from_utf8_lossy(&b).into_owned())
 }
 
 fn dist3(a: [f64; 3], b: [f64; 3]) -> f64 {

@@ -10,7 +10,6 @@ use std::process::Command;
 
 use vsynth_core::video::MemorySource;
 use vsynth_core::{Frame, NoProgress};
-use vsynth_sprites::import::shared_data_dir;
 use vsynth_sprites::skeleton::{human21, joints as J, SkeletonFrame};
 use vsynth_sprites::track::{track, TrackParams};
 
@@ -74,15 +73,16 @@ fn decode(path: &std::path::Path) -> Option<Vec<Frame>> {
 
 #[test]
 fn a_pedestrian_is_tracked_with_bounded_round_trip_drift() {
-    let Some(dir) = shared_data_dir() else {
-        println!("skipping: shared data folder not found");
+    let Some(path) = vsynth_core::testing::shared_file("video/pedestrians_vtest.avi") else {
         return;
     };
-    let path = dir.join("video/pedestrians_vtest.avi");
-    let Some(frames) = decode(&path).filter(|f| f.len() == FRAMES) else {
-        println!("skipping: could not decode {} with ffmpeg", path.display());
+    // A decode failure with ffmpeg present is a failure, not a skip.
+    let frames = decode(&path).filter(|f| f.len() == FRAMES);
+    if frames.is_none() && !vsynth_core::testing::require("ffmpeg", which_ffmpeg()) {
         return;
-    };
+    }
+    let frames =
+        frames.unwrap_or_else(|| panic!("{} did not decode to {FRAMES} frames", path.display()));
     let (ox, oy) = (CROP.2 as f32, CROP.3 as f32);
     let marks: Vec<[f32; 2]> = MARKS.iter().map(|p| [p[0] - ox, p[1] - oy]).collect();
     let params = TrackParams::default();
@@ -155,4 +155,11 @@ fn a_pedestrian_is_tracked_with_bounded_round_trip_drift() {
         vsynth_sprites::track::draw_skeleton(&mut img, &human21(), &last);
         img.save(out).unwrap();
     }
+}
+
+fn which_ffmpeg() -> bool {
+    std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok()
 }

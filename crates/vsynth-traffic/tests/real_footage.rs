@@ -1,7 +1,6 @@
 //! Real footage: propose → analyze → synthesize on the first 300 frames of
 //! `traffic_overpass.avi` (skipped with a notice when the data folder is absent).
 
-use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
 
@@ -12,13 +11,6 @@ use vsynth_traffic::{
     analyze_with_background, preset, propose_with_background, synthesize, AnalyzeParams,
     PresetParams, ProposeParams, SynthParams,
 };
-
-fn data_dir() -> Option<PathBuf> {
-    let rel = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    [rel, PathBuf::from("/work/shared/data")]
-        .into_iter()
-        .find(|p| p.join("video/traffic_overpass.avi").exists())
-}
 
 fn decode(path: &std::path::Path, frames: usize) -> Option<Vec<Frame>> {
     let out = Command::new("ffmpeg")
@@ -52,14 +44,18 @@ fn decode(path: &std::path::Path, frames: usize) -> Option<Vec<Frame>> {
 
 #[test]
 fn real_overpass_footage_runs_propose_analyze_and_synthesize() {
-    let Some(dir) = data_dir() else {
-        println!("NOTICE: shared data folder not found; skipping the real-footage test");
+    let Some(path) = vsynth_core::testing::shared_file("video/traffic_overpass.avi") else {
         return;
     };
-    let Some(frames) = decode(&dir.join("video/traffic_overpass.avi"), 300) else {
-        println!("NOTICE: ffmpeg could not decode the clip; skipping");
+    let ffmpeg = std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok();
+    if !vsynth_core::testing::require("ffmpeg", ffmpeg) {
         return;
-    };
+    }
+    // With ffmpeg present, a decode failure is a failure, not a skip.
+    let frames = decode(&path, 300).expect("the shared overpass clip decodes");
     let n = frames.len();
     let mut src = MemorySource::new(frames, 60.0).unwrap();
     let t0 = Instant::now();

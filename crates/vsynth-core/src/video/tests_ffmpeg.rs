@@ -10,15 +10,7 @@ use super::*;
 use crate::NoProgress;
 
 fn have_ffmpeg() -> bool {
-    let ok = ffmpeg_available(&MediaLimits::default());
-    if !ok {
-        assert!(
-            std::env::var("VSYNTH_REQUIRE_ALL").as_deref() != Ok("1"),
-            "ffmpeg/ffprobe not found and VSYNTH_REQUIRE_ALL=1"
-        );
-        eprintln!("NOTICE: ffmpeg/ffprobe not found; skipping ffmpeg test");
-    }
-    ok
+    crate::testing::require("ffmpeg/ffprobe", ffmpeg_available(&MediaLimits::default()))
 }
 
 /// Smooth moving content that H.264 keeps close to the original.
@@ -510,17 +502,9 @@ fn the_shared_avi_counts_the_frames_that_decode_not_its_packets() {
     if !have_ffmpeg() {
         return;
     }
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/video/traffic_overpass.avi");
-    if !path.is_file() {
-        assert!(
-            std::env::var("VSYNTH_REQUIRE_ALL").as_deref() != Ok("1"),
-            "{} is missing and VSYNTH_REQUIRE_ALL=1",
-            path.display()
-        );
-        eprintln!("NOTICE: {} not found; skipping", path.display());
+    let Some(path) = crate::testing::shared_file("video/traffic_overpass.avi") else {
         return;
-    }
+    };
     let (_d, dir) = dir();
     let (info, index) = probe_indexed(&path, &MediaLimits::default(), &NoProgress).unwrap();
     let index = index.unwrap();
