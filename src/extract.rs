@@ -10,39 +10,6 @@ use crate::state::AppState;
 /// Like `axum::Json`, but a bad body is a problem naming the offending field.
 pub struct ApiJson<T>(pub T);
 
-/// Parse JSON bytes, reporting the path of the first offending field.
-pub fn parse_json<T: DeserializeOwned>(bytes: &[u8], prefix: &str) -> Result<T, ApiError> {
-    let de = &mut serde_json::Deserializer::from_slice(bytes);
-    serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let field = match (prefix.is_empty(), path.as_str()) {
-            (true, ".") => String::new(),
-            (true, p) => p.to_string(),
-            (false, ".") => prefix.to_string(),
-            (false, p) => format!("{prefix}.{p}"),
-        };
-        let inner = e.into_inner();
-        let detail = if field.is_empty() {
-            format!("invalid JSON body: {inner}")
-        } else {
-            format!("invalid `{field}`: {inner}")
-        };
-        ApiError::Validation {
-            detail,
-            field: (!field.is_empty()).then_some(field),
-        }
-    })
-}
-
-/// Deserialize a JSON value, reporting the path of the first offending field under `prefix`.
-pub fn from_value<T: DeserializeOwned>(
-    value: &serde_json::Value,
-    prefix: &str,
-) -> Result<T, ApiError> {
-    let bytes = serde_json::to_vec(value).map_err(ApiError::internal)?;
-    parse_json(&bytes, prefix)
-}
-
 impl<T: DeserializeOwned> FromRequest<AppState> for ApiJson<T> {
     type Rejection = ApiError;
 
@@ -79,16 +46,11 @@ impl<T: DeserializeOwned> FromRequest<AppState> for ApiJson<T> {
                 limit: state.settings.max_json_bytes as u64,
             });
         }
-        Ok(ApiJson(parse_json(&bytes, "")?))
+        Ok(ApiJson(crate::json_path::parse_json(&bytes, "")?))
     }
 }
 
-/// The authenticated caller: every `/v1` route takes one.
-#[derive(Debug, Clone)]
-pub struct Tenant {
-    pub tenant_id: String,
-    pub key_id: String,
-}
+pub use crate::db::keys::Tenant;
 
 impl FromRequestParts<AppState> for Tenant {
     type Rejection = ApiError;

@@ -14,6 +14,7 @@ pub mod error;
 pub mod extract;
 pub mod gc;
 pub mod jobs;
+pub mod json_path;
 pub mod local;
 pub mod media;
 pub mod metrics;

@@ -4,7 +4,14 @@ use rand::RngCore;
 use sha2::{Digest, Sha256};
 
 use super::{now_ms, Db};
-use crate::extract::Tenant;
+
+/// The authenticated caller (the tenant of a valid key): every `/v1` route
+/// takes one, through the extractor in `crate::extract`.
+#[derive(Debug, Clone)]
+pub struct Tenant {
+    pub tenant_id: String,
+    pub key_id: String,
+}
 
 /// A newly created key: the secret is shown once and never stored.
 pub struct NewKey {

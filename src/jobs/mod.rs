@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use serde_json::Value;
-use vsynth_core::CoreError;
+use vsynth_core::{Classify, CoreError, ErrorKind};
 
 pub use context::{InputFile, JobContext, OutputSettings, VideoContent};
 
@@ -92,21 +92,38 @@ impl JobFailure {
     }
 }
 
-impl From<CoreError> for JobFailure {
-    fn from(e: CoreError) -> Self {
-        match e {
-            CoreError::Canceled => JobFailure::Canceled,
-            CoreError::FfmpegMissing => JobFailure::Dependency(e.to_string()),
-            CoreError::Io(io) => JobFailure::Internal(format!("i/o error: {io}")),
-            CoreError::InvalidInput { ref field, .. } => JobFailure::Invalid {
-                field: Some(field.clone()),
+impl JobFailure {
+    /// Any crate error by its [`Classify`] kind. An invalid-input field path
+    /// is joined under `base` (`params`, `params.options`) when given, kept
+    /// as the crate names it otherwise.
+    pub fn classified<E: Classify>(e: &E, base: Option<&str>) -> Self {
+        match e.kind() {
+            ErrorKind::Canceled => JobFailure::Canceled,
+            ErrorKind::Dependency => JobFailure::Dependency(e.to_string()),
+            ErrorKind::Internal => JobFailure::Internal(e.to_string()),
+            ErrorKind::Invalid { field } => JobFailure::Invalid {
                 detail: e.to_string(),
-            },
-            other => JobFailure::Invalid {
-                detail: other.to_string(),
-                field: None,
+                field: match base {
+                    Some(b) => field.map(|f| join_field(b, &f)),
+                    None => field,
+                },
             },
         }
+    }
+}
+
+/// `base.field`, or `base[i]...` when the field path starts with an index.
+pub fn join_field(base: &str, field: &str) -> String {
+    if field.starts_with('[') {
+        format!("{base}{field}")
+    } else {
+        format!("{base}.{field}")
+    }
+}
+
+impl From<CoreError> for JobFailure {
+    fn from(e: CoreError) -> Self {
+        JobFailure::classified(&e, None)
     }
 }
 
@@ -143,13 +160,36 @@ pub trait JobKind: Send + Sync + 'static {
     /// (RGB8), as the pipelines that build backgrounds and models do, plus a
     /// fixed working set; kinds that stream frames say less.
     fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
-        let frames: u64 = inputs
-            .values()
-            .filter_map(|i| i.video.as_ref())
-            .map(|v| v.width as u64 * v.height as u64 * 3 * v.frame_count)
-            .sum();
-        (256 << 20) + frames
+        default_memory_estimate(inputs)
     }
+    /// Names of the outputs a successful run stores (some are conditional).
+    fn outputs(&self) -> &'static [&'static str] {
+        &[]
+    }
+    /// JSON Schema of the params (an open object unless the kind is typed).
+    fn params_schema(&self) -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        utoipa::openapi::ObjectBuilder::new().into()
+    }
+    /// The named schemas the params schema refers to.
+    fn params_schemas(
+        &self,
+        _out: &mut Vec<(
+            String,
+            utoipa::openapi::RefOr<utoipa::openapi::schema::Schema>,
+        )>,
+    ) {
+    }
+}
+
+/// The default memory estimate: the whole of each input video may be held
+/// decoded (RGB8), plus a fixed working set (see [`JobKind::memory_estimate`]).
+pub fn default_memory_estimate(inputs: &BTreeMap<String, InputFile>) -> u64 {
+    let frames: u64 = inputs
+        .values()
+        .filter_map(|i| i.video.as_ref())
+        .map(|v| v.width as u64 * v.height as u64 * 3 * v.frame_count)
+        .sum();
+    (256 << 20) + frames
 }
 
 /// Memory estimate of a kind that streams its video inputs from the decoder

@@ -8,6 +8,7 @@
 //! It knows nothing of HTTP, async runtimes or databases.
 
 pub mod background;
+pub mod classify;
 pub mod error;
 pub mod geometry;
 pub mod homography;
@@ -19,6 +20,7 @@ pub mod progress;
 pub mod track;
 pub mod video;
 
+pub use classify::{Classify, ErrorKind};
 pub use error::CoreError;
 pub use progress::{NoProgress, Progress};
 

@@ -1,6 +1,6 @@
 //! The crate's one error type.
 
-use vsynth_core::CoreError;
+use vsynth_core::{Classify, CoreError, ErrorKind};
 
 /// Errors from the panorama pipeline.
 #[derive(Debug, thiserror::Error)]
@@ -18,9 +18,32 @@ pub enum PanoramaError {
     /// The virtual camera could not be placed so that no output pixel is empty.
     #[error("virtual camera: {0}")]
     Camera(String),
-    /// A core algorithm (video I/O, MRF, Poisson, cancellation) failed.
+    /// The caller canceled the work.
+    #[error("canceled")]
+    Canceled,
+    /// A core algorithm (video I/O, MRF, Poisson) failed.
     #[error(transparent)]
-    Core(#[from] CoreError),
+    Core(CoreError),
+}
+
+impl From<CoreError> for PanoramaError {
+    fn from(e: CoreError) -> Self {
+        match e {
+            CoreError::Canceled => PanoramaError::Canceled,
+            other => PanoramaError::Core(other),
+        }
+    }
+}
+
+impl Classify for PanoramaError {
+    fn kind(&self) -> ErrorKind {
+        match self {
+            PanoramaError::InvalidInput { field, .. } => ErrorKind::field(field.clone()),
+            PanoramaError::TooFewFrames { .. } | PanoramaError::Camera(_) => ErrorKind::invalid(),
+            PanoramaError::Canceled => ErrorKind::Canceled,
+            PanoramaError::Core(c) => c.kind(),
+        }
+    }
 }
 
 impl PanoramaError {

@@ -1,7 +1,7 @@
 //! The crate's error type.
 
 use vsynth_core::mrf::MrfError;
-use vsynth_core::CoreError;
+use vsynth_core::{Classify, CoreError, ErrorKind};
 
 /// Errors from pose synthesis; input errors name the offending input by index.
 #[derive(Debug, thiserror::Error)]
@@ -63,6 +63,22 @@ impl PoseError {
             field: field.into(),
             expected: expected.into(),
             got: got.to_string(),
+        }
+    }
+}
+
+impl Classify for PoseError {
+    /// Errors about one input (its count, mask, plate or sprite) name no
+    /// params field: the caller knows what it calls its inputs.
+    fn kind(&self) -> ErrorKind {
+        use PoseError::*;
+        match self {
+            MissingSkeleton { input } => ErrorKind::field(format!("skeletons[{input}]")),
+            InvalidInput { field, .. } => ErrorKind::field(field.clone()),
+            InputCount { .. } | InputMismatch { .. } | EmptySprite { .. } => ErrorKind::invalid(),
+            Arap { .. } | Mrf(_) => ErrorKind::Internal,
+            Canceled => ErrorKind::Canceled,
+            Core(c) => c.kind(),
         }
     }
 }

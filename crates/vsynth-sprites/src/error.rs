@@ -1,6 +1,6 @@
 //! The crate's one error type.
 
-use vsynth_core::CoreError;
+use vsynth_core::{Classify, CoreError, ErrorKind};
 
 /// Errors from skeleton handling, importers, tracking and matching.
 #[derive(Debug, thiserror::Error)]
@@ -54,9 +54,12 @@ pub enum SpritesError {
     /// A safety limit was exceeded.
     #[error("{what} exceeds the limit: limit {limit}, got {got}")]
     LimitExceeded { what: String, limit: u64, got: u64 },
-    /// An error from vsynth-core (video I/O, tracking kernels, cancellation).
+    /// The caller canceled the work.
+    #[error("canceled")]
+    Canceled,
+    /// An error from vsynth-core (video I/O, tracking kernels).
     #[error(transparent)]
-    Core(#[from] CoreError),
+    Core(CoreError),
     #[error("json: {0}")]
     Json(#[from] serde_json::Error),
     #[error("image encoding: {0}")]
@@ -82,6 +85,40 @@ impl SpritesError {
             format,
             line,
             message: message.into(),
+        }
+    }
+}
+
+impl From<CoreError> for SpritesError {
+    fn from(e: CoreError) -> Self {
+        match e {
+            CoreError::Canceled => SpritesError::Canceled,
+            other => SpritesError::Core(other),
+        }
+    }
+}
+
+impl Classify for SpritesError {
+    fn kind(&self) -> ErrorKind {
+        use SpritesError::*;
+        match self {
+            InvalidInput { field, .. } => ErrorKind::field(field.clone()),
+            BadJoint { frame, joint, .. } => {
+                ErrorKind::field(format!("frames[{frame}].joints[{joint}]"))
+            }
+            JointCount { frame, .. } => ErrorKind::field(format!("frames[{frame}].joints")),
+            TopologyMismatch { joints, .. } => {
+                ErrorKind::field(format!("topology ({})", joints.join(", ")))
+            }
+            Canceled => ErrorKind::Canceled,
+            Core(c) => c.kind(),
+            EmptyTarget
+            | EmptySource
+            | MissingFirstFrameJoints { .. }
+            | Parse { .. }
+            | LimitExceeded { .. }
+            | Json(_)
+            | Image(_) => ErrorKind::invalid(),
         }
     }
 }

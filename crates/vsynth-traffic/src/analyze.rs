@@ -24,7 +24,8 @@ use crate::occlusion::{occlusion_map, OcclusionMap, OcclusionParams};
 use crate::pca::{self, Keep};
 use crate::scene::{Road, Scene, SceneStats};
 use crate::trajectory::WindowTrajectory;
-use crate::{checkpoint, TrafficError};
+use crate::TrafficError;
+use vsynth_core::progress::checkpoint;
 
 /// Most PCA components [`AnalyzeParams::components`] may ask for.
 pub const MAX_COMPONENTS: usize = 1000;

@@ -1,6 +1,6 @@
 //! The crate's one error type.
 
-use vsynth_core::CoreError;
+use vsynth_core::{Classify, CoreError, ErrorKind};
 
 /// Errors from the traffic analysis, proposal and synthesis stages.
 #[derive(Debug, thiserror::Error)]
@@ -74,11 +74,20 @@ impl TrafficError {
     }
 }
 
-/// Return `Err(TrafficError::Canceled)` when the caller canceled.
-pub fn checkpoint(progress: &dyn vsynth_core::Progress) -> Result<(), TrafficError> {
-    if progress.is_canceled() {
-        Err(TrafficError::Canceled)
-    } else {
-        Ok(())
+impl Classify for TrafficError {
+    /// A vehicle's field is `[<vehicle>].<field>` (relative to the list the
+    /// vehicle indexes: annotations or scenario instances).
+    fn kind(&self) -> ErrorKind {
+        match self {
+            TrafficError::InvalidInput { vehicle, field, .. } => ErrorKind::field(match vehicle {
+                Some(v) => format!("[{v}].{field}"),
+                None => field.clone(),
+            }),
+            TrafficError::Canceled => ErrorKind::Canceled,
+            TrafficError::Core(c) => c.kind(),
+            TrafficError::Numerical { .. }
+            | TrafficError::CorruptScene(_)
+            | TrafficError::Sink(_) => ErrorKind::invalid(),
+        }
     }
 }

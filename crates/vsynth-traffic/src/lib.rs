@@ -31,7 +31,7 @@ pub mod scene;
 pub mod trajectory;
 pub mod truth;
 
-pub use error::{checkpoint, TrafficError};
+pub use error::TrafficError;
 
 pub use analyze::{analyze, analyze_with_background, AnalyzeParams};
 pub use annotation::{Keyframe, Rect, VehicleAnnotation};

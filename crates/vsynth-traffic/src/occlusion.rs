@@ -13,7 +13,8 @@ use vsynth_core::geometry::{connected_components, BinaryMask};
 use vsynth_core::video::FrameSource;
 use vsynth_core::{Frame, Progress};
 
-use crate::{checkpoint, TrafficError};
+use crate::TrafficError;
+use vsynth_core::progress::checkpoint;
 
 /// Parameters of [`occlusion_map`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -20,7 +20,8 @@ use vsynth_core::{Frame, Progress};
 
 use crate::annotation::{Keyframe, Rect, VehicleAnnotation};
 use crate::occlusion::ssd;
-use crate::{checkpoint, TrafficError};
+use crate::TrafficError;
+use vsynth_core::progress::checkpoint;
 
 /// Parameters of [`propose`].
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -29,7 +29,8 @@ use crate::model::VehicleModel;
 use crate::scenario::{Rng, Scenario};
 use crate::scene::Scene;
 use crate::truth::{FrameTruth, ObjectTruth};
-use crate::{checkpoint, TrafficError};
+use crate::TrafficError;
+use vsynth_core::progress::checkpoint;
 
 /// Parameters of [`synthesize`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

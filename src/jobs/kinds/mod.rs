@@ -40,14 +40,4 @@ pub fn all() -> Vec<Arc<dyn JobKind>> {
     ]
 }
 
-/// Parse params into `T` (unknown fields rejected), reporting `params.<field>` on error.
-pub(crate) fn parse_params<T: serde::de::DeserializeOwned + serde::Serialize>(
-    params: &serde_json::Value,
-) -> Result<T, crate::error::ApiError> {
-    let v = if params.is_null() {
-        serde_json::json!({})
-    } else {
-        params.clone()
-    };
-    crate::extract::from_value(&v, "params")
-}
+pub(crate) use crate::json_path::parse_params;

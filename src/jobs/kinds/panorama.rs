@@ -37,14 +37,7 @@ use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKi
 pub(crate) fn failure(e: PanoramaError) -> JobFailure {
     match e {
         PanoramaError::Core(c) => c.into(),
-        PanoramaError::InvalidInput { ref field, .. } => JobFailure::Invalid {
-            field: Some(format!("params.{field}")),
-            detail: e.to_string(),
-        },
-        other => JobFailure::Invalid {
-            field: None,
-            detail: other.to_string(),
-        },
+        other => JobFailure::classified(&other, Some("params")),
     }
 }
 
@@ -489,6 +482,17 @@ pub struct SegmentJobParams {
     pub background: BackgroundJobParams,
 }
 
+impl SegmentJobParams {
+    /// The algorithm parameters, defaults filled in.
+    fn segment_params(&self) -> SegmentParams {
+        let d = SegmentParams::default();
+        SegmentParams {
+            confidence: self.confidence.unwrap_or(d.confidence),
+            ..d
+        }
+    }
+}
+
 pub struct Segment;
 
 impl JobKind for Segment {
@@ -514,14 +518,9 @@ impl JobKind for Segment {
                 "only panorama.background and panorama.augment output a projected panorama",
             ));
         }
-        if let Some(c) = p.confidence {
-            if !(c > 0.5 && c < 1.0) {
-                return Err(ApiError::validation(
-                    "params.confidence",
-                    format!("must be in (0.5, 1), got {c}"),
-                ));
-            }
-        }
+        p.segment_params()
+            .validate()
+            .map_err(|e| problem(e, "params"))?;
         check_stage_inputs(inputs)?;
         Ok(serde_json::to_value(p).unwrap_or_default())
     }
@@ -530,11 +529,7 @@ impl JobKind for Segment {
         let mut src = ctx.open_video("video")?;
         let info = src.info().clone();
         let (m, bg) = mosaic_and_background(ctx, src.as_mut(), &p.background.params())?;
-        let d = SegmentParams::default();
-        let sp = SegmentParams {
-            confidence: p.confidence.unwrap_or(d.confidence),
-            ..d
-        };
+        let sp = p.segment_params();
         let seg = segment(
             &m,
             &bg.image,
@@ -622,6 +617,22 @@ impl Default for AugmentJobParams {
     }
 }
 
+impl AugmentJobParams {
+    /// The algorithm parameters, defaults filled in.
+    fn augment_params(&self) -> AugmentParams {
+        let d = AugmentParams::default();
+        AugmentParams {
+            zoom: self.zoom,
+            keyframes: self.keyframes.clone(),
+            smoothing: self.smoothing.unwrap_or(d.smoothing),
+            output_width: self.output_width,
+            output_height: self.output_height,
+            motion_blur: self.motion_blur,
+            ..d
+        }
+    }
+}
+
 pub struct Augment;
 
 impl JobKind for Augment {
@@ -641,52 +652,15 @@ impl JobKind for Augment {
     ) -> Result<Value, ApiError> {
         let p: AugmentJobParams = parse_params(params)?;
         p.background.check("params.background")?;
-        if !(p.zoom.is_finite() && (0.2..=4.0).contains(&p.zoom)) {
-            return Err(ApiError::validation(
-                "params.zoom",
-                format!("must be in 0.2..=4, got {}", p.zoom),
-            ));
-        }
+        // The crate's bounds (zoom, keyframes inside the video, smoothing,
+        // motion blur, output size) are the only check of them.
         let frames = inputs
             .get("video")
             .and_then(|i| i.video.as_ref())
-            .map(|v| v.frame_count as usize);
-        for (i, k) in p.keyframes.iter().enumerate() {
-            let angles = [k.pan_deg, k.tilt_deg, k.roll_deg];
-            if angles.iter().any(|a| !a.is_finite() || a.abs() > 89.0)
-                || frames.is_some_and(|n| k.frame >= n)
-                || (i > 0 && p.keyframes[i - 1].frame >= k.frame)
-            {
-                return Err(ApiError::validation(
-                    format!("params.keyframes[{i}]"),
-                    "keyframes need increasing frames inside the video and finite angles within ±89°",
-                ));
-            }
-        }
-        if let Some(s) = p.smoothing {
-            let max = vsynth_panorama::augment::camera::MAX_SMOOTHING;
-            if !(s.is_finite() && (0.0..=max).contains(&s)) {
-                return Err(ApiError::validation(
-                    "params.smoothing",
-                    format!("must be a number of frames in [0, {max}], got {s}"),
-                ));
-            }
-        }
-        if !(p.motion_blur.is_finite() && (0.0..=1.0).contains(&p.motion_blur)) {
-            return Err(ApiError::validation(
-                "params.motion_blur",
-                format!(
-                    "must be a shutter fraction in [0, 1], got {}",
-                    p.motion_blur
-                ),
-            ));
-        }
-        if p.output_width > 4096 || p.output_height > 4096 {
-            return Err(ApiError::validation(
-                "params.output_width",
-                "output size at most 4096×4096",
-            ));
-        }
+            .map_or(usize::MAX, |v| v.frame_count as usize);
+        p.augment_params()
+            .validate(frames)
+            .map_err(|e| problem(e, "params"))?;
         check_stage_inputs(inputs)?;
         Ok(serde_json::to_value(p).unwrap_or_default())
     }
@@ -696,18 +670,9 @@ impl JobKind for Augment {
         let hs = doc.matrices();
         let mut src = ctx.open_video("video")?;
         let info = src.info().clone();
-        let d = AugmentParams::default();
         let params = PipelineParams {
             background: p.background.params(),
-            augment: AugmentParams {
-                zoom: p.zoom,
-                keyframes: p.keyframes.clone(),
-                smoothing: p.smoothing.unwrap_or(d.smoothing),
-                output_width: p.output_width,
-                output_height: p.output_height,
-                motion_blur: p.motion_blur,
-                ..d
-            },
+            augment: p.augment_params(),
             mosaic: doc.mosaic_params(),
             ..PipelineParams::default()
         };

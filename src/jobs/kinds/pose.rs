@@ -17,6 +17,7 @@ use vsynth_pose::{
 use vsynth_sprites::skeleton::{human21, SkeletonFrame, Topology};
 
 use super::parse_params;
+use vsynth_core::{Classify, ErrorKind};
 use crate::error::ApiError;
 use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
 
@@ -160,13 +161,12 @@ fn error_field(e: &PoseError) -> String {
 
 fn failure(e: PoseError) -> JobFailure {
     match e {
-        PoseError::Canceled => JobFailure::Canceled,
         PoseError::Core(c) => c.into(),
-        PoseError::Arap { .. } | PoseError::Mrf(_) => JobFailure::Internal(e.to_string()),
-        other => JobFailure::Invalid {
+        other if matches!(other.kind(), ErrorKind::Invalid { .. }) => JobFailure::Invalid {
             field: Some(error_field(&other)),
             detail: other.to_string(),
         },
+        other => JobFailure::classified(&other, None),
     }
 }
 

@@ -11,6 +11,7 @@ use vsynth_sprites::matching::{match_skeletons, MatchParams};
 use vsynth_sprites::render::{render_animation, Cutout, RenderParams};
 use vsynth_sprites::skeleton::{human21, SkeletonFrame, SkeletonSequence, Topology};
 use vsynth_sprites::track::{render_preview, track, TrackParams};
+use vsynth_core::{Classify, ErrorKind};
 use vsynth_sprites::SpritesError;
 
 use super::{parse_params, VIDEO, VIDEO_ONLY};
@@ -19,15 +20,8 @@ use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKi
 
 /// The field a sprites error is about, for problem documents.
 fn error_field(e: &SpritesError, prefix: &str) -> String {
-    match e {
-        SpritesError::InvalidInput { field, .. } => format!("{prefix}.{field}"),
-        SpritesError::BadJoint { frame, joint, .. } => {
-            format!("{prefix}.frames[{frame}].joints[{joint}]")
-        }
-        SpritesError::JointCount { frame, .. } => format!("{prefix}.frames[{frame}].joints"),
-        SpritesError::TopologyMismatch { joints, .. } => {
-            format!("{prefix}.topology ({})", joints.join(", "))
-        }
+    match e.kind() {
+        ErrorKind::Invalid { field: Some(f) } => crate::jobs::join_field(prefix, &f),
         _ => prefix.to_string(),
     }
 }
@@ -35,10 +29,11 @@ fn error_field(e: &SpritesError, prefix: &str) -> String {
 fn failure(e: SpritesError, prefix: &str) -> JobFailure {
     match e {
         SpritesError::Core(c) => c.into(),
-        other => JobFailure::Invalid {
+        other if matches!(other.kind(), ErrorKind::Invalid { .. }) => JobFailure::Invalid {
             field: Some(error_field(&other, prefix)),
             detail: other.to_string(),
         },
+        other => JobFailure::classified(&other, None),
     }
 }
 

@@ -22,33 +22,27 @@ pub const SCENE_MEDIA_TYPE: &str = "application/x-vsynth-traffic-scene";
 /// Map a traffic error to a job failure, keeping the vehicle and field.
 pub fn failure(e: TrafficError) -> JobFailure {
     match e {
-        TrafficError::Canceled => JobFailure::Canceled,
-        TrafficError::Core(c) => c.into(),
         TrafficError::InvalidInput {
-            ref vehicle,
+            vehicle: Some(ref v),
             ref field,
             ..
         } => JobFailure::Invalid {
-            field: Some(match vehicle {
-                Some(v) => format!("vehicle {v}: {field}"),
-                None => field.clone(),
-            }),
+            field: Some(format!("vehicle {v}: {field}")),
             detail: e.to_string(),
         },
-        other => JobFailure::Invalid {
-            detail: other.to_string(),
-            field: None,
-        },
+        other => JobFailure::classified(&other, None),
     }
 }
 
-/// The same mapping for submission-time validation (a 422 naming the field).
-fn problem(e: TrafficError, prefix: &str) -> ApiError {
+/// The same mapping for submission-time validation (a 422 naming the field):
+/// a vehicle's field under `vehicles` (the list the vehicle indexes), any
+/// other field under `params` (where the validated params sit).
+fn problem(e: TrafficError, vehicles: &str, params: &str) -> ApiError {
     match &e {
         TrafficError::InvalidInput { vehicle, field, .. } => {
             let f = match vehicle {
-                Some(v) => format!("{prefix}[{v}].{field}"),
-                None => format!("params.{field}"),
+                Some(v) => format!("{vehicles}[{v}].{field}"),
+                None => format!("{params}.{field}"),
             };
             ApiError::validation(f, e.to_string())
         }
@@ -73,7 +67,7 @@ impl JobKind for Propose {
     }
     fn validate(&self, params: &Value, _: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
         let p: ProposeParams = parse_params(params)?;
-        p.validate().map_err(|e| problem(e, "params"))?;
+        p.validate().map_err(|e| problem(e, "params", "params"))?;
         Ok(serde_json::to_value(p).unwrap_or_default())
     }
     fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
@@ -133,7 +127,7 @@ impl JobKind for Analyze {
         let p: AnalyzeJobParams = parse_params(params)?;
         p.options
             .validate()
-            .map_err(|e| problem(e, "params.options"))?;
+            .map_err(|e| problem(e, "params.options", "params.options"))?;
         if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
             vsynth_traffic::annotation::validate_annotations(
                 &p.vehicles,
@@ -141,7 +135,7 @@ impl JobKind for Analyze {
                 v.height,
                 v.frame_count,
             )
-            .map_err(|e| problem(e, "params.vehicles"))?;
+            .map_err(|e| problem(e, "params.vehicles", "params"))?;
             if let Some(o) = inputs.get("occlusion_map").and_then(|i| i.video.as_ref()) {
                 if (o.width, o.height) != (v.width, v.height) {
                     return Err(ApiError::validation(
@@ -287,7 +281,7 @@ impl JobKind for Synthesize {
             if let Ok(bytes) = std::fs::read(&input.path) {
                 let scene = Scene::from_bytes(&bytes).map_err(ApiError::internal)?;
                 s.validate(&scene)
-                    .map_err(|e| problem(e, "params.scenario.instances"))?;
+                    .map_err(|e| problem(e, "params.scenario.instances", "params.scenario"))?;
             }
         }
         match (&p.preset, &p.scenario) {

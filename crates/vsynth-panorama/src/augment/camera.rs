@@ -134,17 +134,14 @@ fn keyframe_rotation(k: &Keyframe) -> UnitQuaternion<f64> {
 /// ±3σ frames per output frame, so an unbounded σ is an unbounded loop.
 pub const MAX_SMOOTHING: f64 = 1000.0;
 
-/// The virtual rotation path (frame → reference, like [`CameraPose::rotation`]).
-///
-/// Without keyframes the path is the original rotations smoothed with a
-/// Gaussian of `smoothing` frames (stabilisation); with keyframes it is their
-/// spherical interpolation, smoothed the same way.
-pub fn rotation_path(
-    cal: &Calibration,
+/// Keyframes (strictly increasing frames below `frames`, angles within
+/// ±90°) and path smoothing (`[0, MAX_SMOOTHING]` frames) of a camera path.
+pub fn check_path(
     keyframes: &[Keyframe],
     smoothing: f64,
-) -> Result<Vec<UnitQuaternion<f64>>, PanoramaError> {
-    let n = cal.poses.len();
+    frames: usize,
+) -> Result<(), PanoramaError> {
+    let n = frames;
     for (i, k) in keyframes.iter().enumerate() {
         let ok = [k.pan_deg, k.tilt_deg, k.roll_deg]
             .iter()
@@ -167,6 +164,21 @@ pub fn rotation_path(
             smoothing,
         ));
     }
+    Ok(())
+}
+
+/// The virtual rotation path (frame → reference, like [`CameraPose::rotation`]).
+///
+/// Without keyframes the path is the original rotations smoothed with a
+/// Gaussian of `smoothing` frames (stabilisation); with keyframes it is their
+/// spherical interpolation, smoothed the same way.
+pub fn rotation_path(
+    cal: &Calibration,
+    keyframes: &[Keyframe],
+    smoothing: f64,
+) -> Result<Vec<UnitQuaternion<f64>>, PanoramaError> {
+    let n = cal.poses.len();
+    check_path(keyframes, smoothing, n)?;
     let raw: Vec<UnitQuaternion<f64>> = if keyframes.is_empty() {
         // Fill unregistered frames from the previous registered one.
         let mut last = UnitQuaternion::identity();

@@ -254,10 +254,10 @@ pub(crate) fn dynamic_labels(
             vec![k; nodes.len()],
             edges.iter().map(|&(a, b, _)| (a, b)).collect(),
         )
-        .map_err(|e| PanoramaError::Core(CoreError::from(e)))?;
+        .map_err(|e| PanoramaError::from(CoreError::from(e)))?;
         let problem = ChunkProblem { unary, tables };
         let sol = mrf::solve(&graph, &problem, &p.bp, progress)
-            .map_err(|e| PanoramaError::Core(CoreError::from(e)))?;
+            .map_err(|e| PanoramaError::from(CoreError::from(e)))?;
         for (node, &l) in sol.labels.iter().enumerate() {
             let (i, t) = nodes[node];
             if problem.unary[node][l] < FORBIDDEN {

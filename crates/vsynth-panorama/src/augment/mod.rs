@@ -102,6 +102,44 @@ impl Default for AugmentParams {
     }
 }
 
+/// Largest output side of an augmented video.
+pub const MAX_OUTPUT_SIDE: u32 = 8192;
+
+impl AugmentParams {
+    /// The bounds of the settings for a clip of `frames` frames (`usize::MAX`
+    /// when unknown), checked by [`augment`] and by callers at submission:
+    /// the only check of them.
+    pub fn validate(&self, frames: usize) -> Result<(), PanoramaError> {
+        if !(self.motion_blur.is_finite() && (0.0..=1.0).contains(&self.motion_blur)) {
+            return Err(PanoramaError::invalid(
+                "motion_blur",
+                "a shutter fraction in [0, 1]",
+                self.motion_blur,
+            ));
+        }
+        if !(self.zoom.is_finite() && self.zoom > 0.05 && self.zoom <= 20.0) {
+            return Err(PanoramaError::invalid(
+                "zoom",
+                "a value in (0.05, 20]",
+                self.zoom,
+            ));
+        }
+        for (name, v) in [
+            ("output_width", self.output_width),
+            ("output_height", self.output_height),
+        ] {
+            if v != 0 && !(16..=MAX_OUTPUT_SIDE).contains(&v) {
+                return Err(PanoramaError::invalid(
+                    name,
+                    format!("0 (the input's) or 16..={MAX_OUTPUT_SIDE}"),
+                    v,
+                ));
+            }
+        }
+        camera::check_path(&self.keyframes, self.smoothing, frames)
+    }
+}
+
 /// The augmented video.
 #[derive(Debug, Clone)]
 pub struct AugmentResult {
@@ -457,20 +495,7 @@ pub fn augment(
         });
     };
     let (fw, fh) = first.frame_size;
-    if !(params.motion_blur.is_finite() && (0.0..=1.0).contains(&params.motion_blur)) {
-        return Err(PanoramaError::invalid(
-            "motion_blur",
-            "a shutter fraction in [0, 1]",
-            params.motion_blur,
-        ));
-    }
-    if !(params.zoom.is_finite() && params.zoom > 0.05 && params.zoom <= 20.0) {
-        return Err(PanoramaError::invalid(
-            "zoom",
-            "a value in (0.05, 20]",
-            params.zoom,
-        ));
-    }
+    params.validate(usize::MAX)?;
     let (ow, oh) = (
         if params.output_width == 0 {
             fw

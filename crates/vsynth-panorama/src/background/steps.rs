@@ -65,7 +65,7 @@ pub(crate) fn frames_ssd(m: &Mosaic, fa: usize, fb: usize, region: &Window) -> O
 }
 
 fn map_mrf(e: mrf::MrfError) -> PanoramaError {
-    PanoramaError::Core(CoreError::from(e))
+    PanoramaError::from(CoreError::from(e))
 }
 
 /// Cluster the candidates of every node.

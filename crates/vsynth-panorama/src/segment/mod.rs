@@ -135,21 +135,29 @@ fn validate(
             format!("{}×{}", lat.width, lat.height),
         ));
     }
-    if !(p.confidence > 0.0 && p.confidence < 1.0) {
-        return Err(PanoramaError::invalid(
-            "confidence",
-            "a value in (0, 1)",
-            p.confidence,
-        ));
+    p.validate()
+}
+
+impl SegmentParams {
+    /// The bounds of the settings, checked by [`segment`] and by callers at
+    /// submission: the only check of them.
+    pub fn validate(&self) -> Result<(), PanoramaError> {
+        if !(self.confidence > 0.0 && self.confidence < 1.0) {
+            return Err(PanoramaError::invalid(
+                "confidence",
+                "a value in (0, 1)",
+                self.confidence,
+            ));
+        }
+        if !(self.min_sigma > 0.0 && self.max_sigma >= self.min_sigma) {
+            return Err(PanoramaError::invalid(
+                "min_sigma/max_sigma",
+                "0 < min_sigma ≤ max_sigma",
+                format!("{}/{}", self.min_sigma, self.max_sigma),
+            ));
+        }
+        Ok(())
     }
-    if !(p.min_sigma > 0.0 && p.max_sigma >= p.min_sigma) {
-        return Err(PanoramaError::invalid(
-            "min_sigma/max_sigma",
-            "0 < min_sigma ≤ max_sigma",
-            format!("{}/{}", p.min_sigma, p.max_sigma),
-        ));
-    }
-    Ok(())
 }
 
 /// Recurring colour modes of every mosaic pixel, compressed row storage:
