@@ -73,3 +73,93 @@ async fn every_documented_path_is_routed() {
         .unwrap();
     assert_eq!(served, serde_json::to_value(&spec).unwrap());
 }
+
+/// Resolve a `#/components/schemas/X` reference in the document.
+fn resolve<'a>(doc: &'a serde_json::Value, r: &serde_json::Value) -> &'a serde_json::Value {
+    let name = r["$ref"]
+        .as_str()
+        .and_then(|r| r.strip_prefix("#/components/schemas/"))
+        .unwrap_or_else(|| panic!("not a schema reference: {r}"));
+    let s = &doc["components"]["schemas"][name];
+    assert!(s.is_object(), "{name} is not in the document");
+    s
+}
+
+#[test]
+fn create_job_is_one_variant_per_kind_with_its_inputs_and_params_schema() {
+    let doc = serde_json::to_value(vsynth::routes::openapi()).unwrap();
+    let create = &doc["components"]["schemas"]["CreateJob"];
+    assert_eq!(create["discriminator"]["propertyName"], "kind");
+    let variants = create["oneOf"].as_array().expect("CreateJob is a oneOf");
+    let kinds = vsynth::jobs::Registry::builtin().names();
+    assert_eq!(variants.len(), kinds.len());
+    for (v, kind) in variants.iter().zip(&kinds) {
+        let v = resolve(&doc, v);
+        assert_eq!(v["properties"]["kind"]["enum"], serde_json::json!([kind]));
+        assert_eq!(
+            create["discriminator"]["mapping"][kind],
+            serde_json::json!(format!("#/components/schemas/CreateJob.{kind}"))
+        );
+        let params = resolve(&doc, &v["properties"]["params"]);
+        assert_eq!(params["type"], "object", "{kind}: {params}");
+        assert_eq!(params["additionalProperties"], false, "{kind}: {params}");
+        assert!(v["properties"]["priority"].is_object(), "{kind}: envelope");
+    }
+    // Defaults, bounds and enums come from the structs the kinds deserialise.
+    let median = &doc["components"]["schemas"]["Params.background.median"];
+    assert_eq!(median["properties"]["step"]["default"], 1);
+    assert_eq!(median["properties"]["step"]["minimum"], 1);
+    let transcode = &doc["components"]["schemas"]["Params.media.transcode"];
+    let format = resolve(&doc, &transcode["properties"]["format"]);
+    assert_eq!(
+        format["enum"],
+        serde_json::json!(["mp4", "mkv", "y4m", "zip"])
+    );
+    let analyze = &doc["components"]["schemas"]["Params.traffic.analyze"];
+    let options = resolve(&doc, &analyze["properties"]["options"]);
+    assert!(options["properties"]["components"].is_object(), "{options}");
+    let job = &doc["components"]["schemas"]["Job"];
+    assert_eq!(
+        job["properties"]["status"]["enum"],
+        serde_json::json!(["queued", "running", "succeeded", "failed", "canceled"])
+    );
+    let synth = &doc["components"]["schemas"]["CreateJob.traffic.synthesize"];
+    assert_eq!(synth["required"], serde_json::json!(["kind", "inputs"]));
+    assert_eq!(
+        synth["properties"]["inputs"]["required"],
+        serde_json::json!(["scene"])
+    );
+}
+
+#[tokio::test]
+async fn v1_kinds_serves_a_self_contained_params_schema_per_kind() {
+    let t = TestServer::start();
+    let list = t.get_json("/v1/kinds").await;
+    let kinds = list["kinds"].as_array().unwrap();
+    assert_eq!(kinds.len(), vsynth::jobs::Registry::builtin().names().len());
+    let text = serde_json::to_string(&list).unwrap();
+    assert!(
+        !text.contains("#/components/"),
+        "a reference was left in: {text}"
+    );
+    let augment = kinds
+        .iter()
+        .find(|k| k["name"] == "panorama.augment")
+        .unwrap();
+    assert_eq!(augment["inputs"][1]["name"], "registration");
+    assert_eq!(augment["inputs"][1]["kind"], "job_output");
+    assert_eq!(augment["inputs"][1]["job_kind"], "panorama.register");
+    assert!(augment["outputs"]
+        .as_array()
+        .unwrap()
+        .contains(&serde_json::json!("video")));
+    let params = &augment["params"];
+    assert_eq!(params["properties"]["zoom"]["exclusiveMinimum"], 0.05);
+    assert_eq!(params["properties"]["zoom"]["maximum"], 20.0);
+    // Keyframes are inlined from the crate's own type.
+    let keyframe = &params["properties"]["keyframes"]["items"];
+    assert!(keyframe["properties"]["pan_deg"].is_object(), "{params}");
+    // An unauthenticated caller gets a problem.
+    let r = t.client.get(t.url("/v1/kinds")).send().await.unwrap();
+    assert_eq!(r.status(), 401);
+}

@@ -37,7 +37,7 @@ pub struct InputFile {
 pub struct OutputSettings {
     /// `mp4` (H.264, yuv420p; the default for pictures), `mkv` (FFV1, lossless;
     /// the default for masks), `y4m` (raw 4:2:0) or `zip` (PNG frames, lossless).
-    #[schema(value_type = Option<String>, example = "mp4")]
+    #[schema(example = "mp4")]
     pub format: Option<OutputFormat>,
     /// H.264 quality for `mp4`: 0..=51, lower is better (default 18, visually lossless).
     #[schema(minimum = 0, maximum = 51, example = 18)]

@@ -4,6 +4,7 @@ pub mod assets;
 pub mod guard;
 pub mod health;
 pub mod jobs;
+pub mod kinds;
 pub mod outputs;
 pub mod studio;
 pub mod traffic;
@@ -144,6 +145,7 @@ pub fn api() -> OpenApiRouter<AppState> {
         .merge(assets::router())
         .merge(uploads::router())
         .merge(jobs::router())
+        .merge(kinds::router())
         .merge(outputs::router())
         .merge(traffic::router())
 }
@@ -153,6 +155,7 @@ pub fn api() -> OpenApiRouter<AppState> {
 fn routes_and_spec() -> (Router<AppState>, utoipa::openapi::OpenApi) {
     let (router, mut spec) = api().split_for_parts();
     CommonResponses.modify(&mut spec);
+    kinds::typed_create_job(&mut spec);
     (router, spec)
 }
 

@@ -92,9 +92,6 @@ mod tests {
             CoreError::Io(std::io::Error::other("disk")).kind(),
             ErrorKind::Internal
         );
-        assert_eq!(
-            crate::mrf::MrfError::Canceled.kind(),
-            ErrorKind::Canceled
-        );
+        assert_eq!(crate::mrf::MrfError::Canceled.kind(), ErrorKind::Canceled);
     }
 }

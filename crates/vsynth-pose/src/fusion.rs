@@ -14,6 +14,7 @@ use vsynth_core::mrf::{solve, BpParams, Graph, Potentials};
 use vsynth_core::Progress;
 
 /// How overlapping uncertain regions are combined.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FusionMode {

@@ -15,7 +15,7 @@ use vsynth_sprites::skeleton::{SkeletonFrame, Topology};
 
 /// Mesh-building parameters.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct MeshParams {
     /// Douglas–Peucker tolerance of the silhouette polygon (pixels, > 0).
     pub boundary_eps: f64,

@@ -38,7 +38,7 @@ pub struct PoseInput {
 
 /// Parameters of [`synthesize_pose`] (JSON: any subset of the fields).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PoseParams {
     /// α of eq. 3.4 (agreement with fixed content).
     pub alpha: f32,

@@ -46,7 +46,7 @@ pub struct OcclusionMark {
 
 /// Parameters of [`track`] (JSON with every field optional).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrackParams {
     /// The Lucas–Kanade settings (window, levels, failure thresholds).
     pub lk: LkParams,

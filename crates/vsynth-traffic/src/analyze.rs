@@ -31,6 +31,7 @@ use vsynth_core::progress::checkpoint;
 pub const MAX_COMPONENTS: usize = 1000;
 
 /// Parameters of [`analyze`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AnalyzeParams {

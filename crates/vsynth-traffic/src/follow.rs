@@ -12,6 +12,7 @@ use crate::scenario::{ProfileState, Scenario};
 use crate::scene::Road;
 
 /// Car-following parameters (IDM).
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FollowParams {

@@ -24,6 +24,7 @@ use crate::TrafficError;
 use vsynth_core::progress::checkpoint;
 
 /// Parameters of [`propose`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ProposeParams {

@@ -33,6 +33,7 @@ use crate::TrafficError;
 use vsynth_core::progress::checkpoint;
 
 /// Parameters of [`synthesize`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SynthParams {

@@ -301,6 +301,7 @@ impl Rng {
 }
 
 /// Settings of [`preset`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PresetParams {

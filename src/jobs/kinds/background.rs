@@ -3,22 +3,24 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
+use utoipa::ToSchema;
 use vsynth_core::background::{temporal_median, MedianParams};
 
-use super::{parse_params, VIDEO_ONLY};
+use super::{TypedKind, VIDEO_ONLY};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputSpec, JobContext, JobFailure, JobKind};
+use crate::jobs::{InputFile, InputSpec, JobContext, JobFailure};
 
 /// Params of `background.median`.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MedianJobParams {
     /// Use every `step`-th frame (default 1).
     #[serde(default = "one")]
+    #[schema(default = 1, minimum = 1, maximum = 100000)]
     pub step: u64,
     /// Use at most this many frames after subsampling.
     #[serde(default)]
+    #[schema(minimum = 1)]
     pub max_frames: Option<u64>,
 }
 
@@ -28,9 +30,13 @@ fn one() -> u64 {
 
 pub struct Median;
 
-impl JobKind for Median {
-    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
-        crate::jobs::streaming_memory_estimate(inputs)
+impl TypedKind for Median {
+    type Params = MedianJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["background"]
+    }
+    fn memory_estimate(&self, inputs: &BTreeMap<String, InputFile>) -> Option<u64> {
+        Some(crate::jobs::streaming_memory_estimate(inputs))
     }
     fn name(&self) -> &'static str {
         "background.median"
@@ -41,12 +47,11 @@ impl JobKind for Median {
     fn inputs(&self) -> &'static [InputSpec] {
         VIDEO_ONLY
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: MedianJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         if p.step == 0 || p.step > 100_000 {
             return Err(ApiError::validation(
                 "params.step",
@@ -70,10 +75,9 @@ impl JobKind for Median {
                 ));
             }
         }
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: MedianJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let mut src = ctx.open_video("video")?;
         let params = MedianParams {
             step: p.step,

@@ -3,18 +3,27 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
+use utoipa::ToSchema;
 use vsynth_core::video::{self, OutputFormat, TranscodeParams};
 
-use super::{parse_params, VIDEO_ONLY};
+use super::{TypedKind, VIDEO_ONLY};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputSpec, JobContext, JobFailure, JobKind};
+use crate::jobs::{InputFile, InputSpec, JobContext, JobFailure};
+
+/// `media.probe` takes no params.
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeParams {}
 
 pub struct Probe;
 
-impl JobKind for Probe {
-    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
-        crate::jobs::streaming_memory_estimate(inputs)
+impl TypedKind for Probe {
+    type Params = ProbeParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["probe"]
+    }
+    fn memory_estimate(&self, inputs: &BTreeMap<String, InputFile>) -> Option<u64> {
+        Some(crate::jobs::streaming_memory_estimate(inputs))
     }
     fn name(&self) -> &'static str {
         "media.probe"
@@ -25,14 +34,10 @@ impl JobKind for Probe {
     fn inputs(&self) -> &'static [InputSpec] {
         VIDEO_ONLY
     }
-    fn validate(&self, params: &Value, _: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
-        #[derive(Serialize, Deserialize)]
-        #[serde(deny_unknown_fields)]
-        struct P {}
-        let p: P = parse_params(params)?;
-        Ok(serde_json::to_value(p).unwrap_or_default())
+    fn check(&self, _: &ProbeParams, _: &BTreeMap<String, InputFile>) -> Result<(), ApiError> {
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
+    fn execute(&self, _: ProbeParams, ctx: &mut JobContext) -> Result<(), JobFailure> {
         ctx.progress.report("probe", 0.0, "reading metadata");
         let input = ctx.input("video")?;
         let info = video::probe(&input.path, &ctx.media)?;
@@ -48,21 +53,31 @@ impl JobKind for Probe {
 }
 
 /// Params of `media.transcode`.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TranscodeJobParams {
     /// mp4 (H.264), y4m or zip (PNG frames).
     pub format: OutputFormat,
+    /// Output frame rate (frames are dropped or repeated); default the input's.
+    #[schema(exclusive_minimum = 0, maximum = 1000)]
     pub fps: Option<f64>,
+    /// Output width in pixels; default the input's.
+    #[schema(minimum = 1, maximum = 8192)]
     pub width: Option<u32>,
+    /// Output height in pixels; default the input's.
+    #[schema(minimum = 1, maximum = 8192)]
     pub height: Option<u32>,
 }
 
 pub struct Transcode;
 
-impl JobKind for Transcode {
-    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
-        crate::jobs::streaming_memory_estimate(inputs)
+impl TypedKind for Transcode {
+    type Params = TranscodeJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["video"]
+    }
+    fn memory_estimate(&self, inputs: &BTreeMap<String, InputFile>) -> Option<u64> {
+        Some(crate::jobs::streaming_memory_estimate(inputs))
     }
     fn name(&self) -> &'static str {
         "media.transcode"
@@ -73,12 +88,11 @@ impl JobKind for Transcode {
     fn inputs(&self) -> &'static [InputSpec] {
         VIDEO_ONLY
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: TranscodeJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         if let Some(fps) = p.fps {
             if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
                 return Err(ApiError::validation(
@@ -105,10 +119,9 @@ impl JobKind for Transcode {
             ));
         }
         let _ = inputs;
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: TranscodeJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let mut src = ctx.open_video("video")?;
         let ext = p.format.extension();
         let path = ctx.output_path(&format!("video.{ext}"));

@@ -6,6 +6,9 @@ pub mod panorama;
 mod pose;
 mod sprites;
 pub mod traffic;
+mod typed;
+
+pub use typed::TypedKind;
 
 use std::sync::Arc;
 
@@ -39,5 +42,3 @@ pub fn all() -> Vec<Arc<dyn JobKind>> {
         Arc::new(traffic::Synthesize),
     ]
 }
-
-pub(crate) use crate::json_path::parse_params;

@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use utoipa::ToSchema;
 use vsynth_core::geometry::BinaryMask;
 use vsynth_core::progress::SubProgress;
 use vsynth_core::Frame;
@@ -29,9 +30,9 @@ use vsynth_panorama::register::{register, render_mosaic_preview, render_topology
 use vsynth_panorama::segment::{segment, SegmentParams};
 use vsynth_panorama::PanoramaError;
 
-use super::{parse_params, VIDEO};
+use super::{TypedKind, VIDEO};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind, VideoContent};
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, VideoContent};
 
 /// The field a panorama error is about, and the failure it maps to.
 pub(crate) fn failure(e: PanoramaError) -> JobFailure {
@@ -136,7 +137,7 @@ impl RegistrationDoc {
 }
 
 /// Params of `panorama.register` (all optional).
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RegisterJobParams {
     /// Reference frame (identity homography).
@@ -152,7 +153,8 @@ pub struct RegisterJobParams {
     /// Radial lens distortion coefficients to estimate (§4.2.1.4): 0 = none
     /// (default), 1 = `k1`, 2 = `k1` and `k2`; output in `registration.lens`.
     pub radial_distortion: usize,
-    /// Width of the mosaic preview and topology drawing.
+    /// Width of the mosaic preview and topology drawing (default 1600).
+    #[schema(minimum = 64, maximum = 8192)]
     pub preview_width: u32,
 }
 
@@ -189,7 +191,11 @@ impl RegisterJobParams {
 
 pub struct Register;
 
-impl JobKind for Register {
+impl TypedKind for Register {
+    type Params = RegisterJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["mosaic", "topology", "registration"]
+    }
     fn name(&self) -> &'static str {
         "panorama.register"
     }
@@ -199,12 +205,11 @@ impl JobKind for Register {
     fn inputs(&self) -> &'static [InputSpec] {
         &[VIDEO]
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: RegisterJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         let video = inputs.get("video").and_then(|i| i.video.as_ref());
         if let Some(v) = video {
             if v.frame_count < 2 {
@@ -228,10 +233,9 @@ impl JobKind for Register {
         p.register_params()
             .validate(frames)
             .map_err(|e| problem(e, "params"))?;
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: RegisterJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let params = p.register_params();
         let mut src = ctx.open_video("video")?;
         let reg = register(src.as_mut(), &params, ctx.progress).map_err(failure)?;
@@ -337,12 +341,14 @@ fn mosaic_and_background(
 }
 
 /// Params of `panorama.background`.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct BackgroundJobParams {
     /// Patch side in mosaic pixels (nodes every `patch_size / 2`).
+    #[schema(minimum = 4, maximum = 256)]
     pub patch_size: Option<usize>,
     /// Weight of the persistence prior (0 = the thesis' eq. 4.12 alone).
+    #[schema(minimum = 0)]
     pub persistence_weight: Option<f32>,
     /// Also output the static background as a `cylindrical` or `spherical`
     /// panorama (PNG output `projected`; columns linear in yaw).
@@ -350,6 +356,7 @@ pub struct BackgroundJobParams {
     pub projection: Option<Projection>,
     /// Pixels per radian of the projected panorama as a multiple of the
     /// reference focal length (default 1; capped so no side exceeds 8192).
+    #[schema(exclusive_minimum = 0, maximum = 8)]
     pub projection_scale: Option<f64>,
 }
 
@@ -411,7 +418,11 @@ impl BackgroundJobParams {
 
 pub struct Background;
 
-impl JobKind for Background {
+impl TypedKind for Background {
+    type Params = BackgroundJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["background", "coverage", "projected", "summary"]
+    }
     fn name(&self) -> &'static str {
         "panorama.background"
     }
@@ -421,18 +432,16 @@ impl JobKind for Background {
     fn inputs(&self) -> &'static [InputSpec] {
         &STAGE_INPUTS
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: BackgroundJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         p.check("params")?;
         check_stage_inputs(inputs)?;
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: BackgroundJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let mut src = ctx.open_video("video")?;
         let (m, bg) = mosaic_and_background(ctx, src.as_mut(), &p.params())?;
         ctx.add_png_output("background", &bg.image)?;
@@ -474,11 +483,13 @@ fn projection_summary(p: &ProjectedPanorama) -> Value {
 }
 
 /// Params of `panorama.segment`.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentJobParams {
     /// Confidence of the X84 rule's χ²₃ threshold (default 0.999).
+    #[schema(exclusive_minimum = 0, exclusive_maximum = 1)]
     pub confidence: Option<f64>,
+    /// Static background settings (no `projection` here).
     pub background: BackgroundJobParams,
 }
 
@@ -495,7 +506,11 @@ impl SegmentJobParams {
 
 pub struct Segment;
 
-impl JobKind for Segment {
+impl TypedKind for Segment {
+    type Params = SegmentJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["masks", "labels", "background", "summary"]
+    }
     fn name(&self) -> &'static str {
         "panorama.segment"
     }
@@ -505,12 +520,11 @@ impl JobKind for Segment {
     fn inputs(&self) -> &'static [InputSpec] {
         &STAGE_INPUTS
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: SegmentJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         p.background.check("params.background")?;
         if p.background.projection.is_some() {
             return Err(ApiError::validation(
@@ -522,10 +536,9 @@ impl JobKind for Segment {
             .validate()
             .map_err(|e| problem(e, "params"))?;
         check_stage_inputs(inputs)?;
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: SegmentJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let mut src = ctx.open_video("video")?;
         let info = src.info().clone();
         let (m, bg) = mosaic_and_background(ctx, src.as_mut(), &p.background.params())?;
@@ -582,23 +595,30 @@ impl JobKind for Segment {
 }
 
 /// Params of `panorama.augment`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct AugmentJobParams {
-    /// Virtual focal length relative to the reference (< 1 widens the view).
+    /// Virtual focal length relative to the reference (< 1 widens the view; default 0.8).
+    #[schema(exclusive_minimum = 0.05, maximum = 20)]
     pub zoom: f64,
     /// Camera keyframes `{frame, pan_deg, tilt_deg, roll_deg}`; empty = the
     /// stabilised original path.
     pub keyframes: Vec<Keyframe>,
-    /// Gaussian smoothing of the camera path, frames.
+    /// Gaussian smoothing of the camera path, frames (default 8).
+    #[schema(minimum = 0, maximum = 1000)]
     pub smoothing: Option<f64>,
-    /// Output size (0 = the input's).
+    /// Output width (0 = the input's, else 16..=8192).
+    #[schema(maximum = 8192)]
     pub output_width: u32,
+    /// Output height (0 = the input's, else 16..=8192).
+    #[schema(maximum = 8192)]
     pub output_height: u32,
     /// Motion blur of the pixels that do not come from the original frame:
     /// shutter fraction of the frame interval along the original camera's
     /// motion (0 = off, ≤ 1).
+    #[schema(minimum = 0, maximum = 1)]
     pub motion_blur: f64,
+    /// Static background settings.
     pub background: BackgroundJobParams,
 }
 
@@ -635,7 +655,11 @@ impl AugmentJobParams {
 
 pub struct Augment;
 
-impl JobKind for Augment {
+impl TypedKind for Augment {
+    type Params = AugmentJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["video", "panorama", "projected", "summary"]
+    }
     fn name(&self) -> &'static str {
         "panorama.augment"
     }
@@ -645,12 +669,11 @@ impl JobKind for Augment {
     fn inputs(&self) -> &'static [InputSpec] {
         &STAGE_INPUTS
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: AugmentJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         p.background.check("params.background")?;
         // The crate's bounds (zoom, keyframes inside the video, smoothing,
         // motion blur, output size) are the only check of them.
@@ -662,10 +685,9 @@ impl JobKind for Augment {
             .validate(frames)
             .map_err(|e| problem(e, "params"))?;
         check_stage_inputs(inputs)?;
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: AugmentJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let doc = RegistrationDoc::load(ctx)?;
         let hs = doc.matrices();
         let mut src = ctx.open_video("video")?;

@@ -10,25 +10,26 @@ use std::collections::BTreeMap;
 
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
+use utoipa::ToSchema;
 use vsynth_pose::{
     synthesize_pose, FusionMode, PoseError, PoseInput, PoseParams, SpriteSource, MAX_INPUTS,
 };
 use vsynth_sprites::skeleton::{human21, SkeletonFrame, Topology};
 
-use super::parse_params;
-use vsynth_core::{Classify, ErrorKind};
+use super::TypedKind;
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind};
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure};
+use vsynth_core::{Classify, ErrorKind};
 
 /// Chroma-key cut-out settings.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ChromaParams {
     /// Key colour (RGB 0–255).
     pub key: [u8; 3],
     /// Euclidean RGB distance within which a pixel is background.
     #[serde(default = "default_tolerance")]
+    #[schema(default = 60.0)]
     pub tolerance: f32,
 }
 
@@ -41,7 +42,7 @@ fn default_plate_threshold() -> f32 {
 }
 
 /// Params of `pose.synthesize`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PoseJobParams {
     /// One skeleton per photo, `[[x, y] | null, ...]` in topology order.
@@ -50,12 +51,14 @@ pub struct PoseJobParams {
     pub target: Vec<Option<[f32; 2]>>,
     /// A custom topology; default the 21-joint human.
     #[serde(default)]
+    #[schema(value_type = Option<Object>)]
     pub topology: Option<Topology>,
     /// Cut-out by chroma key for photos without mask or plate.
     #[serde(default)]
     pub chroma: Option<ChromaParams>,
     /// Plate cut-out: largest channel difference (0–255) that counts as foreground.
     #[serde(default = "default_plate_threshold")]
+    #[schema(default = 30.0)]
     pub plate_threshold: f32,
     /// α of eq. 3.4 (agreement with fixed content).
     #[serde(default)]
@@ -209,7 +212,18 @@ fn skeleton(
 
 pub struct Synthesize;
 
-impl JobKind for Synthesize {
+impl TypedKind for Synthesize {
+    type Params = PoseJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &[
+            "sprite",
+            "composite",
+            "parts",
+            "fusion_labels",
+            "mesh1",
+            "result",
+        ]
+    }
     fn name(&self) -> &'static str {
         "pose.synthesize"
     }
@@ -219,12 +233,11 @@ impl JobKind for Synthesize {
     fn inputs(&self) -> &'static [InputSpec] {
         &INPUTS
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: PoseJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         let n = photo_count(inputs).map_err(|e| ApiError::validation("inputs", e))?;
         if n < 2 {
             return Err(ApiError::validation(
@@ -292,10 +305,9 @@ impl JobKind for Synthesize {
         let pp = p.pose_params();
         pp.validate()
             .map_err(|e| ApiError::validation(error_field(&e), e.to_string()))?;
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: PoseJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let topology = p.topology.clone().unwrap_or_else(human21);
         let still = |ctx: &JobContext, name: &str| -> Result<RgbImage, JobFailure> {
             Ok(ctx.open_video(name)?.frame(0)?)

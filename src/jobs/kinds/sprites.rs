@@ -5,18 +5,19 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use utoipa::ToSchema;
+use vsynth_core::{Classify, ErrorKind};
 use vsynth_sprites::import::{import, ImportInput, ImportParams, SkeletonFormat};
 use vsynth_sprites::matching::plot::{plot_matching, PlotParams};
 use vsynth_sprites::matching::{match_skeletons, MatchParams};
 use vsynth_sprites::render::{render_animation, Cutout, RenderParams};
 use vsynth_sprites::skeleton::{human21, SkeletonFrame, SkeletonSequence, Topology};
 use vsynth_sprites::track::{render_preview, track, TrackParams};
-use vsynth_core::{Classify, ErrorKind};
 use vsynth_sprites::SpritesError;
 
-use super::{parse_params, VIDEO, VIDEO_ONLY};
+use super::{TypedKind, VIDEO, VIDEO_ONLY};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind, VideoContent};
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, VideoContent};
 
 /// The field a sprites error is about, for problem documents.
 fn error_field(e: &SpritesError, prefix: &str) -> String {
@@ -81,18 +82,24 @@ fn check_sequence_at_submission(
 }
 
 /// Params of `skeleton.import`.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ImportJobParams {
     /// json, bvh, amc (with an `asf` input), coco17, openpose25.
     pub format: SkeletonFormat,
+    /// Camera, fps and keypoint confidence settings of the importer.
     #[serde(default)]
+    #[schema(value_type = Object)]
     pub options: ImportParams,
 }
 
 pub struct Import;
 
-impl JobKind for Import {
+impl TypedKind for Import {
+    type Params = ImportJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["skeletons"]
+    }
     fn name(&self) -> &'static str {
         "skeleton.import"
     }
@@ -113,22 +120,20 @@ impl JobKind for Import {
             },
         ]
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: ImportJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         if p.format == SkeletonFormat::Amc && !inputs.contains_key("asf") {
             return Err(ApiError::validation(
                 "inputs.asf",
                 "an AMC import needs the ASF skeleton as input `asf`",
             ));
         }
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: ImportJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         ctx.progress.report("import", 0.0, "parsing");
         let text = std::fs::read_to_string(&ctx.input("file")?.path)?;
         let asf = match ctx.inputs.get("asf") {
@@ -153,21 +158,28 @@ impl JobKind for Import {
 }
 
 /// Params of `sprites.track`.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TrackJobParams {
     /// Joint positions in the first frame, `[[x, y], ...]` in topology order.
     pub initial: Vec<[f32; 2]>,
     /// A custom topology; default the 21-joint human.
     #[serde(default)]
+    #[schema(value_type = Option<Object>)]
     pub topology: Option<Topology>,
+    /// Tracker settings, corrections and occlusion marks.
     #[serde(default)]
+    #[schema(value_type = Object)]
     pub options: TrackParams,
 }
 
 pub struct Track;
 
-impl JobKind for Track {
+impl TypedKind for Track {
+    type Params = TrackJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["skeletons", "preview"]
+    }
     fn name(&self) -> &'static str {
         "sprites.track"
     }
@@ -177,12 +189,11 @@ impl JobKind for Track {
     fn inputs(&self) -> &'static [InputSpec] {
         VIDEO_ONLY
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: TrackJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         p.options
             .validate()
             .map_err(|e| problem(e, "params.options"))?;
@@ -199,10 +210,9 @@ impl JobKind for Track {
         first
             .validate(size)
             .map_err(|e| problem(e, "params.initial"))?;
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: TrackJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let topology = p.topology.unwrap_or_else(human21);
         let mut src = ctx.open_video("video")?;
         let info = src.info().clone();
@@ -243,17 +253,20 @@ impl JobKind for Track {
 }
 
 /// Params of `sprites.animate`.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AnimateJobParams {
     /// Skeletons of the source video's frames (a skeleton-sequence document), unless given as input `source_skeletons`.
     #[serde(default)]
+    #[schema(value_type = Option<Object>)]
     pub source_skeletons: Option<Value>,
     /// The motion to perform, unless given as input `target_skeletons`.
     #[serde(default)]
+    #[schema(value_type = Option<Object>)]
     pub target_skeletons: Option<Value>,
     /// Matching weights (α, β, penalties), refinement and locks.
     #[serde(default)]
+    #[schema(value_type = Object)]
     pub options: MatchParams,
     /// Cut the sprite out against the source's median background and composite it onto the `background` input.
     #[serde(default)]
@@ -262,9 +275,11 @@ pub struct AnimateJobParams {
     /// exceeds this are synthesised by `pose.synthesize` from the best-matching
     /// source frames instead of copied (None = never).
     #[serde(default)]
+    #[schema(minimum = 0)]
     pub synthesize_above: Option<f32>,
     /// At most this many frames are synthesised (the worst first).
     #[serde(default = "default_synthesize_max")]
+    #[schema(default = 50)]
     pub synthesize_max_frames: usize,
 }
 
@@ -323,7 +338,11 @@ fn align_skeleton(
 
 pub struct Animate;
 
-impl JobKind for Animate {
+impl TypedKind for Animate {
+    type Params = AnimateJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["frame_order", "plot", "video", "synthesized"]
+    }
     fn name(&self) -> &'static str {
         "sprites.animate"
     }
@@ -350,12 +369,11 @@ impl JobKind for Animate {
             },
         ]
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: AnimateJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         p.options
             .validate()
             .map_err(|e| problem(e, "params.options"))?;
@@ -405,10 +423,9 @@ impl JobKind for Animate {
                 "a cut-out needs a `background` image input",
             ));
         }
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: AnimateJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let source = sequence(ctx, &p.source_skeletons, "source_skeletons")?;
         let target = sequence(ctx, &p.target_skeletons, "target_skeletons")?;
         let result = match_skeletons(&source, &target, &p.options, ctx.progress)

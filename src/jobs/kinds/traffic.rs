@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use utoipa::ToSchema;
 use vsynth_core::video;
 use vsynth_traffic::{
     analyze, analyze_with_background, export_coco, export_mot, preset, propose, AnalyzeParams,
@@ -12,9 +13,9 @@ use vsynth_traffic::{
     VehicleAnnotation,
 };
 
-use super::{parse_params, VIDEO, VIDEO_ONLY};
+use super::{TypedKind, VIDEO, VIDEO_ONLY};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind, VideoContent};
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, VideoContent};
 
 /// Media type of a stored traffic scene (background, occlusion map, vehicle models).
 pub const SCENE_MEDIA_TYPE: &str = "application/x-vsynth-traffic-scene";
@@ -52,9 +53,13 @@ fn problem(e: TrafficError, vehicles: &str, params: &str) -> ApiError {
 
 pub struct Propose;
 
-impl JobKind for Propose {
-    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
-        crate::jobs::streaming_memory_estimate(inputs)
+impl TypedKind for Propose {
+    type Params = ProposeParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["proposals"]
+    }
+    fn memory_estimate(&self, inputs: &BTreeMap<String, InputFile>) -> Option<u64> {
+        Some(crate::jobs::streaming_memory_estimate(inputs))
     }
     fn name(&self) -> &'static str {
         "traffic.propose"
@@ -65,13 +70,11 @@ impl JobKind for Propose {
     fn inputs(&self) -> &'static [InputSpec] {
         VIDEO_ONLY
     }
-    fn validate(&self, params: &Value, _: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
-        let p: ProposeParams = parse_params(params)?;
+    fn check(&self, p: &Self::Params, _: &BTreeMap<String, InputFile>) -> Result<(), ApiError> {
         p.validate().map_err(|e| problem(e, "params", "params"))?;
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: ProposeParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let mut src = ctx.open_video("video")?;
         let proposals = propose(src.as_mut(), &p, ctx.progress).map_err(failure)?;
         let doc =
@@ -87,10 +90,11 @@ impl JobKind for Propose {
 }
 
 /// Params of `traffic.analyze`.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AnalyzeJobParams {
     /// Per vehicle: ≥ 3 keyframes {frame, window {x0,y0,x1,y1}, mask [[x,y],...]}.
+    #[schema(value_type = Vec<Object>)]
     pub vehicles: Vec<VehicleAnnotation>,
     /// Analysis settings (PCA components, occlusion threshold, ...).
     #[serde(default)]
@@ -99,9 +103,13 @@ pub struct AnalyzeJobParams {
 
 pub struct Analyze;
 
-impl JobKind for Analyze {
-    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
-        crate::jobs::streaming_memory_estimate(inputs)
+impl TypedKind for Analyze {
+    type Params = AnalyzeJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["scene", "background", "occlusion_map", "summary"]
+    }
+    fn memory_estimate(&self, inputs: &BTreeMap<String, InputFile>) -> Option<u64> {
+        Some(crate::jobs::streaming_memory_estimate(inputs))
     }
     fn name(&self) -> &'static str {
         "traffic.analyze"
@@ -119,12 +127,11 @@ impl JobKind for Analyze {
             },
         ]
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: AnalyzeJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         p.options
             .validate()
             .map_err(|e| problem(e, "params.options", "params.options"))?;
@@ -148,10 +155,9 @@ impl JobKind for Analyze {
                 }
             }
         }
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: AnalyzeJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let mut src = ctx.open_video("video")?;
         let scene = if ctx.inputs.contains_key("occlusion_map") {
             let mut occ_src = ctx.open_video("occlusion_map")?;
@@ -236,24 +242,38 @@ pub fn scene_summary(scene: &Scene) -> Value {
 }
 
 /// Params of `traffic.synthesize`: a preset or an explicit scenario.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SynthesizeJobParams {
     /// `normal`, `jam`, `sudden_stop` or `reverse`; builds the scenario from the scene.
     #[serde(default)]
+    #[schema(value_type = Option<String>, example = "normal")]
     pub preset: Option<String>,
+    /// Settings of the preset (duration, density, seed).
     #[serde(default)]
     pub preset_options: PresetParams,
     /// An explicit scenario (instead of a preset).
     #[serde(default)]
+    #[schema(value_type = Option<Object>)]
     pub scenario: Option<Scenario>,
+    /// Rendering settings (car following, noise).
     #[serde(default)]
     pub options: SynthParams,
 }
 
 pub struct Synthesize;
 
-impl JobKind for Synthesize {
+impl TypedKind for Synthesize {
+    type Params = SynthesizeJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &[
+            "video",
+            "ground_truth_mot",
+            "ground_truth_coco",
+            "ground_truth",
+            "summary",
+        ]
+    }
     fn name(&self) -> &'static str {
         "traffic.synthesize"
     }
@@ -270,12 +290,11 @@ impl JobKind for Synthesize {
             required: true,
         }]
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: SynthesizeJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         if let (Some(s), Some(input)) = (&p.scenario, inputs.get("scene")) {
             // Check vehicle names and profiles against the scene now, so the client gets a 422.
             if let Ok(bytes) = std::fs::read(&input.path) {
@@ -288,7 +307,7 @@ impl JobKind for Synthesize {
             (Some(name), None) => {
                 p.preset_options
                     .validate()
-                    .map_err(|e| ApiError::validation("params.preset_options", e.to_string()))?;
+                    .map_err(|e| problem(e, "params.preset_options", "params.preset_options"))?;
                 if !vsynth_traffic::scenario::PRESETS.contains(&name.as_str()) {
                     return Err(ApiError::validation(
                         "params.preset",
@@ -314,10 +333,9 @@ impl JobKind for Synthesize {
                 ))
             }
         }
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: SynthesizeJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let bytes = std::fs::read(&ctx.input("scene")?.path)?;
         let scene = Scene::from_bytes(&bytes).map_err(failure)?;
         let scenario = match (&p.preset, p.scenario) {

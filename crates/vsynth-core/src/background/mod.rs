@@ -27,6 +27,7 @@ mod bands;
 mod select;
 
 /// Parameters of [`temporal_median`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MedianParams {

@@ -11,7 +11,7 @@ use crate::CoreError;
 
 /// Parameters of [`track_points`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct LkParams {
     /// Half-size of the square integration window in pixels (window is `2r+1`).
     pub window_radius: usize,

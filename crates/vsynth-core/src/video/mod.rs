@@ -396,6 +396,7 @@ fn open_native(path: &Path, limits: &MediaLimits) -> Result<Box<dyn FrameSource>
 }
 
 /// Output container for [`create_writer`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OutputFormat {

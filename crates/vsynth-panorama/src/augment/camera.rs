@@ -114,6 +114,7 @@ pub fn calibrate(
 
 /// A user keyframe of the virtual camera: at `frame`, rotate by `pan`, `tilt`,
 /// `roll` degrees relative to the reference view.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Keyframe {
     pub frame: usize,

@@ -26,6 +26,7 @@ use vsynth_core::geometry::BinaryMask;
 use vsynth_core::Frame;
 
 /// Surface of the panorama.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Projection {

@@ -69,7 +69,7 @@ impl Motion3d {
 /// A pinhole camera looking at the motion. Unset fields are chosen so the
 /// whole motion (all frames) fills about 85 % of the image.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct Camera {
     /// Rotation of the camera about the vertical (y) axis around the target,
     /// degrees; 0 looks along −z (the camera sits on the +z side).

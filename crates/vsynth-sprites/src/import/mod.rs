@@ -19,6 +19,7 @@ use crate::skeleton::SkeletonSequence;
 use crate::SpritesError;
 
 /// The formats [`import`] understands.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SkeletonFormat {
@@ -41,7 +42,7 @@ pub struct ImportInput<'a> {
 
 /// Parameters of [`import`] (JSON with every field optional).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ImportParams {
     /// Projection for 3D mocap (BVH, ASF/AMC).
     pub camera: Camera,

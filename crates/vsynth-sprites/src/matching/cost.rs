@@ -13,7 +13,7 @@ use crate::SpritesError;
 
 /// Weights of eq. 3.3.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct CostParams {
     /// α: weight of the squared angle differences (radians²).
     pub angle_weight: f32,

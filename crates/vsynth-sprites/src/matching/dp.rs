@@ -50,7 +50,7 @@ pub enum DpMode {
 
 /// Penalty weights of Table 3.1.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct DpParams {
     /// α: cost per step of an ongoing repetition (times the run length).
     pub repeat_weight: f32,

@@ -35,7 +35,7 @@ pub struct Lock {
 
 /// Parameters of [`match_skeletons`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct MatchParams {
     pub cost: CostParams,
     pub dp: DpParams,

@@ -17,7 +17,7 @@ use crate::SpritesError;
 
 /// Parameters of the refinement pass.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RefineParams {
     /// Run the refinement at all.
     pub enabled: bool,
