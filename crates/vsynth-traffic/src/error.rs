@@ -91,3 +91,28 @@ impl Classify for TrafficError {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_classify_with_the_vehicle_index_in_the_field_path_and_one_canceled() {
+        assert_eq!(
+            TrafficError::invalid_vehicle(3, "window", "inside", "outside").kind(),
+            ErrorKind::field("[3].window")
+        );
+        assert_eq!(
+            TrafficError::invalid("components", "1..=64", 0).kind(),
+            ErrorKind::field("components")
+        );
+        assert!(matches!(
+            TrafficError::from(CoreError::Canceled),
+            TrafficError::Canceled
+        ));
+        assert_eq!(
+            TrafficError::from(CoreError::FfmpegMissing).kind(),
+            ErrorKind::Dependency
+        );
+    }
+}

@@ -28,6 +28,17 @@ fn one() -> u64 {
     1
 }
 
+impl MedianJobParams {
+    /// The algorithm parameters (the default memory budget).
+    fn median_params(&self) -> MedianParams {
+        MedianParams {
+            step: self.step,
+            max_frames: self.max_frames,
+            ..MedianParams::default()
+        }
+    }
+}
+
 pub struct Median;
 
 impl TypedKind for Median {
@@ -52,18 +63,13 @@ impl TypedKind for Median {
         p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
     ) -> Result<(), ApiError> {
-        if p.step == 0 || p.step > 100_000 {
-            return Err(ApiError::validation(
-                "params.step",
-                format!("step must be in 1..=100000, got {}", p.step),
-            ));
-        }
-        if p.max_frames == Some(0) {
-            return Err(ApiError::validation(
-                "params.max_frames",
-                "max_frames must be at least 1",
-            ));
-        }
+        p.median_params().validate().map_err(|e| {
+            let field = match vsynth_core::Classify::kind(&e) {
+                vsynth_core::ErrorKind::Invalid { field: Some(f) } => format!("params.{f}"),
+                _ => "params".to_string(),
+            };
+            ApiError::validation(field, e.to_string())
+        })?;
         if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
             if p.step >= v.frame_count.max(1) && v.frame_count > 1 {
                 return Err(ApiError::validation(
@@ -79,12 +85,7 @@ impl TypedKind for Median {
     }
     fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let mut src = ctx.open_video("video")?;
-        let params = MedianParams {
-            step: p.step,
-            max_frames: p.max_frames,
-            ..MedianParams::default()
-        };
-        let bg = temporal_median(src.as_mut(), &params, ctx.progress)?;
+        let bg = temporal_median(src.as_mut(), &p.median_params(), ctx.progress)?;
         ctx.add_png_output("background", &bg)?;
         Ok(())
     }

@@ -101,12 +101,7 @@ pub(super) fn temporal_median(
 
 /// Indices of the frames the parameters select.
 fn selected_frames(count: u64, params: &MedianParams) -> Result<Vec<u64>, CoreError> {
-    if params.step == 0 {
-        return Err(CoreError::invalid("step", "at least 1", 0));
-    }
-    if params.max_frames == Some(0) {
-        return Err(CoreError::invalid("max_frames", "at least 1 (or none)", 0));
-    }
+    params.validate()?;
     let max = params.max_frames.unwrap_or(u64::MAX);
     let selected = count.div_ceil(params.step).min(max);
     if selected == 0 {

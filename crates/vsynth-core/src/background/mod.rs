@@ -31,9 +31,11 @@ mod select;
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MedianParams {
-    /// Use every `step`-th frame (1 = all frames).
+    /// Use every `step`-th frame (default 1 = all frames; at most 100 000).
+    #[cfg_attr(feature = "schema", schema(minimum = 1, maximum = 100000))]
     pub step: u64,
-    /// Use at most this many frames (after subsampling); None = all.
+    /// Use at most this many frames (after subsampling); None = all (default).
+    #[cfg_attr(feature = "schema", schema(minimum = 1))]
     pub max_frames: Option<u64>,
     /// Upper bound on the memory the estimator may hold, in bytes.
     pub memory_budget_bytes: u64,
@@ -46,6 +48,28 @@ impl Default for MedianParams {
             max_frames: None,
             memory_budget_bytes: 1 << 30,
         }
+    }
+}
+
+/// Largest frame step of [`MedianParams`].
+pub const MAX_MEDIAN_STEP: u64 = 100_000;
+
+impl MedianParams {
+    /// The bounds of the settings (`step` in 1..=[`MAX_MEDIAN_STEP`],
+    /// `max_frames` ≥ 1), checked by [`temporal_median`] and by callers at
+    /// submission: the only check of them.
+    pub fn validate(&self) -> Result<(), CoreError> {
+        if !(1..=MAX_MEDIAN_STEP).contains(&self.step) {
+            return Err(CoreError::invalid(
+                "step",
+                format!("1..={MAX_MEDIAN_STEP}"),
+                self.step,
+            ));
+        }
+        if self.max_frames == Some(0) {
+            return Err(CoreError::invalid("max_frames", "at least 1 (or none)", 0));
+        }
+        Ok(())
     }
 }
 

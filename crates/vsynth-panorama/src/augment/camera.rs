@@ -150,7 +150,11 @@ pub fn check_path(
         if !ok || k.frame >= n || (i > 0 && k.frame <= keyframes[i - 1].frame) {
             return Err(PanoramaError::invalid(
                 format!("keyframes[{i}]"),
-                format!("strictly increasing frames below {n} and angles within ±90°"),
+                if n == usize::MAX {
+                    "strictly increasing frames and angles within ±90°".to_string()
+                } else {
+                    format!("strictly increasing frames below {n} and angles within ±90°")
+                },
                 format!(
                     "frame {} ({}, {}, {})",
                     k.frame, k.pan_deg, k.tilt_deg, k.roll_deg

@@ -894,4 +894,60 @@ mod tests {
         let e = augment(&m, &bg, &seg, &bad, &NoProgress).unwrap_err();
         assert!(e.to_string().contains("keyframes[0]"), "{e}");
     }
+
+    #[test]
+    fn augment_params_validate_is_the_one_check_of_their_bounds() {
+        let field = |p: AugmentParams, frames: usize| match p.validate(frames) {
+            Err(PanoramaError::InvalidInput { field, .. }) => field,
+            other => panic!("{other:?}"),
+        };
+        let d = AugmentParams::default();
+        assert!(d.validate(10).is_ok());
+        // The crate's zoom range (0.05, 20] holds; 0.1 and 10 are fine.
+        for zoom in [0.1, 10.0] {
+            assert!(AugmentParams { zoom, ..d.clone() }.validate(10).is_ok());
+        }
+        assert_eq!(
+            field(
+                AugmentParams {
+                    zoom: 0.05,
+                    ..d.clone()
+                },
+                10
+            ),
+            "zoom"
+        );
+        let key = |frame, pan_deg| Keyframe {
+            frame,
+            pan_deg,
+            tilt_deg: 0.0,
+            roll_deg: 0.0,
+        };
+        let kf = |keyframes| AugmentParams {
+            keyframes,
+            ..d.clone()
+        };
+        assert!(kf(vec![key(0, 0.0), key(5, 90.0)]).validate(10).is_ok());
+        assert_eq!(
+            field(kf(vec![key(0, 0.0), key(5, 91.0)]), 10),
+            "keyframes[1]"
+        );
+        assert_eq!(field(kf(vec![key(10, 0.0)]), 10), "keyframes[0]");
+        assert!(kf(vec![key(10, 0.0)]).validate(usize::MAX).is_ok());
+        let sized = AugmentParams {
+            output_height: 8,
+            ..d.clone()
+        };
+        assert_eq!(field(sized, 10), "output_height");
+        assert_eq!(
+            field(
+                AugmentParams {
+                    motion_blur: 1.5,
+                    ..d
+                },
+                10
+            ),
+            "motion_blur"
+        );
+    }
 }
