@@ -71,7 +71,11 @@ async fn every_documented_path_is_routed() {
         .json()
         .await
         .unwrap();
-    assert_eq!(served, serde_json::to_value(&spec).unwrap());
+    // Compared as text parsed by the same parser: serde_json's default float
+    // parsing does not round-trip every f32 default exactly.
+    let generated: serde_json::Value =
+        serde_json::from_str(&spec.to_pretty_json().unwrap()).unwrap();
+    assert_eq!(served, generated);
 }
 
 /// Resolve a `#/components/schemas/X` reference in the document.
@@ -118,6 +122,13 @@ fn create_job_is_one_variant_per_kind_with_its_inputs_and_params_schema() {
     let analyze = &doc["components"]["schemas"]["Params.traffic.analyze"];
     let options = resolve(&doc, &analyze["properties"]["options"]);
     assert!(options["properties"]["components"].is_object(), "{options}");
+    let track = &doc["components"]["schemas"]["Params.sprites.track"];
+    let options = resolve(&doc, &track["properties"]["options"]);
+    assert!(
+        options["properties"]["corrections"].is_object(),
+        "{options}"
+    );
+    assert_eq!(options["additionalProperties"], false);
     let job = &doc["components"]["schemas"]["Job"];
     assert_eq!(
         job["properties"]["status"]["enum"],

@@ -28,6 +28,7 @@ use crate::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
 use crate::SpritesError;
 
 /// A user correction: joint `joint` is at `position` in frame `frame`.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct JointCorrection {
     pub frame: usize,
@@ -36,6 +37,7 @@ pub struct JointCorrection {
 }
 
 /// A user mark: joints (all when `joints` is empty) are occluded in frames `start..=end`.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct OcclusionMark {
     pub start: usize,
@@ -45,6 +47,7 @@ pub struct OcclusionMark {
 }
 
 /// Parameters of [`track`] (JSON with every field optional).
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrackParams {

@@ -89,7 +89,6 @@ pub struct ImportJobParams {
     pub format: SkeletonFormat,
     /// Camera, fps and keypoint confidence settings of the importer.
     #[serde(default)]
-    #[schema(value_type = Object)]
     pub options: ImportParams,
 }
 
@@ -169,7 +168,6 @@ pub struct TrackJobParams {
     pub topology: Option<Topology>,
     /// Tracker settings, corrections and occlusion marks.
     #[serde(default)]
-    #[schema(value_type = Object)]
     pub options: TrackParams,
 }
 
@@ -266,7 +264,6 @@ pub struct AnimateJobParams {
     pub target_skeletons: Option<Value>,
     /// Matching weights (α, β, penalties), refinement and locks.
     #[serde(default)]
-    #[schema(value_type = Object)]
     pub options: MatchParams,
     /// Cut the sprite out against the source's median background and composite it onto the `background` input.
     #[serde(default)]

@@ -10,6 +10,7 @@ use crate::imgproc::Plane;
 use crate::CoreError;
 
 /// Parameters of [`track_points`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LkParams {

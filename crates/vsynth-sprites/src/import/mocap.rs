@@ -68,6 +68,7 @@ impl Motion3d {
 
 /// A pinhole camera looking at the motion. Unset fields are chosen so the
 /// whole motion (all frames) fills about 85 % of the image.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Camera {

@@ -41,6 +41,7 @@ pub struct ImportInput<'a> {
 }
 
 /// Parameters of [`import`] (JSON with every field optional).
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ImportParams {

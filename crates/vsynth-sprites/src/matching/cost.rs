@@ -12,6 +12,7 @@ use crate::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
 use crate::SpritesError;
 
 /// Weights of eq. 3.3.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CostParams {

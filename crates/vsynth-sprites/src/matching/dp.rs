@@ -32,6 +32,7 @@ use crate::SpritesError;
 use vsynth_core::Progress;
 
 /// How the minimum over predecessors is searched.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case", tag = "kind")]
 pub enum DpMode {
@@ -49,6 +50,7 @@ pub enum DpMode {
 }
 
 /// Penalty weights of Table 3.1.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DpParams {

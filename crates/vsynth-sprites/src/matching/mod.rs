@@ -27,6 +27,7 @@ pub const MAX_SOURCE_FRAMES: usize = 12_000;
 pub const MAX_TARGET_FRAMES: usize = 200_000;
 
 /// A user pin: target frame `target` must show source frame `source`.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Lock {
     pub target: usize,
@@ -34,6 +35,7 @@ pub struct Lock {
 }
 
 /// Parameters of [`match_skeletons`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MatchParams {

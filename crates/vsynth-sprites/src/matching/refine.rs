@@ -16,6 +16,7 @@ use super::MAX_SOURCE_FRAMES;
 use crate::SpritesError;
 
 /// Parameters of the refinement pass.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RefineParams {
