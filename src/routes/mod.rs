@@ -6,6 +6,7 @@ pub mod events;
 pub mod guard;
 pub mod health;
 pub mod jobs;
+pub mod kinds;
 pub mod outputs;
 pub mod studio;
 pub mod traffic;
@@ -147,6 +148,7 @@ pub fn api() -> OpenApiRouter<AppState> {
         .merge(assets::router())
         .merge(uploads::router())
         .merge(jobs::router())
+        .merge(kinds::router())
         .merge(outputs::router())
         .merge(traffic::router())
         .merge(drafts::router())
@@ -158,6 +160,7 @@ pub fn api() -> OpenApiRouter<AppState> {
 fn routes_and_spec() -> (Router<AppState>, utoipa::openapi::OpenApi) {
     let (router, mut spec) = api().split_for_parts();
     CommonResponses.modify(&mut spec);
+    kinds::typed_create_job(&mut spec);
     (router, spec)
 }
 

@@ -24,12 +24,14 @@ use crate::occlusion::{occlusion_map, OcclusionMap, OcclusionParams};
 use crate::pca::{self, Keep};
 use crate::scene::{Road, Scene, SceneStats};
 use crate::trajectory::WindowTrajectory;
-use crate::{checkpoint, TrafficError};
+use crate::TrafficError;
+use vsynth_core::progress::checkpoint;
 
 /// Most PCA components [`AnalyzeParams::components`] may ask for.
 pub const MAX_COMPONENTS: usize = 1000;
 
 /// Parameters of [`analyze`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AnalyzeParams {

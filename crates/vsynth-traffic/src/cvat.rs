@@ -22,6 +22,7 @@ use crate::annotation::{Keyframe, Rect, VehicleAnnotation};
 use crate::TrafficError;
 
 /// Settings of the CVAT import.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CvatParams {

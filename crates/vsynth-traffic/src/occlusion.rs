@@ -13,9 +13,11 @@ use vsynth_core::geometry::{connected_components, BinaryMask};
 use vsynth_core::video::FrameSource;
 use vsynth_core::{Frame, Progress};
 
-use crate::{checkpoint, TrafficError};
+use crate::TrafficError;
+use vsynth_core::progress::checkpoint;
 
 /// Parameters of [`occlusion_map`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OcclusionParams {

@@ -25,9 +25,11 @@ use vsynth_core::{Frame, Progress};
 use crate::analyze::{fit_trajectory, AnalyzeParams};
 use crate::annotation::{validate_annotations, Keyframe, Rect, VehicleAnnotation};
 use crate::occlusion::ssd;
-use crate::{checkpoint, TrafficError};
+use crate::TrafficError;
+use vsynth_core::progress::checkpoint;
 
 /// Parameters of [`propose`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ProposeParams {

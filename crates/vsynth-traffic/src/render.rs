@@ -29,9 +29,11 @@ use crate::model::VehicleModel;
 use crate::scenario::{Rng, Scenario};
 use crate::scene::Scene;
 use crate::truth::{FrameTruth, ObjectTruth};
-use crate::{checkpoint, TrafficError};
+use crate::TrafficError;
+use vsynth_core::progress::checkpoint;
 
 /// Parameters of [`synthesize`].
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SynthParams {

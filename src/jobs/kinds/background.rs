@@ -3,22 +3,24 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
+use utoipa::ToSchema;
 use vsynth_core::background::{temporal_median, MedianParams};
 
-use super::{parse_params, VIDEO_ONLY};
+use super::{TypedKind, VIDEO_ONLY};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputSpec, JobContext, JobFailure, JobKind};
+use crate::jobs::{InputFile, InputSpec, JobContext, JobFailure};
 
 /// Params of `background.median`.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MedianJobParams {
     /// Use every `step`-th frame (default 1).
     #[serde(default = "one")]
+    #[schema(default = 1, minimum = 1, maximum = 100000)]
     pub step: u64,
     /// Use at most this many frames after subsampling.
     #[serde(default)]
+    #[schema(minimum = 1)]
     pub max_frames: Option<u64>,
 }
 
@@ -26,11 +28,26 @@ fn one() -> u64 {
     1
 }
 
+impl MedianJobParams {
+    /// The algorithm parameters (the default memory budget).
+    fn median_params(&self) -> MedianParams {
+        MedianParams {
+            step: self.step,
+            max_frames: self.max_frames,
+            ..MedianParams::default()
+        }
+    }
+}
+
 pub struct Median;
 
-impl JobKind for Median {
-    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
-        crate::jobs::streaming_memory_estimate(inputs)
+impl TypedKind for Median {
+    type Params = MedianJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["background"]
+    }
+    fn memory_estimate(&self, inputs: &BTreeMap<String, InputFile>) -> Option<u64> {
+        Some(crate::jobs::streaming_memory_estimate(inputs))
     }
     fn name(&self) -> &'static str {
         "background.median"
@@ -41,24 +58,18 @@ impl JobKind for Median {
     fn inputs(&self) -> &'static [InputSpec] {
         VIDEO_ONLY
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: MedianJobParams = parse_params(params)?;
-        if p.step == 0 || p.step > 100_000 {
-            return Err(ApiError::validation(
-                "params.step",
-                format!("step must be in 1..=100000, got {}", p.step),
-            ));
-        }
-        if p.max_frames == Some(0) {
-            return Err(ApiError::validation(
-                "params.max_frames",
-                "max_frames must be at least 1",
-            ));
-        }
+    ) -> Result<(), ApiError> {
+        p.median_params().validate().map_err(|e| {
+            let field = match vsynth_core::Classify::kind(&e) {
+                vsynth_core::ErrorKind::Invalid { field: Some(f) } => format!("params.{f}"),
+                _ => "params".to_string(),
+            };
+            ApiError::validation(field, e.to_string())
+        })?;
         if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
             if p.step >= v.frame_count.max(1) && v.frame_count > 1 {
                 return Err(ApiError::validation(
@@ -70,16 +81,11 @@ impl JobKind for Median {
                 ));
             }
         }
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: MedianJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let mut src = ctx.open_video("video")?;
-        let params = MedianParams {
-            step: p.step,
-            max_frames: p.max_frames,
-            ..MedianParams::default()
-        };
+        let params = p.median_params();
         super::warn_static_camera(ctx, src.as_mut(), Some(&params))?;
         let bg = temporal_median(src.as_mut(), &params, ctx.progress)?;
         ctx.add_png_output("background", &bg)?;

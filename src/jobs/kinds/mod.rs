@@ -6,6 +6,9 @@ pub mod panorama;
 mod pose;
 mod sprites;
 pub mod traffic;
+mod typed;
+
+pub use typed::TypedKind;
 
 use std::sync::Arc;
 
@@ -76,16 +79,4 @@ pub fn all() -> Vec<Arc<dyn JobKind>> {
         Arc::new(traffic::Analyze),
         Arc::new(traffic::Synthesize),
     ]
-}
-
-/// Parse params into `T` (unknown fields rejected), reporting `params.<field>` on error.
-pub(crate) fn parse_params<T: serde::de::DeserializeOwned + serde::Serialize>(
-    params: &serde_json::Value,
-) -> Result<T, crate::error::ApiError> {
-    let v = if params.is_null() {
-        serde_json::json!({})
-    } else {
-        params.clone()
-    };
-    crate::extract::from_value(&v, "params")
 }

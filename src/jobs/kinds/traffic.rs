@@ -6,6 +6,7 @@ use std::io::Write;
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use utoipa::ToSchema;
 use vsynth_core::video;
 use vsynth_traffic::cvat::{import_cvat, CvatParams};
 use vsynth_traffic::truth::coco::CocoWriter;
@@ -17,9 +18,9 @@ use vsynth_traffic::{
     ProposeParams, Scenario, Scene, SynthParams, TrafficError, VehicleAnnotation,
 };
 
-use super::{parse_params, VIDEO, VIDEO_ONLY};
+use super::{TypedKind, VIDEO, VIDEO_ONLY};
 use crate::error::ApiError;
-use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, JobKind, VideoContent};
+use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, VideoContent};
 
 /// Sequence name of the TrackEval layout (`<seq>/seqinfo.ini`, `<seq>/gt/gt.txt`).
 pub const MOT_SEQUENCE: &str = "vsynth-traffic";
@@ -30,33 +31,27 @@ pub const SCENE_MEDIA_TYPE: &str = "application/x-vsynth-traffic-scene";
 /// Map a traffic error to a job failure, keeping the vehicle and field.
 pub fn failure(e: TrafficError) -> JobFailure {
     match e {
-        TrafficError::Canceled => JobFailure::Canceled,
-        TrafficError::Core(c) => c.into(),
         TrafficError::InvalidInput {
-            ref vehicle,
+            vehicle: Some(ref v),
             ref field,
             ..
         } => JobFailure::Invalid {
-            field: Some(match vehicle {
-                Some(v) => format!("vehicle {v}: {field}"),
-                None => field.clone(),
-            }),
+            field: Some(format!("vehicle {v}: {field}")),
             detail: e.to_string(),
         },
-        other => JobFailure::Invalid {
-            detail: other.to_string(),
-            field: None,
-        },
+        other => JobFailure::classified(&other, None),
     }
 }
 
-/// The same mapping for submission-time validation (a 422 naming the field).
-fn problem(e: TrafficError, prefix: &str) -> ApiError {
+/// The same mapping for submission-time validation (a 422 naming the field):
+/// a vehicle's field under `vehicles` (the list the vehicle indexes), any
+/// other field under `params` (where the validated params sit).
+fn problem(e: TrafficError, vehicles: &str, params: &str) -> ApiError {
     match &e {
         TrafficError::InvalidInput { vehicle, field, .. } => {
             let f = match vehicle {
-                Some(v) => format!("{prefix}[{v}].{field}"),
-                None => format!("params.{field}"),
+                Some(v) => format!("{vehicles}[{v}].{field}"),
+                None => format!("{params}.{field}"),
             };
             ApiError::validation(f, e.to_string())
         }
@@ -66,9 +61,13 @@ fn problem(e: TrafficError, prefix: &str) -> ApiError {
 
 pub struct Propose;
 
-impl JobKind for Propose {
-    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
-        crate::jobs::streaming_memory_estimate(inputs)
+impl TypedKind for Propose {
+    type Params = ProposeParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["proposals"]
+    }
+    fn memory_estimate(&self, inputs: &BTreeMap<String, InputFile>) -> Option<u64> {
+        Some(crate::jobs::streaming_memory_estimate(inputs))
     }
     fn name(&self) -> &'static str {
         "traffic.propose"
@@ -79,13 +78,11 @@ impl JobKind for Propose {
     fn inputs(&self) -> &'static [InputSpec] {
         VIDEO_ONLY
     }
-    fn validate(&self, params: &Value, _: &BTreeMap<String, InputFile>) -> Result<Value, ApiError> {
-        let p: ProposeParams = parse_params(params)?;
-        p.validate().map_err(|e| problem(e, "params"))?;
-        Ok(serde_json::to_value(p).unwrap_or_default())
+    fn check(&self, p: &Self::Params, _: &BTreeMap<String, InputFile>) -> Result<(), ApiError> {
+        p.validate().map_err(|e| problem(e, "params", "params"))?;
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: ProposeParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let mut src = ctx.open_video("video")?;
         super::warn_static_camera(ctx, src.as_mut(), Some(&p.background))?;
         let proposals = propose(src.as_mut(), &p, ctx.progress).map_err(failure)?;
@@ -102,12 +99,13 @@ impl JobKind for Propose {
 }
 
 /// Params of `traffic.analyze`.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AnalyzeJobParams {
     /// Per vehicle: ≥ 3 keyframes {frame, window {x0,y0,x1,y1}, mask [[x,y],...]}.
     /// Leave empty when the vehicles come from a `cvat` input.
     #[serde(default)]
+    #[schema(value_type = Vec<Object>)]
     pub vehicles: Vec<VehicleAnnotation>,
     /// How a `cvat` input (CVAT for video 1.1 XML) becomes vehicles: `label`
     /// filter, `window_margin` around each polygon.
@@ -120,9 +118,13 @@ pub struct AnalyzeJobParams {
 
 pub struct Analyze;
 
-impl JobKind for Analyze {
-    fn memory_estimate(&self, _params: &Value, inputs: &BTreeMap<String, InputFile>) -> u64 {
-        crate::jobs::streaming_memory_estimate(inputs)
+impl TypedKind for Analyze {
+    type Params = AnalyzeJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &["scene", "background", "occlusion_map", "summary"]
+    }
+    fn memory_estimate(&self, inputs: &BTreeMap<String, InputFile>) -> Option<u64> {
+        Some(crate::jobs::streaming_memory_estimate(inputs))
     }
     fn name(&self) -> &'static str {
         "traffic.analyze"
@@ -145,16 +147,17 @@ impl JobKind for Analyze {
             },
         ]
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: AnalyzeJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         p.options
             .validate()
-            .map_err(|e| problem(e, "params.options"))?;
-        p.cvat.validate().map_err(|e| problem(e, "params.cvat"))?;
+            .map_err(|e| problem(e, "params.options", "params.options"))?;
+        p.cvat
+            .validate()
+            .map_err(|e| problem(e, "params.cvat", "params.cvat"))?;
         if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
             let (vehicles, prefix) = analyze_vehicles(&p, inputs.get("cvat"), v.width, v.height)?;
             vsynth_traffic::annotation::validate_annotations(
@@ -163,7 +166,7 @@ impl JobKind for Analyze {
                 v.height,
                 v.frame_count,
             )
-            .map_err(|e| problem(e, prefix))?;
+            .map_err(|e| problem(e, prefix, "params"))?;
             if let Some(o) = inputs.get("occlusion_map").and_then(|i| i.video.as_ref()) {
                 if (o.width, o.height) != (v.width, v.height) {
                     return Err(ApiError::validation(
@@ -176,10 +179,9 @@ impl JobKind for Analyze {
                 }
             }
         }
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let mut p: AnalyzeJobParams = ctx.params()?;
+    fn execute(&self, mut p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let mut src = ctx.open_video("video")?;
         let (w, h) = (src.info().width, src.info().height);
         p.vehicles = analyze_vehicles(&p, ctx.inputs.get("cvat"), w, h)
@@ -317,24 +319,38 @@ pub fn scene_summary(scene: &Scene) -> Value {
 }
 
 /// Params of `traffic.synthesize`: a preset or an explicit scenario.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SynthesizeJobParams {
     /// `normal`, `jam`, `sudden_stop` or `reverse`; builds the scenario from the scene.
     #[serde(default)]
+    #[schema(value_type = Option<String>, example = "normal")]
     pub preset: Option<String>,
+    /// Settings of the preset (duration, density, seed).
     #[serde(default)]
     pub preset_options: PresetParams,
     /// An explicit scenario (instead of a preset).
     #[serde(default)]
+    #[schema(value_type = Option<Object>)]
     pub scenario: Option<Scenario>,
+    /// Rendering settings (car following, noise).
     #[serde(default)]
     pub options: SynthParams,
 }
 
 pub struct Synthesize;
 
-impl JobKind for Synthesize {
+impl TypedKind for Synthesize {
+    type Params = SynthesizeJobParams;
+    fn outputs(&self) -> &'static [&'static str] {
+        &[
+            "video",
+            "ground_truth_mot",
+            "ground_truth_coco",
+            "ground_truth",
+            "summary",
+        ]
+    }
     fn name(&self) -> &'static str {
         "traffic.synthesize"
     }
@@ -351,25 +367,24 @@ impl JobKind for Synthesize {
             required: true,
         }]
     }
-    fn validate(
+    fn check(
         &self,
-        params: &Value,
+        p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
-    ) -> Result<Value, ApiError> {
-        let p: SynthesizeJobParams = parse_params(params)?;
+    ) -> Result<(), ApiError> {
         if let (Some(s), Some(input)) = (&p.scenario, inputs.get("scene")) {
             // Check vehicle names and profiles against the scene now, so the client gets a 422.
             if let Ok(bytes) = std::fs::read(&input.path) {
                 let scene = Scene::from_bytes(&bytes).map_err(ApiError::internal)?;
                 s.validate(&scene)
-                    .map_err(|e| problem(e, "params.scenario.instances"))?;
+                    .map_err(|e| problem(e, "params.scenario.instances", "params.scenario"))?;
             }
         }
         match (&p.preset, &p.scenario) {
             (Some(name), None) => {
                 p.preset_options
                     .validate()
-                    .map_err(|e| ApiError::validation("params.preset_options", e.to_string()))?;
+                    .map_err(|e| problem(e, "params.preset_options", "params.preset_options"))?;
                 if !vsynth_traffic::scenario::PRESETS.contains(&name.as_str()) {
                     return Err(ApiError::validation(
                         "params.preset",
@@ -395,10 +410,9 @@ impl JobKind for Synthesize {
                 ))
             }
         }
-        Ok(serde_json::to_value(p).unwrap_or_default())
+        Ok(())
     }
-    fn run(&self, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let p: SynthesizeJobParams = ctx.params()?;
+    fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
         let bytes = std::fs::read(&ctx.input("scene")?.path)?;
         let scene = Scene::from_bytes(&bytes).map_err(failure)?;
         let scenario = match (&p.preset, p.scenario) {

@@ -114,6 +114,7 @@ pub fn calibrate(
 
 /// A user keyframe of the virtual camera: at `frame`, rotate by `pan`, `tilt`,
 /// `roll` degrees relative to the reference view.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Keyframe {
     pub frame: usize,
@@ -134,17 +135,14 @@ fn keyframe_rotation(k: &Keyframe) -> UnitQuaternion<f64> {
 /// ±3σ frames per output frame, so an unbounded σ is an unbounded loop.
 pub const MAX_SMOOTHING: f64 = 1000.0;
 
-/// The virtual rotation path (frame → reference, like [`CameraPose::rotation`]).
-///
-/// Without keyframes the path is the original rotations smoothed with a
-/// Gaussian of `smoothing` frames (stabilisation); with keyframes it is their
-/// spherical interpolation, smoothed the same way.
-pub fn rotation_path(
-    cal: &Calibration,
+/// Keyframes (strictly increasing frames below `frames`, angles within
+/// ±90°) and path smoothing (`[0, MAX_SMOOTHING]` frames) of a camera path.
+pub fn check_path(
     keyframes: &[Keyframe],
     smoothing: f64,
-) -> Result<Vec<UnitQuaternion<f64>>, PanoramaError> {
-    let n = cal.poses.len();
+    frames: usize,
+) -> Result<(), PanoramaError> {
+    let n = frames;
     for (i, k) in keyframes.iter().enumerate() {
         let ok = [k.pan_deg, k.tilt_deg, k.roll_deg]
             .iter()
@@ -152,7 +150,11 @@ pub fn rotation_path(
         if !ok || k.frame >= n || (i > 0 && k.frame <= keyframes[i - 1].frame) {
             return Err(PanoramaError::invalid(
                 format!("keyframes[{i}]"),
-                format!("strictly increasing frames below {n} and angles within ±90°"),
+                if n == usize::MAX {
+                    "strictly increasing frames and angles within ±90°".to_string()
+                } else {
+                    format!("strictly increasing frames below {n} and angles within ±90°")
+                },
                 format!(
                     "frame {} ({}, {}, {})",
                     k.frame, k.pan_deg, k.tilt_deg, k.roll_deg
@@ -167,6 +169,21 @@ pub fn rotation_path(
             smoothing,
         ));
     }
+    Ok(())
+}
+
+/// The virtual rotation path (frame → reference, like [`CameraPose::rotation`]).
+///
+/// Without keyframes the path is the original rotations smoothed with a
+/// Gaussian of `smoothing` frames (stabilisation); with keyframes it is their
+/// spherical interpolation, smoothed the same way.
+pub fn rotation_path(
+    cal: &Calibration,
+    keyframes: &[Keyframe],
+    smoothing: f64,
+) -> Result<Vec<UnitQuaternion<f64>>, PanoramaError> {
+    let n = cal.poses.len();
+    check_path(keyframes, smoothing, n)?;
     let raw: Vec<UnitQuaternion<f64>> = if keyframes.is_empty() {
         // Fill unregistered frames from the previous registered one.
         let mut last = UnitQuaternion::identity();

@@ -12,8 +12,9 @@ use crate::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
 use crate::SpritesError;
 
 /// Weights of eq. 3.3.
+#[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct CostParams {
     /// α: weight of the squared angle differences (radians²).
     pub angle_weight: f32,
