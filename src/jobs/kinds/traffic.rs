@@ -159,7 +159,7 @@ impl TypedKind for Analyze {
             .validate()
             .map_err(|e| problem(e, "params.cvat", "params.cvat"))?;
         if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
-            let (vehicles, prefix) = analyze_vehicles(&p, inputs.get("cvat"), v.width, v.height)?;
+            let (vehicles, prefix) = analyze_vehicles(p, inputs.get("cvat"), v.width, v.height)?;
             vsynth_traffic::annotation::validate_annotations(
                 &vehicles,
                 v.width,

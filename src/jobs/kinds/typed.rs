@@ -113,6 +113,7 @@ mod tests {
             }),
             path: Default::default(),
             cache_dir: Default::default(),
+            pin: None,
         }
     }
 
