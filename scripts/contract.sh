@@ -6,6 +6,8 @@
 # assume the schema captures every semantic rule (it cannot say "this body is
 # a decodable video" or "this kind needs a video input"); no 5xx, conforming
 # status codes, content types, headers and bodies are what must hold.
+# GET /v1/events is an endless event stream (tested in tests/studio.rs), not a
+# request with a response to check, so it is left out.
 # missing_required_header is off too: tus 1.0 requires 412 for a missing
 # Tus-Resumable (the only required headers the spec declares are tus ones).
 #
@@ -34,6 +36,7 @@ PYTHONPATH="scripts${PYTHONPATH:+:$PYTHONPATH}" SCHEMATHESIS_HOOKS=schemathesis_
 schemathesis run openapi/openapi.json --url "$url" \
   -H "Authorization: Bearer $key" \
   --checks all \
+  --exclude-path /v1/events \
   --exclude-checks positive_data_acceptance,negative_data_rejection,missing_required_header \
   --max-time "$secs" \
   --request-timeout 30 \
