@@ -327,27 +327,10 @@ async fn killing_the_server_at_random_points_loses_and_duplicates_nothing() {
 #[tokio::test]
 async fn a_full_disk_during_an_upload_is_a_507_and_leaves_no_partial_asset() {
     let dir = tempfile::tempdir().unwrap();
-    let mnt = dir.path().join("small");
-    std::fs::create_dir_all(&mnt).unwrap();
-    let mounted = std::process::Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=24m", "tmpfs"])
-        .arg(&mnt)
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    if !vsynth_core::testing::require("a tmpfs mount (root)", mounted) {
+    let Some(small) = SmallDisk::mount(dir.path(), "24m") else {
         return;
-    }
-    struct Unmount(std::path::PathBuf);
-    impl Drop for Unmount {
-        fn drop(&mut self) {
-            let _ = std::process::Command::new("umount")
-                .arg("-l")
-                .arg(&self.0)
-                .status();
-        }
-    }
-    let _guard = Unmount(mnt.clone());
+    };
+    let mnt = small.0.clone();
     let data = mnt.join("data");
     let server = vsynth::spawn::ServerProcess::start(&common::exe(), &data, &["--workers", "1"])
         .expect("server starts");
@@ -543,58 +526,17 @@ async fn a_locked_database_gives_503_or_waits_and_never_a_500() {
 
 #[tokio::test]
 async fn a_full_disk_while_a_job_encodes_fails_it_cleanly_and_loses_nothing() {
-    let ffmpeg = common::ffmpeg_available();
-    let require = std::env::var("VSYNTH_REQUIRE_ALL").as_deref() == Ok("1");
-    assert!(
-        ffmpeg || !require,
-        "ffmpeg is missing and VSYNTH_REQUIRE_ALL=1"
-    );
-    if !ffmpeg {
+    if !vsynth_core::testing::require("ffmpeg", common::ffmpeg_available()) {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let mnt = dir.path().join("small");
-    std::fs::create_dir_all(&mnt).unwrap();
-    let mounted = std::process::Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=48m", "tmpfs"])
-        .arg(&mnt)
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    assert!(
-        mounted || !require,
-        "cannot mount a tmpfs and VSYNTH_REQUIRE_ALL=1"
-    );
-    if !vsynth_core::testing::require("a tmpfs mount (root)", mounted) {
+    let Some(small) = SmallDisk::mount(dir.path(), "48m") else {
         return;
-    }
-    struct Unmount(std::path::PathBuf);
-    impl Drop for Unmount {
-        fn drop(&mut self) {
-            let _ = std::process::Command::new("umount")
-                .arg("-l")
-                .arg(&self.0)
-                .status();
-        }
-    }
-    let _guard = Unmount(mnt.clone());
+    };
+    let mnt = small.0.clone();
     // 40 s of 640×360: tens of kB as H.264, 550 MB as Y4M.
     let clip = dir.path().join("clip.mp4");
-    let st = std::process::Command::new("ffmpeg")
-        .args(["-v", "error", "-nostdin", "-y", "-f", "lavfi"])
-        .args(["-i", "testsrc2=size=640x360:rate=25", "-t", "40"])
-        .args([
-            "-c:v",
-            "libx264",
-            "-preset",
-            "ultrafast",
-            "-pix_fmt",
-            "yuv420p",
-        ])
-        .arg(&clip)
-        .status()
-        .unwrap();
-    assert!(st.success());
+    common::lavfi_h264(&clip, "testsrc2=size=640x360:rate=25", 40, &[]);
     let data = mnt.join("data");
     let server = vsynth::spawn::ServerProcess::start(&common::exe(), &data, &["--workers", "1"])
         .expect("server starts");
@@ -653,4 +595,31 @@ async fn a_full_disk_while_a_job_encodes_fails_it_cleanly_and_loses_nothing() {
     let small = submit(json!({"format": "mp4", "width": 160})).await;
     assert_eq!(small["status"], "succeeded", "{small}");
     drop(server);
+}
+
+/// A tmpfs of a given size, unmounted on drop; None (a visible skip, or a
+/// failure under VSYNTH_REQUIRE_ALL=1) where mounting needs root we lack.
+struct SmallDisk(std::path::PathBuf);
+
+impl SmallDisk {
+    fn mount(parent: &Path, size: &str) -> Option<Self> {
+        let mnt = parent.join("small");
+        std::fs::create_dir_all(&mnt).unwrap();
+        let mounted = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(&mnt)
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        vsynth_core::testing::require("a tmpfs mount (root)", mounted).then_some(Self(mnt))
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount")
+            .arg("-l")
+            .arg(&self.0)
+            .status();
+    }
 }

@@ -22,21 +22,7 @@ async fn a_tiny_upload_that_decodes_to_gigabytes_costs_no_disk() {
     let t = TestServer::start();
     // 300 black 3840×2160 frames: ~50 kB of H.264, 7.5 GB as raw RGB.
     let bomb = t.dir.path().join("bomb.mp4");
-    let st = std::process::Command::new("ffmpeg")
-        .args(["-v", "error", "-nostdin", "-y", "-f", "lavfi"])
-        .args(["-i", "color=black:s=3840x2160:r=25:d=12"])
-        .args([
-            "-c:v",
-            "libx264",
-            "-preset",
-            "ultrafast",
-            "-pix_fmt",
-            "yuv420p",
-        ])
-        .arg(&bomb)
-        .status()
-        .unwrap();
-    assert!(st.success());
+    lavfi_h264(&bomb, "color=black:s=3840x2160:r=25", 12, &[]);
     let upload = std::fs::metadata(&bomb).unwrap().len();
     assert!(upload < 1_000_000, "{upload}");
     let data = t.dir.path().join("data");
@@ -175,14 +161,7 @@ async fn a_damaged_group_of_pictures_is_a_warning_naming_the_frames_not_a_failur
     }
     let t = TestServer::start();
     let clean = t.dir.path().join("clean.mp4");
-    let st = std::process::Command::new("ffmpeg")
-        .args(["-v", "error", "-nostdin", "-y", "-f", "lavfi"])
-        .args(["-i", "testsrc2=size=320x180:rate=25", "-t", "20"])
-        .args(["-c:v", "libx264", "-g", "50", "-pix_fmt", "yuv420p"])
-        .arg(&clean)
-        .status()
-        .unwrap();
-    assert!(st.success());
+    lavfi_h264(&clean, "testsrc2=size=320x180:rate=25", 20, &["-g", "50"]);
     // Overwrite 2 % of the file in its middle with noise: a group of
     // pictures that does not decode, with good ones on both sides.
     let mut bytes = std::fs::read(&clean).unwrap();
@@ -232,22 +211,7 @@ async fn a_damaged_group_of_pictures_is_a_warning_naming_the_frames_not_a_failur
 /// A `testsrc2` H.264 clip of `secs` seconds written by ffmpeg.
 fn encoded_clip(dir: &Path, name: &str, secs: u32, size: &str) -> PathBuf {
     let path = dir.join(name);
-    let st = std::process::Command::new("ffmpeg")
-        .args(["-v", "error", "-nostdin", "-y", "-f", "lavfi"])
-        .args(["-i", &format!("testsrc2=size={size}:rate=25")])
-        .args(["-t", &secs.to_string()])
-        .args([
-            "-c:v",
-            "libx264",
-            "-preset",
-            "ultrafast",
-            "-pix_fmt",
-            "yuv420p",
-        ])
-        .arg(&path)
-        .status()
-        .unwrap();
-    assert!(st.success());
+    lavfi_h264(&path, &format!("testsrc2=size={size}:rate=25"), secs, &[]);
     path
 }
 

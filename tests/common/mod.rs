@@ -326,3 +326,28 @@ impl TestServer {
         (s, r.json().await.expect("json"))
     }
 }
+
+/// Encode `secs` seconds of an ffmpeg lavfi `source` (e.g.
+/// `testsrc2=size=320x180:rate=25`) as H.264 yuv420p into `path`, with extra
+/// encoder arguments (`-g 50`); the default is the `ultrafast` preset.
+pub fn lavfi_h264(path: &Path, source: &str, secs: u32, extra: &[&str]) {
+    let st = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-y", "-f", "lavfi", "-i", source])
+        .args([
+            "-t",
+            &secs.to_string(),
+            "-c:v",
+            "libx264",
+            "-pix_fmt",
+            "yuv420p",
+        ])
+        .args(if extra.is_empty() {
+            &["-preset", "ultrafast"][..]
+        } else {
+            extra
+        })
+        .arg(path)
+        .status()
+        .expect("ffmpeg runs");
+    assert!(st.success(), "ffmpeg could not encode {source}");
+}
