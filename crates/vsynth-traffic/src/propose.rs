@@ -351,7 +351,7 @@ fn propose_at(
             .then(b.track_len.cmp(&a.track_len))
     });
     // In rank order, keep what analysis accepts until `max_proposals` are kept.
-    let mut out = Vec::with_capacity(params.max_proposals);
+    let mut out = Vec::with_capacity(params.max_proposals.min(found.len()));
     for p in found {
         if out.len() == params.max_proposals {
             break;
