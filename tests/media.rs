@@ -307,7 +307,11 @@ async fn frame_indexes_are_evicted_past_the_cap_and_rebuilt_when_needed() {
     );
     let indexes = walk(&data.join("cache")).len();
     assert!(indexes < 3, "{indexes} indexes kept");
-    assert_eq!(walk(&data.join("blobs")).len(), 3, "a blob was evicted");
+    // Without a shared store the local blobs are the only copy: never evicted.
+    let shared = std::env::var("VSYNTH_TEST_STORAGE").is_ok_and(|s| !s.is_empty());
+    if !shared {
+        assert_eq!(walk(&data.join("blobs")).len(), 3, "a blob was evicted");
+    }
     for id in &ids {
         let r = t
             .get(&format!("/v1/assets/{id}/frames/480"))
