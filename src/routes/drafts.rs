@@ -80,7 +80,7 @@ async fn list_drafts(State(state): State<AppState>, tenant: Tenant) -> ApiResult
 
 /// Save (create or replace) a draft: any JSON document up to 1 MiB.
 #[utoipa::path(put, path = "/v1/drafts/{key}", tag = "drafts", params(("key" = String, Path, description = "1–128 of A–Z a–z 0–9 . _ : -")),
-    request_body(content = Object, description = "Any JSON document", content_type = "application/json"),
+    request_body(content = serde_json::Value, description = "Any JSON document", content_type = "application/json"),
     responses((status = 201, body = DraftInfo, description = "Created"), (status = 200, body = DraftInfo, description = "Replaced"),
         (status = 413, body = Problem, content_type = "application/problem+json", description = "Larger than 1 MiB"),
         (status = 415, body = Problem, content_type = "application/problem+json")),
@@ -126,7 +126,7 @@ async fn put_draft(
 
 /// The draft document as it was saved. The `Vsynth-Updated-At` header tells when.
 #[utoipa::path(get, path = "/v1/drafts/{key}", tag = "drafts", params(("key" = String, Path)),
-    responses((status = 200, body = Object, description = "The saved JSON document; header Vsynth-Updated-At tells when"),
+    responses((status = 200, body = serde_json::Value, description = "The saved JSON document; header Vsynth-Updated-At tells when"),
         (status = 404, body = Problem, content_type = "application/problem+json")),
     security(("bearer" = [])))]
 async fn get_draft(
