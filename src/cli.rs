@@ -168,6 +168,7 @@ type CliResult = Result<(), Box<dyn std::error::Error + Send + Sync>>;
 async fn run(cli: Cli) -> CliResult {
     match cli.command {
         Command::Serve(args) => {
+            crate::spawn::exit_with_parent();
             let settings = Settings::from_serve_args(&args)?;
             let app = crate::startup::Application::build(settings).await?;
             // Tests and scripts read this line to learn the port.
@@ -179,6 +180,7 @@ async fn run(cli: Cli) -> CliResult {
             app.run_until_stopped().await?;
         }
         Command::Worker(args) => {
+            crate::spawn::exit_with_parent();
             let settings = Settings::from_run_args(&args)?;
             let app = crate::startup::Application::build(settings).await?;
             println!("vsynth worker {} running", app.state().worker_id);

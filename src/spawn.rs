@@ -72,10 +72,36 @@ fn vsynth_command(exe: &Path, subcommand: &str, data_dir: &Path) -> Command {
             "VSYNTH_LOG",
             std::env::var("VSYNTH_LOG").unwrap_or_else(|_| "warn".into()),
         )
+        .env(PARENT_ENV, std::process::id().to_string())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .stdin(Stdio::null());
     c
+}
+
+/// Set by [`ServerProcess`]/[`WorkerProcess`] to the spawning process's id:
+/// the child exits when that process is gone.
+pub const PARENT_ENV: &str = "VSYNTH_EXIT_WITH_PARENT";
+
+/// In a process started with [`PARENT_ENV`]: a watchdog thread that exits
+/// the process once its parent is gone (it was re-parented), so a bench or
+/// test killed by SIGKILL leaves no server running jobs behind it.
+pub fn exit_with_parent() {
+    let Some(parent) = std::env::var(PARENT_ENV)
+        .ok()
+        .and_then(|v| v.parse::<u32>().ok())
+    else {
+        return;
+    };
+    let _ = std::thread::Builder::new()
+        .name("vsynth-parent-watch".into())
+        .spawn(move || loop {
+            if std::os::unix::process::parent_id() != parent {
+                eprintln!("vsynth: the parent process {parent} is gone; exiting");
+                std::process::exit(1);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(500));
+        });
 }
 
 impl ServerProcess {

@@ -96,3 +96,43 @@ fn bench_prints_one_json_object_with_the_suite_and_its_metrics() {
         .unwrap();
     assert!(!r.status.success());
 }
+
+#[test]
+fn a_server_started_for_a_parent_exits_when_the_parent_is_killed() {
+    let dir = tempfile::tempdir().unwrap();
+    // bash is the parent: it starts the server with the parent's pid set,
+    // prints the server's pid, and is then killed with SIGKILL.
+    let script = format!(
+        "{env}=$$ '{exe}' serve --bind 127.0.0.1:0 --data-dir '{data}' >/dev/null 2>&1 & echo $!; sleep 60",
+        env = vsynth::spawn::PARENT_ENV,
+        exe = exe().display(),
+        data = dir.path().join("data").display(),
+    );
+    let mut parent = std::process::Command::new("bash")
+        .args(["-c", &script])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(parent.stdout.take().unwrap()),
+        &mut line,
+    )
+    .unwrap();
+    let server: u32 = line.trim().parse().unwrap();
+    let alive = || std::path::Path::new(&format!("/proc/{server}")).exists();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    assert!(alive(), "the server did not start");
+    parent.kill().unwrap();
+    parent.wait().unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while alive() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    // A zombie (exited, not yet reaped by init) counts as gone.
+    let state = std::fs::read_to_string(format!("/proc/{server}/stat")).unwrap_or_default();
+    assert!(
+        !alive() || state.split_whitespace().nth(2) == Some("Z"),
+        "the server {server} outlived its parent"
+    );
+}
