@@ -611,7 +611,12 @@ impl SmallDisk {
             .status()
             .map(|s| s.success())
             .unwrap_or(false);
-        vsynth_core::testing::require("a tmpfs mount (root)", mounted).then_some(Self(mnt))
+        if !mounted && !is_root() {
+            // Not a missing tool: this user may not mount file systems at all.
+            eprintln!("notice: mounting a tmpfs needs root; skipping this test");
+            return None;
+        }
+        vsynth_core::testing::require("a tmpfs mount", mounted).then_some(Self(mnt))
     }
 }
 
@@ -622,4 +627,16 @@ impl Drop for SmallDisk {
             .arg(&self.0)
             .status();
     }
+}
+
+/// Whether this process runs as root (effective uid 0).
+fn is_root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|st| {
+            st.lines()
+                .find(|l| l.starts_with("Uid:"))
+                .and_then(|l| l.split_whitespace().nth(2).map(|e| e == "0"))
+        })
+        .unwrap_or(false)
 }
