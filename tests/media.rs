@@ -125,8 +125,32 @@ async fn video_outputs_are_stored_as_mp4_and_other_formats_are_transcoded_per_re
     assert_eq!(frame.status(), 200);
     let y4m = t.get(&format!("{url}?format=y4m")).send().await.unwrap();
     assert_eq!(y4m.status(), 200);
+    // Streamed as ffmpeg writes it: no length known in advance.
+    assert!(
+        y4m.headers().get("content-length").is_none(),
+        "{:?}",
+        y4m.headers()
+    );
     let y4m = y4m.bytes().await.unwrap();
     assert!(y4m.starts_with(b"YUV4MPEG2 W96 H64"), "{:?}", &y4m[..20]);
+    // 30 frames of 96×64 4:2:0, each behind a `FRAME` line.
+    assert_eq!(y4m.windows(6).filter(|w| w == b"FRAME\n").count(), 30);
+    let mkv = t.get(&format!("{url}?format=mkv")).send().await.unwrap();
+    assert_eq!(mkv.status(), 200);
+    assert_eq!(mkv.headers()["content-type"], "video/x-matroska");
+    let mkv = mkv.bytes().await.unwrap();
+    assert_eq!(&mkv[..4], [0x1a, 0x45, 0xdf, 0xa3], "an EBML header");
+    // The other way: a stored Y4M as a fragmented MP4 that browsers play.
+    let y4m_url = job["outputs"][0]["url"].as_str().unwrap();
+    let mp4 = t
+        .get(&format!("{y4m_url}?format=mp4"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(mp4.status(), 200);
+    let mp4 = mp4.bytes().await.unwrap();
+    assert_eq!(&mp4[4..8], b"ftyp");
+    assert!(mp4.windows(4).any(|w| w == b"moof"), "a fragmented MP4");
     // The transcode was for that response only: nothing derived was kept.
     let derived: Vec<PathBuf> = walk(&t.dir.path().join("data"))
         .into_iter()

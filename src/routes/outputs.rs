@@ -87,10 +87,18 @@ async fn get_output(
         // Already stored in that format.
         return serve_stored(&state, &out, &headers).await;
     }
-    // Another format is a transcode for this response only: written to a
-    // temporary file, served from its open handle, and never stored.
     let ext = format.extension();
     let src_path = state.blobs.fetch(&out.sha256).await?;
+    // Another format is a conversion for this response only, never stored:
+    // streamed from ffmpeg's output as it is produced where ffmpeg reads the
+    // stored file and can write the format to a pipe (MP4/MKV/Y4M both ways);
+    // otherwise (PNG frames in a ZIP) written to a temporary file that is
+    // served from its open handle and unlinked.
+    if let Some(cmd) =
+        video::stream_command(&src_path, format, &state.settings.media).map_err(media_problem)?
+    {
+        return stream_conversion(cmd, src_path, format, &format!("{name}.{ext}"));
+    }
     let cache = state.blobs.cache_dir(&out.sha256);
     let tmp = state.blobs.temp_path(&format!("derived.{ext}"));
     let limits = state.settings.media.clone();
@@ -159,4 +167,57 @@ async fn get_output_frame(
     }
     let png = crate::media::frame_png(&state, &out.sha256, n).await?;
     super::assets::png_response(png, &format!("\"{}.{n}\"", out.sha256))
+}
+
+/// The response body is ffmpeg's standard output, chunk by chunk (no
+/// `Content-Length`, no ranges: the size is not known before the end). The
+/// child is killed when the client goes away (the body is dropped); the
+/// source stays pinned until the stream ends.
+fn stream_conversion(
+    cmd: std::process::Command,
+    source: crate::storage::Fetched,
+    format: OutputFormat,
+    file_name: &str,
+) -> ApiResult<Response> {
+    let mut cmd = tokio::process::Command::from(cmd);
+    cmd.stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .kill_on_drop(true);
+    let mut child = cmd.spawn().map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => {
+            ApiError::DependencyMissing("ffmpeg is not installed".into())
+        }
+        _ => ApiError::internal(e),
+    })?;
+    let stdout = child
+        .stdout
+        .take()
+        .ok_or_else(|| ApiError::internal("ffmpeg has no stdout"))?;
+    let stream = tokio_util::io::ReaderStream::with_capacity(stdout, 256 << 10);
+    // The child and the pinned source live as long as the body.
+    let held = std::sync::Arc::new(std::sync::Mutex::new(Some((child, source))));
+    let body = futures_util::StreamExt::chain(
+        stream,
+        futures_util::stream::once(async move {
+            let taken = held.lock().ok().and_then(|mut g| g.take());
+            if let Some((mut child, _source)) = taken {
+                match child.wait().await {
+                    Ok(st) if st.success() => {}
+                    // Failing the body tells the client the file is cut short.
+                    _ => return Err(std::io::Error::other("the conversion failed")),
+                }
+            }
+            Ok(bytes::Bytes::new())
+        }),
+    );
+    Response::builder()
+        .header(axum::http::header::CONTENT_TYPE, format.media_type())
+        .header(
+            axum::http::header::CONTENT_DISPOSITION,
+            format!("attachment; filename=\"{file_name}\""),
+        )
+        .header(axum::http::header::CACHE_CONTROL, "no-store")
+        .body(axum::body::Body::from_stream(body))
+        .map_err(ApiError::internal)
 }

@@ -39,6 +39,7 @@ mod resize;
 mod sniff;
 mod still;
 mod transcode;
+pub use transcode::stream_command;
 mod y4m_read;
 mod y4m_write;
 mod yuv;

@@ -10,7 +10,9 @@ use std::path::Path;
 use super::limits::{check_frames, check_size};
 use super::report::Reporter;
 use super::resize::{resize_frame, target_size};
-use super::{create_writer, FrameSource, MediaLimits, OutputFormat, TranscodeParams, VideoInfo};
+use super::{
+    create_writer, FrameSource, MediaFormat, MediaLimits, OutputFormat, TranscodeParams, VideoInfo,
+};
 use crate::progress::checkpoint;
 use crate::{CoreError, Frame, Progress};
 
@@ -58,6 +60,48 @@ pub(crate) fn run(
     sink.finish()?;
     reporter.done("done");
     Ok(format.written_info(w, h, out_count, fps_out))
+}
+
+/// The ffmpeg command that writes the video at `src` in `format` to its
+/// standard output, for a response that streams a conversion without storing
+/// it. None where ffmpeg cannot do it in one pass: sources it does not read
+/// (ZIP, TAR, still images) and ZIP output (PNG frames). The container
+/// choices stream: fragmented MP4 (no index to write at the end), Matroska
+/// and Y4M as they are. Pictures keep the source's 4:2:0 planes (no RGB
+/// round trip); FFV1 is lossless.
+pub fn stream_command(
+    src: &Path,
+    format: OutputFormat,
+    limits: &MediaLimits,
+) -> Result<Option<std::process::Command>, CoreError> {
+    use super::ffmpeg::{file_url, input_guard_args};
+    if !matches!(super::sniff(src)?, MediaFormat::Ffmpeg | MediaFormat::Y4m) {
+        return Ok(None);
+    }
+    let mut cmd = std::process::Command::new(&limits.ffmpeg);
+    cmd.args(["-nostdin", "-v", "error"])
+        .args(input_guard_args())
+        .arg("-i")
+        .arg(file_url(src)?)
+        .args(["-map", "0:v:0", "-an", "-sn"]);
+    match format {
+        OutputFormat::Y4m => {
+            cmd.args(["-pix_fmt", "yuv420p", "-f", "yuv4mpegpipe"]);
+        }
+        OutputFormat::Mkv => {
+            cmd.args(["-c:v", "ffv1", "-level", "3", "-g", "1", "-f", "matroska"]);
+        }
+        OutputFormat::Mp4 => {
+            cmd.args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
+                .args(["-c:v", "libx264", "-preset", "veryfast", "-crf", "18"])
+                .args(["-pix_fmt", "yuv420p"])
+                .args(["-movflags", "frag_keyframe+empty_moov+default_base_moof"])
+                .args(["-f", "mp4"]);
+        }
+        OutputFormat::Zip => return Ok(None),
+    }
+    cmd.arg("pipe:1");
+    Ok(Some(cmd))
 }
 
 /// Frames needed to cover the input's duration at the new rate.
