@@ -530,50 +530,34 @@ async fn a_full_disk_while_a_job_encodes_fails_it_cleanly_and_loses_nothing() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let Some(small) = SmallDisk::mount(dir.path(), "48m") else {
+    let Some(small_disk) = SmallDisk::mount(dir.path(), "48m") else {
         return;
     };
-    let mnt = small.0.clone();
+    let mnt = small_disk.0.clone();
     // 40 s of 640×360: tens of kB as H.264, 550 MB as Y4M.
     let clip = dir.path().join("clip.mp4");
     common::lavfi_h264(&clip, "testsrc2=size=640x360:rate=25", 40, &[]);
     let data = mnt.join("data");
     let server = vsynth::spawn::ServerProcess::start(&common::exe(), &data, &["--workers", "1"])
         .expect("server starts");
-    let client = reqwest::Client::new();
-    let auth = format!("Bearer {}", server.key);
-    let asset: Value = client
-        .post(server.url("/v1/assets"))
-        .header("authorization", &auth)
-        .header("content-type", "video/mp4")
-        .body(std::fs::read(&clip).unwrap())
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let t = TestServer {
+        server,
+        dir: tempfile::tempdir().unwrap(),
+        client: reqwest::Client::new(),
+    };
+    let asset = t.upload_ok(&clip, "video/mp4").await;
     let id = asset["id"].as_str().unwrap().to_string();
     let submit = |params: Value| {
-        let client = client.clone();
-        let auth = auth.clone();
-        let url = server.url("/v1/jobs");
+        let t = &t;
         let id = id.clone();
         async move {
-            let job: Value = client
-                .post(url)
-                .header("authorization", &auth)
-                .header("prefer", "wait=120")
-                .json(
-                    &json!({"kind": "media.transcode", "inputs": {"video": id}, "params": params}),
+            let (_, job) = t
+                .submit(
+                    json!({"kind": "media.transcode", "inputs": {"video": id}, "params": params}),
                 )
-                .send()
+                .await;
+            t.wait_done(job["id"].as_str().unwrap(), Duration::from_secs(120))
                 .await
-                .unwrap()
-                .json()
-                .await
-                .unwrap();
-            job
         }
     };
     let job = submit(json!({"format": "y4m"})).await;
@@ -585,16 +569,17 @@ async fn a_full_disk_while_a_job_encodes_fails_it_cleanly_and_loses_nothing() {
         .map(|d| d.flatten().map(|e| e.path()).collect())
         .unwrap_or_default();
     assert!(tmp.is_empty(), "{tmp:?}");
-    let frame = client
-        .get(server.url(&format!("/v1/assets/{id}/frames/999")))
-        .header("authorization", &auth)
+    let frame = t
+        .get(&format!("/v1/assets/{id}/frames/999"))
         .send()
         .await
         .unwrap();
     assert_eq!(frame.status(), 200);
     let small = submit(json!({"format": "mp4", "width": 160})).await;
     assert_eq!(small["status"], "succeeded", "{small}");
-    drop(server);
+    // The server (in `t`) stops before the tmpfs is unmounted.
+    drop(t);
+    drop(small_disk);
 }
 
 /// A tmpfs of a given size, unmounted on drop; None (a visible skip, or a
