@@ -223,7 +223,7 @@ impl From<sqlx::Error> for ApiError {
 
 impl From<std::io::Error> for ApiError {
     fn from(e: std::io::Error) -> Self {
-        if matches!(e.raw_os_error(), Some(libc::ENOSPC) | Some(libc::EDQUOT)) {
+        if crate::storage::disk_full(&e) {
             return ApiError::InsufficientStorage("the data directory is full".into());
         }
         ApiError::internal(e)

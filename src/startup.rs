@@ -112,10 +112,7 @@ pub async fn open_data(
         source,
     })?;
     let pool = db::connect(database_url).await?;
-    let mut blobs = BlobStore::open_with(data_dir, storage)?;
-    if let Some(cap) = cache_max_bytes {
-        blobs = blobs.with_cache_cap(cap);
-    }
+    let blobs = BlobStore::open_capped(data_dir, storage, cache_max_bytes)?;
     Ok((pool, blobs))
 }
 

@@ -138,21 +138,13 @@ impl From<CoreError> for JobFailure {
 
 impl From<std::io::Error> for JobFailure {
     fn from(e: std::io::Error) -> Self {
-        if disk_full(&e) {
+        if crate::storage::disk_full(&e) {
             return JobFailure::StorageFull(format!(
                 "the data directory is full ({e}); the job's partial outputs were removed"
             ));
         }
         JobFailure::Internal(format!("i/o error: {e}"))
     }
-}
-
-/// ENOSPC/EDQUOT from our own writes, or ffmpeg's account of one (its
-/// encoder reports the error in its message).
-fn disk_full(e: &std::io::Error) -> bool {
-    matches!(e.raw_os_error(), Some(libc::ENOSPC) | Some(libc::EDQUOT))
-        || e.kind() == std::io::ErrorKind::StorageFull
-        || e.to_string().contains("No space left on device")
 }
 
 /// A job kind: validation at submission, execution on the CPU pool.

@@ -148,6 +148,15 @@ impl CacheLedger {
         ledger
     }
 
+    /// A ledger that knows nothing yet and evicts nothing.
+    pub fn empty(root: &Path) -> Self {
+        Self {
+            root: root.to_path_buf(),
+            cap: u64::MAX,
+            inner: Mutex::new(Inner::default()),
+        }
+    }
+
     fn lock(&self) -> MutexGuard<'_, Inner> {
         // A panic while holding the lock leaves sizes that are at worst stale.
         self.inner.lock().unwrap_or_else(|p| p.into_inner())

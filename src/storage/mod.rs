@@ -108,21 +108,26 @@ fn object_error(e: object_store::Error) -> std::io::Error {
 
 impl BlobStore {
     /// Open the store, with an optional shared object store behind the local cache.
-    /// The cache cap is [`cache::default_cap`] (see [`Self::with_cache_cap`]).
+    /// The cache cap is [`cache::default_cap`] (see [`Self::open_capped`]).
     pub fn open_with(root: &Path, storage: Option<&str>) -> std::io::Result<Self> {
+        Self::open_capped(root, storage, None)
+    }
+
+    /// [`Self::open_with`] with the cache capped at `cap` bytes (default
+    /// [`cache::default_cap`]); what does not fit is evicted now.
+    pub fn open_capped(
+        root: &Path,
+        storage: Option<&str>,
+        cap: Option<u64>,
+    ) -> std::io::Result<Self> {
         let mut s = Self::open(root)?;
         if let Some(url) = storage {
             let (store, prefix) = open_remote(url)?;
             s.remote = Some(Remote { store, prefix });
         }
-        Ok(s.with_cache_cap(cache::default_cap(root)))
-    }
-
-    /// The same store with the cache capped at `cap` bytes (evicting now
-    /// what does not fit).
-    pub fn with_cache_cap(mut self, cap: u64) -> Self {
-        self.ledger = Arc::new(CacheLedger::scan(&self.root, cap, self.remote.is_some()));
-        self
+        let cap = cap.unwrap_or_else(|| cache::default_cap(root));
+        s.ledger = Arc::new(CacheLedger::scan(root, cap, s.remote.is_some()));
+        Ok(s)
     }
 
     /// Size, cap and evictions of the cache.
@@ -440,7 +445,8 @@ impl BlobStore {
         Ok(Self {
             root: root.to_path_buf(),
             remote: None,
-            ledger: Arc::new(CacheLedger::scan(root, u64::MAX, false)),
+            // Measured by `open_capped`, which `open_with` calls: one scan.
+            ledger: Arc::new(CacheLedger::empty(root)),
         })
     }
 
@@ -503,6 +509,15 @@ impl BlobStore {
     pub fn cache_dir(&self, sha: &str) -> PathBuf {
         self.root.join("cache").join(sha)
     }
+}
+
+/// Whether an I/O error means the disk (or the user's quota) is full:
+/// ENOSPC/EDQUOT from our own writes, or ffmpeg's account of one (an encoder
+/// subprocess reports it in its message).
+pub fn disk_full(e: &std::io::Error) -> bool {
+    matches!(e.raw_os_error(), Some(libc::ENOSPC) | Some(libc::EDQUOT))
+        || e.kind() == std::io::ErrorKind::StorageFull
+        || e.to_string().contains("No space left on device")
 }
 
 /// Bytes of all files below `dir` (0 when it does not exist).
