@@ -1,7 +1,7 @@
 //! Request extractors whose rejections use the problem+json format.
 
 use axum::extract::{FromRequest, FromRequestParts, Request};
-use axum::http::{header, request::Parts};
+use axum::http::{header, request::Parts, Method};
 use serde::de::DeserializeOwned;
 
 use crate::error::ApiError;
@@ -59,11 +59,10 @@ impl FromRequestParts<AppState> for Tenant {
         parts: &mut Parts,
         state: &AppState,
     ) -> Result<Self, Self::Rejection> {
-        let value = parts
-            .headers
-            .get(header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .ok_or(ApiError::Unauthorized)?;
+        let Some(value) = parts.headers.get(header::AUTHORIZATION) else {
+            return signed(parts, state).await;
+        };
+        let value = value.to_str().map_err(|_| ApiError::Unauthorized)?;
         let key = value
             .strip_prefix("Bearer ")
             .or_else(|| value.strip_prefix("bearer "))
@@ -73,6 +72,29 @@ impl FromRequestParts<AppState> for Tenant {
             .await?
             .ok_or(ApiError::Unauthorized)
     }
+}
+
+/// The tenant of a signed URL (`?kid=&exp=&sig=`, see [`crate::signed_url`]):
+/// only for `GET`/`HEAD` of a signable path, only before it expires, only
+/// while its key is not revoked.
+async fn signed(parts: &Parts, state: &AppState) -> Result<Tenant, ApiError> {
+    use crate::signed_url as su;
+    let sig = su::from_query(parts.uri.query())
+        .map_err(|why| refused(why, parts))?
+        .ok_or(ApiError::Unauthorized)?;
+    if !matches!(parts.method, Method::GET | Method::HEAD) {
+        return Err(refused(su::Refused::NotSignable, parts));
+    }
+    let (tenant, hash) = crate::db::keys::signing_key(&state.db, &sig.kid)
+        .await?
+        .ok_or_else(|| refused(su::Refused::BadSignature, parts))?;
+    su::verify(&sig, &hash, parts.uri.path(), su::now_secs()).map_err(|why| refused(why, parts))?;
+    Ok(tenant)
+}
+
+fn refused(why: crate::signed_url::Refused, parts: &Parts) -> ApiError {
+    tracing::info!(path = %parts.uri.path(), ?why, "signed URL refused");
+    ApiError::Unauthorized
 }
 
 /// `axum::extract::Query` with problem+json rejections.

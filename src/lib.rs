@@ -23,6 +23,8 @@ pub mod quota;
 pub mod retention;
 pub mod routes;
 pub mod serve_file;
+pub mod signed_url;
+pub mod source_pool;
 pub mod spawn;
 pub mod ssrf;
 pub mod startup;

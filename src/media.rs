@@ -8,6 +8,7 @@ use vsynth_core::CoreError;
 
 use crate::db::assets::{self, AssetRow, NewAsset};
 use crate::error::ApiError;
+use crate::source_pool::PooledSource;
 use crate::state::AppState;
 
 /// How an upload with a given Content-Type is treated.
@@ -218,20 +219,40 @@ pub async fn ingest_asset(
     Ok(row)
 }
 
-/// Decode frame `n` of a stored blob and encode it as PNG.
+/// Decode frame `n` of a stored blob and encode it as PNG. The decoder is
+/// kept open for the next request of the same blob ([`crate::source_pool`]).
 pub async fn frame_png(state: &AppState, sha: &str, n: u64) -> Result<Vec<u8>, ApiError> {
-    let path = state.blobs.fetch(sha).await?;
+    let pooled = state.sources.take(sha);
+    let path = match pooled {
+        Some(_) => None,
+        None => Some(state.blobs.fetch(sha).await?),
+    };
     let cache = state.blobs.cache_dir(sha);
     let limits = state.settings.media.clone();
+    let pool = state.sources.clone();
+    let sha = sha.to_string();
     tokio::task::spawn_blocking(move || -> Result<Vec<u8>, ApiError> {
-        let mut src = video::open(&path, &limits, &cache).map_err(media_problem)?;
-        let count = src.info().frame_count;
+        let mut item = match (pooled, path) {
+            (Some(p), _) => p,
+            (None, Some(fetched)) => {
+                let source = video::open(&fetched, &limits, &cache).map_err(media_problem)?;
+                PooledSource {
+                    source,
+                    path: fetched.path().to_path_buf(),
+                }
+            }
+            (None, None) => return Err(ApiError::internal("no source for the frame")),
+        };
+        let count = item.source.info().frame_count;
         if n >= count {
+            pool.put(&sha, item);
             return Err(ApiError::NotFound(format!(
                 "frame {n} (the video has {count} frames)"
             )));
         }
-        let frame = src.frame(n).map_err(media_problem)?;
+        // A source that failed is not put back: its decoder state is unknown.
+        let frame = item.source.frame(n).map_err(media_problem)?;
+        pool.put(&sha, item);
         png_fast(&frame)
     })
     .await
@@ -241,16 +262,7 @@ pub async fn frame_png(state: &AppState, sha: &str, n: u64) -> Result<Vec<u8>, A
 /// PNG with fast compression: a 1080p frame in tens of milliseconds, not
 /// hundreds (the bytes are a little larger; the pixels are the same).
 pub fn png_fast(frame: &vsynth_core::Frame) -> Result<Vec<u8>, ApiError> {
-    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-    use image::ImageEncoder;
     let mut out = Vec::new();
-    PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Adaptive)
-        .write_image(
-            frame.as_raw(),
-            frame.width(),
-            frame.height(),
-            image::ExtendedColorType::Rgb8,
-        )
-        .map_err(ApiError::internal)?;
+    vsynth_core::png::encode_fast_into(frame, &mut out).map_err(ApiError::internal)?;
     Ok(out)
 }

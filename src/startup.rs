@@ -186,6 +186,7 @@ impl Application {
             )),
             notify: notify_tx,
             upload_rate: Arc::default(),
+            sources: Arc::default(),
         };
         if let Some(rx) = notify_rx {
             crate::notify::start(&state, rx);
@@ -196,6 +197,7 @@ impl Application {
         }
         tokio::spawn(runner::reaper(state.clone()));
         tokio::spawn(runner::collect_garbage(state.clone()));
+        tokio::spawn(close_idle_sources(state.clone()));
         tokio::spawn(webhooks::deliver_forever(state.clone()));
         if let Some(ttl) = state.settings.output_ttl {
             tokio::spawn(crate::retention::expire_forever(state.clone(), ttl));
@@ -267,5 +269,14 @@ async fn shutdown_signal() {
     tokio::select! {
         _ = ctrl_c => {}
         _ = term => {}
+    }
+}
+
+/// Every few seconds: close the decoders frame requests left open and idle
+/// (they hold a file and its cache pin).
+async fn close_idle_sources(state: AppState) {
+    loop {
+        tokio::time::sleep(std::time::Duration::from_secs(5)).await;
+        state.sources.sweep();
     }
 }

@@ -32,6 +32,8 @@ pub struct AppState {
     pub notify: Option<mpsc::UnboundedSender<crate::notify::Outgoing>>,
     /// Per-tenant token buckets of new uploads.
     pub upload_rate: Arc<crate::quota::UploadRate>,
+    /// Open decoders kept between frame requests.
+    pub sources: Arc<crate::source_pool::SourcePool>,
 }
 
 impl AppState {

@@ -10,18 +10,7 @@ use vsynth_core::video::{FrameSource, OutputFormat};
 
 fn psnr(a: &image::RgbImage, b: &image::RgbImage) -> f64 {
     assert_eq!(a.dimensions(), b.dimensions());
-    let mse: f64 = a
-        .as_raw()
-        .iter()
-        .zip(b.as_raw())
-        .map(|(x, y)| (*x as f64 - *y as f64).powi(2))
-        .sum::<f64>()
-        / a.as_raw().len() as f64;
-    if mse == 0.0 {
-        f64::INFINITY
-    } else {
-        10.0 * (255.0f64 * 255.0 / mse).log10()
-    }
+    vsynth_core::metrics::psnr_u8(a.as_raw(), b.as_raw())
 }
 
 async fn png_from(resp: reqwest::Response) -> image::RgbImage {
@@ -626,16 +615,7 @@ async fn tus_uploads_resume_from_the_stored_offset_and_become_assets() {
         base64::engine::general_purpose::STANDARD.encode("clip.y4m"),
         base64::engine::general_purpose::STANDARD.encode("video/x-yuv4mpeg")
     );
-    let r = t
-        .post("/v1/uploads")
-        .header("tus-resumable", "1.0.0")
-        .header("upload-length", bytes.len().to_string())
-        .header("upload-metadata", meta)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let loc = r.headers()["location"].to_str().unwrap().to_string();
+    let loc = tus_create(&t, bytes.len(), &meta).await;
     let patch = |offset: usize, chunk: Vec<u8>| {
         t.client
             .patch(t.url(&loc))
@@ -1123,4 +1103,71 @@ async fn the_tenant_event_stream_carries_every_job_of_the_tenant_and_no_other() 
             "{id}: {versions:?}"
         );
     }
+}
+
+#[tokio::test]
+async fn a_tus_upload_with_reuse_names_the_existing_asset_instead_of_storing_a_copy() {
+    use base64::Engine;
+    let t = TestServer::start();
+    let mut scene = shapes_scene(48, 32, 4);
+    let y4m = t.dir.path().join("clip.y4m");
+    write_video(&mut scene, &y4m, OutputFormat::Y4m);
+    let bytes = std::fs::read(&y4m).unwrap();
+    let b64 = |s: &str| base64::engine::general_purpose::STANDARD.encode(s);
+    // Upload the same bytes three times: without reuse, then twice with it.
+    let mut ids = Vec::new();
+    for reuse in [false, true, true] {
+        let mut meta = format!(
+            "filename {},filetype {}",
+            b64("clip.y4m"),
+            b64("video/x-yuv4mpeg")
+        );
+        if reuse {
+            meta.push_str(&format!(",reuse {}", b64("true")));
+        }
+        let loc = tus_create(&t, bytes.len(), &meta).await;
+        let r = t
+            .tus(reqwest::Method::PATCH, &loc)
+            .header("upload-offset", "0")
+            .header("content-type", "application/offset+octet-stream")
+            .body(bytes.clone())
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 204);
+        let id = r.headers()["vsynth-asset-id"].to_str().unwrap().to_string();
+        let dup = r
+            .headers()
+            .get("vsynth-duplicate-of")
+            .map(|v| v.to_str().unwrap().to_string());
+        assert_eq!(dup.is_some(), reuse, "duplicate header only with reuse");
+        if let Some(d) = dup {
+            assert_eq!(d, id);
+        }
+        ids.push(id);
+    }
+    assert_eq!(
+        ids[1], ids[0],
+        "reuse returns the asset of the first upload"
+    );
+    assert_eq!(ids[2], ids[0]);
+    let list = t.get_json("/v1/assets").await;
+    assert_eq!(list["assets"].as_array().unwrap().len(), 1, "{list}");
+    let a = t.get_json(&format!("/v1/assets/{}", ids[0])).await;
+    assert_eq!(a["bytes"].as_u64().unwrap() as usize, bytes.len());
+}
+
+/// Create a tus upload of `len` bytes with `meta` (Upload-Metadata): 201 and
+/// its location.
+async fn tus_create(t: &TestServer, len: usize, meta: &str) -> String {
+    let r = t
+        .post("/v1/uploads")
+        .header("tus-resumable", "1.0.0")
+        .header("upload-length", len.to_string())
+        .header("upload-metadata", meta)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    r.headers()["location"].to_str().unwrap().to_string()
 }

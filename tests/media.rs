@@ -364,3 +364,76 @@ async fn the_storage_quota_counts_the_derived_data_kept_for_a_tenants_videos() {
     let r = t.upload(&doc, "application/json").await;
     assert_eq!(r.status(), 507);
 }
+
+#[tokio::test]
+async fn frames_from_a_decoder_kept_open_between_requests_are_the_frames_asked_for() {
+    if !require_ffmpeg() {
+        return;
+    }
+    let t = TestServer::start();
+    // Keyframes every 25 frames, so the order below steps forward inside a
+    // group, jumps back across groups and returns.
+    let clip = t.dir.path().join("scrub.mp4");
+    lavfi_h264(
+        &clip,
+        "testsrc2=size=320x240:rate=25",
+        3,
+        &["-preset", "veryfast", "-g", "25"],
+    );
+    let asset = t.upload_ok(&clip, "video/mp4").await;
+    let id = asset["id"].as_str().unwrap().to_string();
+    let frame = |n: u64| {
+        let url = format!("/v1/assets/{id}/frames/{n}");
+        let req = t.get(&url);
+        async move {
+            let r = req.send().await.unwrap();
+            assert_eq!(r.status(), 200, "frame {n}");
+            let png = r.bytes().await.unwrap();
+            image::load_from_memory(&png).unwrap().to_rgb8()
+        }
+    };
+    let mut seen: Vec<(u64, image::RgbImage)> = Vec::new();
+    for n in [10, 11, 12, 3, 60, 11, 74, 0, 12, 10] {
+        let img = frame(n).await;
+        if let Some((_, first)) = seen.iter().find(|(m, _)| *m == n) {
+            assert!(
+                first.as_raw() == img.as_raw(),
+                "frame {n} differs between two requests"
+            );
+        }
+        for (m, other) in &seen {
+            if *m != n {
+                assert!(
+                    other.as_raw() != img.as_raw(),
+                    "frames {m} and {n} came back identical"
+                );
+            }
+        }
+        seen.push((n, img));
+    }
+    // Each answer is the frame a fresh decoder gives (ffmpeg's CLI, to
+    // within its RGB conversion's rounding).
+    for n in [11u64, 60] {
+        let out = std::process::Command::new("ffmpeg")
+            .args(["-v", "error", "-i"])
+            .arg(&clip)
+            .args(["-vf", &format!("select=eq(n\\,{n})"), "-frames:v", "1"])
+            .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        let (_, ours) = seen.iter().find(|(m, _)| *m == n).unwrap();
+        assert_eq!(out.stdout.len(), ours.as_raw().len());
+        let mad = out
+            .stdout
+            .iter()
+            .zip(ours.as_raw())
+            .map(|(a, b)| f64::from(a.abs_diff(*b)))
+            .sum::<f64>()
+            / out.stdout.len() as f64;
+        assert!(
+            mad < 3.0,
+            "frame {n}: mean abs difference {mad:.2} from ffmpeg's"
+        );
+    }
+}

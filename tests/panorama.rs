@@ -9,6 +9,7 @@ use common::*;
 use nalgebra::{Matrix3, Vector3};
 use serde_json::{json, Value};
 use vsynth_scenes::camera::{render, CameraScene, CameraSceneParams};
+use vsynth_scenes::dynamic_bg::{self, DynamicBgParams};
 
 fn scene(frames: usize) -> CameraScene {
     render(&CameraSceneParams {
@@ -59,6 +60,11 @@ async fn a_panning_video_registers_to_the_true_homographies() {
         )
         .await;
     let reg: Value = t.output(&job, "registration").await.json().await.unwrap();
+    // A clean pan: none of the input warnings (parallax, low overlap, no motion).
+    let warnings = job["warnings"].to_string();
+    for w in ["parallax", "low overlap", "no camera motion"] {
+        assert!(!warnings.contains(w), "{warnings}");
+    }
     let hs = reg["homographies"].as_array().unwrap();
     assert_eq!(hs.len(), 40);
     assert!(reg["unlinked"].as_array().unwrap().is_empty(), "{reg}");
@@ -148,6 +154,25 @@ async fn a_panning_video_registers_to_the_true_homographies() {
         .clone();
     assert_eq!(v["video"]["frame_count"], 40);
     let summary: Value = t.output(&aug, "summary").await.json().await.unwrap();
+    // K and R per frame from the self-calibration; the scene's focal is 0.9·w
+    // (zoom up to +15 %) with the principal point at the centre.
+    let cal = &summary["calibration"];
+    let per_frame = cal["frames"].as_array().unwrap();
+    assert_eq!(per_frame.len(), 40, "{cal}");
+    let k0 = matrix(&per_frame[0]["k"]);
+    let r0 = matrix(&per_frame[0]["r"]);
+    assert!((k0[(0, 0)] / 288.0 - 1.0).abs() < 0.05, "{cal}");
+    assert!(
+        (r0.transpose() * r0 - Matrix3::identity()).norm() < 1e-6,
+        "{cal}"
+    );
+    if cal["warning"].is_null() {
+        assert!(
+            (k0[(0, 2)] - 159.5).hypot(k0[(1, 2)] - 89.5) < 10.0,
+            "{cal}"
+        );
+    }
+    eprintln!("panorama.augment calibration: {}", cal["warning"]);
     eprintln!(
         "panorama.augment summary: gaps in {} frames",
         summary["frames_with_gaps"]
@@ -249,4 +274,97 @@ async fn a_single_frame_or_a_bad_reference_is_a_problem() {
         .await;
     assert_eq!(status, 422, "{p}");
     assert_eq!(p["field"], "inputs.video");
+}
+
+/// Foreground F1 of the `masks` output of `job` on `frames` against `truth`.
+async fn masks_f1(
+    t: &TestServer,
+    job: &Value,
+    frames: &[usize],
+    truth: &[vsynth_core::geometry::BinaryMask],
+) -> f64 {
+    let (mut tp, mut fp, mut fne) = (0.0f64, 0.0f64, 0.0f64);
+    for &n in frames {
+        let url = format!("{}/frames/{n}", output_url(job, "masks"));
+        let png = t.get(&url).send().await.unwrap().bytes().await.unwrap();
+        let mask = image::load_from_memory(&png).unwrap().to_luma8();
+        for (p, &truth) in mask.pixels().zip(&truth[n].data) {
+            match (p[0] > 127, truth) {
+                (true, true) => tp += 1.0,
+                (true, false) => fp += 1.0,
+                (false, true) => fne += 1.0,
+                _ => {}
+            }
+        }
+    }
+    2.0 * tp / (2.0 * tp + fp + fne).max(1.0)
+}
+
+#[tokio::test]
+async fn a_static_camera_on_waving_foliage_is_segmented_without_a_registration() {
+    let t = TestServer::start();
+    let s = dynamic_bg::render(&DynamicBgParams {
+        width: 160,
+        height: 90,
+        frames: 40,
+        ..DynamicBgParams::default()
+    })
+    .unwrap();
+    let video = t.upload_frames(&s.frames, 25.0, "foliage").await;
+    // The default (moving) camera needs a registration; a static one takes
+    // no background settings.
+    let (status, p) = t
+        .submit(json!({"kind": "panorama.segment", "inputs": {"video": video}}))
+        .await;
+    assert_eq!(status, 422, "{p}");
+    assert_eq!(p["field"], "inputs.registration");
+    let (status, p) = t
+        .submit(
+            json!({"kind": "panorama.segment", "inputs": {"video": video},
+                       "params": {"camera": "static", "background": {"patch_size": 16}}}),
+        )
+        .await;
+    assert_eq!(status, 422, "{p}");
+    assert_eq!(p["field"], "params.background");
+    let (status, p) = t
+        .submit(
+            json!({"kind": "panorama.segment", "inputs": {"video": video},
+                       "params": {"camera": "static", "confidence": 1.5}}),
+        )
+        .await;
+    assert_eq!(status, 422, "{p}");
+    assert_eq!(p["field"], "params.confidence");
+
+    let job = t
+        .run_ok(
+            json!({"kind": "panorama.segment", "inputs": {"video": video}, "params": {"camera": "static"}}),
+            Duration::from_secs(600),
+        )
+        .await;
+    let f1 = masks_f1(&t, &job, &[5, 20, 35], &s.fg_masks).await;
+    eprintln!("panorama.segment camera=static through the API: foreground F1 {f1:.3}");
+    assert!(f1 > 0.93, "F1 {f1}");
+    let summary: Value = t.output(&job, "summary").await.json().await.unwrap();
+    assert_eq!(summary["camera"], "static");
+    assert!(
+        summary["dynamic_fraction"].as_f64().unwrap() > 0.2,
+        "{summary}"
+    );
+    // A static camera is what this path expects: no moving-camera warning.
+    assert!(
+        !job["warnings"].to_string().contains("camera seems to move"),
+        "{job}"
+    );
+
+    // panorama.register on the same static clip warns that nothing moves.
+    let reg = t
+        .run_ok(
+            json!({"kind": "panorama.register", "inputs": {"video": video}, "params": {"preview_width": 200}}),
+            Duration::from_secs(600),
+        )
+        .await;
+    assert!(
+        reg["warnings"].to_string().contains("no camera motion"),
+        "{reg}"
+    );
 }

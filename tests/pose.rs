@@ -37,7 +37,7 @@ fn psnr_inside(a: &image::RgbImage, b: &image::RgbImage, mask: &image::GrayImage
             }
         }
     }
-    10.0 * (255.0f64.powi(2) / (se / n.max(1.0)).max(1e-9)).log10()
+    vsynth_core::metrics::psnr((se / n.max(1.0)).max(1e-9), 255.0)
 }
 
 #[tokio::test]

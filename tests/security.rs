@@ -210,3 +210,178 @@ async fn cors_is_off_by_default_and_allows_only_the_configured_origins() {
         "https://studio.example"
     );
 }
+
+/// `POST /v1/signed-urls` as the tenant of `key`: (status, body).
+async fn sign_as(t: &TestServer, key: &str, body: Value) -> (u16, Value) {
+    let r = t
+        .client
+        .post(t.url("/v1/signed-urls"))
+        .header("authorization", format!("Bearer {key}"))
+        .json(&body)
+        .send()
+        .await
+        .unwrap();
+    (r.status().as_u16(), r.json().await.unwrap())
+}
+
+/// GET without an Authorization header.
+async fn bare_get(t: &TestServer, url: &str, range: Option<&str>) -> reqwest::Response {
+    let mut r = t.client.get(t.url(url));
+    if let Some(range) = range {
+        r = r.header("range", range);
+    }
+    r.send().await.unwrap()
+}
+
+#[tokio::test]
+async fn a_signed_url_reads_its_one_path_with_ranges_until_it_expires_and_forgeries_are_refused() {
+    let t = TestServer::start();
+    let key = t.server.key.clone();
+    let (_, asset) = t.upload_scene(64, 48, 9, OutputFormat::Zip).await;
+    let asset_id = asset["id"].as_str().unwrap();
+    let job = t
+        .run_ok(
+            common::median_job(asset_id),
+            std::time::Duration::from_secs(60),
+        )
+        .await;
+    let path = common::output_url(&job, "background");
+    let size = job["outputs"][0]["bytes"].as_u64().unwrap();
+    let full = t.get(&path).send().await.unwrap().bytes().await.unwrap();
+
+    let (s, signed) = sign_as(&t, &key, serde_json::json!({ "path": path })).await;
+    assert_eq!(s, 201, "{signed}");
+    let url = signed["url"].as_str().unwrap().to_string();
+    assert!(url.starts_with(&format!("{path}?")), "{url}");
+    let exp = signed["expires_at"].as_u64().unwrap();
+    let now = vsynth::signed_url::now_secs();
+    assert!(
+        (now + 3500..=now + 3700).contains(&exp),
+        "default 1 h: {exp}"
+    );
+
+    // The same bytes as with the key, and ranges (what a <video> asks for).
+    let r = bare_get(&t, &url, None).await;
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.bytes().await.unwrap(), full);
+    let r = bare_get(&t, &url, Some("bytes=4-11")).await;
+    assert_eq!(r.status(), 206);
+    assert_eq!(
+        r.headers()["content-range"],
+        format!("bytes 4-11/{size}").as_str()
+    );
+    assert_eq!(r.bytes().await.unwrap(), full[4..12]);
+    // Frames of the asset are signable too, under their own path.
+    let frame = format!("/v1/assets/{asset_id}/frames/0");
+    let (_, fs) = sign_as(&t, &key, serde_json::json!({ "path": frame })).await;
+    let r = bare_get(&t, fs["url"].as_str().unwrap(), None).await;
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-type"], "image/png");
+
+    // Forgeries: another path, a changed expiry, a changed signature, another key id.
+    let query = &url[url.find('?').unwrap()..];
+    let sig = &url[url.find("sig=").unwrap() + 4..];
+    let flipped = {
+        let mut c: Vec<char> = sig.chars().collect();
+        c[0] = if c[0] == '0' { '1' } else { '0' };
+        c.into_iter().collect::<String>()
+    };
+    let forged = [
+        format!(
+            "/v1/jobs/{}/outputs/nothing{query}",
+            job["id"].as_str().unwrap()
+        ),
+        format!("/v1/assets/{asset_id}/frames/1{query}"),
+        format!("/v1/jobs/{}{query}", job["id"].as_str().unwrap()),
+        url.replace(&format!("exp={exp}"), &format!("exp={}", exp + 1)),
+        url.replace(sig, &flipped),
+        url.replace("kid=", "kid=0"),
+        url.replace("sig=", "sig=0"),
+        path.clone(),
+    ];
+    for f in &forged {
+        let (s, body) = problem(bare_get(&t, f, None).await).await;
+        assert_eq!((s, problem_type(&body)), (401, "unauthorized"), "{f}");
+    }
+    // Only reads: a signed URL does not authorize a write to the same path.
+    let r = t.client.delete(t.url(&url)).send().await.unwrap();
+    assert!(
+        matches!(r.status().as_u16(), 401 | 405),
+        "DELETE by signature: {}",
+        r.status()
+    );
+    let r = t
+        .client
+        .post(t.url(&format!("/v1/signed-urls{query}")))
+        .json(&serde_json::json!({ "path": path }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 401, "signing needs a key, not a signature");
+
+    // Another tenant's key signs, but its URL does not read this tenant's output.
+    let other = t.create_key("other");
+    let (s, theirs) = sign_as(&t, &other, serde_json::json!({ "path": path })).await;
+    assert_eq!(s, 201);
+    let r = bare_get(&t, theirs["url"].as_str().unwrap(), None).await;
+    assert_eq!(r.status(), 404);
+
+    // Bad requests name the field.
+    for (body, field) in [
+        (serde_json::json!({ "path": "/v1/jobs" }), "path"),
+        (serde_json::json!({ "path": "/v1/drafts/x" }), "path"),
+        (
+            serde_json::json!({ "path": format!("{path}?format=mp4") }),
+            "path",
+        ),
+        (
+            serde_json::json!({ "path": path, "ttl_secs": 0 }),
+            "ttl_secs",
+        ),
+        (
+            serde_json::json!({ "path": path, "ttl_secs": 43201 }),
+            "ttl_secs",
+        ),
+    ] {
+        let (s, p) = sign_as(&t, &key, body.clone()).await;
+        assert_eq!((s, p["field"].as_str()), (422, Some(field)), "{body}: {p}");
+    }
+
+    // Expiry: a one-second URL works now and is refused two seconds later.
+    let (_, short) = sign_as(&t, &key, serde_json::json!({ "path": path, "ttl_secs": 1 })).await;
+    let short = short["url"].as_str().unwrap().to_string();
+    assert_eq!(bare_get(&t, &short, None).await.status(), 200);
+    tokio::time::sleep(std::time::Duration::from_millis(2100)).await;
+    let (s, _) = problem(bare_get(&t, &short, None).await).await;
+    assert_eq!(s, 401, "expired");
+
+    // Revoking the signing key revokes its URLs at once.
+    let (s, _) = sign_as(&t, &other, serde_json::json!({ "path": frame })).await;
+    assert_eq!(s, 201);
+    let listed = t.cli(&["keys", "list"]);
+    let other_id = listed
+        .lines()
+        .find(|l| l.split('\t').nth(2) == Some("other"))
+        .and_then(|l| l.split('\t').next())
+        .unwrap()
+        .to_string();
+    let other_asset = t
+        .upload_as(&other, &t.dir.path().join("clip.zip"), "application/zip")
+        .await
+        .json::<Value>()
+        .await
+        .unwrap();
+    let other_frame = format!(
+        "/v1/assets/{}/frames/0",
+        other_asset["id"].as_str().unwrap()
+    );
+    let (_, os) = sign_as(&t, &other, serde_json::json!({ "path": other_frame })).await;
+    let other_url = os["url"].as_str().unwrap().to_string();
+    assert_eq!(bare_get(&t, &other_url, None).await.status(), 200);
+    t.cli(&["keys", "revoke", &other_id]);
+    assert_eq!(
+        bare_get(&t, &other_url, None).await.status(),
+        401,
+        "revoked"
+    );
+}

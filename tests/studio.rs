@@ -4,8 +4,11 @@
 //! sudden_stop synthesis → playback with boxes → a painted occluder hides
 //! the vehicles behind it in a second render, sprite joint marking →
 //! tracking → skeleton overlay; and the work flow on the shared pedestrian
-//! clip: zoom and place joints, reload and find the draft, re-upload without
-//! a duplicate, seven jobs over one event stream.
+//! clip: a tus upload resumed after dropped connections, zoom and place
+//! joints, reload and find the draft, re-upload without a duplicate, a long
+//! output streamed by signed URL, a tracking failure corrected from the
+//! confidence timeline, seven jobs over one event stream; and job forms
+//! rendered from `GET /v1/kinds` (web/kindform.js) that send the changed params.
 
 mod common;
 
@@ -154,6 +157,34 @@ fn screenshot_dir() -> PathBuf {
     shots
 }
 
+/// CVAT for video 1.1 XML of `vehicles` (vsynth pixel centres → CVAT corners: +0.5).
+fn cvat_xml(vehicles: &[vsynth_traffic::VehicleAnnotation], frames: u64) -> String {
+    let mut s = format!(
+        "<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<annotations>\n  <version>1.1</version>\n  \
+         <meta><task><size>{frames}</size><mode>interpolation</mode></task></meta>\n"
+    );
+    for (i, v) in vehicles.iter().enumerate() {
+        s.push_str(&format!(
+            "  <track id=\"{i}\" label=\"car\" source=\"manual\">\n"
+        ));
+        for k in &v.keyframes {
+            let pts = k
+                .mask
+                .iter()
+                .map(|p| format!("{:.2},{:.2}", p[0] + 0.5, p[1] + 0.5))
+                .collect::<Vec<_>>()
+                .join(";");
+            s.push_str(&format!(
+                "    <polygon frame=\"{}\" keyframe=\"1\" outside=\"0\" occluded=\"0\" points=\"{pts}\" z_order=\"0\"></polygon>\n",
+                k.frame
+            ));
+        }
+        s.push_str("  </track>\n");
+    }
+    s.push_str("</annotations>\n");
+    s
+}
+
 fn shared_clip(name: &str) -> Option<PathBuf> {
     vsynth_core::testing::shared_file(&format!("video/{name}"))
 }
@@ -184,9 +215,9 @@ async fn studio_keeps_real_work_zoomed_joints_drafts_one_asset_and_one_event_str
         .kill_on_drop(true)
         .spawn()
         .expect("node runs");
-    let status = tokio::time::timeout(Duration::from_secs(480), child.wait())
+    let status = tokio::time::timeout(Duration::from_secs(900), child.wait())
         .await
-        .expect("the browser test finished within 8 minutes")
+        .expect("the browser test finished within 15 minutes")
         .expect("node exit status");
     eprintln!(
         "studio work browser test: {:.1} s",
@@ -209,6 +240,8 @@ async fn studio_runs_the_traffic_and_sprites_flows_in_headless_chromium() {
     let mut src = MemorySource::new(clip.frames.clone(), 30.0).unwrap();
     let road = dir.join("road.zip");
     write_video(&mut src, &road, OutputFormat::Zip);
+    let cvat = dir.join("road-cvat.xml");
+    std::fs::write(&cvat, cvat_xml(&clip.annotations, 60)).unwrap();
     let annotations = dir.join("road-annotations.json");
     write_json(
         &annotations,
@@ -241,6 +274,7 @@ async fn studio_runs_the_traffic_and_sprites_flows_in_headless_chromium() {
         .env("CHROMIUM", &chromium)
         .env("TRAFFIC_CLIP", &road)
         .env("TRAFFIC_ANNOTATIONS", &annotations)
+        .env("TRAFFIC_CVAT", &cvat)
         .env("PUPPET_CLIP", &puppet)
         .env("PUPPET_JOINTS", &joints)
         .env("SCREENSHOT_DIR", &shots)
@@ -257,4 +291,29 @@ async fn studio_runs_the_traffic_and_sprites_flows_in_headless_chromium() {
         shots.display()
     );
     assert!(status.success(), "studio.e2e.mjs failed: {status}");
+}
+
+#[tokio::test]
+async fn studio_job_forms_are_rendered_from_v1_kinds_and_send_the_changed_params() {
+    let Some(chromium) = chromium_or_skip() else {
+        return;
+    };
+    let t = TestServer::start();
+    let (_, asset) = t.upload_scene(96, 64, 6, OutputFormat::Y4m).await;
+    let mut child = tokio::process::Command::new("node")
+        .arg(browser_tests_dir().join("kindform.e2e.mjs"))
+        .current_dir(browser_tests_dir())
+        .env("STUDIO_URL", t.url(""))
+        .env("STUDIO_KEY", &t.server.key)
+        .env("CHROMIUM", &chromium)
+        .env("PAN_ASSET", asset["id"].as_str().expect("an asset id"))
+        .env("SCREENSHOT_DIR", screenshot_dir())
+        .kill_on_drop(true)
+        .spawn()
+        .expect("node runs");
+    let status = tokio::time::timeout(Duration::from_secs(180), child.wait())
+        .await
+        .expect("the kind form browser test finished within 3 minutes")
+        .expect("node exit status");
+    assert!(status.success(), "kindform.e2e.mjs failed: {status}");
 }

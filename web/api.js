@@ -1,15 +1,20 @@
 // The vsynth REST client used by the studio: Bearer key from session storage,
-// RFC 9457 problem+json errors, uploads with progress (de-duplicated by
+// RFC 9457 problem+json errors, resumable tus uploads (de-duplicated by
 // sha256), SSE job events read with fetch streaming (EventSource cannot send
-// an Authorization header): one tenant-wide stream for all jobs, drafts.
+// an Authorization header): one tenant-wide stream for all jobs, drafts;
+// media by signed URL (played and downloaded by the browser, never buffered
+// whole in the tab).
 
 const KEY = 'vsynth.apiKey';
+// Signed media URLs by path (cleared when the key changes).
+const signedCache = new Map();
 
 export function getKey() {
   return sessionStorage.getItem(KEY) || '';
 }
 
 export function setKey(key) {
+  signedCache.clear();
   if (key) sessionStorage.setItem(KEY, key);
   else sessionStorage.removeItem(KEY);
 }
@@ -100,10 +105,22 @@ export async function submitJob(body, { idempotencyKey } = {}) {
   return postJSON('/v1/jobs', body, { headers });
 }
 
-/** An authenticated URL as a blob: URL (for <img>, <video>, canvas). */
-export async function blobURL(path, { signal } = {}) {
-  const resp = await request(path, { signal });
-  return URL.createObjectURL(await resp.blob());
+/**
+ * A signed URL of a media path (`POST /v1/signed-urls`): `<video src>`,
+ * `<img src>` and download links cannot send the Authorization header, so
+ * they get a short-lived URL for that one path instead of the bytes fetched
+ * into a blob: URL. `query` (e.g. `format=mp4`) is appended; a URL is reused
+ * until 5 minutes before it expires.
+ */
+export async function signedURL(path, { query = '' } = {}) {
+  const [bare, q0] = path.split('?');
+  const extra = [q0, query].filter(Boolean).join('&');
+  let hit = signedCache.get(bare);
+  if (!hit || hit.expires_at * 1000 - Date.now() < 300000) {
+    hit = await postJSON('/v1/signed-urls', { path: bare });
+    signedCache.set(bare, hit);
+  }
+  return extra ? `${hit.url}&${extra}` : hit.url;
 }
 
 /** An image (ImageBitmap) from an authenticated URL. */
@@ -116,7 +133,7 @@ const TYPES = {
   mp4: 'video/mp4', m4v: 'video/mp4', mov: 'video/quicktime', mkv: 'video/x-matroska', webm: 'video/webm',
   avi: 'video/x-msvideo', y4m: 'video/x-yuv4mpeg', zip: 'application/zip', tar: 'application/x-tar',
   png: 'image/png', jpg: 'image/jpeg', jpeg: 'image/jpeg', json: 'application/json',
-  bvh: 'text/plain', amc: 'text/plain', asf: 'text/plain', txt: 'text/plain', csv: 'text/csv',
+  bvh: 'text/plain', amc: 'text/plain', asf: 'text/plain', txt: 'text/plain', csv: 'text/csv', xml: 'application/xml',
 };
 
 /** The Content-Type the API wants for a file (by extension first; browsers guess poorly). */
@@ -161,6 +178,90 @@ export function uploadAsset(file, { onProgress, filename, contentType } = {}) {
     xhr.onerror = () => reject(new ApiError({ title: 'Network error', detail: 'the upload was interrupted' }));
     xhr.send(file);
   });
+}
+
+const TUS = { 'Tus-Resumable': '1.0.0' };
+/** Bytes per tus PATCH: a dropped connection costs at most one chunk. */
+export const TUS_CHUNK = 2 << 20;
+const b64 = (t) => btoa(String.fromCharCode(...new TextEncoder().encode(t)));
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+/**
+ * Upload a File/Blob as an asset through tus (`/v1/uploads`), in chunks of
+ * TUS_CHUNK bytes. A dropped connection is retried from the server's offset
+ * (HEAD) `retries` times; after that the upload URL stays in localStorage
+ * (keyed by name, size, date and type), so choosing the same file again —
+ * after a reload too — resumes where the server stopped. With `reuse` the
+ * server returns the tenant's existing asset with the same bytes.
+ * onProgress(fraction, {offset, resumedFrom}). Resolves to the asset (with
+ * `reused: true` when it already existed).
+ */
+export async function tusUpload(file, { onProgress, filename, contentType, retries = 3, retryDelay = 500 } = {}) {
+  const name = filename || file.name || 'upload';
+  const type = contentType || contentTypeOf(file);
+  const slot = `vsynth.tus:${name}:${file.size}:${file.lastModified || 0}:${type}`;
+  const offsetOf = (r) => Number(r.headers.get('Upload-Offset'));
+  let url = localStorage.getItem(slot);
+  let offset = 0;
+  let assetId = null;
+  let duplicate = null;
+  if (url) {
+    try {
+      const r = await request(url, { method: 'HEAD', headers: TUS });
+      offset = offsetOf(r);
+      assetId = r.headers.get('Vsynth-Asset-Id');
+    } catch {
+      url = null;
+    }
+  }
+  const resumedFrom = offset;
+  if (!url) {
+    const meta = `filename ${b64(name)},filetype ${b64(type)},reuse ${b64('true')}`;
+    const r = await request('/v1/uploads', { method: 'POST', headers: { ...TUS, 'Upload-Length': String(file.size), 'Upload-Metadata': meta } });
+    url = r.headers.get('Location');
+    localStorage.setItem(slot, url);
+  }
+  const report = () => onProgress && onProgress(file.size ? offset / file.size : 1, { offset, resumedFrom });
+  report();
+  let failures = 0;
+  while (!assetId && offset < file.size) {
+    const end = Math.min(file.size, offset + TUS_CHUNK);
+    try {
+      const r = await request(url, {
+        method: 'PATCH',
+        headers: { ...TUS, 'Upload-Offset': String(offset), 'Content-Type': 'application/offset+octet-stream' },
+        body: file.slice(offset, end),
+      });
+      offset = offsetOf(r);
+      assetId = r.headers.get('Vsynth-Asset-Id');
+      duplicate = r.headers.get('Vsynth-Duplicate-Of');
+      failures = 0;
+      report();
+    } catch (e) {
+      // A refusal (bad media, quota, gone) is final; a network error or a 5xx is retried.
+      const final = e instanceof ApiError && e.status >= 400 && e.status < 500 && e.status !== 409 && e.status !== 429;
+      if (final) {
+        if (e.status === 404 || e.status === 415 || e.status === 422) localStorage.removeItem(slot);
+        throw e;
+      }
+      if (++failures > retries) {
+        throw new ApiError({
+          title: 'Upload interrupted',
+          detail: `${offset} of ${file.size} bytes are on the server; choose the same file again to resume (${e.detail || e.message})`,
+        });
+      }
+      await sleep(retryDelay * 2 ** (failures - 1));
+      try {
+        offset = offsetOf(await request(url, { method: 'HEAD', headers: TUS }));
+      } catch {
+        /* keep the last known offset; the next PATCH answers 409 if it is wrong */
+      }
+    }
+  }
+  localStorage.removeItem(slot);
+  if (!assetId) throw new ApiError({ title: 'Upload failed', detail: 'the server did not name the new asset' });
+  const asset = await getJSON(`/v1/assets/${assetId}`);
+  return duplicate ? { ...asset, reused: true } : asset;
 }
 
 const TERMINAL = ['succeeded', 'failed', 'canceled'];

@@ -1,14 +1,16 @@
 // Augmented panoramic video (thesis ch. 4): upload a pan/tilt/zoom clip, run
 // panorama.register / background / segment / augment, view the topology
 // drawing and the panorama, set virtual-camera keyframes on a timeline,
-// render and play.
+// render and play. Each step's params form is rendered from the kind's JSON
+// Schema (GET /v1/kinds, kindform.js); only the keyframe timeline is the page's.
 
 import * as api from './api.js';
 import {
-  el, field, numberInput, errorSlot, showError, action, section, figure,
+  el, numberInput, errorSlot, showError, action, section, figure,
   AssetPicker, FrameView, assetSource, Player, JobProgress, runJob,
   summaryTable, warningList,
 } from './ui.js';
+import { kindForm } from './kindform.js';
 
 export function mount(root) {
   const s = { asset: null, reg: null };
@@ -30,10 +32,7 @@ export function mount(root) {
   };
 
   // register
-  const reference = numberInput(0, { min: 0, step: 1 });
-  const relink = el('input', { type: 'checkbox', checked: true });
-  const bundle = el('input', { type: 'checkbox', checked: true });
-  const previewWidth = numberInput(1200, { min: 64, max: 8192, step: 1 });
+  const regForm = kindForm('panorama.register');
   const regBtn = el('button', { type: 'button', class: 'primary' }, 'Register (panorama.register)');
   const regProg = new JobProgress();
   const regErr = errorSlot();
@@ -41,8 +40,7 @@ export function mount(root) {
   const regOut = el('div', { class: 'figs' });
   regBtn.addEventListener('click', () => action(regBtn, regErr, async () => {
     if (!s.asset) throw new Error('choose a video first');
-    const job = await runJob({ kind: 'panorama.register', inputs: { video: s.asset.id },
-      params: { reference: +reference.value || 0, relink: relink.checked, bundle_adjust: bundle.checked, preview_width: +previewWidth.value || 1200 } }, regProg);
+    const job = await runJob({ kind: 'panorama.register', inputs: { video: s.asset.id }, params: regForm.value() }, regProg);
     s.reg = job;
     const doc = await api.getJSON(api.outputOf(job, 'registration').url);
     regState.replaceChildren(`Registered to frame ${doc.reference}; ${doc.unlinked.length} unlinked frame(s).`,
@@ -51,29 +49,25 @@ export function mount(root) {
   }));
 
   // background
-  const projection = el('select', {}, el('option', { value: '' }, 'reference plane'), el('option', { value: 'cylindrical' }, 'cylindrical'), el('option', { value: 'spherical' }, 'spherical'));
+  const bgForm = kindForm('panorama.background');
   const bgBtn = el('button', { type: 'button' }, 'Static background (panorama.background)');
   const bgProg = new JobProgress();
   const bgErr = errorSlot();
   const bgOut = el('div', { class: 'figs' });
-  const bgParams = () => (projection.value ? { projection: projection.value, projection_scale: 1 } : {});
   bgBtn.addEventListener('click', () => action(bgBtn, bgErr, async () => {
-    const job = await runJob({ kind: 'panorama.background', inputs: needReg(), params: bgParams() }, bgProg);
+    const job = await runJob({ kind: 'panorama.background', inputs: needReg(), params: bgForm.value() }, bgProg);
     bgOut.replaceChildren(...['background', 'projected', 'coverage'].filter((n) => api.outputOf(job, n)).map((n) => figure(n === 'background' ? 'Panorama (static background)' : n, api.outputOf(job, n).url)));
   }));
 
   // segment
-  const confidence = numberInput('', { min: 0.5, max: 0.9999, step: 0.01 });
-  confidence.placeholder = 'default';
+  const segForm = kindForm('panorama.segment');
   const segBtn = el('button', { type: 'button' }, 'Segment actors (panorama.segment)');
   const segProg = new JobProgress();
   const segErr = errorSlot();
   const segOut = el('div', { class: 'figs' });
   const masks = new Player({ label: 'Foreground masks video' });
   segBtn.addEventListener('click', () => action(segBtn, segErr, async () => {
-    const params = {};
-    if (confidence.value) params.confidence = +confidence.value;
-    const job = await runJob({ kind: 'panorama.segment', inputs: needReg(), params }, segProg);
+    const job = await runJob({ kind: 'panorama.segment', inputs: needReg(), params: segForm.value() }, segProg);
     segOut.replaceChildren(figure('Dynamic background (orange)', api.outputOf(job, 'labels').url));
     await masks.load(job, 'masks');
   }));
@@ -127,20 +121,14 @@ export function mount(root) {
     ctx.fillText(`±${m}°`, 12, 10);
     ctx.fillText(`frame ${n - 1}`, c.width - 60, c.height - 4);
   }
-  const zoom = numberInput(0.7, { min: 0.1, max: 4, step: 0.05 });
-  const smoothing = numberInput('', { min: 0, step: 1 });
-  smoothing.placeholder = 'default';
-  const outW = numberInput(0, { min: 0, max: 8192, step: 2 });
-  const outH = numberInput(0, { min: 0, max: 8192, step: 2 });
-  const blur = numberInput(0, { min: 0, max: 1, step: 0.1 });
+  const augForm = kindForm('panorama.augment', { omit: ['keyframes'] });
   const augBtn = el('button', { type: 'button', class: 'primary' }, 'Render (panorama.augment)');
   const augProg = new JobProgress();
   const augErr = errorSlot();
   const augOut = el('div', { class: 'figs' });
   const player = new Player({ label: 'Augmented wide-angle video' });
   augBtn.addEventListener('click', () => action(augBtn, augErr, async () => {
-    const params = { zoom: +zoom.value || 1, keyframes: keyframes(), output_width: +outW.value || 0, output_height: +outH.value || 0, motion_blur: +blur.value || 0 };
-    if (smoothing.value) params.smoothing = +smoothing.value;
+    const params = { ...augForm.value(), keyframes: keyframes() };
     const job = await runJob({ kind: 'panorama.augment', inputs: needReg(), params }, augProg);
     augOut.replaceChildren(figure('Panorama used for filling', api.outputOf(job, 'panorama').url));
     const sum = api.outputOf(job, 'summary');
@@ -157,17 +145,14 @@ export function mount(root) {
     el('div', { class: 'cols' },
       section('1 · Video', picker.root, view.root),
       section('2 · Registration',
-        el('div', { class: 'row' }, field('Reference frame', reference).wrap, field('Preview width', previewWidth).wrap),
-        el('div', { class: 'row' }, el('label', { class: 'check' }, relink, ' re-link loops'), el('label', { class: 'check' }, bundle, ' bundle adjustment')),
-        el('div', { class: 'row' }, regBtn), regProg.root, regErr, regState)),
+        regForm.root, el('div', { class: 'row' }, regBtn), regProg.root, regErr, regState)),
     section('Registration results', regOut),
     el('div', { class: 'cols' },
-      section('3 · Background', el('div', { class: 'row' }, field('Projection', projection).wrap, bgBtn), bgProg.root, bgErr, bgOut),
-      section('4 · Segmentation', el('div', { class: 'row' }, field('X84 confidence', confidence).wrap, segBtn), segProg.root, segErr, segOut, masks.root)),
+      section('3 · Background', bgForm.root, el('div', { class: 'row' }, bgBtn), bgProg.root, bgErr, bgOut),
+      section('4 · Segmentation', segForm.root, el('div', { class: 'row' }, segBtn), segProg.root, segErr, segOut, masks.root)),
     section('5 · Virtual camera and rendering',
       kfTable, el('div', { class: 'row' }, addKfBtn), camCanvas,
-      el('div', { class: 'row' }, field('Zoom (< 1 widens)', zoom).wrap, field('Path smoothing (frames)', smoothing).wrap, field('Output width', outW, '0 = input').wrap,
-        field('Output height', outH).wrap, field('Motion blur', blur).wrap, augBtn),
+      augForm.root, el('div', { class: 'row' }, augBtn),
       augProg.root, augErr, augOut, player.root));
   showError(regErr, null);
   drawCamera();

@@ -1,6 +1,7 @@
 // Image-based pose synthesis (thesis §3.4): pick 2–8 photos (with masks, a
 // plate or a chroma key), place a skeleton on each, drag a target skeleton,
-// run pose.synthesize, and compare the result with the inputs.
+// run pose.synthesize, and compare the result with the inputs. The synthesis
+// settings form is rendered from the kind's JSON Schema (GET /v1/kinds).
 
 import * as api from './api.js';
 import {
@@ -9,6 +10,7 @@ import {
   summaryTable, warningList,
 } from './ui.js';
 import { J, drawSkeleton, JointEditor, roundJoints } from './skeleton.js';
+import { kindForm } from './kindform.js';
 
 class PhotoCard {
   constructor(i, onChange) {
@@ -81,7 +83,8 @@ export function mount(root) {
   const chroma = el('input', { type: 'color', value: '#00ff00' });
   const tolerance = numberInput(60, { min: 0, max: 442, step: 1 });
   const background = new AssetPicker({ label: 'Background to composite over (optional)', kind: 'image', accept: 'image/png,image/jpeg', optional: true });
-  const fusion = el('select', {}, el('option', { value: 'mrf' }, 'MRF (thesis)'), el('option', { value: 'average' }, 'average (baseline)'));
+  // Everything but what the page draws and picks: skeletons, target, chroma key, topology.
+  const settings = kindForm('pose.synthesize', { omit: ['skeletons', 'target', 'chroma', 'topology'] });
 
   // target
   let target = null;
@@ -133,7 +136,7 @@ export function mount(root) {
     }
     if (background.asset) inputs.background = background.asset.id;
     if (!target) throw new Error('place the target skeleton (start from photo 1 and drag joints)');
-    const params = { skeletons, target, fusion: fusion.value };
+    const params = { ...settings.value(), skeletons, target };
     if (cutChroma.checked) {
       const h = chroma.value;
       params.chroma = { key: [1, 3, 5].map((o) => parseInt(h.slice(o, o + 2), 16)), tolerance: +tolerance.value };
@@ -160,7 +163,7 @@ export function mount(root) {
       section('Cut-out and background',
         el('fieldset', { class: 'tools' }, el('legend', {}, 'Cut the person out by'),
           el('label', {}, cutMask, ' per-photo masks'), el('label', {}, cutPlate, ' a clean plate'), el('label', {}, cutChroma, ' chroma key')),
-        plate.root, el('div', { class: 'row' }, field('Key colour', chroma).wrap, field('Tolerance', tolerance).wrap, field('Fusion', fusion).wrap), background.root),
+        plate.root, el('div', { class: 'row' }, field('Key colour', chroma).wrap, field('Tolerance', tolerance).wrap), background.root),
       section('Target skeleton', tview.root, el('div', { class: 'row' }, fromPhoto), teditor.current, terr)),
-    section('Result', el('div', { class: 'row' }, runBtn), prog.root, err, results));
+    section('Result', el('details', {}, el('summary', {}, 'Synthesis settings'), settings.root), el('div', { class: 'row' }, runBtn), prog.root, err, results));
 }

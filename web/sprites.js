@@ -10,6 +10,7 @@ import {
   Draft, lastChoice, rememberChoice, warningList, assets,
 } from './ui.js';
 import { NAMES, J, drawSkeleton, JointEditor, roundJoints, interpolatePoses } from './skeleton.js';
+import { ConfidenceTimeline } from './timeline.js';
 
 export function mount(root) {
   const s = {
@@ -70,7 +71,27 @@ export function mount(root) {
     onChange: () => view.draw(),
   });
   view.pointer = editor.pointer(view);
+  // Per-joint confidence under the video; click to go to a frame.
+  const timeline = new ConfidenceTimeline({ onSeek: (n) => view.seek(n) });
+  /** Show the tracking result in the timeline; `open`: go to its first failure. */
+  function showTracking(open) {
+    if (!s.tracked) {
+      timeline.set({ frames: [] });
+      return;
+    }
+    const first = (s.tracked.tracking && s.tracked.tracking.first_failure) || {};
+    const firstFailure = NAMES.map((name) => (first[name] == null ? null : first[name]));
+    timeline.set({ frames: s.tracked.frames, firstFailure, corrections: s.corrections });
+    const fails = firstFailure.filter((f) => f != null);
+    root.dataset.firstFailure = fails.length ? String(Math.min(...fails)) : '';
+    if (open && fails.length) {
+      const f = Math.min(...fails);
+      view.seek(f);
+      status(`Tracking lost ${fails.length} joint(s); showing the first failure, frame ${f}: drag the joints back and re-track`);
+    }
+  }
   view.onFrame = (n) => {
+    timeline.at(n);
     editor.refresh();
     frameInfo.textContent = n === 0
       ? 'Frame 0: place or move the initial joints.'
@@ -97,6 +118,7 @@ export function mount(root) {
           s.track = job;
           s.tracked = await api.getJSON(out.url);
           root.dataset.tracked = String(s.tracked.frames.length);
+          showTracking(false);
         }
       }
       syncInitial();
@@ -114,6 +136,7 @@ export function mount(root) {
       s.track = null;
       s.tracked = null;
       s.corrections = [];
+      showTracking(false);
       syncCorrections();
       if (a) rememberChoice('sprites.video', a.id);
       await view.setSource(assetSource(a));
@@ -173,6 +196,8 @@ export function mount(root) {
         syncCorrections();
       } }, 'Delete'))));
     trackBtn.textContent = s.corrections.length ? `Re-run tracking with ${s.corrections.length} correction(s)` : 'Track (sprites.track)';
+    timeline.corrections = s.corrections;
+    timeline.draw();
     view.draw();
     saveDraft();
   }
@@ -193,6 +218,8 @@ export function mount(root) {
     root.dataset.trackRuns = String(+(root.dataset.trackRuns || 0) + 1);
     view.draw();
     status('Tracking finished: scrub to check the skeleton, drag joints to correct drift');
+    // The page opens where tracking first failed.
+    showTracking(true);
     preview.load(job, 'preview');
   }));
 
@@ -352,7 +379,7 @@ export function mount(root) {
   root.append(
     el('h2', {}, 'Articulated video sprites'),
     el('div', { class: 'cols' },
-      section('1 · Video and joints', picker.root, view.root, frameInfo, draft.info),
+      section('1 · Video and joints', picker.root, view.root, timeline.root, frameInfo, draft.info),
       section('Joints on frame 0', editor.root, initialJson.wrap, el('div', { class: 'row' }, applyInitial, clearInitial), initErr)),
     section('2 · Tracking',
       el('div', { class: 'row' }, field('Track frames', maxFrames).wrap, trackBtn), trackProg.root, trackErr, trackInfo,

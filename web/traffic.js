@@ -369,6 +369,9 @@ export function mount(root) {
 
   // ------------------------------------------------------------ analyze
   const occPicker = new AssetPicker({ label: 'Edited occlusion map (optional PNG)', kind: 'image', accept: 'image/png', optional: true });
+  // Vehicles from a CVAT export instead of drawn ones (the `cvat` input of traffic.analyze).
+  const cvatPicker = new AssetPicker({ label: 'CVAT annotations (optional, CVAT for video 1.1 XML)', kind: 'document', accept: '.xml,application/xml,text/xml', optional: true });
+  const cvatHint = el('p', { class: 'hint' }, 'With a CVAT file the vehicles come from its polygon tracks (every keyframe of each track) and the vehicles drawn above are not sent. Export from CVAT as “CVAT for video 1.1”.');
   const analyzeBtn = el('button', { type: 'button', class: 'primary' }, 'Run analysis (traffic.analyze)');
   const pcaInput = numberInput('', { min: 1, max: 64, step: 1 });
   pcaInput.placeholder = 'default';
@@ -381,7 +384,8 @@ export function mount(root) {
     if (!s.asset) throw new Error('choose a video first');
     const inputs = { video: s.asset.id };
     if (occPicker.asset) inputs.occlusion_map = occPicker.asset.id;
-    const params = { vehicles: annotations() };
+    if (cvatPicker.asset) inputs.cvat = cvatPicker.asset.id;
+    const params = { vehicles: cvatPicker.asset ? [] : annotations() };
     const job = await runJob({ kind: 'traffic.analyze', inputs, params }, analyzeProg);
     s.analysis = job;
     await showScene(job);
@@ -407,7 +411,7 @@ export function mount(root) {
       const upd = async () => {
         showError(slot, null);
         try {
-          const url = await api.blobURL(`/v1/traffic/scenes/${job.id}/vehicles/${v.index}/preview?t=${t.value}`);
+          const url = await api.signedURL(`/v1/traffic/scenes/${job.id}/vehicles/${v.index}/preview`, { query: `t=${t.value}` });
           const img = at.querySelector('img') || el('img', { class: 'sprite', alt: `vehicle ${v.index} at t` });
           img.src = url;
           at.append(img);
@@ -418,7 +422,7 @@ export function mount(root) {
       t.addEventListener('change', upd);
       upd();
       const mean = el('td');
-      api.blobURL(`/v1/traffic/scenes/${job.id}/vehicles/${v.index}/preview`).then((u) => mean.append(el('img', { src: u, class: 'sprite', alt: `mean appearance of vehicle ${v.index}` }))).catch((e) => mean.append(String(e.text || e)));
+      api.signedURL(`/v1/traffic/scenes/${job.id}/vehicles/${v.index}/preview`).then((u) => mean.append(el('img', { src: u, class: 'sprite', alt: `mean appearance of vehicle ${v.index}` }))).catch((e) => mean.append(String(e.text || e)));
       tb.append(el('tr', {}, el('td', {}, v.id || `#${v.index}`), el('td', {}, String(v.lane)), el('td', {}, `${v.first_frame}–${v.last_frame}`),
         el('td', {}, String(v.components)), el('td', {}, Number(v.recon_psnr_db).toFixed(1)), mean, el('td', {}, at, slot)));
     }
@@ -539,7 +543,7 @@ export function mount(root) {
         el('div', { class: 'row' }, field('Vehicle id', vehicleId).wrap, field('Lane', vehicleLane).wrap),
         kfList, el('div', { class: 'row' }, proposeBtn), proposeProg.root, proposeErr, proposeWarn,
         json.wrap, el('div', { class: 'row' }, applyJson), jsonError)),
-    section('2 · Analysis', occPicker.root, el('div', { class: 'row' }, analyzeBtn), analyzeProg.root, analyzeErr, sceneBox, occEditor.root),
+    section('2 · Analysis', occPicker.root, cvatPicker.root, cvatHint, el('div', { class: 'row' }, analyzeBtn), analyzeProg.root, analyzeErr, sceneBox, occEditor.root),
     section('3 · Scenario and rendering',
       el('fieldset', { class: 'tools' }, el('legend', {}, 'Scenario'),
         el('label', {}, modePreset, ' Preset scenario'), el('label', {}, modeTimeline, ' Timeline scenario (below)')),

@@ -306,7 +306,13 @@ export class AssetPicker {
     this.bar.hidden = false;
     this.bar.value = 0;
     try {
-      const { reused, ...a } = await api.uploadAsset(f, { onProgress: (x) => (this.bar.value = x) });
+      // Resumable (tus): a dropped connection resumes from the server's offset.
+      const { reused, ...a } = await api.tusUpload(f, {
+        onProgress: (x, { resumedFrom }) => {
+          this.bar.value = x;
+          this.root.dataset.resumedFrom = String(resumedFrom);
+        },
+      });
       assets.add(a);
       this.bar.hidden = true;
       this.set(a.id);
@@ -352,7 +358,8 @@ export function canPlayH264() {
 }
 
 /**
- * A <video> of a job's video output (fetched as H.264 MP4 into a blob: URL)
+ * A <video> of a job's video output, streamed by signed URL (the stored MP4
+ * with ranges, or the server's `?format=mp4` conversion; never a blob: URL)
  * with an overlay canvas; overlay(ctx, frameIndex) draws on it. Falls back to
  * frame-by-frame PNG playback when the browser cannot decode H.264.
  */
@@ -419,8 +426,6 @@ export class Player {
     this.links.append(downloadButton('Download MP4', asMp4, `${name}.mp4`), ' ',
       downloadButton(stored === 'mkv' ? 'Download lossless MKV' : 'Download Y4M',
         stored === 'mkv' ? o.url : `${o.url}?format=y4m`, `${name}.${stored === 'mkv' ? 'mkv' : 'y4m'}`));
-    if (this.url) URL.revokeObjectURL(this.url);
-    this.url = null;
     if (!canPlayH264()) {
       this.fallback('this browser cannot play H.264; showing frames');
       return;
@@ -429,7 +434,7 @@ export class Player {
     this.frames.root.hidden = true;
     fitWidth(this.stage, this.src.width, this.src.height);
     try {
-      this.url = await api.blobURL(asMp4);
+      this.url = await api.signedURL(asMp4);
       this.video.src = this.url;
       this.video.load();
       await this.video.play().catch(() => {});
@@ -446,17 +451,16 @@ export class Player {
   }
 }
 
-/** A button that downloads an authenticated URL. */
+/** A button that downloads an authenticated URL (by signed URL). */
 export function downloadButton(text, url, filename) {
   const slot = errorSlot();
   const b = el('button', { type: 'button', class: 'link' }, text);
   b.addEventListener('click', () => action(b, slot, async () => {
-    const u = await api.blobURL(url);
-    const a = el('a', { href: u, download: filename });
+    // The browser downloads the signed URL itself (to disk, not into the tab).
+    const a = el('a', { href: await api.signedURL(url), download: filename });
     document.body.append(a);
     a.click();
     a.remove();
-    setTimeout(() => URL.revokeObjectURL(u), 60000);
   }));
   return el('span', { class: 'dl' }, b, slot);
 }
@@ -464,7 +468,7 @@ export function downloadButton(text, url, filename) {
 /** An <img> of an authenticated URL. */
 export async function authImage(url, alt) {
   const img = el('img', { alt, class: 'result-img' });
-  img.src = await api.blobURL(url);
+  img.src = await api.signedURL(url);
   return img;
 }
 

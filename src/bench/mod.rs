@@ -76,8 +76,9 @@ async fn run_suite(suite: &str, quick: bool, load_secs: Option<u64>) -> BenchRes
             })
             .await?
         }
+        "peers" => tokio::task::spawn_blocking(move || peers::run(quick)).await?,
         other => Err(format!(
-            "unknown bench suite `{other}`; suites: media, service, traffic, sprites, pose, panorama"
+            "unknown bench suite `{other}`; suites: media, service, traffic, sprites, pose, panorama, peers"
         )
         .into()),
     }
@@ -195,4 +196,5 @@ fn numpy_median_seconds(w: u32, h: u32, n: u32) -> Option<f64> {
 
 pub mod load;
 pub mod long_media;
+pub mod peers;
 pub mod service;

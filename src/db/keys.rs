@@ -112,6 +112,26 @@ pub async fn authenticate(db: &Db, secret: &str) -> Result<Option<Tenant>, sqlx:
     Ok(found)
 }
 
+/// The tenant and stored hash of an unrevoked key, by id (for signed URLs,
+/// which are keyed with the hash: a revoked key's URLs stop working).
+pub async fn signing_key(db: &Db, key_id: &str) -> Result<Option<(Tenant, String)>, sqlx::Error> {
+    let row: Option<(String, String)> = sqlx::query_as(
+        "SELECT tenant_id, key_hash FROM api_keys WHERE id = $1 AND revoked_at IS NULL",
+    )
+    .bind(key_id)
+    .fetch_optional(db)
+    .await?;
+    Ok(row.map(|(tenant_id, hash)| {
+        (
+            Tenant {
+                tenant_id,
+                key_id: key_id.to_string(),
+            },
+            hash,
+        )
+    }))
+}
+
 pub async fn count(db: &Db) -> Result<i64, sqlx::Error> {
     sqlx::query_scalar("SELECT COUNT(*) FROM api_keys")
         .fetch_one(db)

@@ -178,8 +178,9 @@ impl<'a> JobContext<'a> {
         image: &vsynth_core::Frame,
     ) -> Result<(), JobFailure> {
         let path = self.output_path(&format!("{name}.png"));
-        image
-            .save_with_format(&path, image::ImageFormat::Png)
+        vsynth_core::png::encode(image)
+            .map_err(std::io::Error::other)
+            .and_then(|png| std::fs::write(&path, png))
             .map_err(|e| JobFailure::Internal(format!("writing {name}.png: {e}")))?;
         let info = VideoInfo {
             width: image.width(),

@@ -35,6 +35,14 @@ pub struct CreateAssetQuery {
     pub reuse: Option<bool>,
 }
 
+/// A file's raw bytes: the schema of binary request and response bodies
+/// (`type: string, format: binary`, which client generators map to a file or
+/// blob; a `Vec<u8>` would be documented as an array of integers).
+#[derive(ToSchema)]
+#[schema(value_type = String, format = Binary)]
+#[allow(dead_code)] // only documents a body; the handlers stream `Body`
+pub struct FileBytes(Vec<u8>);
+
 /// Response header naming the tenant's existing asset with the same bytes.
 pub const DUPLICATE_OF: &str = "vsynth-duplicate-of";
 
@@ -47,7 +55,7 @@ pub const DUPLICATE_OF: &str = "vsynth-duplicate-of";
 /// and media type, the `Vsynth-Duplicate-Of` header names it; with
 /// `?reuse=true` that asset is returned (200) and nothing new is stored.
 #[utoipa::path(post, path = "/v1/assets", tag = "assets", params(CreateAssetQuery),
-    request_body(content = Vec<u8>, description = "The file", content_type = "application/octet-stream"),
+    request_body(content = FileBytes, description = "The file", content_type = "application/octet-stream"),
     responses(
         (status = 201, body = Asset, description = "Stored",
             headers(("Vsynth-Duplicate-Of" = String, description = "An existing asset of the tenant with the same bytes"))),
@@ -254,6 +262,7 @@ async fn delete_asset(
 ) -> ApiResult<StatusCode> {
     let row = load(&state, &tenant, &id).await?;
     if let Some(sha) = assets::delete(&state.db, &row).await? {
+        state.sources.forget(&sha);
         if let Err(e) = state.blobs.remove_everywhere(&sha).await {
             // The row is gone; garbage collection retries the bytes later.
             tracing::warn!(error = %e, sha, "removing an unreferenced blob failed");
@@ -265,7 +274,7 @@ async fn delete_asset(
 /// Frame `n` (0-based) of a video asset as PNG.
 #[utoipa::path(get, path = "/v1/assets/{id}/frames/{n}", tag = "assets",
     params(("id" = String, Path), ("n" = u64, Path, description = "0-based frame index")),
-    responses((status = 200, content_type = "image/png", description = "The frame"),
+    responses((status = 200, body = FileBytes, content_type = "image/png", description = "The frame"),
         (status = 404, body = Problem, content_type = "application/problem+json")),
     security(("bearer" = [])))]
 async fn get_asset_frame(

@@ -2,6 +2,12 @@
 //! Schema of its params, generated from the structs the kind deserialises.
 //! The same schemas type `CreateJob` in the OpenAPI document (a `oneOf`
 //! discriminated by `kind`, see [`typed_create_job`]).
+//!
+//! A params field that is itself a params struct carries `#[schema(default)]`
+//! (no value), which keeps the container's `serde(default)` from putting the
+//! whole nested object in a `default` on the `$ref`: client generators
+//! (openapi-python-client) cannot model an object default and drop the
+//! schema, and the nested schema documents each of its fields' defaults.
 
 use std::collections::BTreeMap;
 

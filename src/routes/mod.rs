@@ -8,6 +8,7 @@ pub mod health;
 pub mod jobs;
 pub mod kinds;
 pub mod outputs;
+pub mod signed_urls;
 pub mod studio;
 pub mod traffic;
 pub mod uploads;
@@ -30,7 +31,7 @@ use crate::state::AppState;
 #[openapi(
     info(
         title = "vsynth",
-        description = "Video-based animation job service: upload videos and annotations, queue synthesis jobs, watch progress, fetch outputs. Every `/v1` route needs `Authorization: Bearer <key>`; errors are RFC 9457 problem+json.",
+        description = "Video-based animation job service: upload videos and annotations, queue synthesis jobs, watch progress, fetch outputs. Every `/v1` route needs `Authorization: Bearer <key>` (media reads also take a signed URL from `POST /v1/signed-urls`); errors are RFC 9457 problem+json.",
         version = "0.1.0"
     ),
     modifiers(&BearerAuth),
@@ -150,6 +151,7 @@ pub fn api() -> OpenApiRouter<AppState> {
         .merge(jobs::router())
         .merge(kinds::router())
         .merge(outputs::router())
+        .merge(signed_urls::router())
         .merge(traffic::router())
         .merge(drafts::router())
         .merge(events::router())

@@ -151,7 +151,7 @@ async fn serve_stored(
 /// Frame `n` (0-based) of a video or image output as PNG.
 #[utoipa::path(get, path = "/v1/jobs/{id}/outputs/{name}/frames/{n}", tag = "outputs",
     params(("id" = String, Path), ("name" = String, Path), ("n" = u64, Path)),
-    responses((status = 200, content_type = "image/png", description = "The frame"),
+    responses((status = 200, body = crate::routes::assets::FileBytes, content_type = "image/png", description = "The frame"),
         (status = 404, body = Problem, content_type = "application/problem+json")),
     security(("bearer" = [])))]
 async fn get_output_frame(

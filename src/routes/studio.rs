@@ -59,6 +59,11 @@ const ASSETS: &[Asset] = &[
         body: include_str!("../../web/skeleton.js"),
     },
     Asset {
+        name: "timeline.js",
+        content_type: JS,
+        body: include_str!("../../web/timeline.js"),
+    },
+    Asset {
         name: "traffic.js",
         content_type: JS,
         body: include_str!("../../web/traffic.js"),
@@ -77,6 +82,11 @@ const ASSETS: &[Asset] = &[
         name: "panorama.js",
         content_type: JS,
         body: include_str!("../../web/panorama.js"),
+    },
+    Asset {
+        name: "kindform.js",
+        content_type: JS,
+        body: include_str!("../../web/kindform.js"),
     },
     Asset {
         name: "favicon.svg",

@@ -103,7 +103,7 @@ pub struct PreviewQuery {
 /// from the PCA model at model time `t`.
 #[utoipa::path(get, path = "/v1/traffic/scenes/{id}/vehicles/{vid}/preview", tag = "traffic",
     params(("id" = String, Path), ("vid" = String, Path), PreviewQuery),
-    responses((status = 200, content_type = "image/png", description = "RGBA preview"),
+    responses((status = 200, body = crate::routes::assets::FileBytes, content_type = "image/png", description = "RGBA preview"),
         (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 422, body = Problem, content_type = "application/problem+json")),
     security(("bearer" = [])))]

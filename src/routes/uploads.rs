@@ -106,8 +106,11 @@ async fn upload_options(State(state): State<AppState>) -> Response {
 }
 
 /// Create an upload (tus creation). Needs `Tus-Resumable: 1.0.0` and
-/// `Upload-Length`; `Upload-Metadata` may carry `filename` and `filetype`
-/// (the media type, default application/octet-stream).
+/// `Upload-Length`; `Upload-Metadata` may carry `filename`, `filetype` (the
+/// media type, default application/octet-stream) and `reuse` (`true`: when
+/// the tenant already has these bytes as an asset of that type, the
+/// completed upload names that asset in `Vsynth-Asset-Id` and
+/// `Vsynth-Duplicate-Of` instead of storing a copy).
 #[utoipa::path(post, path = "/v1/uploads", tag = "uploads",
     params(("Upload-Length" = u64, Header), ("Tus-Resumable" = String, Header), ("Upload-Metadata" = Option<String>, Header)),
     responses((status = 201, description = "Created; Location names the upload"),
@@ -183,6 +186,32 @@ async fn create_upload(
     Ok(resp)
 }
 
+/// With `reuse true` in the upload's metadata (as `?reuse=true` on `POST
+/// /v1/assets`): the tenant's existing asset with the same bytes and media
+/// type, if any; the uploaded copy is then discarded.
+async fn reused_asset(
+    state: &AppState,
+    tenant: &Tenant,
+    row: &UploadRow,
+    tmp: &std::path::Path,
+    media_type: &str,
+) -> ApiResult<Option<String>> {
+    let meta = parse_metadata(row.metadata.as_deref().unwrap_or(""))?;
+    if !meta.iter().any(|(k, v)| k == "reuse" && v == "true") {
+        return Ok(None);
+    }
+    let path = tmp.to_path_buf();
+    let (sha, _) = tokio::task::spawn_blocking(move || crate::storage::sha256_file(&path))
+        .await
+        .map_err(ApiError::internal)??;
+    let existing =
+        crate::db::assets::find_by_content(&state.db, &tenant.tenant_id, &sha, media_type).await?;
+    if existing.is_some() {
+        let _ = tokio::fs::remove_file(tmp).await;
+    }
+    Ok(existing.map(|a| a.id))
+}
+
 async fn load(state: &AppState, tenant: &Tenant, id: &str) -> ApiResult<UploadRow> {
     uploads::get(&state.db, &tenant.tenant_id, id)
         .await?
@@ -254,7 +283,7 @@ async fn upload_get(
 /// kept, so the client resumes from the offset `HEAD` reports.
 #[utoipa::path(patch, path = "/v1/uploads/{id}", tag = "uploads",
     params(("id" = String, Path), ("Upload-Offset" = u64, Header), ("Tus-Resumable" = String, Header)),
-    request_body(content = Vec<u8>, content_type = "application/offset+octet-stream"),
+    request_body(content = crate::routes::assets::FileBytes, content_type = "application/offset+octet-stream"),
     responses((status = 204, description = "Appended; Upload-Offset is the new offset; Vsynth-Asset-Id once complete"),
         (status = 409, body = Problem, content_type = "application/problem+json", description = "Offset mismatch"),
         (status = 415, body = Problem, content_type = "application/problem+json"),
@@ -375,6 +404,16 @@ async fn upload_patch(
             .media_type
             .clone()
             .unwrap_or_else(|| "application/octet-stream".into());
+        if let Some(existing) = reused_asset(&state, &tenant, &row, &tmp, &media_type).await? {
+            uploads::set_asset(&state.db, &id, &existing).await?;
+            row.asset_id = Some(existing.clone());
+            let mut resp = StatusCode::NO_CONTENT.into_response();
+            offset_headers(&mut resp, &row, written);
+            if let Ok(v) = HeaderValue::from_str(&existing) {
+                resp.headers_mut().insert(super::assets::DUPLICATE_OF, v);
+            }
+            return Ok(resp);
+        }
         match media::ingest_asset(
             &state,
             &tenant.tenant_id,

@@ -2,12 +2,15 @@
 // real `vsynth serve` (started by tests/studio.rs): zoom into the shared
 // pedestrian clip and place 21 joints, reload and find them again (a draft on
 // the server), re-upload the same file and get the existing asset back, and
-// watch seven jobs at once over the one tenant-wide event stream.
+// watch seven jobs at once over the one tenant-wide event stream; a tus
+// upload resumed after dropped connections, and a long output played by
+// signed URL with ranges (no blob: URL, the heap does not grow with it).
 //
 // Env: STUDIO_URL, STUDIO_KEY, CHROMIUM, PEDESTRIAN_CLIP (the shared
 // pedestrians_vtest.avi), SCREENSHOT_DIR.
 
 import assert from 'node:assert/strict';
+import crypto from 'node:crypto';
 import fs from 'node:fs';
 import path from 'node:path';
 import { chromium } from 'playwright-core';
@@ -30,7 +33,8 @@ const browser = await chromium.launch({
   executablePath: env('CHROMIUM', '/usr/bin/chromium'),
   headless: true,
   args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-    '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+    '--disable-background-networking', '--disable-component-update', '--disable-sync',
+    '--js-flags=--expose-gc', '--enable-precise-memory-info'],
 });
 const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
 const pageErrors = [];
@@ -71,8 +75,41 @@ try {
   const sprites = page.locator('#page-sprites');
   await sprites.waitFor();
 
-  // ------------------------------------------------ zoom and place 21 joints
+  // ------------------------------------------------ a tus upload survives a dropped connection
+  // Every PATCH after the first is cut off (the network drops) until the
+  // page gives up; choosing the file again resumes from the server's offset.
+  const clipSha = crypto.createHash('sha256').update(fs.readFileSync(CLIP)).digest('hex');
+  const patches = [];
+  let cut = true;
+  await page.route('**/v1/uploads/*', async (route) => {
+    const req = route.request();
+    if (req.method() !== 'PATCH') return route.continue();
+    const offset = +req.headers()['upload-offset'];
+    patches.push({ offset, cut: cut && offset > 0 });
+    if (cut && offset > 0) return route.abort('connectionreset');
+    return route.continue();
+  });
   await sprites.getByLabel('Upload sprite video').setInputFiles(CLIP);
+  await page.waitForFunction(() => /Upload interrupted/.test(document.querySelector('#page-sprites .picker .error').textContent), null, { timeout: 60000 });
+  const why = await sprites.locator('.picker .error').first().textContent();
+  assert.match(why, /Upload interrupted/, `the page says the upload stopped: ${why}`);
+  const dropped = patches.filter((p) => p.cut).length;
+  assert.ok(dropped >= 2, `the dropped PATCH was retried (${JSON.stringify(patches)})`);
+  await shot('upload-interrupted');
+  cut = false;
+  await sprites.getByLabel('Upload sprite video').setInputFiles(CLIP);
+  await page.waitForFunction(() => document.querySelector('#page-sprites .picker select').value !== '', null, { timeout: 120000 });
+  await page.unroute('**/v1/uploads/*');
+  const resumedFrom = +(await sprites.locator('.picker').first().getAttribute('data-resumed-from'));
+  assert.ok(resumedFrom > 0, `the second choice resumed at byte ${resumedFrom}, not 0`);
+  assert.equal(patches.filter((p) => !p.cut && p.offset === 0).length, 1, 'byte 0 was sent once');
+  const uploadedId = await sprites.locator('.picker select').first().inputValue();
+  const uploaded = (await api('GET', `/v1/assets/${uploadedId}`)).body;
+  assert.equal(uploaded.sha256, clipSha, 'the resumed asset has the file\'s sha256');
+  assert.equal(uploaded.bytes, fs.statSync(CLIP).size);
+  log(`tus upload resumed at byte ${resumedFrom} after ${dropped} dropped PATCHes; sha256 matches`);
+
+  // ------------------------------------------------ zoom and place 21 joints
   const sc = sprites.locator('.frame-canvas').first();
   await sprites.locator('.frame-canvas[data-frame="0"]').first().waitFor({ timeout: 120000 });
   const [W, H] = await sc.evaluate((c) => [c.width, c.height]);
@@ -166,6 +203,160 @@ try {
   assert.equal(options.filter((o) => o.includes('pedestrians_vtest.avi')).length, 1, `one entry in the picker: ${options}`);
   log('re-upload reused the existing asset');
 
+  // ------------------------------------------------ a long output streams, never as a blob
+  // The whole clip as H.264 MP4 (~32 s): the player's <video> reads it by a
+  // signed URL with ranges; nothing is fetched into the tab.
+  const tr = await api('POST', '/v1/jobs', JSON.stringify({ kind: 'media.transcode', inputs: { video: assetId }, params: { format: 'mp4' } }), { 'Content-Type': 'application/json' });
+  assert.equal(tr.status, 202, JSON.stringify(tr.body));
+  let long = tr.body;
+  for (let i = 0; i < 240 && !['succeeded', 'failed', 'canceled'].includes(long.status); i++) {
+    long = (await api('GET', `/v1/jobs/${long.id}?wait=2`)).body;
+  }
+  assert.equal(long.status, 'succeeded', JSON.stringify(long));
+  const longOut = long.outputs.find((o) => o.name === 'video');
+  const media = [];
+  page.on('request', (r) => {
+    if (r.url().includes(`/v1/jobs/${long.id}/outputs/video`)) media.push({ url: r.url(), range: r.headers().range, auth: r.headers().authorization });
+  });
+  const media206 = [];
+  page.on('response', (r) => {
+    if (r.url().includes(`/v1/jobs/${long.id}/outputs/video`)) media206.push(r.status());
+  });
+  const heap0 = await page.evaluate(() => {
+    window.__blobURLs = 0;
+    const orig = URL.createObjectURL;
+    URL.createObjectURL = (...a) => {
+      window.__blobURLs++;
+      return orig.apply(URL, a);
+    };
+    if (window.gc) window.gc();
+    return performance.memory ? performance.memory.usedJSHeapSize : 0;
+  });
+  await page.evaluate(async (job) => {
+    const ui = await import('/studio/ui.js');
+    const p = new ui.Player({ label: 'long output' });
+    p.root.id = 'long-player';
+    document.querySelector('#page').append(p.root);
+    await p.load(job, 'video');
+  }, long);
+  assert.equal(await page.locator('#long-player').getAttribute('data-fallback'), null, 'the browser plays the MP4 itself');
+  await page.waitForFunction(() => document.querySelector('#long-player video').readyState >= 2, null, { timeout: 60000 });
+  const dur = await page.locator('#long-player video').evaluate((v) => v.duration);
+  assert.ok(dur > 25, `the long output lasts ${dur} s`);
+  // Play fast to near the end, then seek back into the middle.
+  await page.locator('#long-player video').evaluate((v) => { v.playbackRate = 16; return v.play(); });
+  await page.waitForFunction((d) => document.querySelector('#long-player video').currentTime > 0.8 * d, dur, { timeout: 60000 });
+  await page.locator('#long-player video').evaluate((v) => { v.currentTime = v.duration / 2; });
+  await page.waitForFunction(() => document.querySelector('#long-player video').readyState >= 2, null, { timeout: 30000 });
+  await page.locator('#long-player').scrollIntoViewIfNeeded();
+  await shot('long-output-streaming');
+  const [src, blobs, heap1] = await page.evaluate(() => {
+    if (window.gc) window.gc();
+    const v = document.querySelector('#long-player video');
+    return [v.currentSrc, window.__blobURLs, performance.memory ? performance.memory.usedJSHeapSize : 0];
+  });
+  assert.ok(!src.startsWith('blob:'), `played from ${src}`);
+  assert.match(src, /\/outputs\/video\?kid=[^&]+&exp=\d+&sig=[0-9a-f]{64}/, 'a signed URL of the output');
+  assert.equal(blobs, 0, 'no blob: URL was created');
+  assert.ok(media.length >= 1 && media.every((m) => !m.auth), `the media element's own requests: ${JSON.stringify(media)}`);
+  assert.ok(media.some((m) => m.range && m.range.startsWith('bytes=')), `the video asked for ranges: ${JSON.stringify(media)}`);
+  assert.ok(media206.includes(206), `the server answered with partial content: ${media206}`);
+  const grew = heap1 - heap0;
+  assert.ok(grew < longOut.bytes / 2, `the JS heap grew ${grew} B while playing a ${longOut.bytes} B output`);
+  log(`long output (${longOut.bytes} B, ${dur.toFixed(1)} s) streamed by signed URL in ${media.length} requests; heap grew ${grew} B`);
+  // Stop it (it loops at 16×, decoding costs a core) before the next steps.
+  await page.evaluate(() => {
+    const v = document.querySelector('#long-player video');
+    v.pause();
+    v.removeAttribute('src');
+    v.load();
+    document.querySelector('#long-player').remove();
+  });
+
+  // ------------------------------------------------ correct a tracking failure
+  // Track the walker for 40 frames: the page opens where tracking first
+  // failed, the timeline shows per-joint confidence, "next low-confidence
+  // frame" steps through the bad frames; drag a lost joint back and re-track.
+  await page.locator('#page-sprites').getByLabel('Track frames').fill('40');
+  await page.locator('#page-sprites').getByRole('button', { name: /^Track/ }).click();
+  await page.waitForFunction(() => document.querySelector('#page-sprites').dataset.trackRuns === '1', null, { timeout: 180000 });
+  const sp = page.locator('#page-sprites');
+  const canvas = sp.locator('.frame-canvas').first();
+  const tl = sp.locator('.confidence-timeline');
+  assert.equal(await tl.isVisible(), true, 'the confidence timeline is shown under the video');
+  const jobsList = (await api('GET', '/v1/jobs?kind=sprites.track&limit=1')).body.jobs;
+  const run1 = (await api('GET', new URL(jobsList[0].outputs.find((o) => o.name === 'skeletons').url, BASE).pathname)).body;
+  const firsts = Object.values(run1.tracking.first_failure).filter((f) => f != null);
+  assert.ok(firsts.length > 0, `tracking the real walker fails somewhere: ${JSON.stringify(run1.tracking)}`);
+  const f0 = Math.min(...firsts);
+  assert.equal(await sp.getAttribute('data-first-failure'), String(f0));
+  const atFrame = async (n, what) => {
+    await page.waitForFunction((m) => document.querySelector('#page-sprites .frame-canvas').dataset.frame === String(m), n, { timeout: 20000 })
+      .catch(async () => assert.fail(`${what}: frame ${await canvas.getAttribute('data-frame')}, wanted ${n}`));
+  };
+  await atFrame(f0, 'the page opened at the first failure');
+  assert.equal(await tl.locator('canvas').getAttribute('data-frame'), String(f0), 'the timeline marks the current frame');
+  const lows = run1.frames.map((f, n) => (n > 0 && f.confidence.some((c) => c < 0.5) ? n : -1)).filter((n) => n >= 0);
+  assert.equal(+(await tl.getAttribute('data-low')), lows.length);
+  await sp.getByRole('button', { name: 'Next low-confidence frame' }).click();
+  const want = lows.find((n) => n > f0) ?? lows[0];
+  await atFrame(want, 'next low-confidence frame');
+  // Clicking the timeline seeks.
+  await tl.locator('canvas').scrollIntoViewIfNeeded();
+  const tb = await tl.locator('canvas').boundingBox();
+  await page.mouse.click(tb.x + ((f0 + 0.5) / run1.frames.length) * tb.width, tb.y + tb.height / 2);
+  await atFrame(f0, 'a click on the timeline goes to that frame');
+  await shot('tracking-first-failure');
+  // The lost joint to fix: one that failed at f0, not on top of another joint.
+  const names = Object.keys(run1.tracking.first_failure);
+  const order = ['pelvis', 'spine', 'neck', 'head', 'head_top', 'left_shoulder', 'left_elbow', 'left_wrist', 'left_hand',
+    'right_shoulder', 'right_elbow', 'right_wrist', 'right_hand', 'left_hip', 'left_knee', 'left_ankle', 'left_foot',
+    'right_hip', 'right_knee', 'right_ankle', 'right_foot'];
+  assert.equal(names.length, 21);
+  const js = run1.frames[f0].joints;
+  const clear = (j) => js.every((q, k) => k === j || Math.hypot(q[0] - js[j][0], q[1] - js[j][1]) > 3);
+  const lost = order.map((n, j) => j).filter((j) => run1.tracking.first_failure[order[j]] === f0);
+  const j = lost.find(clear) ?? order.map((n, k) => k).find((k) => clear(k) && run1.frames[f0].confidence[k] < 0.5);
+  assert.ok(j != null, 'a low-confidence joint that can be grabbed');
+  await canvas.scrollIntoViewIfNeeded();
+  q = await toPage(canvas, js[j]);
+  await page.mouse.move(q[0], q[1]);
+  for (let i = 0; i < 6; i++) await page.mouse.wheel(0, -200);
+  await page.waitForFunction(() => +document.querySelector('#page-sprites .frame-canvas').dataset.zoom >= 3);
+  const target = [Math.round((js[j][0] + 3) * 10) / 10, Math.round((js[j][1] - 2) * 10) / 10];
+  const from = await toPage(canvas, js[j]);
+  const to = await toPage(canvas, target);
+  await page.mouse.move(from[0], from[1]);
+  await page.mouse.down();
+  await page.mouse.move(to[0], to[1], { steps: 5 });
+  await page.mouse.up();
+  const retrack = sp.getByRole('button', { name: /Re-run tracking with 1 correction/ });
+  await retrack.waitFor({ timeout: 5000 });
+  await retrack.click();
+  await page.waitForFunction(() => document.querySelector('#page-sprites').dataset.trackRuns === '2', null, { timeout: 180000 });
+  const run2Id = (await api('GET', '/v1/jobs?kind=sprites.track&limit=1')).body.jobs[0].id;
+  const run2Job = (await api('GET', `/v1/jobs/${run2Id}`)).body;
+  assert.notEqual(run2Job.id, jobsList[0].id);
+  const corr = run2Job.params.options.corrections;
+  assert.equal(corr.length, 1);
+  assert.equal(corr[0].joint, j, `the dragged joint is the one corrected (${order[j]})`);
+  assert.equal(corr[0].frame, f0);
+  const run2 = (await api('GET', new URL(run2Job.outputs.find((o) => o.name === 'skeletons').url, BASE).pathname)).body;
+  const p2 = run2.frames[f0].joints[j];
+  assert.ok(Math.hypot(p2[0] - corr[0].position[0], p2[1] - corr[0].position[1]) < 0.05, `the re-track puts ${order[j]} where it was dragged: ${p2} vs ${corr[0].position}`);
+  assert.ok(Math.hypot(p2[0] - target[0], p2[1] - target[1]) < 1.0, `the drop point ${target} vs ${p2}`);
+  assert.equal(run2.frames[f0].confidence[j], 1, 'a corrected joint has confidence 1');
+  // Frames before the correction keep their tracked positions; after it the joint follows the correction.
+  for (let n = 0; n < f0; n++) {
+    const a = run1.frames[n].joints[j];
+    const b = run2.frames[n].joints[j];
+    if (run1.frames[n].confidence[j] > 0.5) assert.ok(Math.hypot(a[0] - b[0], a[1] - b[1]) < 1e-3, `frame ${n} before the correction is unchanged`);
+  }
+  const moved = run2.frames.slice(f0 + 1, f0 + 6).map((f, i) => Math.hypot(f.joints[j][0] - run1.frames[f0 + 1 + i].joints[j][0], f.joints[j][1] - run1.frames[f0 + 1 + i].joints[j][1]));
+  assert.ok(moved.some((d) => d > 0.5), `the re-track moved ${order[j]} after frame ${f0}: ${moved.map((d) => d.toFixed(2))}`);
+  await shot('tracking-corrected');
+  log(`tracking failure at frame ${f0} (${order[j]}) corrected by drag; re-track moved it by up to ${Math.max(...moved).toFixed(1)} px`);
+
   // ------------------------------------------------ seven jobs, one stream
   const seen = requests.length;
   await page.evaluate(() => {
@@ -190,7 +381,7 @@ try {
   await page.waitForFunction((want) => want.every((id) => {
     const li = document.querySelector(`#job-list li[data-id="${id}"]`);
     return li && li.dataset.status === 'succeeded';
-  }), ids, { timeout: 240000, polling: 200 });
+  }), ids, { timeout: 420000, polling: 200 });
   const history = await page.evaluate(() => window.__jobSeen);
   for (const id of ids) {
     const h = history[id] || [];

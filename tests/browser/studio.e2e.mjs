@@ -265,6 +265,26 @@ try {
   await player.scrollIntoViewIfNeeded();
   await shot('traffic-occluder-render');
 
+  // ---------------------------------------------------------------- CVAT import
+  // The same vehicles as a CVAT export: the analysis takes them from the file.
+  const beforeCvat = await traffic.getAttribute('data-scene');
+  await traffic.getByLabel(/^Upload cvat annotations/).setInputFiles(env('TRAFFIC_CVAT'));
+  await page.waitForFunction(() => [...document.querySelectorAll('#page-traffic .picker select')].some((s) => s.selectedOptions[0] && /road-cvat\.xml/.test(s.selectedOptions[0].textContent)), null, { timeout: 30000 });
+  await traffic.getByRole('button', { name: /Run analysis/ }).click();
+  await page.waitForFunction((old) => {
+    const d = document.querySelector('#page-traffic').dataset.scene;
+    return d && d !== old;
+  }, beforeCvat, { timeout: 120000 });
+  const cvatJobId = await traffic.getAttribute('data-scene');
+  const cvatJob = await page.evaluate(async ([key, id]) => (await fetch(`/v1/jobs/${id}`, { headers: { Authorization: `Bearer ${key}` } })).json(), [KEY, cvatJobId]);
+  assert.ok(cvatJob.inputs && JSON.stringify(cvatJob.inputs).includes('cvat'), `the analysis had the cvat input: ${JSON.stringify(cvatJob.inputs)}`);
+  assert.deepEqual(cvatJob.params.vehicles, [], 'drawn vehicles are not sent with a CVAT file');
+  const cvatScene = await page.evaluate(async ([key, id]) => (await fetch(`/v1/traffic/scenes/${id}`, { headers: { Authorization: `Bearer ${key}` } })).json(), [KEY, cvatJobId]);
+  assert.deepEqual(cvatScene.vehicles.map((v) => v.id), ['car-0', 'car-1'], 'the vehicles come from the CVAT tracks');
+  await traffic.locator('table.vehicles').first().scrollIntoViewIfNeeded();
+  await shot('traffic-cvat-analysis');
+  log('CVAT import analysed from the traffic page');
+
   // ---------------------------------------------------------------- sprites
   await page.getByRole('link', { name: 'Sprites' }).click();
   const sprites = page.locator('#page-sprites');

@@ -9,14 +9,18 @@
 
 pub mod background;
 pub mod classify;
+pub mod draw;
 pub mod error;
 pub mod geometry;
 pub mod homography;
 pub mod imgproc;
+pub mod metrics;
 pub mod mrf;
 pub mod optim;
+pub mod png;
 pub mod poisson;
 pub mod progress;
+pub mod rng;
 pub mod testing;
 pub mod track;
 pub mod video;

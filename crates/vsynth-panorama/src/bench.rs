@@ -67,6 +67,13 @@ pub struct PanoramaBench {
     pub radial_k1_truth: f64,
     pub radial_k1_estimate: f64,
     pub peak_rss_mb: f64,
+    /// The augmented video in time and the calibration (`bench_augment`).
+    #[serde(flatten)]
+    pub augment_temporal: Option<crate::bench_augment::AugmentBench>,
+    /// Static-camera segmentation on dynamic backgrounds beside OpenCV's
+    /// MOG2/KNN (`dyn_bg_fg_f1`, `mog2_fg_f1`, …; [`crate::bench_segment`]).
+    #[serde(flatten)]
+    pub static_segment: crate::bench_segment::StaticSegmentBench,
 }
 
 /// Peak resident memory of this process (VmHWM), in MB.
@@ -101,12 +108,12 @@ fn psnr(sum_sq: f64, n: usize) -> f64 {
     if n == 0 {
         return 0.0;
     }
-    10.0 * (255.0f64.powi(2) / (sum_sq / (3 * n) as f64).max(1e-12)).log10()
+    vsynth_core::metrics::psnr((sum_sq / (3 * n) as f64).max(1e-12), 255.0)
 }
 
 /// Per-pixel temporal median and mean of the warped frames.
 #[allow(clippy::needless_range_loop)]
-fn baselines(m: &Mosaic) -> (Frame, Frame) {
+pub(crate) fn baselines(m: &Mosaic) -> (Frame, Frame) {
     let w = m.width;
     let rows: Vec<(Vec<u8>, Vec<u8>)> = (0..m.height)
         .into_par_iter()
@@ -170,7 +177,7 @@ fn mask_frame(m: &vsynth_core::geometry::BinaryMask) -> Frame {
 }
 
 /// Quality metrics on a rendered scene of `frames` frames of `w × h`.
-fn quality(quick: bool, frames: usize, w: u32, h: u32) -> Result<PanoramaBench, PanoramaError> {
+pub fn quality(quick: bool, frames: usize, w: u32, h: u32) -> Result<PanoramaBench, PanoramaError> {
     let sp = CameraSceneParams {
         width: w,
         height: h,
@@ -308,6 +315,8 @@ fn quality(quick: bool, frames: usize, w: u32, h: u32) -> Result<PanoramaBench, 
         radial_k1_truth: 0.0,
         radial_k1_estimate: 0.0,
         peak_rss_mb: peak_rss_mb(),
+        augment_temporal: None,
+        static_segment: Default::default(),
     })
 }
 
@@ -417,6 +426,8 @@ pub fn bench(quick: bool) -> Result<PanoramaBench, PanoramaError> {
     b.reg_rms_px_distorted_k1 = d.reg_rms_px_k1;
     b.radial_k1_truth = d.k1_truth;
     b.radial_k1_estimate = d.k1_estimate;
+    b.augment_temporal = Some(crate::bench_augment::bench_augment(quick)?);
+    b.static_segment = crate::bench_segment::bench_static_segment(quick)?;
     if !quick {
         let e = end_to_end(250, 1280, 720)?;
         b.end_to_end_s_250f_720p = Some(e.total_s);
@@ -446,159 +457,5 @@ mod tests {
             b.reg_rms_px_distorted_k1 < 0.2 * b.reg_rms_px_distorted_k0,
             "{b:?}"
         );
-    }
-
-    /// The full bench (release): `cargo test --release -p vsynth-panorama full_bench -- --ignored --nocapture`.
-    /// The quality half of the full bench (120 frames of 320×180, registered):
-    /// `cargo test --release -p vsynth-panorama quality_by_hand -- --ignored --nocapture`.
-    #[test]
-    #[ignore]
-    fn quality_by_hand() {
-        let b = super::quality(false, 120, 320, 180).unwrap();
-        println!("{}", serde_json::to_string_pretty(&b).unwrap());
-    }
-
-    /// One end-to-end run by hand, sized by `E2E=frames,width,height`
-    /// (default 250,1280,720): `cargo test --release -p vsynth-panorama end_to_end_by_hand -- --ignored --nocapture`.
-    #[test]
-    #[ignore]
-    fn end_to_end_by_hand() {
-        let v: Vec<usize> = std::env::var("E2E")
-            .unwrap_or_else(|_| "250,1280,720".into())
-            .split(',')
-            .filter_map(|x| x.parse().ok())
-            .collect();
-        let e = super::end_to_end(v[0], v[1] as u32, v[2] as u32).unwrap();
-        println!("{}", serde_json::to_string_pretty(&e).unwrap());
-        println!("peak_rss_mb {}", super::peak_rss_mb());
-    }
-
-    #[test]
-    #[ignore]
-    fn full_bench() {
-        let b = super::bench(false).unwrap();
-        println!("{}", serde_json::to_string_pretty(&b).unwrap());
-    }
-}
-
-#[cfg(test)]
-mod diagnose {
-    use super::*;
-    use nalgebra::Matrix3;
-    use vsynth_core::geometry::{dilate, erode};
-
-    /// Per-category foreground errors (by hand):
-    /// `cargo test --release -p vsynth-panorama fg_error_analysis -- --ignored --nocapture`.
-    #[test]
-    #[ignore]
-    fn fg_error_analysis() {
-        let frames: usize = std::env::var("FG_FRAMES")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(120);
-        let sp = CameraSceneParams {
-            width: 320,
-            height: 180,
-            frames,
-            seed: std::env::var("FG_SEED")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(1),
-            ..CameraSceneParams::default()
-        };
-        let scene = render(&sp).unwrap();
-        let hs: Vec<Option<Matrix3<f64>>> = scene.homographies.iter().map(|h| Some(*h)).collect();
-        let m = build_mosaic(&scene.frames, &hs, &MosaicParams::default(), &NoProgress).unwrap();
-        let bg = estimate_background(&m, &BackgroundParams::default(), &NoProgress).unwrap();
-        let env = |k: &str, d: usize| {
-            std::env::var(k)
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(d)
-        };
-        let dp = SegmentParams::default();
-        let sp = SegmentParams {
-            mode_runs: env("FG_RUNS", dp.mode_runs),
-            mode_gap: env("FG_GAP", dp.mode_gap),
-            smoothness: env("FG_LAMBDA100", (dp.smoothness * 100.0) as usize) as f32 / 100.0,
-            smooth_iterations: env("FG_ITERS", dp.smooth_iterations),
-            ..dp
-        };
-        let (t, c) = (Instant::now(), cpu_seconds());
-        let seg = segment(&m, &bg.image, &bg.lattice, &sp, &NoProgress).unwrap();
-        println!(
-            "segment {:.2}s wall, {:.2}s cpu",
-            t.elapsed().as_secs_f64(),
-            cpu_seconds() - c
-        );
-        // fp: [edge, dynamic, other]; fn: [edge, interior]
-        let mut fp = [0usize; 3];
-        let mut fneg = [0usize; 2];
-        let mut tp = 0usize;
-        let mut fn_dyn = 0usize;
-        let mut per_decile = vec![[0usize; 3]; 10];
-        for (i, truth) in scene.fg_masks.iter().enumerate() {
-            let est = seg.frame_mask(&m, i).unwrap();
-            let near = dilate(truth, 2);
-            let core = erode(truth, 2);
-            let h = scene.mosaic_from_frame(i);
-            let d = &mut per_decile[i * 10 / frames];
-            for y in 0..truth.height {
-                for x in 0..truth.width {
-                    let (a, b) = (est.get(x, y), truth.get(x, y));
-                    match (a, b) {
-                        (true, true) => {
-                            tp += 1;
-                            d[0] += 1
-                        }
-                        (true, false) => {
-                            d[1] += 1;
-                            let q = h * nalgebra::Vector3::new(x as f64, y as f64, 1.0);
-                            let (mx, my) = (q.x / q.z, q.y / q.z);
-                            let dynamic = mx >= 0.0
-                                && my >= 0.0
-                                && scene
-                                    .dynamic_mask
-                                    .get_or_false(mx.round() as isize, my.round() as isize);
-                            if near.get(x, y) {
-                                fp[0] += 1
-                            } else if dynamic {
-                                fp[1] += 1
-                            } else {
-                                fp[2] += 1
-                            }
-                        }
-                        (false, true) => {
-                            d[2] += 1;
-                            let q = h * nalgebra::Vector3::new(x as f64, y as f64, 1.0);
-                            let (mx, my) = (q.x / q.z, q.y / q.z);
-                            if mx >= 0.0
-                                && my >= 0.0
-                                && scene
-                                    .dynamic_mask
-                                    .get_or_false(mx.round() as isize, my.round() as isize)
-                            {
-                                fn_dyn += 1;
-                            }
-                            if core.get(x, y) {
-                                fneg[1] += 1
-                            } else {
-                                fneg[0] += 1
-                            }
-                        }
-                        _ => {}
-                    }
-                }
-            }
-        }
-        let f1 = 2.0 * tp as f64
-            / (2 * tp + fp.iter().sum::<usize>() + fneg.iter().sum::<usize>()) as f64;
-        println!("fn over truth-dynamic pixels {fn_dyn}");
-        println!("f1 {f1:.4} tp {tp} fp[edge,dyn,other] {fp:?} fn[edge,interior] {fneg:?}");
-        for (k, d) in per_decile.iter().enumerate() {
-            println!("decile {k}: tp {} fp {} fn {}", d[0], d[1], d[2]);
-        }
-        let dyn_nodes = seg.dynamic_nodes.iter().filter(|d| **d).count();
-        println!("dynamic nodes {dyn_nodes}/{}", seg.dynamic_nodes.len());
     }
 }

@@ -20,9 +20,13 @@
 //! All entry points take a `&dyn vsynth_core::Progress` and return
 //! [`PanoramaError`] on bad input; none panics.
 
+#![forbid(unsafe_code)]
+
 pub mod augment;
 pub mod background;
 pub mod bench;
+pub mod bench_augment;
+pub mod bench_segment;
 pub mod error;
 pub mod lens;
 pub mod register;

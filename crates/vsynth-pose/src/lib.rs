@@ -20,6 +20,8 @@
 //! `sprites.animate` fallback, [`synthesize_frame`]. [`bench::bench_metrics`]
 //! measures quality against the procedural wardrobe scene and speed.
 
+#![forbid(unsafe_code)]
+
 pub mod arap;
 pub mod bench;
 pub mod classify;

@@ -21,12 +21,7 @@ pub fn psnr_masked(a: &RgbImage, b: &RgbImage, mask: &BinaryMask) -> f64 {
     if n == 0 {
         return f64::NAN;
     }
-    let mse = se / n as f64;
-    if mse == 0.0 {
-        f64::INFINITY
-    } else {
-        10.0 * (255.0f64 * 255.0 / mse).log10()
-    }
+    vsynth_core::metrics::psnr(se / n as f64, 255.0)
 }
 
 /// Mean SSIM of the luma of `a` vs `b` over 7×7 windows centred on mask pixels.

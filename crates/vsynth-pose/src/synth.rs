@@ -516,7 +516,6 @@ pub fn synthesize_pose(
 /// The input image with its mesh edges drawn in part colours (white = uncertain).
 fn draw_mesh(image: &RgbImage, mesh: &Mesh, classes: &[TriangleClass]) -> RgbImage {
     let mut out = image.clone();
-    let (w, h) = (out.width() as i64, out.height() as i64);
     for (t, c) in mesh.triangles.iter().zip(classes) {
         let col = if c.confident {
             c.part.colour()
@@ -524,16 +523,7 @@ fn draw_mesh(image: &RgbImage, mesh: &Mesh, classes: &[TriangleClass]) -> RgbIma
             [255, 255, 255]
         };
         for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-            let (p, q) = (mesh.vertices[a], mesh.vertices[b]);
-            let steps = ((q[0] - p[0]).abs().max((q[1] - p[1]).abs()).ceil() as usize).max(1);
-            for s in 0..=steps {
-                let f = s as f64 / steps as f64;
-                let x = (p[0] + f * (q[0] - p[0])).round() as i64;
-                let y = (p[1] + f * (q[1] - p[1])).round() as i64;
-                if x >= 0 && y >= 0 && x < w && y < h {
-                    out.put_pixel(x as u32, y as u32, Rgb(col));
-                }
-            }
+            vsynth_core::draw::line(&mut out, mesh.vertices[a], mesh.vertices[b], col);
         }
     }
     out

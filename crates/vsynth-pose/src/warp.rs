@@ -144,7 +144,7 @@ pub fn render_layer(
                 return;
             }
             let k = y * width + x;
-            px.colour[k] = Some(bilinear(image, sx, sy));
+            px.colour[k] = Some(vsynth_core::imgproc::sample_rgb(image, sx, sy));
             px.triangle[k] = t as u32;
         });
     }
@@ -169,23 +169,6 @@ fn stretch(rest: &[[f64; 2]; 3], def: &[[f64; 2]; 3]) -> f64 {
         worst = worst.max(l1 / l0).max(l0 / l1);
     }
     worst
-}
-
-/// Bilinear RGB sample (0–1) at a point inside the image.
-pub(crate) fn bilinear(img: &RgbImage, x: f64, y: f64) -> [f32; 3] {
-    let (w, h) = (img.width() as usize, img.height() as usize);
-    let x0 = (x.floor() as usize).min(w - 1);
-    let y0 = (y.floor() as usize).min(h - 1);
-    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
-    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-    let p = |x: usize, y: usize| img.get_pixel(x as u32, y as u32);
-    let mut out = [0f32; 3];
-    for (c, o) in out.iter_mut().enumerate() {
-        let top = p(x0, y0)[c] as f32 * (1.0 - fx) + p(x1, y0)[c] as f32 * fx;
-        let bot = p(x0, y1)[c] as f32 * (1.0 - fx) + p(x1, y1)[c] as f32 * fx;
-        *o = (top * (1.0 - fy) + bot * fy) / 255.0;
-    }
-    out
 }
 
 #[cfg(test)]

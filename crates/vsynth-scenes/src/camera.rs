@@ -1314,36 +1314,4 @@ mod tests {
             .to_string()
             .contains("reference"));
     }
-
-    #[test]
-    #[ignore = "writes preview PNGs and times a full render; run by hand"]
-    fn preview_and_timing() {
-        if std::env::var("VSYNTH_CAM_720").is_ok() {
-            let p = CameraSceneParams {
-                width: 1280,
-                height: 720,
-                frames: 250,
-                ..CameraSceneParams::default()
-            };
-            let t = std::time::Instant::now();
-            let world = CameraWorld::new(&p).unwrap();
-            let n: usize = (0..p.frames)
-                .into_par_iter()
-                .map(|i| world.frame(i).unwrap().len())
-                .sum();
-            eprintln!("250 frames 1280x720: {:?} ({n} bytes)", t.elapsed());
-            return;
-        }
-        let t = std::time::Instant::now();
-        let scene = render(&CameraSceneParams::default()).unwrap();
-        eprintln!("300 frames 640x360: {:?}", t.elapsed());
-        for i in [0usize, 40, 75, 150, 225] {
-            scene.frames[i].save(format!("/tmp/cam_{i}.png")).unwrap();
-        }
-        scene.background.image.save("/tmp/cam_mosaic.png").unwrap();
-        eprintln!(
-            "mosaic {}x{}",
-            scene.background.width, scene.background.height
-        );
-    }
 }

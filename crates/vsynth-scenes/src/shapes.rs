@@ -15,6 +15,7 @@
 use image::Rgb;
 use serde::{Deserialize, Serialize};
 use vsynth_core::geometry::BinaryMask;
+use vsynth_core::rng::SplitMix64;
 use vsynth_core::video::{FrameSource, VideoInfo};
 use vsynth_core::{CoreError, Frame};
 
@@ -87,7 +88,7 @@ impl ShapesScene {
         if !(p.noise_sigma.is_finite() && p.noise_sigma > 0.0) {
             p.noise_sigma = 0.0;
         }
-        let mut rng = SplitMix(p.seed ^ 0x5348_4150_4553_0001);
+        let mut rng = SplitMix64::new(p.seed ^ 0x5348_4150_4553_0001);
         let background = render_background(p.width, p.height, &mut rng);
         let shapes = (0..p.shapes).map(|k| make_shape(k, &p, &mut rng)).collect();
         let info = VideoInfo {
@@ -170,13 +171,13 @@ impl ShapesScene {
         if sigma > 0.0 {
             for (r, row) in out.chunks_exact_mut(row_bytes).enumerate() {
                 let y = u64::from(y0) + r as u64;
-                let mut rng = SplitMix(
+                let mut rng = SplitMix64::new(
                     self.params.seed
                         ^ (i.wrapping_mul(0x9E37_79B9_7F4A_7C15))
                         ^ y.wrapping_mul(0xC2B2_AE3D_27D4_EB4F),
                 );
                 for v in row.iter_mut() {
-                    let n = rng.gaussian() * sigma;
+                    let n = rng.normal_f32() * sigma;
                     *v = (f32::from(*v) + n).round().clamp(0.0, 255.0) as u8;
                 }
             }
@@ -236,13 +237,13 @@ fn covers(s: &Shape, c: [f32; 2], px: f32, py: f32) -> bool {
 }
 
 /// Gradients plus two low-frequency waves per channel, all seeded.
-fn render_background(w: u32, h: u32, rng: &mut SplitMix) -> Frame {
+fn render_background(w: u32, h: u32, rng: &mut SplitMix64) -> Frame {
     let tau = std::f32::consts::TAU;
     let mut f = [0f32; 6];
     let mut ph = [0f32; 6];
     for k in 0..6 {
-        f[k] = 0.5 + 2.0 * rng.unit();
-        ph[k] = rng.unit();
+        f[k] = 0.5 + 2.0 * rng.unit_f32();
+        ph[k] = rng.unit_f32();
     }
     Frame::from_fn(w, h, |x, y| {
         let u = (x as f32 + 0.5) / w as f32;
@@ -265,25 +266,25 @@ const PALETTE: [[u8; 3]; 6] = [
     [250, 130, 20],
 ];
 
-fn make_shape(k: usize, p: &ShapesParams, rng: &mut SplitMix) -> Shape {
+fn make_shape(k: usize, p: &ShapesParams, rng: &mut SplitMix64) -> Shape {
     let (w, h) = (p.width as f32, p.height as f32);
     let m = w.min(h);
-    let disc = rng.unit() < 0.5;
+    let disc = rng.unit_f32() < 0.5;
     let half = if disc {
-        let r = m * (0.05 + 0.05 * rng.unit());
+        let r = m * (0.05 + 0.05 * rng.unit_f32());
         [r, r]
     } else {
         [
-            m * (0.04 + 0.06 * rng.unit()),
-            m * (0.04 + 0.06 * rng.unit()),
+            m * (0.04 + 0.06 * rng.unit_f32()),
+            m * (0.04 + 0.06 * rng.unit_f32()),
         ]
     };
     // Cross the image left↔right or top↔bottom, fully off screen at both ends.
     let horizontal = k & 1 == 0;
-    let forward = rng.unit() < 0.5;
+    let forward = rng.unit_f32() < 0.5;
     let (start, end) = if horizontal {
-        let y = h * (0.15 + 0.7 * rng.unit());
-        let drift = h * 0.2 * (rng.unit() - 0.5);
+        let y = h * (0.15 + 0.7 * rng.unit_f32());
+        let drift = h * 0.2 * (rng.unit_f32() - 0.5);
         let (a, b) = (-half[0] - 1.0, w + half[0] + 1.0);
         if forward {
             ([a, y - drift], [b, y + drift])
@@ -291,8 +292,8 @@ fn make_shape(k: usize, p: &ShapesParams, rng: &mut SplitMix) -> Shape {
             ([b, y - drift], [a, y + drift])
         }
     } else {
-        let x = w * (0.15 + 0.7 * rng.unit());
-        let drift = w * 0.2 * (rng.unit() - 0.5);
+        let x = w * (0.15 + 0.7 * rng.unit_f32());
+        let drift = w * 0.2 * (rng.unit_f32() - 0.5);
         let (a, b) = (-half[1] - 1.0, h + half[1] + 1.0);
         if forward {
             ([x - drift, a], [x + drift, b])
@@ -300,40 +301,16 @@ fn make_shape(k: usize, p: &ShapesParams, rng: &mut SplitMix) -> Shape {
             ([x - drift, b], [x + drift, a])
         }
     };
-    let base = PALETTE[(k + (rng.next() % 6) as usize) % PALETTE.len()];
-    let color = base.map(|c| (i32::from(c) + (rng.next() % 21) as i32 - 10).clamp(0, 255) as u8);
+    let base = PALETTE[(k + (rng.next_u64() % 6) as usize) % PALETTE.len()];
+    let color =
+        base.map(|c| (i32::from(c) + (rng.next_u64() % 21) as i32 - 10).clamp(0, 255) as u8);
     Shape {
         disc,
         half,
         start,
         end,
-        phase: rng.next() % p.frames.max(1),
+        phase: rng.next_u64() % p.frames.max(1),
         color,
-    }
-}
-
-/// SplitMix64: tiny, seedable, good enough for textures and noise.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    fn unit(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    /// Standard normal (Box–Muller).
-    fn gaussian(&mut self) -> f32 {
-        let u1 = 1.0 - self.unit(); // (0, 1], so ln is finite
-        let u2 = self.unit();
-        (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
     }
 }
 
@@ -344,14 +321,7 @@ mod tests {
     use vsynth_core::NoProgress;
 
     fn psnr(a: &Frame, b: &Frame) -> f64 {
-        let mse = a
-            .as_raw()
-            .iter()
-            .zip(b.as_raw())
-            .map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2))
-            .sum::<f64>()
-            / a.as_raw().len() as f64;
-        10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10()
+        vsynth_core::metrics::psnr_u8(a.as_raw(), b.as_raw())
     }
 
     #[test]

@@ -52,6 +52,7 @@ pub struct OcclusionMark {
 #[serde(default, deny_unknown_fields)]
 pub struct TrackParams {
     /// The Lucas–Kanade settings (window, levels, failure thresholds).
+    #[cfg_attr(feature = "schema", schema(default))]
     pub lk: LkParams,
     /// Corrections (restart points), any order.
     pub corrections: Vec<JointCorrection>,
@@ -549,7 +550,7 @@ fn align_to_key(
     start: [f32; 2],
     r: isize,
 ) -> Option<([f32; 2], f32)> {
-    let (kimg, kgx, kgy) = (&key.images[0], &key.grad_x[0], &key.grad_y[0]);
+    let (kimg, kgx, kgy) = (&key.images[0], key.grad_x(0), key.grad_y(0));
     let iimg = &img.images[0];
     let (w, h) = (iimg.width as f32, iimg.height as f32);
     let n = ((2 * r + 1) * (2 * r + 1)) as usize;

@@ -36,8 +36,10 @@ pub const MAX_COMPONENTS: usize = 1000;
 #[serde(default, deny_unknown_fields)]
 pub struct AnalyzeParams {
     /// Temporal-median background settings.
+    #[cfg_attr(feature = "schema", schema(default))]
     pub background: MedianParams,
     /// Occlusion-map settings (threshold T = 0.012).
+    #[cfg_attr(feature = "schema", schema(default))]
     pub occlusion: OcclusionParams,
     /// Number of PCA components kept (k).
     pub components: usize,
@@ -429,30 +431,6 @@ pub fn analyze_with_background(
             mean_recon_psnr_db: mean_psnr,
         },
     })
-}
-
-/// Bilinear RGB sample of a frame at real coordinates (clamped to the border), 0..1.
-#[inline]
-pub fn sample_rgb(f: &Frame, x: f64, y: f64) -> [f32; 3] {
-    let (w, h) = (f.width() as i64, f.height() as i64);
-    let x0 = x.floor();
-    let y0 = y.floor();
-    let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
-    let (xi, yi) = (x0 as i64, y0 as i64);
-    let px = |xx: i64, yy: i64| f.get_pixel(xx.clamp(0, w - 1) as u32, yy.clamp(0, h - 1) as u32);
-    let (a, b, c, d) = (
-        px(xi, yi),
-        px(xi + 1, yi),
-        px(xi, yi + 1),
-        px(xi + 1, yi + 1),
-    );
-    let mut out = [0f32; 3];
-    for k in 0..3 {
-        let top = a[k] as f32 * (1.0 - fx) + b[k] as f32 * fx;
-        let bot = c[k] as f32 * (1.0 - fx) + d[k] as f32 * fx;
-        out[k] = (top * (1.0 - fy) + bot * fy) / 255.0;
-    }
-    out
 }
 
 #[inline]
@@ -919,7 +897,7 @@ pub fn psnr(mse: f64) -> f64 {
     if mse <= 1e-12 {
         120.0
     } else {
-        10.0 * (1.0 / mse).log10()
+        vsynth_core::metrics::psnr(mse, 1.0)
     }
 }
 

@@ -1,7 +1,8 @@
-//! Fast blurs for sprite-sized planes where the exact Gaussian of
-//! `vsynth_core::imgproc::filter` is too slow per frame: repeated binomial
-//! `[1 2 1]/4` passes (variance ½ each) for mask softening, and three running-sum
-//! box passes (cost independent of σ) for the wide fill around sprites.
+//! The workspace's blurs: fast Gaussian approximations for sprite-sized
+//! planes (an exact separable Gaussian is too slow per frame): repeated
+//! binomial `[1 2 1]/4` passes (variance ½ each) for mask softening, and three
+//! running-sum box passes (cost independent of σ) for the wide fill around
+//! sprites.
 
 use vsynth_core::imgproc::Plane;
 

@@ -12,6 +12,8 @@
 //! [`cvat`] imports CVAT video polygon tracks as annotations. Ground truth
 //! is exported as MOT, COCO (RLE), KITTI and instance-mask PNGs ([`truth`]).
 
+#![forbid(unsafe_code)]
+
 pub mod analyze;
 pub mod annotation;
 pub mod ar;

@@ -18,7 +18,7 @@ use vsynth_scenes::traffic::{
 
 use crate::annotation::VehicleAnnotation;
 use crate::procedural::annotate;
-use crate::scenario::Rng;
+use crate::scenario::rng;
 
 /// Distinct noise offsets between frames (the table is this much longer than a frame).
 const NOISE_OFFSETS: usize = 1 << 16;
@@ -84,7 +84,7 @@ impl LongClip {
             .filter_map(|t| annotate(&scene, t, 3))
             .collect();
         let bytes = 3 * width as usize * height as usize;
-        let mut rng = Rng::new(seed ^ 0x004E_015E);
+        let mut rng = rng(seed ^ 0x004E_015E);
         let sigma = scene.config.noise_sigma;
         let noise = (0..bytes + NOISE_OFFSETS)
             .map(|_| (rng.normal() * sigma).round().clamp(-127.0, 127.0) as i8)
@@ -137,7 +137,7 @@ impl LongClip {
             }
         }
         // Per-frame offset into the noise table (splitmix of the index).
-        let off = (Rng::new(f).next_u64() % NOISE_OFFSETS as u64) as usize;
+        let off = (rng(f).next_u64() % NOISE_OFFSETS as u64) as usize;
         let raw: &mut [u8] = frame.as_mut();
         let n = raw.len();
         for (p, e) in raw.iter_mut().zip(&self.noise[off..off + n]) {

@@ -33,6 +33,7 @@ use vsynth_core::progress::checkpoint;
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ProposeParams {
+    #[cfg_attr(feature = "schema", schema(default))]
     pub background: MedianParams,
     /// Foreground threshold on the per-pixel sum of squared RGB differences (0..1 scale).
     pub threshold: f64,

@@ -26,7 +26,7 @@ use crate::extract::SHADOW_MAX;
 use crate::follow::{AgentState, FollowParams, Simulation};
 use crate::masks::soft_mask;
 use crate::model::VehicleModel;
-use crate::scenario::{Rng, Scenario};
+use crate::scenario::{rng, Scenario};
 use crate::scene::Scene;
 use crate::truth::{FrameTruth, ObjectTruth};
 use crate::TrafficError;
@@ -37,6 +37,7 @@ use vsynth_core::progress::checkpoint;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SynthParams {
+    #[cfg_attr(feature = "schema", schema(default))]
     pub follow: FollowParams,
     /// Std-dev of Gaussian sensor noise added to every output frame (8-bit levels; 0 = none).
     pub noise_sigma: f64,
@@ -477,7 +478,7 @@ where
     let mut label = vec![0u32; w * h];
     let mut frame = bg.clone();
     let mut dirty: Vec<PixRect> = Vec::new();
-    let mut rng = Rng::new(scenario.seed);
+    let mut rng = rng(scenario.seed);
     let mut shown = vec![false; scenario.instances.len()];
     let mut pool: Vec<Vec<f32>> = Vec::new();
     let mut cache: std::collections::HashMap<(usize, i64), Keyed> =

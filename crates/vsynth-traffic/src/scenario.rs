@@ -270,34 +270,13 @@ impl Scenario {
     }
 }
 
-/// A small deterministic random generator (splitmix64).
-#[derive(Debug, Clone)]
-pub struct Rng(u64);
+/// The scenario generator: core's SplitMix64 on a salted seed, so a
+/// scenario's seed does not share a stream with other users of the same seed.
+pub type Rng = vsynth_core::rng::SplitMix64;
 
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Self(seed ^ 0x5DEE_CE66_D1CE_4E5B)
-    }
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    pub fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-    /// Gaussian (Box–Muller).
-    pub fn normal(&mut self) -> f64 {
-        let u1 = self.unit().max(1e-300);
-        let u2 = self.unit();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
+/// A generator for scenario `seed` (salted; see [`Rng`]).
+pub fn rng(seed: u64) -> Rng {
+    Rng::new(seed ^ 0x5DEE_CE66_D1CE_4E5B)
 }
 
 /// Settings of [`preset`].
@@ -384,12 +363,10 @@ pub fn preset(scene: &Scene, name: &str, p: &PresetParams) -> Result<Scenario, T
         ));
     }
     let fps = p.fps.unwrap_or(scene.fps);
-    let mut rng = Rng::new(
-        p.seed
-            ^ name
-                .bytes()
-                .fold(0u64, |h, b| h.wrapping_mul(31).wrapping_add(b as u64)),
-    );
+    let mut rng = rng(p.seed
+        ^ name
+            .bytes()
+            .fold(0u64, |h, b| h.wrapping_mul(31).wrapping_add(b as u64)));
     let lanes = scene.road.lanes.max(1);
     let by_lane: Vec<Vec<&str>> = (0..lanes)
         .map(|l| {
@@ -535,13 +512,13 @@ mod tests {
     fn the_rng_is_reproducible_from_its_seed() {
         let a: Vec<u64> = (0..4)
             .map({
-                let mut r = Rng::new(5);
+                let mut r = rng(5);
                 move |_| r.next_u64()
             })
             .collect();
         let b: Vec<u64> = (0..4)
             .map({
-                let mut r = Rng::new(5);
+                let mut r = rng(5);
                 move |_| r.next_u64()
             })
             .collect();

@@ -3,8 +3,9 @@
 //!
 //! The stages chain through job outputs: every later stage takes the
 //! `registration` of a `panorama.register` job (input `registration`, the job
-//! id), `panorama.segment` and `panorama.augment` also the `background` of a
-//! `panorama.background` job.
+//! id). `panorama.segment` with `params.camera = "static"` takes the video
+//! alone: a static camera needs no registration
+//! (`vsynth_panorama::segment::static_camera`).
 
 use std::collections::BTreeMap;
 
@@ -14,6 +15,7 @@ use serde_json::Value;
 use utoipa::ToSchema;
 use vsynth_core::geometry::BinaryMask;
 use vsynth_core::progress::SubProgress;
+use vsynth_core::video::VideoInfo;
 use vsynth_core::Frame;
 use vsynth_panorama::augment::camera::Keyframe;
 use vsynth_panorama::augment::pipeline::{run_pipeline, PipelineParams};
@@ -27,6 +29,7 @@ use vsynth_panorama::background::{
 };
 use vsynth_panorama::lens::RadialDistortion;
 use vsynth_panorama::register::{register, render_mosaic_preview, render_topology, RegisterParams};
+use vsynth_panorama::segment::static_camera::{segment_static, StaticSegmentParams};
 use vsynth_panorama::segment::{segment, SegmentParams};
 use vsynth_panorama::PanoramaError;
 
@@ -309,6 +312,30 @@ fn check_stage_inputs(inputs: &BTreeMap<String, InputFile>) -> Result<(), ApiErr
 }
 
 /// A binary mask as a black/white frame.
+/// The `masks` output: one exact (lossless) frame per video frame.
+fn store_masks(
+    ctx: &mut JobContext,
+    info: &VideoInfo,
+    frames: impl Iterator<Item = Frame>,
+) -> Result<(), JobFailure> {
+    let mut out = ctx.start_video_output(
+        "masks",
+        info.width,
+        info.height,
+        info.fps,
+        VideoContent::Exact,
+    )?;
+    for f in frames {
+        out.push(&f)?;
+    }
+    out.finish(ctx)
+}
+
+/// The orange of a dynamic-background pixel in the `labels` output.
+fn paint_dynamic(p: &mut image::Rgb<u8>) {
+    p.0 = [255, (p.0[1] / 2).saturating_add(60), 0];
+}
+
 fn mask_frame(m: Option<&BinaryMask>, width: u32, height: u32) -> Frame {
     let mut f = Frame::new(width, height);
     if let Some(m) = m.filter(|m| m.width == width as usize && m.height == height as usize) {
@@ -483,14 +510,34 @@ fn projection_summary(p: &ProjectedPanorama) -> Value {
     })
 }
 
+/// The camera of a `panorama.segment` video.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum SegmentCamera {
+    /// A panning/zooming camera: input `registration` (a `panorama.register`
+    /// job) is required; the static background is the patch MRF over the mosaic.
+    #[default]
+    Moving,
+    /// A static camera: no `registration` input; the per-pixel colour
+    /// distributions are read from the frames directly, with the
+    /// dynamic-background model (foliage, water) on dynamic labels.
+    Static,
+}
+
 /// Params of `panorama.segment`.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentJobParams {
+    /// `moving` (default, needs `inputs.registration`) or `static` (video only).
+    pub camera: SegmentCamera,
     /// Confidence of the X84 rule's χ²₃ threshold (default 0.999).
     #[schema(exclusive_minimum = 0, exclusive_maximum = 1)]
     pub confidence: Option<f64>,
-    /// Static background settings (no `projection` here).
+    /// `static` only: divide out a per-frame illumination gain (flicker)
+    /// before segmenting (default false: the MAD absorbs mild flicker).
+    pub flicker_compensation: Option<bool>,
+    /// Static background settings (`moving` only; no `projection` here).
+    #[schema(default)]
     pub background: BackgroundJobParams,
 }
 
@@ -503,7 +550,26 @@ impl SegmentJobParams {
             ..d
         }
     }
+
+    /// The static-camera parameters, defaults filled in.
+    fn static_params(&self) -> StaticSegmentParams {
+        let d = StaticSegmentParams::default();
+        StaticSegmentParams {
+            confidence: self.confidence.unwrap_or(d.confidence),
+            flicker_compensation: self.flicker_compensation.unwrap_or(d.flicker_compensation),
+            ..d
+        }
+    }
 }
+
+/// Inputs of `panorama.segment`: the registration only for a moving camera.
+static SEGMENT_INPUTS: [InputSpec; 2] = [
+    VIDEO,
+    InputSpec {
+        required: false,
+        ..REGISTRATION
+    },
+];
 
 pub struct Segment;
 
@@ -516,16 +582,26 @@ impl TypedKind for Segment {
         "panorama.segment"
     }
     fn summary(&self) -> &'static str {
-        "Foreground masks by the X84 rule against the static background, static/dynamic labels (thesis §4.3.4)."
+        "Foreground masks by the X84 rule against the static background, static/dynamic labels (thesis §4.3.4); `camera: static` needs no registration and handles dynamic backgrounds (§4.3.5)."
     }
     fn inputs(&self) -> &'static [InputSpec] {
-        &STAGE_INPUTS
+        &SEGMENT_INPUTS
     }
     fn check(
         &self,
         p: &Self::Params,
         inputs: &BTreeMap<String, InputFile>,
     ) -> Result<(), ApiError> {
+        if p.camera == SegmentCamera::Static {
+            return check_static(p, inputs);
+        }
+        if p.flicker_compensation.is_some() {
+            return Err(ApiError::validation(
+                "params.flicker_compensation",
+                "flicker compensation applies to `camera: static` only",
+            ));
+        }
+        // Params first (as for every kind), then the inputs they need.
         p.background.check("params.background")?;
         if p.background.projection.is_some() {
             return Err(ApiError::validation(
@@ -536,10 +612,19 @@ impl TypedKind for Segment {
         p.segment_params()
             .validate()
             .map_err(|e| problem(e, "params"))?;
+        if !inputs.contains_key("registration") {
+            return Err(ApiError::validation(
+                "inputs.registration",
+                "input `registration` is required for `camera: moving` (the default); a static camera takes `params.camera: \"static\"` and no registration",
+            ));
+        }
         check_stage_inputs(inputs)?;
         Ok(())
     }
     fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
+        if p.camera == SegmentCamera::Static {
+            return execute_static(&p, ctx);
+        }
         let mut src = ctx.open_video("video")?;
         let info = src.info().clone();
         let (m, bg) = mosaic_and_background(ctx, src.as_mut(), &p.background.params())?;
@@ -552,21 +637,12 @@ impl TypedKind for Segment {
             &SubProgress::new(ctx.progress, 0.7, 0.9),
         )
         .map_err(failure)?;
-        let mut out = ctx.start_video_output(
-            "masks",
-            info.width,
-            info.height,
-            info.fps,
-            VideoContent::Exact,
+        store_masks(
+            ctx,
+            &info,
+            (0..info.frame_count as usize)
+                .map(|i| mask_frame(seg.frame_mask(&m, i).as_ref(), info.width, info.height)),
         )?;
-        for i in 0..info.frame_count as usize {
-            out.push(&mask_frame(
-                seg.frame_mask(&m, i).as_ref(),
-                info.width,
-                info.height,
-            ))?;
-        }
-        out.finish(ctx)?;
         // Static (grey) and dynamic (orange) lattice nodes over the background.
         let mut labels = bg.image.clone();
         let lat = &bg.lattice;
@@ -577,8 +653,7 @@ impl TypedKind for Segment {
             let (x0, y0) = ((n % lat.nx) * lat.step_x, (n / lat.nx) * lat.step_y);
             for y in y0..(y0 + lat.step_y).min(lat.height) {
                 for x in x0..(x0 + lat.step_x).min(lat.width) {
-                    let p = labels.get_pixel_mut(x as u32, y as u32);
-                    p.0 = [255, (p.0[1] / 2).saturating_add(60), 0];
+                    paint_dynamic(labels.get_pixel_mut(x as u32, y as u32));
                 }
             }
         }
@@ -593,6 +668,83 @@ impl TypedKind for Segment {
             }),
         )
     }
+}
+
+/// Submission checks of `panorama.segment` with `camera: static`.
+fn check_static(
+    p: &SegmentJobParams,
+    inputs: &BTreeMap<String, InputFile>,
+) -> Result<(), ApiError> {
+    if inputs.contains_key("registration") {
+        return Err(ApiError::validation(
+            "inputs.registration",
+            "a static camera takes no registration (remove it, or use `camera: moving`)",
+        ));
+    }
+    let b = &p.background;
+    if b.patch_size.is_some()
+        || b.persistence_weight.is_some()
+        || b.projection.is_some()
+        || b.projection_scale.is_some()
+    {
+        return Err(ApiError::validation(
+            "params.background",
+            "background settings apply to `camera: moving`; a static camera uses the per-pixel temporal median",
+        ));
+    }
+    let sp = p.static_params();
+    sp.validate(usize::MAX).map_err(|e| problem(e, "params"))?;
+    if let Some(v) = inputs.get("video").and_then(|i| i.video.as_ref()) {
+        if v.frame_count < 2 || v.frame_count as usize > sp.max_frames {
+            return Err(ApiError::validation(
+                "inputs.video",
+                format!(
+                    "a static-camera segmentation takes 2..={} frames, the video has {}",
+                    sp.max_frames, v.frame_count
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `panorama.segment` with `camera: static`: masks, background, dynamic labels.
+fn execute_static(p: &SegmentJobParams, ctx: &mut JobContext) -> Result<(), JobFailure> {
+    let mut src = ctx.open_video("video")?;
+    let info = src.info().clone();
+    // Scene cuts and a moving camera make the static path wrong: say so.
+    super::warn_static_camera(ctx, src.as_mut(), None)?;
+    let seg = segment_static(
+        src.as_mut(),
+        &p.static_params(),
+        &SubProgress::new(ctx.progress, 0.0, 0.9),
+    )
+    .map_err(failure)?;
+    store_masks(
+        ctx,
+        &info,
+        seg.masks
+            .iter()
+            .map(|m| mask_frame(Some(m), info.width, info.height)),
+    )?;
+    // Dynamic labels (orange) over the background.
+    let mut labels = seg.background.clone();
+    for (px, &d) in labels.pixels_mut().zip(&seg.dynamic.data) {
+        if d {
+            paint_dynamic(px);
+        }
+    }
+    ctx.add_png_output("labels", &labels)?;
+    ctx.add_png_output("background", &seg.background)?;
+    ctx.add_json_output(
+        "summary",
+        &serde_json::json!({
+            "camera": "static",
+            "threshold": seg.threshold,
+            "dynamic_fraction": seg.dynamic_fraction,
+            "frames": seg.masks.len(),
+        }),
+    )
 }
 
 /// Params of `panorama.augment`.
@@ -619,7 +771,12 @@ pub struct AugmentJobParams {
     /// motion (0 = off, ≤ 1).
     #[schema(minimum = 0, maximum = 1)]
     pub motion_blur: f64,
+    /// Surface of the augmented video: absent = the pinhole's image plane,
+    /// `cylindrical` / `spherical` = the virtual camera looks through a
+    /// cylinder / sphere (wide views without stretched borders).
+    pub projection: Option<Projection>,
     /// Static background settings.
+    #[schema(default)]
     pub background: BackgroundJobParams,
 }
 
@@ -633,6 +790,7 @@ impl Default for AugmentJobParams {
             output_width: 0,
             output_height: 0,
             motion_blur: d.motion_blur,
+            projection: d.projection,
             background: BackgroundJobParams::default(),
         }
     }
@@ -649,6 +807,7 @@ impl AugmentJobParams {
             output_width: self.output_width,
             output_height: self.output_height,
             motion_blur: self.motion_blur,
+            projection: self.projection,
             ..d
         }
     }
@@ -739,6 +898,13 @@ impl TypedKind for Augment {
                 "focal": a.focal,
                 "dynamic_fraction": out.dynamic_fraction,
                 "projected": projected.as_ref().map(projection_summary),
+                "calibration": {
+                    "reference_focal": a.calibration.reference_focal,
+                    "center": a.calibration.center,
+                    "aspect": a.calibration.aspect,
+                    "warning": a.calibration.warning,
+                    "frames": a.calibration.per_frame(),
+                },
             }),
         )
     }

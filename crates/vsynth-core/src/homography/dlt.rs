@@ -1,6 +1,6 @@
 //! Normalised direct linear transform [Hartley 97] and transfer errors.
 
-use nalgebra::{DMatrix, Matrix3, Vector3};
+use nalgebra::{DMatrix, Matrix3, SMatrix, SVector, Vector3};
 
 use crate::optim::standardize;
 use crate::CoreError;
@@ -101,6 +101,92 @@ pub fn fit_dlt(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Matrix3<f64>, CoreE
     Ok(normalize_scale(h))
 }
 
+/// [`fit_dlt`] for many pairs (RANSAC's re-fit on a consensus set): the
+/// same algebraic least-squares solution, the eigenvector of the smallest
+/// eigenvalue of the 9×9 normal matrix `AᵀA` accumulated pair by pair after
+/// Hartley normalisation, instead of an SVD of the `2n × 9` matrix `A`.
+/// `None` when the two smallest eigenvalues are not well separated from
+/// zero (a degenerate set).
+pub(crate) fn fit_dlt_normal(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<Matrix3<f64>> {
+    if src.len() != dst.len() || src.len() < 4 {
+        return None;
+    }
+    let ts = standardize(src).ok()?;
+    let td = standardize(dst).ok()?;
+    let mut ata = SMatrix::<f64, 9, 9>::zeros();
+    for (s, d) in src.iter().zip(dst) {
+        let [x, y] = ts.apply(*s);
+        let [u, v] = td.apply(*d);
+        let r0 = [0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v];
+        let r1 = [x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y, -u];
+        for a in 0..9 {
+            for b in a..9 {
+                ata[(a, b)] += r0[a] * r0[b] + r1[a] * r1[b];
+            }
+        }
+    }
+    for a in 0..9 {
+        for b in 0..a {
+            ata[(a, b)] = ata[(b, a)];
+        }
+    }
+    let eig = ata.symmetric_eigen();
+    let ev = &eig.eigenvalues;
+    let mut order: [usize; 9] = std::array::from_fn(|i| i);
+    order.sort_by(|&i, &j| ev[i].total_cmp(&ev[j]));
+    // σ = √λ: the SVD test σ₁ ≤ 1e-9 σ_max, loosened to what λ resolves.
+    if ev[order[1]] <= 1e-12 * ev[order[8]].max(1e-300) {
+        return None;
+    }
+    let h = eig.eigenvectors.column(order[0]);
+    let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
+    let out = normalize_scale(td.t_inv * hn * ts.t);
+    out.iter().all(|v| v.is_finite()).then_some(out)
+}
+
+/// The homography through exactly four pairs (RANSAC's minimal sample):
+/// the same map as [`fit_dlt`] on them, found by solving the 8×8 system
+/// with `Hn[2,2] = 1` after Hartley normalisation instead of an SVD.
+/// `None` when the system is singular (degenerate sample).
+pub(crate) fn fit_four(src: &[[f64; 2]; 4], dst: &[[f64; 2]; 4]) -> Option<Matrix3<f64>> {
+    // Hartley normalisation (centroid to the origin, mean distance √2).
+    fn norm(p: &[[f64; 2]; 4]) -> Option<(f64, f64, f64)> {
+        let cx = (p[0][0] + p[1][0] + p[2][0] + p[3][0]) * 0.25;
+        let cy = (p[0][1] + p[1][1] + p[2][1] + p[3][1]) * 0.25;
+        let d: f64 = p.iter().map(|q| (q[0] - cx).hypot(q[1] - cy)).sum::<f64>() * 0.25;
+        (d > 1e-12).then(|| (std::f64::consts::SQRT_2 / d, cx, cy))
+    }
+    let (ss, scx, scy) = norm(src)?;
+    let (sd, dcx, dcy) = norm(dst)?;
+    let mut a = SMatrix::<f64, 8, 8>::zeros();
+    let mut b = SVector::<f64, 8>::zeros();
+    for k in 0..4 {
+        let (x, y) = (ss * (src[k][0] - scx), ss * (src[k][1] - scy));
+        let (u, v) = (sd * (dst[k][0] - dcx), sd * (dst[k][1] - dcy));
+        let (r0, r1) = (2 * k, 2 * k + 1);
+        a[(r0, 0)] = x;
+        a[(r0, 1)] = y;
+        a[(r0, 2)] = 1.0;
+        a[(r0, 6)] = -u * x;
+        a[(r0, 7)] = -u * y;
+        b[r0] = u;
+        a[(r1, 3)] = x;
+        a[(r1, 4)] = y;
+        a[(r1, 5)] = 1.0;
+        a[(r1, 6)] = -v * x;
+        a[(r1, 7)] = -v * y;
+        b[r1] = v;
+    }
+    let h = a.lu().solve(&b)?;
+    if !h.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], 1.0);
+    let ts = Matrix3::new(ss, 0.0, -ss * scx, 0.0, ss, -ss * scy, 0.0, 0.0, 1.0);
+    let td_inv = Matrix3::new(1.0 / sd, 0.0, dcx, 0.0, 1.0 / sd, dcy, 0.0, 0.0, 1.0);
+    Some(normalize_scale(td_inv * hn * ts))
+}
+
 /// Scale so `H[(2,2)] = 1` when that entry is not tiny, else to unit Frobenius norm.
 pub(crate) fn normalize_scale(h: Matrix3<f64>) -> Matrix3<f64> {
     let s = h[(2, 2)];
@@ -183,5 +269,57 @@ mod tests {
                 prop_assert!((est - h).norm() < 1e-6 * h.norm().max(1.0) * 100.0);
             }
         }
+    }
+
+    proptest! {
+        #[test]
+        fn the_four_point_solve_is_the_dlt_of_the_same_sample(
+            p in proptest::array::uniform8(-1.0f64..1.0),
+            q in proptest::array::uniform8(0.0f64..1.0)
+        ) {
+            let h = random_h(&p);
+            let src = [
+                [q[0] * 300.0, q[1] * 200.0],
+                [340.0 + q[2] * 300.0, q[3] * 200.0],
+                [340.0 + q[4] * 300.0, 260.0 + q[5] * 200.0],
+                [q[6] * 300.0, 260.0 + q[7] * 200.0],
+            ];
+            let dst = src.map(|s| apply(&h, s));
+            let a = fit_four(&src, &dst).unwrap();
+            let b = fit_dlt(&src, &dst).unwrap();
+            prop_assert!((a - b).norm() < 1e-8 * b.norm(), "{a} vs {b}");
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn the_normal_equation_fit_matches_the_svd_fit_on_noisy_points(
+            p in proptest::array::uniform8(-1.0f64..1.0),
+            pts in proptest::collection::vec((0.0f64..640.0, 0.0f64..480.0, -0.5f64..0.5, -0.5f64..0.5), 20..200)
+        ) {
+            let h = random_h(&p);
+            let src: Vec<[f64; 2]> = pts.iter().map(|&(x, y, _, _)| [x, y]).collect();
+            let spread = src.iter().map(|q| (q[0] - src[0][0]).abs() + (q[1] - src[0][1]).abs()).fold(0.0, f64::max);
+            prop_assume!(spread > 100.0);
+            let dst: Vec<[f64; 2]> = pts
+                .iter()
+                .map(|&(x, y, nx, ny)| {
+                    let q = apply(&h, [x, y]);
+                    [q[0] + nx, q[1] + ny]
+                })
+                .collect();
+            let a = fit_dlt_normal(&src, &dst).unwrap();
+            let b = fit_dlt(&src, &dst).unwrap();
+            for q in [[0.0, 0.0], [640.0, 480.0], [320.0, 240.0]] {
+                let (u, v) = (apply(&a, q), apply(&b, q));
+                prop_assert!((u[0] - v[0]).hypot(u[1] - v[1]) < 1e-6, "{u:?} vs {v:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_normal_equation_fit_rejects_collinear_points() {
+        let src: Vec<[f64; 2]> = (0..10).map(|i| [i as f64, 2.0 * i as f64]).collect();
+        assert!(fit_dlt_normal(&src, &src).is_none());
     }
 }

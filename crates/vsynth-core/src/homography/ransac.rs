@@ -15,6 +15,11 @@ pub trait Estimator {
     fn fit(&self, data: &[&Self::Datum]) -> Option<Self::Model>;
     /// Squared error of `datum` under `model` (compared with the threshold).
     fn residual(&self, model: &Self::Model, datum: &Self::Datum) -> f64;
+    /// `residual(model, datum) <= threshold`; override with a cheaper test
+    /// giving the same answer (e.g. one that stops at a partial sum).
+    fn is_inlier(&self, model: &Self::Model, datum: &Self::Datum, threshold: f64) -> bool {
+        self.residual(model, datum) <= threshold
+    }
 }
 
 /// Parameters of [`ransac`].
@@ -83,21 +88,33 @@ pub fn ransac<E: Estimator>(
     }
     let mut rng = SplitMix64::new(params.seed);
     let mut idx = Vec::with_capacity(k);
+    let mut sample: Vec<&E::Datum> = Vec::with_capacity(k);
     let mut best: Option<(E::Model, usize)> = None;
     let mut needed = params.max_iterations;
     let mut it = 0;
     while it < needed.min(params.max_iterations) {
         it += 1;
         rng.sample_distinct(n, k, &mut idx);
-        let sample: Vec<&E::Datum> = idx.iter().map(|&i| &data[i]).collect();
+        sample.clear();
+        sample.extend(idx.iter().map(|&i| &data[i]));
         let Some(model) = est.fit(&sample) else {
             continue;
         };
-        let count = data
-            .iter()
-            .filter(|d| est.residual(&model, d) <= params.threshold)
-            .count();
-        if best.as_ref().is_none_or(|(_, c)| count > *c) {
+        // Score, stopping once the model can no longer beat the best count
+        // (it replaces the best only with strictly more inliers).
+        let best_count = best.as_ref().map_or(0, |(_, c)| *c);
+        let mut count = 0;
+        let mut hopeless = false;
+        for (i, d) in data.iter().enumerate() {
+            if est.is_inlier(&model, d, params.threshold) {
+                count += 1;
+            }
+            if best.is_some() && count + (n - 1 - i) <= best_count {
+                hopeless = true;
+                break;
+            }
+        }
+        if !hopeless && best.as_ref().is_none_or(|(_, c)| count > *c) {
             best = Some((model, count));
             // Adaptive count: N = log(1-p) / log(1 - w^k).
             let w = count as f64 / n as f64;
@@ -118,7 +135,7 @@ pub fn ransac<E: Estimator>(
     })?;
     let classify = |m: &E::Model| -> Vec<bool> {
         data.iter()
-            .map(|d| est.residual(m, d) <= params.threshold)
+            .map(|d| est.is_inlier(m, d, params.threshold))
             .collect()
     };
     let mut inliers = classify(&model);

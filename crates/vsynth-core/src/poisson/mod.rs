@@ -11,9 +11,11 @@
 //! over (x, y, t) couples consecutive frames, so no per-frame constant drifts.
 //!
 //! The solver is conjugate gradients preconditioned by one symmetric
-//! aggregation-multigrid V-cycle ([`multigrid`]), so iteration counts grow
-//! only slowly with the grid size.
+//! aggregation-multigrid V-cycle, so iteration counts grow only slowly with
+//! the grid size: images use the row-parallel [`grid2d`] layout, volumes the
+//! general [`multigrid`] one.
 
+mod grid2d;
 mod multigrid;
 
 use crate::progress::{checkpoint, Progress};
@@ -214,8 +216,30 @@ pub fn solve(
     progress: &dyn Progress,
 ) -> Result<PoissonSolution, CoreError> {
     let n = validate(problem, params)?;
-    let hier = Hierarchy::build(problem, params);
+    if problem.dims[2] == 1 {
+        let b = grid2d::right_hand_side(problem, params);
+        let (mut x, iterations, rel) = grid2d::solve(problem, params, &b, progress)?;
+        if params.anchor_weight == 0.0 {
+            grid2d::fix_floating_means(problem, params, &mut x);
+        }
+        return Ok(PoissonSolution {
+            values: x,
+            iterations,
+            relative_residual: rel,
+        });
+    }
+    solve_general(problem, params, n, progress)
+}
+
+/// The solver for any grid (volumes, and the reference for the 2D layout).
+fn solve_general(
+    problem: &PoissonProblem,
+    params: &PoissonParams,
+    n: usize,
+    progress: &dyn Progress,
+) -> Result<PoissonSolution, CoreError> {
     let b = right_hand_side(problem, params, n);
+    let hier = Hierarchy::build(problem, params);
     let unknown: Vec<usize> = (0..n)
         .filter(|&i| problem.kind[i] == CellKind::Unknown)
         .collect();
@@ -554,6 +578,131 @@ mod tests {
             })
             .fold(0f32, f32::max);
         assert!(err < 5e-3, "max error {err}");
+    }
+
+    /// A 2D problem with a ragged mask, fixed cells scattered inside, two
+    /// separate regions (floating unless `anchored`) and uneven weights.
+    fn ragged_problem(
+        w: usize,
+        h: usize,
+        anchored: bool,
+    ) -> (Vec<CellKind>, [Vec<f32>; 2], Vec<f32>) {
+        let n = w * h;
+        let mut s = 99u32;
+        let mut rnd = || {
+            s = s.wrapping_mul(1664525).wrapping_add(1013904223);
+            (s >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let kind: Vec<CellKind> = (0..n)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                let blob = ((x - 20.0).powi(2) + (y - 18.0).powi(2)).sqrt() < 15.0;
+                let island = x > 45.0 && x < 60.0 && y > 5.0 && y < 20.0;
+                let island2 = x > 45.0 && x < 60.0 && y > 25.0 && y < 35.0;
+                if !(blob || island || island2) {
+                    CellKind::Outside
+                } else if (blob && (x as usize * 7 + y as usize * 3).is_multiple_of(29))
+                    || (anchored && !blob && x as usize == 50 && (y as usize).is_multiple_of(7))
+                {
+                    CellKind::Fixed
+                } else {
+                    CellKind::Unknown
+                }
+            })
+            .collect();
+        let g = [
+            (0..n).map(|_| rnd() - 0.5).collect(),
+            (0..n).map(|_| rnd() - 0.5).collect(),
+        ];
+        let init = (0..n)
+            .map(|i| if i % w > 45 { 3.0 + rnd() } else { rnd() })
+            .collect();
+        (kind, g, init)
+    }
+
+    #[test]
+    fn the_row_parallel_image_solver_matches_the_general_solver_on_a_ragged_mask() {
+        let (w, h) = (67usize, 41usize);
+        let (kind, g, init) = ragged_problem(w, h, true);
+        let problem = PoissonProblem {
+            dims: [w, h, 1],
+            kind: &kind,
+            guide: [&g[0], &g[1], &[]],
+            initial: &init,
+        };
+        for params in [
+            PoissonParams {
+                tolerance: 1e-7,
+                max_iterations: 2000,
+                axis_weights: [1.0, 0.5, 1.0],
+                anchor_weight: 0.0,
+            },
+            PoissonParams {
+                tolerance: 1e-7,
+                max_iterations: 2000,
+                axis_weights: [2.0, 1.0, 1.0],
+                anchor_weight: 0.05,
+            },
+        ] {
+            // The same right-hand side from both implementations.
+            let b_fast = grid2d::right_hand_side(&problem, &params);
+            let b_ref = right_hand_side(&problem, &params, w * h);
+            assert!(b_fast.iter().zip(&b_ref).all(|(a, b)| (a - b).abs() < 1e-5));
+            let fast = solve(&problem, &params, &NoProgress).unwrap();
+            let reference = solve_general(&problem, &params, w * h, &NoProgress).unwrap();
+            assert!(
+                fast.relative_residual <= 1e-7,
+                "{} after {} (reference {} after {}) {params:?}",
+                fast.relative_residual,
+                fast.iterations,
+                reference.relative_residual,
+                reference.iterations
+            );
+            let err = fast
+                .values
+                .iter()
+                .zip(&reference.values)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0f32, f32::max);
+            assert!(err < 1e-3, "max difference {err} ({params:?})");
+            // Fixed and outside cells keep their values.
+            for i in 0..w * h {
+                if kind[i] != CellKind::Unknown {
+                    assert_eq!(fast.values[i], init[i]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn each_floating_region_keeps_the_mean_of_its_own_initial_guess() {
+        let (w, h) = (67usize, 41usize);
+        let (kind, g, init) = ragged_problem(w, h, false);
+        let params = PoissonParams {
+            tolerance: 1e-7,
+            max_iterations: 2000,
+            ..Default::default()
+        };
+        let sol = solve(
+            &PoissonProblem {
+                dims: [w, h, 1],
+                kind: &kind,
+                guide: [&g[0], &g[1], &[]],
+                initial: &init,
+            },
+            &params,
+            &NoProgress,
+        )
+        .unwrap();
+        for upper in [true, false] {
+            let cells: Vec<usize> = (0..w * h)
+                .filter(|&i| kind[i] == CellKind::Unknown && i % w > 45 && ((i / w) < 22) == upper)
+                .collect();
+            let mean =
+                |v: &[f32]| cells.iter().map(|&i| v[i] as f64).sum::<f64>() / cells.len() as f64;
+            let (m0, m1) = (mean(&init), mean(&sol.values));
+            assert!((m0 - m1).abs() < 1e-4, "region mean {m1} vs initial {m0}");
+        }
     }
 
     #[test]

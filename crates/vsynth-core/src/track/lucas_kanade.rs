@@ -8,6 +8,8 @@ use crate::imgproc::gradient::scharr;
 use crate::imgproc::pyramid::Pyramid;
 use crate::imgproc::Plane;
 use crate::CoreError;
+use rayon::prelude::*;
+use std::sync::OnceLock;
 
 /// Parameters of [`track_points`].
 #[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
@@ -60,7 +62,7 @@ impl Default for LkParams {
 impl LkParams {
     /// Check every field's range (also done by the tracker itself).
     pub fn validate(&self) -> Result<(), CoreError> {
-        if self.window_radius == 0 || self.window_radius > 64 {
+        if self.window_radius == 0 || self.window_radius > MAX_RADIUS {
             return Err(CoreError::invalid(
                 "window_radius",
                 "1..=64",
@@ -98,32 +100,38 @@ impl LkParams {
     }
 }
 
-/// An image prepared for tracking: its Gaussian pyramid and the Scharr
-/// gradients of every level. Build once per frame and reuse for both
-/// directions of the forward–backward check.
+/// An image prepared for tracking: its Gaussian pyramid. The Scharr
+/// gradients of a level are computed on first use ([`LkPyramid::grad_x`]) and
+/// kept; the tracker itself differentiates the interpolated window instead,
+/// so building a pyramid costs only the downsampling.
 #[derive(Debug, Clone)]
 pub struct LkPyramid {
     pub images: Vec<Plane>,
-    pub grad_x: Vec<Plane>,
-    pub grad_y: Vec<Plane>,
+    gradients: Vec<OnceLock<(Plane, Plane)>>,
 }
 
 impl LkPyramid {
     /// Build `levels` levels from a luma plane (values 0..1).
     pub fn new(plane: Plane, levels: usize) -> Self {
         let pyr = Pyramid::new(plane, levels);
-        let mut grad_x = Vec::with_capacity(pyr.len());
-        let mut grad_y = Vec::with_capacity(pyr.len());
-        for l in &pyr.levels {
-            let (gx, gy) = scharr(l);
-            grad_x.push(gx);
-            grad_y.push(gy);
-        }
         Self {
+            gradients: pyr.levels.iter().map(|_| OnceLock::new()).collect(),
             images: pyr.levels,
-            grad_x,
-            grad_y,
         }
+    }
+
+    fn gradients(&self, level: usize) -> &(Plane, Plane) {
+        self.gradients[level].get_or_init(|| scharr(&self.images[level]))
+    }
+
+    /// Scharr x-derivative of level `level` (computed once, on first use).
+    pub fn grad_x(&self, level: usize) -> &Plane {
+        &self.gradients(level).0
+    }
+
+    /// Scharr y-derivative of level `level` (computed once, on first use).
+    pub fn grad_y(&self, level: usize) -> &Plane {
+        &self.gradients(level).1
     }
 
     /// Build from an RGB frame's luma.
@@ -208,16 +216,14 @@ pub fn track_points(
             && p[0] <= w - 1.0
             && p[1] <= h - 1.0
     };
-    let mut out = Vec::with_capacity(points.len());
-    for (i, &p) in points.iter().enumerate() {
+    let track = |(i, &p): (usize, &[f32; 2])| {
         if !inside(p) {
-            out.push(TrackedPoint {
+            return TrackedPoint {
                 position: p,
                 status: PointStatus::OutOfBounds,
                 residual: f32::INFINITY,
                 fb_error: 0.0,
-            });
-            continue;
+            };
         }
         let guess = guesses
             .map(|g| g[i])
@@ -240,7 +246,26 @@ pub fn track_points(
                 tp.status = PointStatus::ForwardBackward;
             }
         }
-        out.push(tp);
+        tp
+    };
+    // Points are independent: split them over the thread pool in chunks.
+    // Visit them in raster order of 32-pixel bands so that neighbouring windows
+    // share cache lines, then put the results back in the caller's order.
+    let mut order: Vec<usize> = (0..points.len()).collect();
+    let band = |p: [f32; 2]| {
+        let y = if p[1].is_finite() { p[1] } else { 0.0 };
+        let x = if p[0].is_finite() { p[0] } else { 0.0 };
+        ((y / 32.0) as i64, x as i64)
+    };
+    order.sort_by_key(|&i| band(points[i]));
+    let tracked: Vec<TrackedPoint> = order
+        .par_iter()
+        .with_min_len(16)
+        .map(|&i| track((i, &points[i])))
+        .collect();
+    let mut out = tracked.clone();
+    for (&i, t) in order.iter().zip(tracked) {
+        out[i] = t;
     }
     Ok(out)
 }
@@ -280,32 +305,35 @@ fn track_one(
     let scale_top = (1u32 << top) as f32;
     // Flow guess at the coarsest level.
     let mut g = [g0[0] / scale_top, g0[1] / scale_top];
+    let side = 2 * r as usize + 1;
+    let mut patch = vec![0.0f32; (side + 2) * (side + 2)];
     let mut tmpl = vec![0.0f32; n];
     let mut gxs = vec![0.0f32; n];
     let mut gys = vec![0.0f32; n];
+    let mut warped = vec![0.0f32; n];
     let mut status = PointStatus::Ok;
     let mut residual = 0.0;
+    let ru = r as usize;
     for level in (0..levels).rev() {
         let s = (1u32 << level) as f32;
         let u = [p[0] / s, p[1] / s];
         let (img_i, img_j) = (&prev.images[level], &next.images[level]);
-        let (ix, iy) = (&prev.grad_x[level], &prev.grad_y[level]);
-        let (mut gxx, mut gxy, mut gyy) = (0.0f32, 0.0f32, 0.0f32);
-        let mut idx = 0;
-        for dy in -r..=r {
-            for dx in -r..=r {
-                let (x, y) = (u[0] + dx as f32, u[1] + dy as f32);
-                tmpl[idx] = img_i.sample(x, y);
-                let a = ix.sample(x, y);
-                let b = iy.sample(x, y);
-                gxs[idx] = a;
-                gys[idx] = b;
-                gxx += a * a;
-                gxy += a * b;
-                gyy += b * b;
-                idx += 1;
-            }
+        // The template and its Scharr gradients from one interpolated patch
+        // one pixel larger than the window: interpolation at a fixed phase
+        // commutes with the derivative filter, so this equals sampling
+        // precomputed gradient images (away from the image border).
+        // Windows crossing the border sample the (clamped) gradient images
+        // instead, as the clamped patch would differentiate differently there.
+        let at = Bilinear::new(u[0], u[1]);
+        if at.inside(img_i, ru + 1) {
+            at.window(img_i, ru + 1, &mut patch);
+            patch_scharr(&patch, side, &mut tmpl, &mut gxs, &mut gys);
+        } else {
+            at.window(img_i, ru, &mut tmpl);
+            at.window(prev.grad_x(level), ru, &mut gxs);
+            at.window(prev.grad_y(level), ru, &mut gys);
         }
+        let [gxx, gxy, gyy] = structure_tensor(&gxs, &gys);
         let det = gxx * gyy - gxy * gxy;
         let tr = gxx + gyy;
         let min_eig = 0.5 * (tr - ((gxx - gyy).powi(2) + 4.0 * gxy * gxy).sqrt());
@@ -321,17 +349,9 @@ fn track_one(
         }
         let mut nu = [0.0f32, 0.0f32];
         for _ in 0..params.max_iterations {
-            let (mut bx, mut by) = (0.0f32, 0.0f32);
-            let mut idx = 0;
             let (ox, oy) = (u[0] + g[0] + nu[0], u[1] + g[1] + nu[1]);
-            for dy in -r..=r {
-                for dx in -r..=r {
-                    let diff = tmpl[idx] - img_j.sample(ox + dx as f32, oy + dy as f32);
-                    bx += diff * gxs[idx];
-                    by += diff * gys[idx];
-                    idx += 1;
-                }
-            }
+            Bilinear::new(ox, oy).window(img_j, ru, &mut warped);
+            let (bx, by) = mismatch(&tmpl, &warped, &gxs, &gys);
             let ex = (gyy * bx - gxy * by) / det;
             let ey = (gxx * by - gxy * bx) / det;
             if !(ex.is_finite() && ey.is_finite()) {
@@ -351,15 +371,8 @@ fn track_one(
             g = [2.0 * (g[0] + nu[0]), 2.0 * (g[1] + nu[1])];
         } else {
             g = [g[0] + nu[0], g[1] + nu[1]];
-            let (ox, oy) = (u[0] + g[0], u[1] + g[1]);
-            let mut acc = 0.0;
-            let mut idx = 0;
-            for dy in -r..=r {
-                for dx in -r..=r {
-                    acc += (tmpl[idx] - img_j.sample(ox + dx as f32, oy + dy as f32)).abs();
-                    idx += 1;
-                }
-            }
+            Bilinear::new(u[0] + g[0], u[1] + g[1]).window(img_j, ru, &mut warped);
+            let acc: f32 = tmpl.iter().zip(&warped).map(|(t, j)| (t - j).abs()).sum();
             residual = acc / n as f32;
             if status == PointStatus::Ok && residual > params.max_residual {
                 status = PointStatus::LargeResidual;
@@ -370,6 +383,160 @@ fn track_one(
         position: [p[0] + g[0], p[1] + g[1]],
         status,
         residual,
+    }
+}
+
+/// Bilinear sampling at one sub-pixel phase: the integer corner and the four
+/// weights, computed once per window position and shared by every pixel of
+/// the window (and by the image and its gradients).
+struct Bilinear {
+    x0: isize,
+    y0: isize,
+    w: [f32; 4],
+}
+
+impl Bilinear {
+    fn new(x: f32, y: f32) -> Self {
+        let (xf, yf) = (x.floor(), y.floor());
+        let (fx, fy) = (x - xf, y - yf);
+        Self {
+            x0: xf as isize,
+            y0: yf as isize,
+            w: [
+                (1.0 - fx) * (1.0 - fy),
+                fx * (1.0 - fy),
+                (1.0 - fx) * fy,
+                fx * fy,
+            ],
+        }
+    }
+
+    /// The `(2r+1)²` window centred here, row by row, into `out`. Windows
+    /// entirely inside the image read contiguous rows; others clamp.
+    /// Whether the `(2r+1)²` window here reads no pixel past the border.
+    fn inside(&self, img: &Plane, r: usize) -> bool {
+        let ri = r as isize;
+        self.x0 - ri >= 0
+            && self.y0 - ri >= 0
+            && self.x0 + ri + 1 < img.width as isize
+            && self.y0 + ri + 1 < img.height as isize
+    }
+
+    fn window(&self, img: &Plane, r: usize, out: &mut [f32]) {
+        let side = 2 * r + 1;
+        let ri = r as isize;
+        let inside = self.inside(img, r);
+        let [w00, w01, w10, w11] = self.w;
+        if !inside {
+            // Clamp the rows and columns once, not every sample.
+            let clamp = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
+            let mut xs = [0usize; 2 * MAX_RADIUS + 4];
+            for (k, v) in xs.iter_mut().enumerate().take(side + 1) {
+                *v = clamp(self.x0 - ri + k as isize, img.width);
+            }
+            for (row, o) in out.chunks_exact_mut(side).enumerate().take(side) {
+                let y0 = clamp(self.y0 - ri + row as isize, img.height) * img.width;
+                let y1 = clamp(self.y0 - ri + row as isize + 1, img.height) * img.width;
+                let (r0, r1) = (&img.data[y0..y0 + img.width], &img.data[y1..y1 + img.width]);
+                for (k, v) in o.iter_mut().enumerate() {
+                    let (a, b) = (xs[k], xs[k + 1]);
+                    *v = w00 * r0[a] + w01 * r0[b] + w10 * r1[a] + w11 * r1[b];
+                }
+            }
+            return;
+        }
+        let stride = img.width;
+        let left = (self.x0 - ri) as usize;
+        let top = (self.y0 - ri) as usize;
+        for (row, o) in out.chunks_exact_mut(side).enumerate().take(side) {
+            let a = (top + row) * stride + left;
+            let r0 = &img.data[a..a + side + 1];
+            let r1 = &img.data[a + stride..a + stride + side + 1];
+            for (k, v) in o.iter_mut().enumerate() {
+                *v = w00 * r0[k] + w01 * r0[k + 1] + w10 * r1[k] + w11 * r1[k + 1];
+            }
+        }
+    }
+}
+
+/// Largest window radius [`LkParams::validate`] accepts.
+const MAX_RADIUS: usize = 64;
+
+/// Accumulator lanes: independent partial sums let the reductions vectorise.
+const LANES: usize = 8;
+
+fn hsum(v: [f32; LANES]) -> f32 {
+    v.iter().sum()
+}
+
+/// `Σ (t − j)·gx` and `Σ (t − j)·gy` over the window.
+fn mismatch(t: &[f32], j: &[f32], gx: &[f32], gy: &[f32]) -> (f32, f32) {
+    let (mut bx, mut by) = ([0f32; LANES], [0f32; LANES]);
+    let chunks = t
+        .chunks_exact(LANES)
+        .zip(j.chunks_exact(LANES))
+        .zip(gx.chunks_exact(LANES).zip(gy.chunks_exact(LANES)));
+    for ((t, j), (a, b)) in chunks {
+        for l in 0..LANES {
+            let d = t[l] - j[l];
+            bx[l] += d * a[l];
+            by[l] += d * b[l];
+        }
+    }
+    let tail = t.len() - t.len() % LANES;
+    let (mut sx, mut sy) = (hsum(bx), hsum(by));
+    for k in tail..t.len() {
+        let d = t[k] - j[k];
+        sx += d * gx[k];
+        sy += d * gy[k];
+    }
+    (sx, sy)
+}
+
+/// `[Σ gx², Σ gx·gy, Σ gy²]` over the window.
+fn structure_tensor(gx: &[f32], gy: &[f32]) -> [f32; 3] {
+    let (mut xx, mut xy, mut yy) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+    for (a, b) in gx.chunks_exact(LANES).zip(gy.chunks_exact(LANES)) {
+        for l in 0..LANES {
+            xx[l] += a[l] * a[l];
+            xy[l] += a[l] * b[l];
+            yy[l] += b[l] * b[l];
+        }
+    }
+    let tail = gx.len() - gx.len() % LANES;
+    let (mut sxx, mut sxy, mut syy) = (hsum(xx), hsum(xy), hsum(yy));
+    for k in tail..gx.len() {
+        sxx += gx[k] * gx[k];
+        sxy += gx[k] * gy[k];
+        syy += gy[k] * gy[k];
+    }
+    [sxx, sxy, syy]
+}
+
+/// Split a `(side+2)²` patch into its `side²` interior (the template) and the
+/// Scharr derivatives there (`[3 10 3]`, central difference, divided by 32).
+fn patch_scharr(patch: &[f32], side: usize, tmpl: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
+    let ps = side + 2;
+    for y in 0..side {
+        let (rm, r0, rp) = (
+            &patch[y * ps..y * ps + ps],
+            &patch[(y + 1) * ps..(y + 1) * ps + ps],
+            &patch[(y + 2) * ps..(y + 2) * ps + ps],
+        );
+        let o = y * side;
+        let (t, ox, oy) = (
+            &mut tmpl[o..o + side],
+            &mut gx[o..o + side],
+            &mut gy[o..o + side],
+        );
+        for x in 0..side {
+            t[x] = r0[x + 1];
+            ox[x] =
+                (3.0 * (rm[x + 2] - rm[x] + rp[x + 2] - rp[x]) + 10.0 * (r0[x + 2] - r0[x])) / 32.0;
+            oy[x] = (3.0 * (rp[x] - rm[x] + rp[x + 2] - rm[x + 2])
+                + 10.0 * (rp[x + 1] - rm[x + 1]))
+                / 32.0;
+        }
     }
 }
 
@@ -509,6 +676,78 @@ mod tests {
             (t.position[0] - 41.0).abs() < 0.1 && (t.position[1] - 30.0).abs() < 0.1,
             "{t:?}"
         );
+    }
+
+    #[test]
+    fn a_rotation_is_tracked_to_a_small_end_point_error_in_the_callers_order() {
+        // b(q) = a(R⁻¹(q − c − t) + c): a rigid motion with a known flow.
+        let (w, h) = (240usize, 180usize);
+        let (th, t, c) = (0.02f32, [2.3f32, -1.7f32], [120.0f32, 90.0f32]);
+        let tex = |x: f32, y: f32| {
+            0.5 + 0.2 * (0.21 * x + 0.13 * y).sin()
+                + 0.15 * (0.07 * x - 0.29 * y + 1.0).sin()
+                + 0.1 * (0.33 * x + 0.27 * y + 2.0).sin()
+        };
+        let plane = |f: &dyn Fn(f32, f32) -> f32| {
+            Plane::from_vec(
+                w,
+                h,
+                (0..w * h)
+                    .map(|i| f((i % w) as f32, (i / w) as f32))
+                    .collect(),
+            )
+            .unwrap()
+        };
+        let a = LkPyramid::new(plane(&tex), 3);
+        let b = LkPyramid::new(
+            plane(&|x, y| {
+                let (qx, qy) = (x - c[0] - t[0], y - c[1] - t[1]);
+                tex(
+                    c[0] + th.cos() * qx + th.sin() * qy,
+                    c[1] - th.sin() * qx + th.cos() * qy,
+                )
+            }),
+            3,
+        );
+        let truth = |p: [f32; 2]| {
+            let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+            [
+                c[0] + th.cos() * dx - th.sin() * dy + t[0],
+                c[1] + th.sin() * dx + th.cos() * dy + t[1],
+            ]
+        };
+        // A grid of points whose windows stay inside both images.
+        let pts: Vec<[f32; 2]> = (0..11)
+            .flat_map(|j| (0..14).map(move |i| [14.3 + i as f32 * 16.1, 12.7 + j as f32 * 14.2]))
+            .collect();
+        let params = LkParams {
+            forward_backward: false,
+            ..LkParams::default()
+        };
+        let res = track_points(&a, &b, &pts, None, &params).unwrap();
+        let mut epe = 0.0;
+        for (p, r) in pts.iter().zip(&res) {
+            let q = truth(*p);
+            let e = ((r.position[0] - q[0]).powi(2) + (r.position[1] - q[1]).powi(2)).sqrt();
+            assert!(e < 0.3, "{p:?} → {r:?}, truth {q:?}");
+            epe += e / pts.len() as f32;
+        }
+        // A translation-only window model leaves a small error under rotation.
+        assert!(epe < 0.07, "mean end-point error {epe}");
+        // The spatial visiting order is invisible to the caller.
+        let rev: Vec<[f32; 2]> = pts.iter().rev().copied().collect();
+        let res_rev = track_points(&a, &b, &rev, None, &params).unwrap();
+        assert!(res.iter().zip(res_rev.iter().rev()).all(|(x, y)| x == y));
+    }
+
+    #[test]
+    fn lazily_computed_gradients_are_the_scharr_gradients_of_each_level() {
+        let pyr = LkPyramid::new(textured(50, 40, [0.0, 0.0]), 3);
+        for l in 0..pyr.images.len() {
+            let (gx, gy) = scharr(&pyr.images[l]);
+            assert_eq!(pyr.grad_x(l), &gx);
+            assert_eq!(pyr.grad_y(l), &gy);
+        }
     }
 
     #[test]

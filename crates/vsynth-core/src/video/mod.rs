@@ -208,15 +208,31 @@ pub(crate) fn crop_rows(frame: &Frame, y0: u32, rows: u32) -> Result<Frame, Core
     Frame::from_raw(w, rows, raw).ok_or_else(|| CoreError::Corrupt("row range size".into()))
 }
 
-/// A source over frames already in memory (tests, procedural scenes, small clips).
-pub struct MemorySource {
+/// A source over frames already in memory (tests, procedural scenes, small
+/// clips): owned (`MemorySource::new`, a `Vec`) or borrowed
+/// (`MemorySource::borrowed`, a slice).
+pub struct MemorySource<F = Vec<Frame>> {
     info: VideoInfo,
-    frames: Vec<Frame>,
+    frames: F,
 }
 
 impl MemorySource {
     /// All frames must share one size; `fps` must be positive.
     pub fn new(frames: Vec<Frame>, fps: f64) -> Result<Self, CoreError> {
+        Self::over(frames, fps)
+    }
+}
+
+impl<'a> MemorySource<&'a [Frame]> {
+    /// A source over borrowed frames; the same checks as [`MemorySource::new`].
+    pub fn borrowed(frames: &'a [Frame], fps: f64) -> Result<Self, CoreError> {
+        Self::over(frames, fps)
+    }
+}
+
+impl<F: AsRef<[Frame]>> MemorySource<F> {
+    fn over(store: F, fps: f64) -> Result<Self, CoreError> {
+        let frames = store.as_ref();
         let first = frames.first().ok_or(CoreError::NoFrames)?;
         let (w, h) = first.dimensions();
         if let Some((i, f)) = frames
@@ -242,17 +258,18 @@ impl MemorySource {
                 container: "memory".into(),
                 codec: None,
             },
-            frames,
+            frames: store,
         })
     }
 }
 
-impl FrameSource for MemorySource {
+impl<F: AsRef<[Frame]> + Send> FrameSource for MemorySource<F> {
     fn info(&self) -> &VideoInfo {
         &self.info
     }
     fn frame(&mut self, index: u64) -> Result<Frame, CoreError> {
         self.frames
+            .as_ref()
             .get(index as usize)
             .cloned()
             .ok_or(CoreError::FrameOutOfRange {
@@ -263,6 +280,7 @@ impl FrameSource for MemorySource {
     fn frame_rows(&mut self, index: u64, y0: u32, rows: u32) -> Result<Frame, CoreError> {
         let frame = self
             .frames
+            .as_ref()
             .get(index as usize)
             .ok_or(CoreError::FrameOutOfRange {
                 index,

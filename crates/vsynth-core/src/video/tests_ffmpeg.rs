@@ -42,14 +42,7 @@ fn write_mp4(path: &Path, frames: &[Frame], fps: f64) {
 }
 
 fn psnr(a: &Frame, b: &Frame) -> f64 {
-    let mse: f64 = a
-        .as_raw()
-        .iter()
-        .zip(b.as_raw())
-        .map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2))
-        .sum::<f64>()
-        / a.as_raw().len() as f64;
-    10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10()
+    crate::metrics::psnr_u8(a.as_raw(), b.as_raw())
 }
 
 fn dir() -> (tempfile::TempDir, PathBuf) {

@@ -6,8 +6,6 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-use image::ImageEncoder;
 use zip::write::SimpleFileOptions;
 
 use super::y4m_write::temp_beside;
@@ -54,14 +52,7 @@ impl FrameSink for ZipPngWriter {
             ));
         }
         self.png.clear();
-        PngEncoder::new_with_quality(&mut self.png, CompressionType::Fast, FilterType::Adaptive)
-            .write_image(
-                frame.as_raw(),
-                self.width,
-                self.height,
-                image::ExtendedColorType::Rgb8,
-            )
-            .map_err(|e| CoreError::Io(std::io::Error::other(e.to_string())))?;
+        crate::png::encode_fast_into(frame, &mut self.png)?;
         let opts = SimpleFileOptions::default()
             .compression_method(zip::CompressionMethod::Stored)
             .large_file(self.png.len() as u64 >= u32::MAX as u64);

@@ -2,12 +2,16 @@
 //! from the registration homographies, replace the rotation path by a
 //! user-controlled, smoothed one and choose the field of view.
 //!
-//! Calibration is linear in the spirit of de Agapito et al. 1999 for square
+//! Calibration is the linear self-calibration of de Agapito et al. 1999
+//! ([`super::calibrate`]): zero skew, a shared principal point and aspect
+//! ratio, one focal length per frame. When that is ill-conditioned (e.g. a
+//! camera that only pans, or pure translations) the fallback assumes square
 //! pixels with the principal point at the image centre: for a trial
 //! reference focal length `f_r`, `M = K_r⁻¹ H_i C` (with `C` moving the
 //! principal point to the origin) equals `R_i·diag(1/f_i, 1/f_i, 1)`, so `f_i`
 //! follows from column norms and the orthogonality of `M`'s columns scores
-//! `f_r`; a 1D search picks the best `f_r`.
+//! `f_r`; a 1D search picks the best `f_r`, and
+//! [`Calibration::warning`] says so.
 
 use crate::error::PanoramaError;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
@@ -26,23 +30,59 @@ pub struct CameraPose {
 pub struct Calibration {
     /// Reference focal length `f_r`.
     pub reference_focal: f64,
-    /// Principal point (frame centre).
+    /// Principal point (shared by all frames).
     pub center: (f64, f64),
+    /// Pixel aspect ratio `f_y / f_x` (shared by all frames).
+    pub aspect: f64,
+    /// Set when the linear self-calibration was ill-conditioned and square
+    /// pixels with a centred principal point were assumed instead.
+    pub warning: Option<String>,
     /// One pose per frame (`None` where unregistered).
     pub poses: Vec<Option<CameraPose>>,
 }
 
-/// `K = [[f,0,cx],[0,f,cy],[0,0,1]]`.
-pub fn intrinsics(f: f64, c: (f64, f64)) -> Matrix3<f64> {
-    Matrix3::new(f, 0.0, c.0, 0.0, f, c.1, 0.0, 0.0, 1.0)
+/// One frame's `K` and `R` (`H = K_r R K_i⁻¹`), rows first, for reports.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FrameCalibration {
+    pub k: [[f64; 3]; 3],
+    pub r: [[f64; 3]; 3],
 }
 
-fn pose_for(h: &Matrix3<f64>, fr: f64, c: (f64, f64)) -> Option<(CameraPose, f64)> {
-    let kr_inv = intrinsics(fr, c).try_inverse()?;
-    let cm = Matrix3::new(1.0, 0.0, c.0, 0.0, 1.0, c.1, 0.0, 0.0, 1.0);
-    let mut m = kr_inv * h * cm;
+fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
+    [0, 1, 2].map(|i| [0, 1, 2].map(|j| m[(i, j)]))
+}
+
+impl Calibration {
+    /// `K_i` and `R_i` per frame (`None` where unregistered).
+    pub fn per_frame(&self) -> Vec<Option<FrameCalibration>> {
+        self.poses
+            .iter()
+            .map(|p| {
+                p.map(|p| FrameCalibration {
+                    k: rows(&intrinsics_with(p.focal, self.aspect, self.center)),
+                    r: rows(p.rotation.matrix()),
+                })
+            })
+            .collect()
+    }
+}
+
+/// `K = [[f,0,cx],[0,f,cy],[0,0,1]]`.
+pub fn intrinsics(f: f64, c: (f64, f64)) -> Matrix3<f64> {
+    intrinsics_with(f, 1.0, c)
+}
+
+/// `K = [[f,0,cx],[0,a·f,cy],[0,0,1]]` (aspect `a`, zero skew).
+pub fn intrinsics_with(f: f64, aspect: f64, c: (f64, f64)) -> Matrix3<f64> {
+    Matrix3::new(f, 0.0, c.0, 0.0, aspect * f, c.1, 0.0, 0.0, 1.0)
+}
+
+/// Split `M = R · diag(1/f, 1/f, 1)` (up to scale and sign, with
+/// `M = K_r⁻¹ H K_i`-like products) into the focal length `f` and the
+/// candidate rotation `R` (orthogonal only when the intrinsics are right).
+pub(super) fn focal_and_rotation(mut m: Matrix3<f64>) -> Option<(f64, Matrix3<f64>)> {
     let n3 = m.column(2).norm();
-    if n3 < 1e-12 {
+    if n3.is_nan() || n3 < 1e-12 {
         return None;
     }
     m /= n3;
@@ -53,8 +93,14 @@ fn pose_for(h: &Matrix3<f64>, fr: f64, c: (f64, f64)) -> Option<(CameraPose, f64
     if n1 < 1e-12 || n2 < 1e-12 {
         return None;
     }
-    let fi = 2.0 / (n1 + n2);
-    let r = m * Matrix3::from_diagonal(&Vector3::new(fi, fi, 1.0));
+    let f = 2.0 / (n1 + n2);
+    Some((f, m * Matrix3::from_diagonal(&Vector3::new(f, f, 1.0))))
+}
+
+fn pose_for(h: &Matrix3<f64>, fr: f64, c: (f64, f64)) -> Option<(CameraPose, f64)> {
+    let kr_inv = intrinsics(fr, c).try_inverse()?;
+    let cm = Matrix3::new(1.0, 0.0, c.0, 0.0, 1.0, c.1, 0.0, 0.0, 1.0);
+    let (fi, r) = focal_and_rotation(kr_inv * h * cm)?;
     // Orthogonality residual of the candidate rotation.
     let err = (r.transpose() * r - Matrix3::identity()).norm();
     let rot = Rotation3::from_matrix(&r);
@@ -73,6 +119,25 @@ pub fn calibrate(
     width: u32,
     height: u32,
 ) -> Result<Calibration, PanoramaError> {
+    if let Some(s) = super::calibrate::self_calibrate(homographies, width, height) {
+        let poses = homographies
+            .iter()
+            .map(|h| {
+                let (focal, r, _) = super::calibrate::frame_fit(h.as_ref()?, &s)?;
+                Some(CameraPose {
+                    focal,
+                    rotation: Rotation3::from_matrix(&r),
+                })
+            })
+            .collect();
+        return Ok(Calibration {
+            reference_focal: s.reference_focal,
+            center: s.center,
+            aspect: s.aspect,
+            warning: None,
+            poses,
+        });
+    }
     let c = ((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
     let total = |fr: f64| -> f64 {
         homographies
@@ -108,6 +173,12 @@ pub fn calibrate(
     Ok(Calibration {
         reference_focal: fr,
         center: c,
+        aspect: 1.0,
+        warning: Some(
+            "linear self-calibration ill-conditioned (too few frames or rotations about one \
+             axis): square pixels and a centred principal point assumed"
+                .into(),
+        ),
         poses,
     })
 }
@@ -243,8 +314,8 @@ pub fn output_to_reference(
     f: f64,
     out_center: (f64, f64),
 ) -> Option<Matrix3<f64>> {
-    let kr = intrinsics(cal.reference_focal, cal.center);
-    let kv_inv = intrinsics(f, out_center).try_inverse()?;
+    let kr = intrinsics_with(cal.reference_focal, cal.aspect, cal.center);
+    let kv_inv = intrinsics_with(f, cal.aspect, out_center).try_inverse()?;
     Some(kr * r.to_rotation_matrix().matrix() * kv_inv)
 }
 
@@ -291,6 +362,8 @@ mod tests {
         Calibration {
             reference_focal: 500.0,
             center: (10.0, 10.0),
+            aspect: 1.0,
+            warning: None,
             poses: vec![
                 Some(CameraPose {
                     focal: 500.0,

@@ -11,6 +11,17 @@
 //! Label `k` of node `n` at time `t` is source frame `base_k(n) + (t − t0)`:
 //! keeping `k` from `t` to `t + 1` plays the source forward in time, so the
 //! temporal term of eq. 4.24 is `γ` exactly when `k` changes.
+//!
+//! Chunks are tied in time: a node's source frame at the last time of one
+//! chunk is carried into the next, where its continuation (source `s + 1`)
+//! is label 0 and any other label at the chunk's first time pays `γ` — eq.
+//! 4.24 across the boundary with the previous chunk's label held fixed — so
+//! a filled region plays on instead of cutting to another moment. A jump
+//! costs `γ` plus the difference between the frame it leaves for and the one
+//! it enters (`phase_weight`), so unavoidable jumps land on the same phase of
+//! the motion. Each chunk is solved over half a chunk more than it keeps, so
+//! the carried labels were chosen knowing what follows. Only one source
+//! frame per node is carried, so memory stays bounded.
 
 use super::AugmentParams;
 use crate::background::lattice::Window;
@@ -71,6 +82,53 @@ fn ssd(
     (n > 0).then(|| s / n as f32)
 }
 
+/// Mean squared RGB difference (0..1 units) of frames `a` and `b` over
+/// every 4th pixel of `win` in each direction; `None` without common pixels.
+fn phase_ssd(mosaic: &Mosaic, a: usize, b: usize, win: &Window) -> Option<f32> {
+    let (fa, fb) = (
+        mosaic.frames.get(a)?.as_ref()?,
+        mosaic.frames.get(b)?.as_ref()?,
+    );
+    let (mut s, mut n) = (0f32, 0usize);
+    for y in (win.y0..win.y1).step_by(4) {
+        for x in (win.x0..win.x1).step_by(4) {
+            if let (Some(p), Some(q)) = (fa.get(x, y), fb.get(x, y)) {
+                for c in 0..3 {
+                    let d = (p[c] as f32 - q[c] as f32) / 255.0;
+                    s += d * d;
+                }
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| s / n as f32)
+}
+
+/// The frame a node showing source `s` would show next: `s + 1` when that
+/// frame covers `win`, else `s` itself.
+fn next_of(mosaic: &Mosaic, s: usize, win: &Window) -> usize {
+    let covers = mosaic
+        .frames
+        .get(s + 1)
+        .and_then(|f| f.as_ref())
+        .is_some_and(|f| f.covers(win.x0, win.y0, win.x1, win.y1));
+    if covers {
+        s + 1
+    } else {
+        s
+    }
+}
+
+/// Eq. 4.24 with the phase term: 0 when source `to` continues `from`, else
+/// `γ + δ·SSD(next_of(from), to)`.
+fn jump_cost(mosaic: &Mosaic, p: &AugmentParams, from: usize, to: usize, win: &Window) -> f32 {
+    if to == from + 1 {
+        return 0.0;
+    }
+    let next = next_of(mosaic, from, win);
+    p.gamma + p.phase_weight * phase_ssd(mosaic, next, to, win).unwrap_or(0.0)
+}
+
 struct ChunkProblem {
     /// Per MRF node: its unary row.
     unary: Vec<Vec<f32>>,
@@ -86,6 +144,53 @@ impl Potentials for ChunkProblem {
         let k = (self.tables[edge].len() as f64).sqrt() as usize;
         self.tables[edge][a * k + b]
     }
+}
+
+/// Up to `k` base frames for a chunk of `len` frames (label `l` plays source
+/// `base_l + dt` at chunk time `dt`) over a node's clean frames `clean`:
+/// `cont` (the previous chunk's continuation) first when it is clean, then
+/// greedily the base playing cleanly at the most chunk times no chosen base
+/// covers, then bases clean for most of the chunk, spread over the clip.
+pub(crate) fn chunk_bases(clean: &[bool], len: usize, k: usize, cont: Option<usize>) -> Vec<usize> {
+    let nf = clean.len();
+    let valid = |b: usize, dt: usize| b + dt < nf && clean[b + dt];
+    let mut chosen: Vec<usize> = Vec::with_capacity(k);
+    let mut covered = vec![false; len];
+    let take = |b: usize, chosen: &mut Vec<usize>, covered: &mut Vec<bool>| {
+        chosen.push(b);
+        for (dt, c) in covered.iter_mut().enumerate() {
+            *c |= valid(b, dt);
+        }
+    };
+    if let Some(c) = cont.filter(|&c| valid(c, 0)) {
+        take(c, &mut chosen, &mut covered);
+    }
+    while chosen.len() < k {
+        let mut best = (0usize, 0usize);
+        for b in 0..nf {
+            if chosen.contains(&b) {
+                continue;
+            }
+            let gain = (0..len).filter(|&dt| !covered[dt] && valid(b, dt)).count();
+            if gain > best.0 {
+                best = (gain, b);
+            }
+        }
+        if best.0 == 0 {
+            break;
+        }
+        take(best.1, &mut chosen, &mut covered);
+    }
+    if chosen.len() < k {
+        let full: Vec<usize> = (0..nf)
+            .filter(|b| {
+                !chosen.contains(b) && (0..len).filter(|&dt| valid(*b, dt)).count() * 2 >= len
+            })
+            .collect();
+        let room = k - chosen.len();
+        chosen.extend(crate::background::cluster::spread(full, room));
+    }
+    chosen
 }
 
 /// Source frame per (dynamic node, time) for times where the node is unseen.
@@ -124,25 +229,47 @@ pub(crate) fn dynamic_labels(
         })
     };
     let chunk = p.chunk_frames.max(2);
+    // Per dynamic index: its source frame at the last time of the previous
+    // chunk (eq. 4.24 across the boundary).
+    let mut carry: HashMap<usize, usize> = HashMap::new();
+    let overlap = chunk / 2;
     let mut t0 = 0;
     while t0 < nf {
         checkpoint(progress)?;
         progress.report("augment", t0 as f64 / nf as f64, "dynamic background");
         let t1 = (t0 + chunk).min(nf);
-        // Bases: clean frames spread so that base + (t1 - t0 - 1) stays in range.
+        // Solved over [t0, te), kept over [t0, t1): the labels carried out
+        // of the chunk were chosen knowing the next `overlap` frames.
+        let te = (t1 + overlap).min(nf);
+        // Bases: the continuation of the previous chunk's label first, then
+        // greedily the sources that play cleanly at the most times of the
+        // chunk no chosen label covers yet.
+        // Without a clean continuation, the first base is the clean source
+        // closest in phase to what the node showed (a re-entry).
         let bases: Vec<Vec<usize>> = clean_sets
-            .iter()
-            .map(|cs| {
-                let ok: Vec<usize> = (0..nf.saturating_sub(t1 - t0 - 1))
-                    .filter(|&b| cs[b])
-                    .collect();
-                crate::background::cluster::spread(ok, k)
+            .par_iter()
+            .enumerate()
+            .map(|(i, cs)| {
+                let horizon = te - t0;
+                let first = carry.get(&i).and_then(|&s| {
+                    if s + 1 < nf && cs[s + 1] {
+                        return Some(s + 1);
+                    }
+                    let win = lat.window(dyn_nodes[i]);
+                    let next = next_of(mosaic, s, &win);
+                    (0..nf)
+                        .filter(|&b| cs[b])
+                        .filter_map(|b| phase_ssd(mosaic, next, b, &win).map(|e| (e, b)))
+                        .min_by(|a, b| a.0.total_cmp(&b.0))
+                        .map(|(_, b)| b)
+                });
+                chunk_bases(cs, horizon, k, first)
             })
             .collect();
         // MRF nodes: (dynamic index, t) unseen by frame t.
         let mut index = HashMap::new();
         let mut nodes = Vec::new();
-        for t in t0..t1 {
+        for t in t0..te {
             for (i, &n) in dyn_nodes.iter().enumerate() {
                 let win = lat.window(n);
                 let seen = mosaic.frames[t]
@@ -183,6 +310,12 @@ pub(crate) fn dynamic_labels(
                             (!fg).then_some(px)
                         };
                         let mut u = p.alpha * ssd(mosaic, s, &cur, &win).unwrap_or(0.0);
+                        // Eq. 4.24 against the previous chunk's (fixed) label.
+                        if t == t0 {
+                            if let Some(&prev) = carry.get(&i) {
+                                u += jump_cost(mosaic, p, prev, s, &win);
+                            }
+                        }
                         // Eq. 4.22 against static neighbours (their content is fixed).
                         let (ni, nj) = (n % lat.nx, n / lat.nx);
                         for (di, dj) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)] {
@@ -243,7 +376,12 @@ pub(crate) fn dynamic_labels(
                         } else if la == lb {
                             0.0
                         } else {
-                            p.gamma
+                            match (src(ia, ta, la), src(ib, ta + 1, lb)) {
+                                (Some(sa), Some(sb)) => {
+                                    jump_cost(mosaic, p, sa, sb, &lat.window(dyn_nodes[ia]))
+                                }
+                                _ => p.gamma,
+                            }
                         };
                     }
                 }
@@ -258,15 +396,44 @@ pub(crate) fn dynamic_labels(
         let problem = ChunkProblem { unary, tables };
         let sol = mrf::solve(&graph, &problem, &p.bp, progress)
             .map_err(|e| PanoramaError::from(CoreError::from(e)))?;
+        let mut next = HashMap::new();
         for (node, &l) in sol.labels.iter().enumerate() {
             let (i, t) = nodes[node];
-            if problem.unary[node][l] < FORBIDDEN {
+            if t < t1 && problem.unary[node][l] < FORBIDDEN {
                 if let Some(s) = src(i, t, l) {
                     out.insert((dyn_nodes[i], t), s);
+                    if t + 1 == t1 {
+                        next.insert(i, s);
+                    }
                 }
             }
         }
+        carry = next;
         t0 = t1;
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::chunk_bases;
+
+    #[test]
+    fn chunk_labels_cover_every_time_some_source_plays_cleanly_and_continue_first() {
+        // Clean runs 10..20 and 40..60 of 80 frames; a chunk of 16 frames.
+        let clean: Vec<bool> = (0..80)
+            .map(|f| (10..20).contains(&f) || (40..60).contains(&f))
+            .collect();
+        let b = chunk_bases(&clean, 16, 3, None);
+        for dt in 0..16 {
+            assert!(
+                b.iter().any(|&s| s + dt < 80 && clean[s + dt]),
+                "time {dt} uncovered by {b:?}"
+            );
+        }
+        assert_eq!(b.len(), 3);
+        // The continuation comes first when clean, and is dropped when not.
+        assert_eq!(chunk_bases(&clean, 16, 3, Some(12))[0], 12);
+        assert!(!chunk_bases(&clean, 16, 3, Some(25)).contains(&25));
+    }
 }

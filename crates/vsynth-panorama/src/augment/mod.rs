@@ -9,22 +9,27 @@
 //!   a 3D (x, y, t) Poisson problem on a coarse grid (Wang et al. 2004: zero
 //!   guidance, Dirichlet values where the frame sees clean background,
 //!   Neumann elsewhere, temporal edges weighted by `temporal_weight`), so
-//!   the fill follows exposure changes without flicker.
+//!   the fill follows exposure changes without flicker. Chunks overlap by
+//!   one frame: the previous chunk's last slice is the fixed first slice of
+//!   the next, so the membrane does not jump at chunk boundaries.
 //! - [`camera`]: calibration `H = K_r R K_i⁻¹`, the virtual rotation path and
 //!   field of view; per frame the rotation is pulled towards the original
 //!   and the focal length increased until no output pixel is empty (hard),
 //!   preferring settings that keep the actors in view (soft).
 
+pub mod calibrate;
 pub mod camera;
 pub(crate) mod dynamic;
+pub mod output_map;
 pub mod pipeline;
 
 use crate::background::mosaic::apply;
 use crate::background::{BackgroundResult, Mosaic};
 use crate::error::PanoramaError;
 use crate::segment::SegmentResult;
-use camera::{calibrate, output_to_reference, rotation_path, Calibration, Keyframe};
+use camera::{calibrate, rotation_path, Calibration, Keyframe};
 use nalgebra::{Matrix3, UnitQuaternion};
+use output_map::OutputMap;
 use rayon::prelude::*;
 use std::collections::HashMap;
 use vsynth_core::mrf::{BpParams, Schedule};
@@ -54,6 +59,11 @@ pub struct AugmentParams {
     pub beta: f32,
     /// `γ` of eq. 4.24 (penalty for a dynamic label jump in time).
     pub gamma: f32,
+    /// Weight of the mean squared difference (0..1 units, subsampled window)
+    /// between the frame a dynamic label jump leaves for and the frame it
+    /// enters, added to `γ` (eq. 4.24): jumps go to sources at the same
+    /// phase of the motion, so they do not show.
+    pub phase_weight: f32,
     /// Labels (time offsets into the clip) per dynamic node.
     pub dynamic_labels: usize,
     /// Frames per temporal chunk of the 3D MRF and the 3D Poisson solve.
@@ -65,6 +75,10 @@ pub struct AugmentParams {
     pub blend_cell: usize,
     /// Weight of the temporal edges of the 3D membrane solve.
     pub temporal_weight: f32,
+    /// Surface of the augmented video's virtual camera: `None` = the
+    /// pinhole's image plane, else a cylinder or sphere around it
+    /// ([`output_map`]), for wide views without the plane's stretch.
+    pub projection: Option<crate::background::projection::Projection>,
     /// Synthetic motion blur of the pixels that do not come from the
     /// original frame, as the shutter fraction of the frame interval (0 = off,
     /// ≤ 1): the fill is averaged along the trail the original camera's
@@ -87,6 +101,7 @@ impl Default for AugmentParams {
             alpha: 1.0,
             beta: 1.0,
             gamma: 0.5,
+            phase_weight: 4.0,
             dynamic_labels: 4,
             chunk_frames: 32,
             bp: BpParams {
@@ -96,6 +111,7 @@ impl Default for AugmentParams {
             },
             blend_cell: 8,
             temporal_weight: 4.0,
+            projection: None,
             motion_blur: 0.0,
             blur_samples: 7,
         }
@@ -323,6 +339,7 @@ pub fn augment_panorama<'a>(
         ("alpha", params.alpha),
         ("beta", params.beta),
         ("gamma", params.gamma),
+        ("phase_weight", params.phase_weight),
         ("temporal_weight", params.temporal_weight),
     ] {
         if !v.is_finite() || v < 0.0 {
@@ -375,7 +392,7 @@ fn membrane(
             pano.bg.coverage.get(x, y)
         })
         .collect();
-    let mut out = vec![Vec::new(); nf];
+    let mut out: Vec<Vec<[f32; 3]>> = vec![Vec::new(); nf];
     let chunk = p.chunk_frames.max(1);
     let mut t0 = 0;
     while t0 < nf {
@@ -425,12 +442,25 @@ fn membrane(
                 v
             })
             .collect();
-        let n = plane * depth;
+        // The previous chunk's last slice is a fixed first slice of this
+        // one, so the membrane is continuous across chunk boundaries.
+        let lead = usize::from(t0 > 0 && !out[t0 - 1].is_empty());
+        let n = plane * (depth + lead);
         let mut kind = vec![CellKind::Outside; n];
         let mut init = [vec![0f32; n], vec![0f32; n], vec![0f32; n]];
+        if lead == 1 {
+            for (i, v) in out[t0 - 1].iter().enumerate() {
+                if covered[i] {
+                    kind[i] = CellKind::Fixed;
+                    for c in 0..3 {
+                        init[c][i] = v[c];
+                    }
+                }
+            }
+        }
         for (dt, fx) in fixed.iter().enumerate() {
             for i in 0..plane {
-                let j = dt * plane + i;
+                let j = (dt + lead) * plane + i;
                 if !covered[i] {
                     continue;
                 }
@@ -456,7 +486,7 @@ fn membrane(
             .into_par_iter()
             .map(|c| {
                 let prob = PoissonProblem {
-                    dims: [cw, ch, depth],
+                    dims: [cw, ch, depth + lead],
                     kind: &kind,
                     guide: [&zero, &zero, &zero],
                     initial: &init[c],
@@ -470,7 +500,7 @@ fn membrane(
         }
         for dt in 0..depth {
             out[t0 + dt] = (0..plane)
-                .map(|i| [0, 1, 2].map(|c| planes[c][dt * plane + i]))
+                .map(|i| [0, 1, 2].map(|c| planes[c][(dt + lead) * plane + i]))
                 .collect();
         }
         t0 = t1;
@@ -537,7 +567,7 @@ pub fn augment(
     )?;
     let oc = ((ow as f64 - 1.0) / 2.0, (oh as f64 - 1.0) / 2.0);
     let ref_to_mosaic = to_ref.try_inverse().unwrap_or_else(Matrix3::identity);
-    let covered = |m: &Matrix3<f64>| -> bool {
+    let covered = |m: &OutputMap| -> bool {
         let step = 16usize;
         let mut pts = Vec::new();
         for x in (0..ow as usize).step_by(step).chain([ow as usize - 1]) {
@@ -549,7 +579,7 @@ pub fn augment(
             pts.push((ow as usize - 1, y));
         }
         pts.iter().all(|&(x, y)| {
-            apply(m, x as f64, y as f64).is_some_and(|(u, v)| {
+            m.to_mosaic(x as f64, y as f64).is_some_and(|(u, v)| {
                 u >= 0.0
                     && v >= 0.0
                     && (u as usize) < mosaic.width
@@ -590,24 +620,22 @@ pub fn augment(
                 }
                 (c > 0).then(|| (sx / c as f64, sy / c as f64))
             });
-        let mut chosen: Option<(Matrix3<f64>, f64, bool)> = None;
+        let mut chosen: Option<(OutputMap, f64, bool)> = None;
         'search: for z in 0..=params.max_zoom_steps {
             let f = cal.reference_focal * params.zoom * 1.05f64.powi(z as i32);
             for a in [0.0, 0.25, 0.5, 0.75, 1.0] {
                 let r = path[t].slerp(&original, a);
-                let Some(o2r) = output_to_reference(&cal, &r, f, oc) else {
+                let Some(o2m) = OutputMap::new(params.projection, &cal, &r, f, oc, &ref_to_mosaic)
+                else {
                     continue;
                 };
-                let o2m = ref_to_mosaic * o2r;
                 if !covered(&o2m) {
                     continue;
                 }
                 let visible = actor.is_none_or(|(x, y)| {
-                    o2m.try_inverse()
-                        .and_then(|m2o| apply(&m2o, x, y))
-                        .is_some_and(|(u, v)| {
-                            u >= 0.0 && v >= 0.0 && u < ow as f64 && v < oh as f64
-                        })
+                    o2m.to_output(x, y).is_some_and(|(u, v)| {
+                        u >= 0.0 && v >= 0.0 && u < ow as f64 && v < oh as f64
+                    })
                 });
                 if chosen.is_none() || visible {
                     chosen = Some((o2m, f, visible));
@@ -625,9 +653,15 @@ pub fn augment(
             None => {
                 gaps += 1;
                 let f = cal.reference_focal * params.zoom;
-                let o2r =
-                    output_to_reference(&cal, &path[t], f, oc).unwrap_or_else(Matrix3::identity);
-                (ref_to_mosaic * o2r, f, false)
+                let Some(o2m) =
+                    OutputMap::new(params.projection, &cal, &path[t], f, oc, &ref_to_mosaic)
+                else {
+                    frames.push(Frame::new(ow, oh));
+                    focal.push(0.0);
+                    actors_in_view.push(false);
+                    continue;
+                };
+                (o2m, f, false)
             }
         };
         // Mosaic → mosaic motion of the original camera from t to t ± 1.
@@ -653,7 +687,7 @@ pub fn augment(
             .enumerate()
             .for_each(|(y, row)| {
                 for x in 0..ow as usize {
-                    let Some((u, v)) = apply(&o2m, x as f64, y as f64) else {
+                    let Some((u, v)) = o2m.to_mosaic(x as f64, y as f64) else {
                         continue;
                     };
                     let p = match &blur {
@@ -692,6 +726,7 @@ pub fn augment(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::background::projection::Projection;
     use crate::background::tests::{lingering_scene, small_params};
     use crate::background::{build_mosaic, estimate_background, MosaicParams};
     use crate::segment::{segment, SegmentParams};
@@ -739,7 +774,7 @@ mod tests {
                 n += 1;
             }
         }
-        let psnr = 10.0 * (255.0f64.powi(2) / (err / n as f64).max(1e-9)).log10();
+        let psnr = vsynth_core::metrics::psnr((err / n as f64).max(1e-9), 255.0);
         assert!(psnr > 30.0, "revealed PSNR {psnr}");
         // Next to the bright frame 3 (world x 12..60) the fill is lifted.
         let f3 = pano.panorama_frame(3);
@@ -861,9 +896,9 @@ mod tests {
         assert!(e.to_string().contains("motion_blur"), "{e}");
     }
 
-    #[test]
-    fn augment_renders_gap_free_frames_and_rejects_bad_keyframes() {
-        let (frames, hs, _, _) = lingering_scene(12);
+    /// The lingering scene through mosaic, background and segmentation.
+    fn staged_lingering_scene(n: usize) -> (Mosaic, BackgroundResult, SegmentResult) {
+        let (frames, hs, _, _) = lingering_scene(n);
         let m = build_mosaic(&frames, &hs, &MosaicParams::default(), &NoProgress).unwrap();
         let bg = estimate_background(&m, &small_params(), &NoProgress).unwrap();
         let seg = segment(
@@ -874,6 +909,12 @@ mod tests {
             &NoProgress,
         )
         .unwrap();
+        (m, bg, seg)
+    }
+
+    #[test]
+    fn augment_renders_gap_free_frames_and_rejects_bad_keyframes() {
+        let (m, bg, seg) = staged_lingering_scene(12);
         let params = AugmentParams {
             zoom: 1.0,
             ..AugmentParams::default()
@@ -893,6 +934,35 @@ mod tests {
         };
         let e = augment(&m, &bg, &seg, &bad, &NoProgress).unwrap_err();
         assert!(e.to_string().contains("keyframes[0]"), "{e}");
+    }
+
+    #[test]
+    fn a_cylindrical_or_spherical_augmented_video_is_gap_free_and_not_the_plane() {
+        let (m, bg, seg) = staged_lingering_scene(12);
+        let base = AugmentParams {
+            zoom: 1.0,
+            ..AugmentParams::default()
+        };
+        let plane = augment(&m, &bg, &seg, &base, &NoProgress).unwrap();
+        for projection in [Projection::Cylindrical, Projection::Spherical] {
+            let p = AugmentParams {
+                projection: Some(projection),
+                ..base.clone()
+            };
+            let out = augment(&m, &bg, &seg, &p, &NoProgress).unwrap();
+            assert_eq!(out.frames.len(), 12);
+            assert_eq!(out.frames_with_gaps, 0, "{projection:?}");
+            let differ = out
+                .frames
+                .iter()
+                .zip(&plane.frames)
+                .filter(|(a, b)| a != b)
+                .count();
+            assert!(differ > 6, "{projection:?}: {differ} frames differ");
+            // No black pixels in a gap-free frame.
+            let black = out.frames[6].pixels().filter(|p| p.0 == [0, 0, 0]).count();
+            assert!(black < 10, "{projection:?}: {black}");
+        }
     }
 
     #[test]

@@ -5,6 +5,7 @@
 use nalgebra::Matrix3;
 use rayon::prelude::*;
 use vsynth_core::progress::{checkpoint, Progress};
+use vsynth_core::track::LkPyramid;
 
 use super::features::{overlap_distance, FeatureStore, PairFit};
 use super::{EdgeKind, RegisterParams};
@@ -18,6 +19,10 @@ pub(crate) struct WorkEdge {
     pub fit: PairFit,
     pub kind: EdgeKind,
 }
+
+/// Pyramids of one re-linking round's target frames kept at once at most
+/// (beyond that they are built per pair, bounding memory on long clips).
+const MAX_SHARED_PYRAMIDS: usize = 48;
 
 /// A frame, its confident link (if found) and its best attempt otherwise.
 type Attempt = (usize, Option<(usize, PairFit)>, Option<(usize, PairFit)>);
@@ -154,11 +159,14 @@ pub(crate) fn relink(
             1.0 - unconnected.len() as f64 / total as f64,
             "",
         );
-        let results: Vec<Attempt> = unconnected
+        // Candidates first (cheap), then the pyramids of every frame some
+        // candidate list names, built once per round in parallel instead of
+        // once per (frame, candidate) pair.
+        let cand_lists: Vec<(usize, Option<Matrix3<f64>>, Vec<usize>)> = unconnected
             .par_iter()
             .map(|&i| {
                 let Some(ti) = tree[i] else {
-                    return (i, None, None);
+                    return (i, None, Vec::new());
                 };
                 let mut cands: Vec<usize> = connected_prev
                     .iter()
@@ -171,16 +179,47 @@ pub(crate) fn relink(
                     .collect();
                 cands.sort_by_key(|&j| j.abs_diff(i));
                 cands.truncate(params.max_candidates);
+                (i, Some(ti), cands)
+            })
+            .collect();
+        let mut targets: Vec<usize> = cand_lists
+            .iter()
+            .flat_map(|(_, _, c)| c.iter().copied())
+            .collect();
+        targets.sort_unstable();
+        targets.dedup();
+        let shared: Vec<(usize, LkPyramid)> = if targets.len() <= MAX_SHARED_PYRAMIDS {
+            targets
+                .par_iter()
+                .map(|&j| (j, store.pyramid(j, params.pyramid_levels)))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let results: Vec<Attempt> = cand_lists
+            .par_iter()
+            .map(|(i, ti, cands)| {
+                let i = *i;
+                let Some(ti) = *ti else {
+                    return (i, None, None);
+                };
                 let mut best: Option<(usize, PairFit)> = None;
                 if cands.is_empty() {
                     return (i, None, None);
                 }
                 let pyr_i = store.pyramid(i, params.pyramid_levels);
-                for j in cands {
+                for &j in cands {
                     let tj = tree[j].unwrap_or_else(Matrix3::identity);
                     let guess = inv(&tj) * ti;
-                    let pyr_j = store.pyramid(j, params.pyramid_levels);
-                    if let Some(fit) = store.match_pair(i, j, &guess, &pyr_i, &pyr_j, params) {
+                    let own;
+                    let pyr_j = match shared.binary_search_by_key(&j, |(k, _)| *k) {
+                        Ok(at) => &shared[at].1,
+                        Err(_) => {
+                            own = store.pyramid(j, params.pyramid_levels);
+                            &own
+                        }
+                    };
+                    if let Some(fit) = store.match_pair(i, j, &guess, &pyr_i, pyr_j, params) {
                         if fit.inliers >= params.min_inliers {
                             return (i, Some((j, fit)), None);
                         }

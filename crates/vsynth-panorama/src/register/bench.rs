@@ -354,12 +354,4 @@ mod tests {
             }
         }
     }
-
-    #[test]
-    #[ignore = "full benchmark; run in release by hand"]
-    fn full_bench_prints_json() {
-        let quick = std::env::var("VSYNTH_QUICK").is_ok();
-        let b = bench(quick).unwrap();
-        println!("{}", serde_json::to_string_pretty(&b).unwrap());
-    }
 }

@@ -5,6 +5,7 @@
 //! equivalent of pre-warping with the target's warp), then RANSAC + LM.
 
 use nalgebra::Matrix3;
+use rayon::prelude::*;
 use vsynth_core::homography::{apply, estimate_homography, Correspondence, HomographyParams};
 use vsynth_core::imgproc::pyramid::downsample;
 use vsynth_core::imgproc::Plane;
@@ -78,26 +79,45 @@ impl FeatureStore {
             border: 8,
         };
         let mut frames = Vec::with_capacity(n);
-        for i in 0..n {
-            checkpoint(progress)?;
-            if i % 8 == 0 {
-                progress.report("registration: features", i as f64 / n as f64, "");
+        // Frames are decoded in order, a few at a time, and their luma,
+        // downscaling and corners computed in parallel (a bounded number of
+        // RGB frames in memory).
+        let batch = 2 * rayon::current_num_threads().max(1);
+        let mut start = 0;
+        while start < n {
+            let end = (start + batch).min(n);
+            let mut raw = Vec::with_capacity(end - start);
+            for i in start..end {
+                checkpoint(progress)?;
+                if i % 8 == 0 {
+                    progress.report("registration: features", i as f64 / n as f64, "");
+                }
+                raw.push(source.frame(i as u64)?);
             }
-            let f = source.frame(i as u64)?;
-            let mut plane = Plane::luma(&f);
-            for _ in 0..halvings {
-                plane = downsample(&plane);
+            let done: Vec<Result<FrameFeatures, PanoramaError>> = raw
+                .into_par_iter()
+                .map(|f| {
+                    let mut plane = Plane::luma(&f);
+                    drop(f);
+                    for _ in 0..halvings {
+                        plane = downsample(&plane);
+                    }
+                    let corners = shi_tomasi(&plane, None, &corner_params)?
+                        .into_iter()
+                        .map(|c| c.position)
+                        .collect();
+                    let luma = plane
+                        .data
+                        .iter()
+                        .map(|v| (v * 255.0).round().clamp(0.0, 255.0) as u8)
+                        .collect();
+                    Ok(FrameFeatures { luma, corners })
+                })
+                .collect();
+            for f in done {
+                frames.push(f?);
             }
-            let corners = shi_tomasi(&plane, None, &corner_params)?
-                .into_iter()
-                .map(|c| c.position)
-                .collect();
-            let luma = plane
-                .data
-                .iter()
-                .map(|v| (v * 255.0).round().clamp(0.0, 255.0) as u8)
-                .collect();
-            frames.push(FrameFeatures { luma, corners });
+            start = end;
         }
         Ok(Self {
             width: w,

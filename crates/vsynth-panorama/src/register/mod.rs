@@ -57,8 +57,8 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 use vsynth_core::homography::apply;
 use vsynth_core::progress::{Progress, SubProgress};
-use vsynth_core::video::{FrameSource, VideoInfo};
-use vsynth_core::{CoreError, Frame};
+use vsynth_core::video::{FrameSource, MemorySource};
+use vsynth_core::Frame;
 
 pub use bench::{bench, RegisterBench};
 pub use render::{encode_png, render_mosaic_preview, render_topology};
@@ -102,6 +102,9 @@ pub struct RegisterParams {
     pub parallax_warn_px: f64,
     /// Warn when the median fraction of tracked corners that are inliers is below this.
     pub parallax_min_inlier_ratio: f64,
+    /// Warn when two consecutive registered frames share less than this
+    /// fraction of their area (a fast pan: few common corners per link).
+    pub low_overlap_warn: f64,
     /// Radial lens distortion coefficients to estimate (§4.2.1.4): 0 = off
     /// (default; the frames are taken as undistorted), 1 = `k1`, 2 = `k1`
     /// and `k2` of [`crate::lens::RadialDistortion`]. Needs `bundle_adjust`.
@@ -127,6 +130,7 @@ impl Default for RegisterParams {
             ba_iterations: 30,
             parallax_warn_px: 1.0,
             parallax_min_inlier_ratio: 0.6,
+            low_overlap_warn: 0.5,
             radial_distortion: 0,
         }
     }
@@ -164,6 +168,7 @@ impl RegisterParams {
         for (name, v) in [
             ("parallax_warn_px", self.parallax_warn_px),
             ("parallax_min_inlier_ratio", self.parallax_min_inlier_ratio),
+            ("low_overlap_warn", self.low_overlap_warn),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(PanoramaError::invalid(name, "a finite number ≥ 0", v));
@@ -335,27 +340,6 @@ impl Registration {
     }
 }
 
-/// A `FrameSource` over a borrowed slice (for callers holding frames in memory).
-struct SliceSource<'a> {
-    frames: &'a [Frame],
-    info: VideoInfo,
-}
-
-impl FrameSource for SliceSource<'_> {
-    fn info(&self) -> &VideoInfo {
-        &self.info
-    }
-    fn frame(&mut self, index: u64) -> Result<Frame, CoreError> {
-        self.frames
-            .get(index as usize)
-            .cloned()
-            .ok_or(CoreError::FrameOutOfRange {
-                index,
-                count: self.frames.len() as u64,
-            })
-    }
-}
-
 /// [`register`] over frames in memory (all of one size).
 pub fn register_frames(
     frames: &[Frame],
@@ -377,17 +361,7 @@ pub fn register_frames(
             format!("{}x{}", f.width(), f.height()),
         ));
     }
-    let mut src = SliceSource {
-        frames,
-        info: VideoInfo {
-            width: first.width(),
-            height: first.height(),
-            frame_count: frames.len() as u64,
-            fps: 25.0,
-            container: "memory".into(),
-            codec: None,
-        },
-    };
+    let mut src = MemorySource::borrowed(frames, 25.0)?;
     register(&mut src, params, progress)
 }
 
@@ -555,6 +529,9 @@ pub fn register(
         })
         .collect();
     let bounds = mosaic_bounds(&homographies, info.width, info.height, &lens)?;
+    if let Some(w) = overlap_warning(&homographies, info.width, info.height, params) {
+        warnings.push(w);
+    }
     for w in &warnings {
         progress.warn(w);
     }
@@ -664,6 +641,59 @@ fn parallax_warnings(
             ));
         }
     }
+}
+
+/// Share of frame `a`'s area (a 12×12 grid of points) that frame `b` sees,
+/// given both frames' homographies to the reference.
+pub fn frame_overlap(ha: &Matrix3<f64>, hb: &Matrix3<f64>, width: u32, height: u32) -> f64 {
+    let Some(hb_inv) = hb.try_inverse() else {
+        return 0.0;
+    };
+    let m = hb_inv * ha;
+    let (w, h) = (width as f64, height as f64);
+    let n = 12;
+    let mut inside = 0;
+    for j in 0..n {
+        for i in 0..n {
+            let p = [
+                (i as f64 + 0.5) * w / n as f64,
+                (j as f64 + 0.5) * h / n as f64,
+            ];
+            let q = apply(&m, p);
+            if q[0] >= 0.0 && q[1] >= 0.0 && q[0] < w && q[1] < h {
+                inside += 1;
+            }
+        }
+    }
+    inside as f64 / (n * n) as f64
+}
+
+/// Warn when consecutive registered frames overlap by less than
+/// `low_overlap_warn` (the smallest overlap and where it is).
+fn overlap_warning(
+    homographies: &[Option<Matrix3<f64>>],
+    width: u32,
+    height: u32,
+    params: &RegisterParams,
+) -> Option<String> {
+    let (i, ov) = homographies
+        .windows(2)
+        .enumerate()
+        .filter_map(|(i, p)| {
+            Some((
+                i,
+                frame_overlap(p[0].as_ref()?, p[1].as_ref()?, width, height),
+            ))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+    (ov < params.low_overlap_warn).then(|| {
+        format!(
+            "low overlap: frames {i} and {} share only {:.0} % of their area (below {:.0} %): the camera pans fast for the frame rate, links rest on few common corners and the registration may drift or break",
+            i + 1,
+            100.0 * ov,
+            100.0 * params.low_overlap_warn
+        )
+    })
 }
 
 /// Bounding box of all registered frame footprints in the reference plane
@@ -956,5 +986,32 @@ mod tests {
             "{:?}",
             reg.warnings
         );
+    }
+    #[test]
+    fn a_fast_pan_warns_of_low_overlap_and_a_slow_one_does_not() {
+        // Homographies of a pan translating `step` px per frame of 320×180.
+        let pan = |step: f64| -> Vec<Option<Matrix3<f64>>> {
+            (0..6)
+                .map(|i| {
+                    let dx = step * i as f64;
+                    Some(Matrix3::new(1.0, 0.0, dx, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0))
+                })
+                .collect()
+        };
+        let p = RegisterParams::default();
+        let fast = overlap_warning(&pan(176.0), 320, 180, &p);
+        assert!(
+            fast.as_ref().is_some_and(|w| w.contains("low overlap")),
+            "{fast:?}"
+        );
+        assert_eq!(overlap_warning(&pan(40.0), 320, 180, &p), None);
+        // Unlinked frames are not compared (they have their own warning).
+        let mut gaps = pan(40.0);
+        gaps[2] = None;
+        assert_eq!(overlap_warning(&gaps, 320, 180, &p), None);
+        // The measure itself: a 40 px shift of a 320 px frame keeps 7/8 of it.
+        let t = |dx: f64| Matrix3::new(1.0, 0.0, dx, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert!((frame_overlap(&t(0.0), &t(40.0), 320, 180) - 0.875).abs() < 0.05);
+        assert_eq!(frame_overlap(&t(0.0), &t(400.0), 320, 180), 0.0);
     }
 }

@@ -81,21 +81,6 @@ pub fn render_mosaic_preview(
         .ok_or_else(|| PanoramaError::invalid("preview", "a valid size", format!("{pw}x{ph}")))
 }
 
-fn draw_line(img: &mut Frame, a: [f64; 2], b: [f64; 2], color: [u8; 3]) {
-    let (w, h) = (img.width() as i64, img.height() as i64);
-    let n = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil() as usize).clamp(1, 100_000);
-    for k in 0..=n {
-        let t = k as f64 / n as f64;
-        let (x, y) = (
-            (a[0] + t * (b[0] - a[0])).round() as i64,
-            (a[1] + t * (b[1] - a[1])).round() as i64,
-        );
-        if x >= 0 && y >= 0 && x < w && y < h {
-            img.put_pixel(x as u32, y as u32, image::Rgb(color));
-        }
-    }
-}
-
 /// Frame outlines (reference in red, others grey, every `n/40`-th drawn) and
 /// links between footprint centres (sequential blue, re-linked green) on
 /// `background` (e.g. a [`render_mosaic_preview`] of the same `max_width`)
@@ -146,7 +131,7 @@ pub fn render_topology(reg: &Registration, background: Option<&Frame>, max_width
                 } else {
                     q[(side + 1) % 4]
                 };
-                draw_line(&mut img, a, b, color);
+                vsynth_core::draw::line(&mut img, a, b, color);
             }
         }
     }
@@ -156,7 +141,7 @@ pub fn render_topology(reg: &Registration, background: Option<&Frame>, max_width
                 EdgeKind::Sequential => [60, 120, 255],
                 EdgeKind::Relinked => [40, 230, 60],
             };
-            draw_line(&mut img, a, b, color);
+            vsynth_core::draw::line(&mut img, a, b, color);
         }
     }
     img
@@ -164,9 +149,6 @@ pub fn render_topology(reg: &Registration, background: Option<&Frame>, max_width
 
 /// PNG bytes of a frame.
 pub fn encode_png(frame: &Frame) -> Result<Vec<u8>, PanoramaError> {
-    let mut buf = std::io::Cursor::new(Vec::new());
-    frame
-        .write_to(&mut buf, image::ImageFormat::Png)
-        .map_err(|e| PanoramaError::invalid("png", "an encodable image", e))?;
-    Ok(buf.into_inner())
+    vsynth_core::png::encode(frame)
+        .map_err(|e| PanoramaError::invalid("png", "an encodable image", e))
 }

@@ -14,6 +14,7 @@
 pub mod chi2;
 pub mod modes;
 pub mod smooth;
+pub mod static_camera;
 
 use crate::background::{Lattice, Mosaic};
 use crate::error::PanoramaError;

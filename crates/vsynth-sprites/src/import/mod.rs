@@ -46,6 +46,7 @@ pub struct ImportInput<'a> {
 #[serde(default, deny_unknown_fields)]
 pub struct ImportParams {
     /// Projection for 3D mocap (BVH, ASF/AMC).
+    #[cfg_attr(feature = "schema", schema(default))]
     pub camera: Camera,
     /// Frame rate for keypoint formats that carry none.
     pub fps: f64,

@@ -58,6 +58,8 @@ pub struct DpParams {
     pub repeat_weight: f32,
     /// β: cost of a step that reverses the direction of the previous jump.
     pub fluctuation_weight: f32,
+    /// How the minimum over predecessors is searched (default `{"kind": "exact"}`).
+    #[cfg_attr(feature = "schema", schema(default))]
     pub mode: DpMode,
 }
 

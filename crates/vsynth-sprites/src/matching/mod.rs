@@ -39,10 +39,13 @@ pub struct Lock {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MatchParams {
+    #[cfg_attr(feature = "schema", schema(default))]
     pub cost: CostParams,
+    #[cfg_attr(feature = "schema", schema(default))]
     pub dp: DpParams,
     /// Weight of the smoothness term `C(S_j, S_k)` between consecutive choices.
     pub transition_weight: f32,
+    #[cfg_attr(feature = "schema", schema(default))]
     pub refine: RefineParams,
     pub locks: Vec<Lock>,
 }

@@ -28,18 +28,12 @@ impl Default for PlotParams {
 const MARGIN: i64 = 30;
 
 fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>) {
-    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
-        img.put_pixel(x as u32, y as u32, c);
-    }
+    vsynth_core::draw::put(img, x, y, c.0);
 }
 
 fn line(img: &mut RgbImage, a: (i64, i64), b: (i64, i64), c: Rgb<u8>) {
-    let n = (b.0 - a.0).abs().max((b.1 - a.1).abs()).max(1);
-    for s in 0..=n {
-        let x = a.0 + (b.0 - a.0) * s / n;
-        let y = a.1 + (b.1 - a.1) * s / n;
-        put(img, x, y, c);
-    }
+    let f = |p: (i64, i64)| [p.0 as f64, p.1 as f64];
+    vsynth_core::draw::line(img, f(a), f(b), c.0);
 }
 
 /// Draw the plot: x = target frame, y = source frame (0 at the bottom).
@@ -128,10 +122,7 @@ pub fn plot_matching(
 
 /// Encode an image as PNG bytes.
 pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>, SpritesError> {
-    let mut out = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut out, image::ImageFormat::Png)
-        .map_err(|e| SpritesError::Image(e.to_string()))?;
-    Ok(out.into_inner())
+    vsynth_core::png::encode(img).map_err(|e| SpritesError::Image(e.to_string()))
 }
 
 #[cfg(test)]
