@@ -10,11 +10,15 @@
 //! boundaries is Wang et al. 2004's flicker-free video integration: one solve
 //! over (x, y, t) couples consecutive frames, so no per-frame constant drifts.
 //!
-//! The solver is conjugate gradients preconditioned by one symmetric
+//! A 2D problem whose unknowns fill a rectangle ringed by fixed cells (a
+//! seamless-cloning region) is solved directly by the discrete sine
+//! transform ([`dst`]). Otherwise the solver is conjugate gradients
+//! preconditioned by one symmetric
 //! aggregation-multigrid V-cycle, so iteration counts grow only slowly with
 //! the grid size: images use the row-parallel [`grid2d`] layout, volumes the
 //! general [`multigrid`] one.
 
+mod dst;
 mod grid2d;
 mod multigrid;
 
@@ -81,7 +85,7 @@ pub struct PoissonProblem<'a> {
 pub struct PoissonSolution {
     /// Values in the problem's cell order (fixed and outside cells keep the initial value).
     pub values: Vec<f32>,
-    /// Conjugate-gradient iterations used.
+    /// Conjugate-gradient iterations used (0: the direct sine-transform solve).
     pub iterations: usize,
     /// Final ‖residual‖ / ‖right-hand side‖.
     pub relative_residual: f64,
@@ -218,6 +222,18 @@ pub fn solve(
     let n = validate(problem, params)?;
     if problem.dims[2] == 1 {
         let b = grid2d::right_hand_side(problem, params);
+        if let Some(rect) = dst::rectangle(problem, params) {
+            // Unknowns filling a rectangle ringed by fixed cells: the direct
+            // sine-transform solve (`iterations` = 0).
+            checkpoint(progress)?;
+            let x = dst::solve(problem, params, &b, rect);
+            let relative_residual = dst::relative_residual(problem, params, &b, &x, rect);
+            return Ok(PoissonSolution {
+                values: x,
+                iterations: 0,
+                relative_residual,
+            });
+        }
         let (mut x, iterations, rel) = grid2d::solve(problem, params, &b, progress)?;
         if params.anchor_weight == 0.0 {
             grid2d::fix_floating_means(problem, params, &mut x);
