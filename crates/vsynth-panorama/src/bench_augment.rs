@@ -12,6 +12,9 @@
 //! - `flicker_index_fill`: mean frame-to-frame change of filled static
 //!   pixels; `flicker_index_input`: the same of the input frames over static
 //!   pixels they see at both times (sensor noise).
+//! - `*_before`: the same temporal figures in the same run without eq. 4.25
+//!   for the static nodes next to the dynamic region (`lambda = 0`) and
+//!   without seam blending (`seam_band_px = 0`): the method before both.
 //! - `calib_focal_err_pct`, `calib_pp_err_px`: mean focal error over frames
 //!   and principal-point error of [`crate::augment::camera::calibrate`].
 //!
@@ -41,6 +44,13 @@ pub struct AugmentBench {
     pub seam_change_inside: f64,
     pub augment_dynamic_psnr_db: f64,
     pub median_dynamic_psnr_db: f64,
+    /// The same run without eq. 4.25 and seam blending (see the module docs;
+    /// NaN when not measured).
+    pub temporal_seam_ratio_before: f64,
+    pub seam_change_boundary_before: f64,
+    pub seam_change_inside_before: f64,
+    pub augment_dynamic_psnr_db_before: f64,
+    pub flicker_index_fill_before: f64,
     /// Filled dynamic pixels measured (over all frames).
     pub filled_dynamic_pixels: usize,
     pub flicker_index_fill: f64,
@@ -173,6 +183,11 @@ pub fn dynamic_pan_metrics(
         seam_change_inside: mean(ins),
         augment_dynamic_psnr_db: psnr(sq, n_dyn),
         median_dynamic_psnr_db: psnr(sq_med, n_dyn),
+        temporal_seam_ratio_before: f64::NAN,
+        seam_change_boundary_before: f64::NAN,
+        seam_change_inside_before: f64::NAN,
+        augment_dynamic_psnr_db_before: f64::NAN,
+        flicker_index_fill_before: f64::NAN,
         filled_dynamic_pixels: n_dyn,
         flicker_index_fill: mean(fill_fl),
         flicker_index_input: mean(in_fl),
@@ -322,7 +337,21 @@ pub fn bench_augment(quick: bool) -> Result<AugmentBench, PanoramaError> {
             ..DynamicPanParams::default()
         }
     };
-    dynamic_pan_metrics(&sp, &AugmentParams::default())
+    let before = dynamic_pan_metrics(
+        &sp,
+        &AugmentParams {
+            lambda: 0.0,
+            seam_band_px: 0,
+            ..AugmentParams::default()
+        },
+    )?;
+    let mut b = dynamic_pan_metrics(&sp, &AugmentParams::default())?;
+    b.temporal_seam_ratio_before = before.temporal_seam_ratio;
+    b.seam_change_boundary_before = before.seam_change_boundary;
+    b.seam_change_inside_before = before.seam_change_inside;
+    b.augment_dynamic_psnr_db_before = before.augment_dynamic_psnr_db;
+    b.flicker_index_fill_before = before.flicker_index_fill;
+    Ok(b)
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@
 pub mod camera;
 pub mod dynamic_bg;
 pub mod dynamic_pan;
+pub mod fast_pan;
 pub mod puppet;
 pub mod shapes;
 pub mod traffic;

@@ -193,7 +193,69 @@ pub(crate) fn chunk_bases(clean: &[bool], len: usize, k: usize, cont: Option<usi
     chosen
 }
 
-/// Source frame per (dynamic node, time) for times where the node is unseen.
+/// What a label of an MRF node shows: the static background (label 0 of a
+/// static node next to the dynamic region) or a source frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Content {
+    Static,
+    Frame(usize),
+}
+
+/// Mean squared RGB difference (0..1 units) between contents `a` and `b`
+/// over `region`; `None` without common pixels.
+fn content_ssd(
+    mosaic: &Mosaic,
+    bg: &BackgroundResult,
+    a: Content,
+    b: Content,
+    region: &Window,
+) -> Option<f32> {
+    let px = |c: Content, x: usize, y: usize| -> Option<[u8; 3]> {
+        match c {
+            Content::Frame(s) => mosaic.frames.get(s)?.as_ref()?.get(x, y),
+            Content::Static => bg.coverage.get(x, y).then(|| {
+                let q = bg.image.get_pixel(x as u32, y as u32);
+                [q[0], q[1], q[2]]
+            }),
+        }
+    };
+    let (mut s, mut n) = (0f32, 0usize);
+    for y in region.y0..region.y1 {
+        for x in region.x0..region.x1 {
+            if let (Some(p), Some(q)) = (px(a, x, y), px(b, x, y)) {
+                for c in 0..3 {
+                    let d = (p[c] as f32 - q[c] as f32) / 255.0;
+                    s += d * d;
+                }
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| s / n as f32)
+}
+
+/// Static nodes next to (8-neighbourhood) a dynamic node and seen by some
+/// frame: the nodes near the static/dynamic boundary that eq. 4.25 governs.
+fn boundary_static_nodes(bg: &BackgroundResult, is_dynamic: &[bool]) -> Vec<usize> {
+    let lat = &bg.lattice;
+    (0..lat.len())
+        .filter(|&n| !is_dynamic.get(n).copied().unwrap_or(false))
+        .filter(|&n| {
+            let (i, j) = ((n % lat.nx) as isize, (n / lat.nx) as isize);
+            let near = (-1isize..=1)
+                .flat_map(|dj| (-1isize..=1).map(move |di| (i + di, j + dj)))
+                .filter(|&(a, b)| a >= 0 && b >= 0 && (a as usize) < lat.nx && (b as usize) < lat.ny)
+                .any(|(a, b)| is_dynamic.get(a as usize + lat.nx * b as usize).copied().unwrap_or(false));
+            let (cx, cy) = lat.center(n % lat.nx, n / lat.nx);
+            near && bg.coverage.get(cx, cy)
+        })
+        .collect()
+}
+
+/// Source frame per (node, time) for times where the node is unseen: every
+/// dynamic node, and the static nodes next to them that take a source frame
+/// instead of the static background (eq. 4.25 decides; the static
+/// background is their label 0 and is not listed).
 #[allow(clippy::manual_is_multiple_of)]
 pub(crate) fn dynamic_labels(
     mosaic: &Mosaic,
@@ -204,14 +266,22 @@ pub(crate) fn dynamic_labels(
 ) -> Result<HashMap<(usize, usize), usize>, PanoramaError> {
     let lat = &bg.lattice;
     let nf = mosaic.frames.len();
-    let dyn_nodes: Vec<usize> = (0..lat.len())
+    let dyn_only: Vec<usize> = (0..lat.len())
         .filter(|&n| seg.dynamic_nodes.get(n).copied().unwrap_or(false))
         .collect();
     let mut out = HashMap::new();
-    if dyn_nodes.is_empty() {
+    if dyn_only.is_empty() {
         return Ok(out);
     }
-    // Clean frames per dynamic node.
+    // MRF node set: the dynamic nodes, then (with λ > 0) the static nodes
+    // on the boundary; `n_dyn` separates them.
+    let n_dyn = dyn_only.len();
+    let mut dyn_nodes = dyn_only;
+    if p.lambda > 0.0 {
+        dyn_nodes.extend(boundary_static_nodes(bg, &seg.dynamic_nodes));
+    }
+    let is_static = |i: usize| i >= n_dyn;
+    // Clean frames per node.
     let clean_sets: Vec<Vec<bool>> = dyn_nodes
         .par_iter()
         .map(|&n| {
@@ -220,18 +290,14 @@ pub(crate) fn dynamic_labels(
         })
         .collect();
     let k = p.dynamic_labels.max(1);
+    // Static nodes: label 0 is the static background, so one source fewer.
+    let k_src = |i: usize| if is_static(i) { k.saturating_sub(1) } else { k };
     let is_dyn: HashMap<usize, usize> =
         dyn_nodes.iter().enumerate().map(|(i, &n)| (n, i)).collect();
-    let static_px = |x: usize, y: usize| {
-        bg.coverage.get(x, y).then(|| {
-            let q = bg.image.get_pixel(x as u32, y as u32);
-            [q[0], q[1], q[2]]
-        })
-    };
     let chunk = p.chunk_frames.max(2);
-    // Per dynamic index: its source frame at the last time of the previous
-    // chunk (eq. 4.24 across the boundary).
-    let mut carry: HashMap<usize, usize> = HashMap::new();
+    // Per node index: its content at the last time of the previous chunk
+    // (eq. 4.24 / 4.25 across the boundary).
+    let mut carry: HashMap<usize, Content> = HashMap::new();
     let overlap = chunk / 2;
     let mut t0 = 0;
     while t0 < nf {
@@ -251,22 +317,26 @@ pub(crate) fn dynamic_labels(
             .enumerate()
             .map(|(i, cs)| {
                 let horizon = te - t0;
-                let first = carry.get(&i).and_then(|&s| {
-                    if s + 1 < nf && cs[s + 1] {
-                        return Some(s + 1);
+                let first = match carry.get(&i) {
+                    Some(&Content::Frame(s)) => {
+                        if s + 1 < nf && cs[s + 1] {
+                            Some(s + 1)
+                        } else {
+                            let win = lat.window(dyn_nodes[i]);
+                            let next = next_of(mosaic, s, &win);
+                            (0..nf)
+                                .filter(|&b| cs[b])
+                                .filter_map(|b| phase_ssd(mosaic, next, b, &win).map(|e| (e, b)))
+                                .min_by(|a, b| a.0.total_cmp(&b.0))
+                                .map(|(_, b)| b)
+                        }
                     }
-                    let win = lat.window(dyn_nodes[i]);
-                    let next = next_of(mosaic, s, &win);
-                    (0..nf)
-                        .filter(|&b| cs[b])
-                        .filter_map(|b| phase_ssd(mosaic, next, b, &win).map(|e| (e, b)))
-                        .min_by(|a, b| a.0.total_cmp(&b.0))
-                        .map(|(_, b)| b)
-                });
-                chunk_bases(cs, horizon, k, first)
+                    _ => None,
+                };
+                chunk_bases(cs, horizon, k_src(i), first)
             })
             .collect();
-        // MRF nodes: (dynamic index, t) unseen by frame t.
+        // MRF nodes: (node index, t) unseen by frame t.
         let mut index = HashMap::new();
         let mut nodes = Vec::new();
         for t in t0..te {
@@ -275,17 +345,50 @@ pub(crate) fn dynamic_labels(
                 let seen = mosaic.frames[t]
                     .as_ref()
                     .is_some_and(|f| f.covers(win.x0, win.y0, win.x1, win.y1));
-                if !seen && !bases[i].is_empty() {
+                if !seen && (is_static(i) || !bases[i].is_empty()) {
                     index.insert((i, t), nodes.len());
                     nodes.push((i, t));
                 }
             }
         }
         if nodes.is_empty() {
+            carry.clear();
             t0 = t1;
             continue;
         }
-        let src = |i: usize, t: usize, l: usize| bases[i].get(l).map(|b| b + (t - t0));
+        // Label `l` of node `i` at time `t`: a dynamic node's `l`-th base
+        // played from `t0`; a static node's label 0 is the static background,
+        // label `l ≥ 1` its `(l − 1)`-th base.
+        let content = |i: usize, t: usize, l: usize| -> Option<Content> {
+            if is_static(i) {
+                if l == 0 {
+                    return Some(Content::Static);
+                }
+                return bases[i].get(l - 1).map(|b| Content::Frame(b + (t - t0)));
+            }
+            bases[i].get(l).map(|b| Content::Frame(b + (t - t0)))
+        };
+        let src = |i: usize, t: usize, l: usize| match content(i, t, l) {
+            Some(Content::Frame(s)) => Some(s),
+            _ => None,
+        };
+        // The temporal pairwise term from `a` at `t` to `b` at `t + 1` of
+        // node `i`: eq. 4.24 (γ unless the source plays on, plus the phase
+        // term) for dynamic nodes, eq. 4.25 (λ·SSD of the two contents over
+        // the node's window) for static ones.
+        let temporal = |i: usize, a: Content, b: Content| -> f32 {
+            let win = lat.window(dyn_nodes[i]);
+            if is_static(i) {
+                if a == b && a == Content::Static {
+                    return 0.0;
+                }
+                return p.lambda * content_ssd(mosaic, bg, a, b, &win).unwrap_or(0.0);
+            }
+            match (a, b) {
+                (Content::Frame(sa), Content::Frame(sb)) => jump_cost(mosaic, p, sa, sb, &win),
+                _ => p.gamma,
+            }
+        };
         let unary: Vec<Vec<f32>> = nodes
             .par_iter()
             .map(|&(i, t)| {
@@ -293,11 +396,13 @@ pub(crate) fn dynamic_labels(
                 let win = lat.window(n);
                 (0..k)
                     .map(|l| {
-                        let Some(s) = src(i, t, l) else {
+                        let Some(c) = content(i, t, l) else {
                             return FORBIDDEN;
                         };
-                        if s >= nf || !clean_sets[i][s] {
-                            return FORBIDDEN;
+                        if let Content::Frame(s) = c {
+                            if s >= nf || !clean_sets[i][s] {
+                                return FORBIDDEN;
+                            }
                         }
                         // Eq. 4.21: agree with what frame t sees of the window (non-foreground).
                         let cur = |x: usize, y: usize| {
@@ -309,14 +414,37 @@ pub(crate) fn dynamic_labels(
                                 .is_some_and(|m| m.get(x - wf.x0, y - wf.y0));
                             (!fg).then_some(px)
                         };
-                        let mut u = p.alpha * ssd(mosaic, s, &cur, &win).unwrap_or(0.0);
-                        // Eq. 4.24 against the previous chunk's (fixed) label.
+                        let mut u = match c {
+                            Content::Frame(s) => p.alpha * ssd(mosaic, s, &cur, &win).unwrap_or(0.0),
+                            Content::Static => {
+                                let st = |x: usize, y: usize| {
+                                    bg.coverage.get(x, y).then(|| {
+                                        let q = bg.image.get_pixel(x as u32, y as u32);
+                                        [q[0], q[1], q[2]]
+                                    })
+                                };
+                                let (mut acc, mut cnt) = (0f32, 0usize);
+                                for y in win.y0..win.y1 {
+                                    for x in win.x0..win.x1 {
+                                        if let (Some(a), Some(b)) = (st(x, y), cur(x, y)) {
+                                            for ch in 0..3 {
+                                                let d = (a[ch] as f32 - b[ch] as f32) / 255.0;
+                                                acc += d * d;
+                                            }
+                                            cnt += 1;
+                                        }
+                                    }
+                                }
+                                p.alpha * if cnt > 0 { acc / cnt as f32 } else { 0.0 }
+                            }
+                        };
+                        // Eq. 4.24 / 4.25 against the previous chunk's (fixed) label.
                         if t == t0 {
                             if let Some(&prev) = carry.get(&i) {
-                                u += jump_cost(mosaic, p, prev, s, &win);
+                                u += temporal(i, prev, c);
                             }
                         }
-                        // Eq. 4.22 against static neighbours (their content is fixed).
+                        // Eq. 4.22 against static neighbours outside the MRF (their content is fixed).
                         let (ni, nj) = (n % lat.nx, n / lat.nx);
                         for (di, dj) in [(-1isize, 0isize), (1, 0), (0, -1), (0, 1)] {
                             let (a, b) = (ni as isize + di, nj as isize + dj);
@@ -324,11 +452,13 @@ pub(crate) fn dynamic_labels(
                                 continue;
                             }
                             let m = a as usize + lat.nx * b as usize;
-                            if is_dyn.contains_key(&m) {
+                            if is_dyn.get(&m).is_some_and(|&j| index.contains_key(&(j, t))) {
                                 continue;
                             }
                             if let Some(ov) = win.intersect(&lat.window(m)) {
-                                u += p.beta * ssd(mosaic, s, &static_px, &ov).unwrap_or(0.0);
+                                u += p.beta
+                                    * content_ssd(mosaic, bg, c, Content::Static, &ov)
+                                        .unwrap_or(0.0);
                             }
                         }
                         u
@@ -361,25 +491,21 @@ pub(crate) fn dynamic_labels(
                 for la in 0..k {
                     for lb in 0..k {
                         tab[la * k + lb] = if spatial {
+                            // Eq. 4.22 over the windows' overlap.
                             let ov = lat
                                 .window(dyn_nodes[ia])
                                 .intersect(&lat.window(dyn_nodes[ib]));
-                            match (src(ia, ta, la), src(ib, ta, lb), ov) {
-                                (Some(sa), Some(sb), Some(ov)) if sa != sb => {
-                                    let fb = |x: usize, y: usize| {
-                                        mosaic.frames.get(sb)?.as_ref()?.get(x, y)
-                                    };
-                                    p.beta * ssd(mosaic, sa, &fb, &ov).unwrap_or(0.0)
+                            match (content(ia, ta, la), content(ib, ta, lb), ov) {
+                                (Some(ca), Some(cb), Some(ov)) if ca != cb => {
+                                    p.beta * content_ssd(mosaic, bg, ca, cb, &ov).unwrap_or(0.0)
                                 }
                                 _ => 0.0,
                             }
-                        } else if la == lb {
+                        } else if la == lb && !is_static(ia) {
                             0.0
                         } else {
-                            match (src(ia, ta, la), src(ib, ta + 1, lb)) {
-                                (Some(sa), Some(sb)) => {
-                                    jump_cost(mosaic, p, sa, sb, &lat.window(dyn_nodes[ia]))
-                                }
+                            match (content(ia, ta, la), content(ib, ta + 1, lb)) {
+                                (Some(ca), Some(cb)) => temporal(ia, ca, cb),
                                 _ => p.gamma,
                             }
                         };
@@ -400,10 +526,12 @@ pub(crate) fn dynamic_labels(
         for (node, &l) in sol.labels.iter().enumerate() {
             let (i, t) = nodes[node];
             if t < t1 && problem.unary[node][l] < FORBIDDEN {
-                if let Some(s) = src(i, t, l) {
-                    out.insert((dyn_nodes[i], t), s);
+                if let Some(c) = content(i, t, l) {
+                    if let Some(s) = src(i, t, l) {
+                        out.insert((dyn_nodes[i], t), s);
+                    }
                     if t + 1 == t1 {
-                        next.insert(i, s);
+                        next.insert(i, c);
                     }
                 }
             }

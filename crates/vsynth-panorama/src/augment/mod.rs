@@ -22,6 +22,7 @@ pub mod camera;
 pub(crate) mod dynamic;
 pub mod output_map;
 pub mod pipeline;
+pub(crate) mod seam_blend;
 
 use crate::background::mosaic::apply;
 use crate::background::{BackgroundResult, Mosaic};
@@ -64,6 +65,21 @@ pub struct AugmentParams {
     /// enters, added to `γ` (eq. 4.24): jumps go to sources at the same
     /// phase of the motion, so they do not show.
     pub phase_weight: f32,
+    /// `λ` of eq. 4.25: the static nodes next to the dynamic region join the
+    /// 3D MRF with the static background as label 0 and source frames as
+    /// the others, and pay `λ` × the mean squared difference of their
+    /// contents from one frame to the next (temporal coherence); 0 keeps
+    /// them on the static background.
+    pub lambda: f32,
+    /// Half width (pixels) of the band around the seams between dynamic
+    /// patches from different source times (in space between neighbouring
+    /// nodes, in time where a node's source jumps) that is re-integrated at
+    /// full resolution from the sources' gradients (3D Poisson, Wang et al.
+    /// 2004); 0 disables seam blending.
+    pub seam_band_px: usize,
+    /// Half length (frames) of the band around a jump of a node's source
+    /// in time.
+    pub seam_band_frames: usize,
     /// Labels (time offsets into the clip) per dynamic node.
     pub dynamic_labels: usize,
     /// Frames per temporal chunk of the 3D MRF and the 3D Poisson solve.
@@ -102,6 +118,9 @@ impl Default for AugmentParams {
             beta: 1.0,
             gamma: 0.5,
             phase_weight: 4.0,
+            lambda: 1.0,
+            seam_band_px: 4,
+            seam_band_frames: 4,
             dynamic_labels: 4,
             chunk_frames: 32,
             bp: BpParams {
@@ -177,6 +196,8 @@ pub struct AugmentedPanorama<'a> {
     bg: &'a BackgroundResult,
     seg: &'a SegmentResult,
     labels: HashMap<(usize, usize), usize>,
+    /// Full-resolution corrections in the seam bands ([`seam_blend`]).
+    seams: seam_blend::SeamDeltas,
     /// Coarse membrane per frame: `[cw·ch]` RGB corrections.
     correction: Vec<Vec<[f32; 3]>>,
     cell: usize,
@@ -232,7 +253,8 @@ impl AugmentedPanorama<'_> {
         }
         let f = self.fill(t, x, y)?;
         let c = self.correction_at(t, x, y);
-        Some([0, 1, 2].map(|k| (f[k] + c[k]).round().clamp(0.0, 255.0) as u8))
+        let s = self.seam_delta(t, x, y);
+        Some([0, 1, 2].map(|k| (f[k] + s[k] + c[k]).round().clamp(0.0, 255.0) as u8))
     }
 
     /// True when frame `t` itself sees mosaic pixel `(x, y)`.
@@ -340,6 +362,7 @@ pub fn augment_panorama<'a>(
         ("beta", params.beta),
         ("gamma", params.gamma),
         ("phase_weight", params.phase_weight),
+        ("lambda", params.lambda),
         ("temporal_weight", params.temporal_weight),
     ] {
         if !v.is_finite() || v < 0.0 {
@@ -351,18 +374,20 @@ pub fn augment_panorama<'a>(
         bg,
         seg,
         params,
-        &SubProgress::new(progress, 0.0, 0.5),
+        &SubProgress::new(progress, 0.0, 0.4),
     )?;
     let mut pano = AugmentedPanorama {
         mosaic,
         bg,
         seg,
         labels,
+        seams: Vec::new(),
         correction: Vec::new(),
         cell: params.blend_cell.max(1),
         cw: mosaic.width.div_ceil(params.blend_cell.max(1)),
         ch: mosaic.height.div_ceil(params.blend_cell.max(1)),
     };
+    pano.seams = seam_blend::seam_deltas(&pano, params, &SubProgress::new(progress, 0.4, 0.5))?;
     if params.blend_cell > 0 {
         pano.correction = membrane(&pano, params, &SubProgress::new(progress, 0.5, 1.0))?;
     }

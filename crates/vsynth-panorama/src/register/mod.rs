@@ -1014,4 +1014,63 @@ mod tests {
         assert!((frame_overlap(&t(0.0), &t(40.0), 320, 180) - 0.875).abs() < 0.05);
         assert_eq!(frame_overlap(&t(0.0), &t(400.0), 320, 180), 0.0);
     }
+
+    /// The fast-pan clip registered for real; `(warnings, registered
+    /// overlaps of consecutive frames, true overlaps)`.
+    fn register_fast_pan(last_step: f64) -> (Vec<String>, Vec<f64>, Vec<f64>) {
+        use vsynth_scenes::fast_pan::{FastPan, FastPanParams};
+        let scene = FastPan::new(&FastPanParams {
+            last_step,
+            ..FastPanParams::default()
+        })
+        .unwrap();
+        let reg = register_frames(&scene.frames, &RegisterParams::default(), &NoProgress).unwrap();
+        assert!(reg.unlinked.is_empty(), "unlinked {:?}", reg.unlinked);
+        let (w, h) = (scene.params.width, scene.params.height);
+        let measured = reg
+            .homographies
+            .windows(2)
+            .map(|p| match (p[0].as_ref(), p[1].as_ref()) {
+                (Some(a), Some(b)) => frame_overlap(a, b, w, h),
+                _ => 0.0,
+            })
+            .collect();
+        (reg.warnings, measured, scene.overlaps)
+    }
+
+    #[test]
+    fn registering_a_pan_whose_last_frames_barely_overlap_warns_of_low_overlap() {
+        let (warnings, measured, truth) = register_fast_pan(0.6);
+        // The scene does what it claims: the last pair shares well under half.
+        let min_true = truth.iter().copied().fold(1.0, f64::min);
+        assert!(min_true < 0.45, "true overlaps {truth:?}");
+        // The registration found the same geometry (no guessing from a broken chain)…
+        for (m, t) in measured.iter().zip(&truth) {
+            assert!((m - t).abs() <= 0.03, "registered {measured:?} vs true {truth:?}");
+        }
+        // …and says so, naming the last pair.
+        let n = truth.len();
+        let w = warnings
+            .iter()
+            .find(|w| w.contains("low overlap"))
+            .unwrap_or_else(|| panic!("no low-overlap warning in {warnings:?}"));
+        assert!(
+            w.contains(&format!("frames {} and {}", n - 1, n)),
+            "{w}"
+        );
+    }
+
+    #[test]
+    fn registering_the_same_pan_at_a_moderate_speed_does_not_warn_of_low_overlap() {
+        let (warnings, measured, truth) = register_fast_pan(0.3);
+        let min_true = truth.iter().copied().fold(1.0, f64::min);
+        assert!(min_true > 0.6, "true overlaps {truth:?}");
+        for (m, t) in measured.iter().zip(&truth) {
+            assert!((m - t).abs() <= 0.03, "registered {measured:?} vs true {truth:?}");
+        }
+        assert!(
+            !warnings.iter().any(|w| w.contains("low overlap")),
+            "{warnings:?}"
+        );
+    }
 }
