@@ -33,7 +33,7 @@ pub struct FastPanParams {
     pub width: u32,
     /// Frame height in pixels (16..=4096).
     pub height: u32,
-    /// Focal length as a multiple of the width (1..=10; 3.8 ≈ 15° field of view).
+    /// Focal length as a multiple of the width (1..=10; 6 ≈ 9.5° field of view).
     pub focal_factor: f64,
     /// Pan step of the first pair, as a share of the frame width (0.01..=0.95).
     pub first_step: f64,
@@ -50,12 +50,12 @@ pub struct FastPanParams {
 impl Default for FastPanParams {
     fn default() -> Self {
         Self {
-            width: 320,
-            height: 180,
-            focal_factor: 3.8,
+            width: 192,
+            height: 108,
+            focal_factor: 6.0,
             first_step: 0.05,
             last_step: 0.6,
-            frames: 8,
+            frames: 12,
             seed: 1,
             noise_sigma: 1.0,
         }

@@ -352,7 +352,6 @@ pub(crate) fn dynamic_labels(
             }
         }
         if nodes.is_empty() {
-            carry.clear();
             t0 = t1;
             continue;
         }
@@ -452,7 +451,13 @@ pub(crate) fn dynamic_labels(
                                 continue;
                             }
                             let m = a as usize + lat.nx * b as usize;
-                            if is_dyn.get(&m).is_some_and(|&j| index.contains_key(&(j, t))) {
+                            // Dynamic neighbours and boundary nodes in this
+                            // frame's MRF are pairwise terms (or, seen by the
+                            // frame, no term); the rest show the static background.
+                            if is_dyn
+                                .get(&m)
+                                .is_some_and(|&j| !is_static(j) || index.contains_key(&(j, t)))
+                            {
                                 continue;
                             }
                             if let Some(ov) = win.intersect(&lat.window(m)) {

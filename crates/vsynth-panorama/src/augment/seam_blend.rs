@@ -21,7 +21,9 @@
 //! band is larger in area is left unblended). Consecutive stretches share
 //! one frame: the previous stretch's blended last frame is the fixed first
 //! slice of the next, so the blend does not jump between stretches. The
-//! result is sparse: one correction per blended pixel and frame.
+//! result is sparse: one correction per blended pixel and frame. Stretches
+//! are offset by half a chunk from the 3D MRF's chunks, so a jump at a chunk
+//! boundary is blended on both sides.
 
 use super::{AugmentParams, AugmentedPanorama};
 use crate::error::PanoramaError;
@@ -288,12 +290,15 @@ pub(crate) fn seam_deltas(
     }
     let rects = band_rects(pano, p);
     let mut acc: Vec<HashMap<u32, [f32; 3]>> = vec![HashMap::new(); nf];
+    // Stretches are chunk-long but start half a chunk later than the 3D
+    // MRF's chunks, so the jumps a chunk boundary may bring lie inside one
+    // stretch (blended on both sides) rather than on its edge.
     let chunk = p.chunk_frames.max(2);
     let mut a = 0;
     while a < nf {
         checkpoint(progress)?;
         progress.report("augment", a as f64 / nf as f64, "seam blending");
-        let b = (a + chunk).min(nf);
+        let b = if a == 0 { chunk / 2 } else { a + chunk }.clamp(a + 1, nf);
         for (bb, per) in regions(pano, &rects, a, b) {
             let bb = Rect {
                 x0: bb.x0.saturating_sub(1),

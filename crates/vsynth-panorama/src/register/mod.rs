@@ -1048,15 +1048,17 @@ mod tests {
         for (m, t) in measured.iter().zip(&truth) {
             assert!((m - t).abs() <= 0.03, "registered {measured:?} vs true {truth:?}");
         }
-        // …and says so, naming the last pair.
-        let n = truth.len();
+        // …and says so, naming a pair that truly shares less than half.
         let w = warnings
             .iter()
             .find(|w| w.contains("low overlap"))
             .unwrap_or_else(|| panic!("no low-overlap warning in {warnings:?}"));
+        let named: Vec<usize> = (0..truth.len())
+            .filter(|&i| w.contains(&format!("frames {i} and {} share", i + 1)))
+            .collect();
         assert!(
-            w.contains(&format!("frames {} and {}", n - 1, n)),
-            "{w}"
+            named.len() == 1 && truth[named[0]] < 0.5,
+            "{w} (true overlaps {truth:?})"
         );
     }
 
