@@ -10,6 +10,8 @@
 #   REAL_VIDEO  default ../shared/data/video/traffic_overpass.avi next to the
 #               repository (skipped with a notice when absent)
 #   AB_FRAMES / AB_START choose the stretch of the real clip (default 160 / 0).
+#   AB_PROFILE  cargo profile (default dev, whose dependencies the worktrees
+#               have prebuilt; release is faster to run but builds them anew).
 #
 # Writes OUT_DIR/dynamic_pan_{before,after}.mp4 and OUT_DIR/real_{before,after}.mp4
 # and prints one JSON line per clip (mean frame-to-frame change of the filled
@@ -30,5 +32,5 @@ else
   fi
 fi
 cd "$root"
-cargo run --release -q -p vsynth-panorama --example augment_before_after -- "${args[@]}"
+cargo run --profile "${AB_PROFILE:-dev}" -q -p vsynth-panorama --example augment_before_after -- "${args[@]}"
 ls -l "$out"/*.mp4

@@ -367,5 +367,16 @@ mod tests {
             b.seam_change_inside > 0.0 && b.flicker_index_input > 0.0,
             "{b:?}"
         );
+        // Eq. 4.25 and the seam blending make the chunk boundaries less
+        // visible without losing fidelity to the truth (same run).
+        assert!(
+            b.temporal_seam_ratio < b.temporal_seam_ratio_before,
+            "{b:?}"
+        );
+        assert!(
+            b.augment_dynamic_psnr_db >= b.augment_dynamic_psnr_db_before,
+            "{b:?}"
+        );
+        assert!(b.flicker_index_fill <= b.flicker_index_input, "{b:?}");
     }
 }
