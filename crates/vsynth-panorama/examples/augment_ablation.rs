@@ -14,10 +14,7 @@ use vsynth_scenes::dynamic_pan::DynamicPanParams;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let scene = DynamicPanParams::default();
     for spec in std::env::args().skip(1) {
-        let v: Vec<f64> = spec
-            .split(',')
-            .map(str::parse)
-            .collect::<Result<_, _>>()?;
+        let v: Vec<f64> = spec.split(',').map(str::parse).collect::<Result<_, _>>()?;
         let [lambda, band_px, band_frames] = v[..] else {
             return Err(format!("`{spec}`: expected LAMBDA,BAND_PX,BAND_FRAMES").into());
         };

@@ -75,14 +75,8 @@ fn fill_change(pano: &AugmentedPanorama, m: &Mosaic) -> (f64, f64) {
 /// Write the augmented mosaic of every frame (cropped to even sides).
 fn write_mp4(pano: &AugmentedPanorama, m: &Mosaic, path: &Path, fps: f64) -> Res<()> {
     let (w, h) = ((m.width & !1) as u32, (m.height & !1) as u32);
-    let mut sink = video::create_writer(
-        path,
-        OutputFormat::Mp4,
-        w,
-        h,
-        fps,
-        &MediaLimits::default(),
-    )?;
+    let mut sink =
+        video::create_writer(path, OutputFormat::Mp4, w, h, fps, &MediaLimits::default())?;
     for t in 0..m.frames.len() {
         let f = pano.panorama_frame(t);
         let f = image::imageops::crop_imm(&f, 0, 0, w, h).to_image();

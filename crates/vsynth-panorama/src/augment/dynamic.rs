@@ -244,8 +244,15 @@ fn boundary_static_nodes(bg: &BackgroundResult, is_dynamic: &[bool]) -> Vec<usiz
             let (i, j) = ((n % lat.nx) as isize, (n / lat.nx) as isize);
             let near = (-1isize..=1)
                 .flat_map(|dj| (-1isize..=1).map(move |di| (i + di, j + dj)))
-                .filter(|&(a, b)| a >= 0 && b >= 0 && (a as usize) < lat.nx && (b as usize) < lat.ny)
-                .any(|(a, b)| is_dynamic.get(a as usize + lat.nx * b as usize).copied().unwrap_or(false));
+                .filter(|&(a, b)| {
+                    a >= 0 && b >= 0 && (a as usize) < lat.nx && (b as usize) < lat.ny
+                })
+                .any(|(a, b)| {
+                    is_dynamic
+                        .get(a as usize + lat.nx * b as usize)
+                        .copied()
+                        .unwrap_or(false)
+                });
             let (cx, cy) = lat.center(n % lat.nx, n / lat.nx);
             near && bg.coverage.get(cx, cy)
         })
@@ -414,7 +421,9 @@ pub(crate) fn dynamic_labels(
                             (!fg).then_some(px)
                         };
                         let mut u = match c {
-                            Content::Frame(s) => p.alpha * ssd(mosaic, s, &cur, &win).unwrap_or(0.0),
+                            Content::Frame(s) => {
+                                p.alpha * ssd(mosaic, s, &cur, &win).unwrap_or(0.0)
+                            }
                             Content::Static => {
                                 let st = |x: usize, y: usize| {
                                     bg.coverage.get(x, y).then(|| {

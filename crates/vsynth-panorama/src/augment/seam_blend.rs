@@ -383,7 +383,10 @@ fn solve_stretch(
                 continue;
             };
             if tl < lead {
-                let d = acc[t].get(&((y * mw + x) as u32)).copied().unwrap_or([0.0; 3]);
+                let d = acc[t]
+                    .get(&((y * mw + x) as u32))
+                    .copied()
+                    .unwrap_or([0.0; 3]);
                 for c in 0..3 {
                     v[c] += d[c];
                 }

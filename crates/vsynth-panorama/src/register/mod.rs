@@ -1046,7 +1046,10 @@ mod tests {
         assert!(min_true < 0.45, "true overlaps {truth:?}");
         // The registration found the same geometry (no guessing from a broken chain)…
         for (m, t) in measured.iter().zip(&truth) {
-            assert!((m - t).abs() <= 0.03, "registered {measured:?} vs true {truth:?}");
+            assert!(
+                (m - t).abs() <= 0.03,
+                "registered {measured:?} vs true {truth:?}"
+            );
         }
         // …and says so, naming a pair that truly shares less than half.
         let w = warnings
@@ -1068,7 +1071,10 @@ mod tests {
         let min_true = truth.iter().copied().fold(1.0, f64::min);
         assert!(min_true > 0.6, "true overlaps {truth:?}");
         for (m, t) in measured.iter().zip(&truth) {
-            assert!((m - t).abs() <= 0.03, "registered {measured:?} vs true {truth:?}");
+            assert!(
+                (m - t).abs() <= 0.03,
+                "registered {measured:?} vs true {truth:?}"
+            );
         }
         assert!(
             !warnings.iter().any(|w| w.contains("low overlap")),
