@@ -140,8 +140,9 @@ fn band_rects(pano: &AugmentedPanorama, p: &AugmentParams) -> Vec<Vec<Rect>> {
             if let Some(&prev) = pano.labels.get(&(n, t - 1)) {
                 if s != prev + 1 {
                     let r = owner_cell(pano, n, rs);
-                    for tt in t.saturating_sub(rt)..(t + rt).min(nf) {
-                        rects[tt].push(r);
+                    let (lo, hi) = (t.saturating_sub(rt), (t + rt).min(nf));
+                    for list in &mut rects[lo..hi] {
+                        list.push(r);
                     }
                 }
             }
@@ -370,11 +371,10 @@ fn solve_stretch(
     let mut kind = vec![CellKind::Outside; n];
     let mut unknown = 0usize;
     let mut init = [vec![0f32; n], vec![0f32; n], vec![0f32; n]];
-    for tl in 0..depth {
+    for (tl, slice) in codes.iter().enumerate() {
         let t = t_of(tl);
-        for i in 0..plane {
+        for (i, &code) in slice.iter().enumerate() {
             let j = tl * plane + i;
-            let code = codes[tl][i];
             if code == OUTSIDE {
                 continue;
             }
