@@ -749,7 +749,7 @@ pub fn augment(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::background::projection::Projection;
     use crate::background::tests::{lingering_scene, small_params};
@@ -922,7 +922,7 @@ mod tests {
     }
 
     /// The lingering scene through mosaic, background and segmentation.
-    fn staged_lingering_scene(n: usize) -> (Mosaic, BackgroundResult, SegmentResult) {
+    pub(crate) fn staged_lingering_scene(n: usize) -> (Mosaic, BackgroundResult, SegmentResult) {
         let (frames, hs, _, _) = lingering_scene(n);
         let m = build_mosaic(&frames, &hs, &MosaicParams::default(), &NoProgress).unwrap();
         let bg = estimate_background(&m, &small_params(), &NoProgress).unwrap();

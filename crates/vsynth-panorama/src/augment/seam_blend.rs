@@ -467,8 +467,10 @@ fn solve_stretch(
                             pano.content_value(cq, x, y),
                             pano.content_value(cq - 1, x, y),
                         )
-                    } else {
+                    } else if cq == STATIC {
                         Some([0.0; 3])
+                    } else {
+                        None
                     };
                     mean_terms(&[left, entered])
                 };
@@ -519,4 +521,75 @@ fn solve_stretch(
         acc[t_of(tl)].insert((y * mw + x) as u32, d);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::augment::tests::staged_lingering_scene;
+
+    #[test]
+    fn a_jump_of_a_nodes_source_in_time_is_spread_over_the_band_and_nothing_else_moves() {
+        let (mut m, bg, seg) = staged_lingering_scene(24);
+        // Source frame s is brighter by 6·s levels (blue), so a source that
+        // plays on brightens by 6 per frame and a jump back shows as a drop.
+        for (s, f) in m.frames.iter_mut().enumerate().take(6) {
+            if let Some(f) = f.as_mut() {
+                for px in f.rgb.chunks_exact_mut(3) {
+                    px[2] = px[2].saturating_add(6 * s as u8);
+                }
+            }
+        }
+        // The node owning mosaic pixel (20, 20) is unseen from frame 10 on
+        // (frame t sees x ≥ 4t); it plays sources 0, 1, 2 at times 10..13
+        // and again at 13..16: a jump from 2 back to 0 at time 13.
+        let n = bg.lattice.owner(20, 20);
+        let mut labels = HashMap::new();
+        for t in 10..16 {
+            labels.insert((n, t), (t - 10) % 3);
+        }
+        let mut pano = AugmentedPanorama {
+            mosaic: &m,
+            bg: &bg,
+            seg: &seg,
+            labels,
+            seams: Vec::new(),
+            correction: Vec::new(),
+            cell: 1,
+            cw: 1,
+            ch: 1,
+        };
+        let cell = owner_cell(&pano, n, 0);
+        let step = |pano: &AugmentedPanorama, t: usize| -> f64 {
+            let (mut d, mut k) = (0f64, 0usize);
+            for y in cell.y0..cell.y1 {
+                for x in cell.x0..cell.x1 {
+                    let (a, b) = (pano.pixel(t, x, y), pano.pixel(t - 1, x, y));
+                    if let (Some(a), Some(b)) = (a, b) {
+                        d += a[2] as f64 - b[2] as f64;
+                        k += 1;
+                    }
+                }
+            }
+            d / k.max(1) as f64
+        };
+        let before = step(&pano, 13);
+        assert!((before + 12.0).abs() < 1.5, "jump before blending {before}");
+        let p = AugmentParams::default();
+        pano.seams = seam_deltas(&pano, &p, &vsynth_core::NoProgress).unwrap();
+        let after = step(&pano, 13);
+        assert!(
+            after.abs() < 6.0,
+            "jump after blending {after} (before {before})"
+        );
+        // No step inside the band is as large as the jump was.
+        for t in 10..17 {
+            let d = step(&pano, t);
+            assert!(d.abs() < 8.0, "step at {t}: {d}");
+        }
+        // Far from the node nothing is corrected.
+        for t in 0..24 {
+            assert_eq!(pano.seam_delta(t, 100, 20), [0.0; 3]);
+        }
+    }
 }
