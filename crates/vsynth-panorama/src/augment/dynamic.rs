@@ -3,10 +3,19 @@
 //!
 //! Memory stays bounded: the MRF is solved in temporal chunks, only dynamic
 //! nodes (κ above threshold, eq. 4.23) outside the current view become MRF
-//! nodes, and every node has `K` labels. Static nodes take the static
-//! background (the limit of the λ·SSD temporal term, eq. 4.25, which makes a
-//! static node keep one label); their content enters the dynamic nodes'
-//! unaries as the fixed side of the spatial pairwise term (eq. 4.22).
+//! nodes, and every node has `K` labels.
+//!
+//! Static nodes next to the dynamic region (8-neighbourhood, with
+//! `lambda > 0`) join the MRF as the thesis states eq. 4.25: label 0 is the
+//! static background, labels `1..K` are source frames played like a dynamic
+//! node's, and their temporal pairwise term is `λ` × the mean squared
+//! difference of the two contents over the node's window (0 for the static
+//! background kept, small for a source playing on over static content,
+//! large where a source shows motion or a switch changes the content), so
+//! they stay temporally coherent but may follow a dynamic neighbour's
+//! moment where the water or foliage spills into them (eq. 4.22 couples
+//! them). Static nodes farther away keep the static background; their
+//! content enters the MRF nodes' unaries as the fixed side of eq. 4.22.
 //!
 //! Label `k` of node `n` at time `t` is source frame `base_k(n) + (t − t0)`:
 //! keeping `k` from `t` to `t + 1` plays the source forward in time, so the

@@ -2,7 +2,11 @@
 //! the parts of the mosaic a frame does not see, flicker-free
 //! gradient-domain compositing, and re-rendering through a virtual camera.
 //!
-//! - [`dynamic`]: 3D MRF labels for dynamic nodes outside the view (eqs. 4.21–4.26).
+//! - [`dynamic`]: 3D MRF labels for dynamic nodes outside the view and the
+//!   static nodes next to them (eqs. 4.21–4.26).
+//! - [`seam_blend`]: where dynamic patches from different times meet (in
+//!   space or in time), a band around the seam is re-integrated at full
+//!   resolution from the sources' gradients (3D Poisson, Wang et al. 2004).
 //! - Compositing (§4.3.6): outside the current view the content (static
 //!   background or dynamic source) is corrected by a membrane that matches
 //!   the frame's colours at the view border. The membrane is the solution of
