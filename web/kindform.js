@@ -8,6 +8,10 @@
 // arrays and anything else → JSON text. `value()` returns the params object:
 // only the values that differ from the schema's defaults (and the required
 // ones), so a job carries what the user chose and the server fills in the rest.
+// `set(params)` puts a params object (a saved draft) back into the controls.
+// A page that supplies some params itself (drawn annotations, clicked joints,
+// a scenario timeline) omits them by path (`options.corrections`) and merges
+// its own values in with `withOwn`.
 
 import * as api from './api.js';
 import { el, nextId } from './ui.js';
@@ -77,7 +81,7 @@ function hintOf(s) {
 }
 
 /** One control for property `path` → {root, value(): [present, v]}. */
-function control(path, raw, required, depth) {
+function control(path, raw, required, depth, opts) {
   const { schema: s, nullable } = normalize(raw);
   const name = path[path.length - 1];
   const key = path.join('.');
@@ -85,12 +89,13 @@ function control(path, raw, required, depth) {
   const def = s.default;
   const optional = !required || nullable || def !== undefined;
   const hint = hintOf(s);
+  const label = (opts.labels && opts.labels[key]) || labelOf(name);
   const wrap = (input, cls = 'field') => {
     input.id = id;
     input.dataset.param = key;
     const root = input.type === 'checkbox'
-      ? el('div', { class: cls }, el('label', { for: id, class: 'check' }, input, labelOf(name)))
-      : el('div', { class: cls }, el('label', { for: id }, labelOf(name)), input);
+      ? el('div', { class: cls }, el('label', { for: id, class: 'check' }, input, label))
+      : el('div', { class: cls }, el('label', { for: id }, label), input);
     if (hint) {
       const hid = nextId('h');
       input.setAttribute('aria-describedby', hid);
@@ -101,21 +106,32 @@ function control(path, raw, required, depth) {
   const fieldErr = (msg) => new Error(`params.${key} ${msg}`);
 
   if (s.type === 'object' && s.properties && depth < 4) {
-    const sub = form(s.properties, s.required || [], path, depth + 1);
-    const details = el('details', { class: 'kindform-object', dataset: { param: key } },
-      el('summary', {}, labelOf(name)), hint ? el('small', { class: 'hint' }, hint) : null, sub.root);
+    const sub = form(s.properties, s.required || [], path, depth + 1, opts);
+    if (!sub.count) return null; // every field is the page's own
+    const details = el('details', { class: 'kindform-object', dataset: { param: key }, open: (opts.open || []).includes(key) },
+      el('summary', {}, label), hint ? el('small', { class: 'hint' }, hint) : null, sub.root);
     return {
       root: details,
       value: () => {
         const v = sub.value();
         return [Object.keys(v).length > 0 || (required && !nullable && def === undefined), v];
       },
+      set: (v) => {
+        sub.set(v && typeof v === 'object' ? v : {});
+        if (v && typeof v === 'object' && Object.keys(v).length) details.open = true;
+      },
     };
   }
   if (s.type === 'boolean' && !nullable) {
     const input = el('input', { type: 'checkbox', checked: def === true });
     const root = wrap(input);
-    return { root, value: () => [!optional || input.checked !== (def === true), input.checked] };
+    return {
+      root,
+      value: () => [!optional || input.checked !== (def === true), input.checked],
+      set: (v) => {
+        input.checked = typeof v === 'boolean' ? v : def === true;
+      },
+    };
   }
   if (s.type === 'boolean' || (Array.isArray(s.enum) && s.enum.length)) {
     const choices = s.type === 'boolean' ? [true, false] : s.enum;
@@ -129,6 +145,11 @@ function control(path, raw, required, depth) {
         if (select.value === '') return [false, undefined];
         const v = JSON.parse(select.value);
         return [!optional || !same(v, def), v];
+      },
+      set: (v) => {
+        const want = v === undefined || v === null ? '' : JSON.stringify(v);
+        if ([...select.options].some((o) => o.value === want)) select.value = want;
+        else if (optional) select.value = '';
       },
     };
   }
@@ -156,6 +177,9 @@ function control(path, raw, required, depth) {
         if (s.exclusiveMaximum !== undefined && v >= s.exclusiveMaximum) throw fieldErr(`must be < ${s.exclusiveMaximum}`);
         return [!optional || v !== def, v];
       },
+      set: (v) => {
+        input.value = typeof v === 'number' ? String(v) : typeof def === 'number' ? String(def) : '';
+      },
     };
   }
   if (s.type === 'string') {
@@ -168,6 +192,9 @@ function control(path, raw, required, depth) {
           return [false, undefined];
         }
         return [!optional || input.value !== def, input.value];
+      },
+      set: (v) => {
+        input.value = typeof v === 'string' ? v : typeof def === 'string' ? def : '';
       },
     };
   }
@@ -189,11 +216,19 @@ function control(path, raw, required, depth) {
       }
       return [!optional || !same(v, def), v];
     },
+    set: (v) => {
+      const x = v === undefined ? def : v;
+      text.value = x === undefined || x === null ? '' : JSON.stringify(x);
+    },
   };
 }
 
-function form(properties, required, path, depth) {
-  const controls = Object.entries(properties || {}).map(([name, s]) => [name, control([...path, name], s, required.includes(name), depth)]);
+function form(properties, required, path, depth, opts) {
+  const omit = opts.omit || [];
+  const controls = Object.entries(properties || {})
+    .filter(([name]) => !omit.includes([...path, name].join('.')))
+    .map(([name, s]) => [name, control([...path, name], s, required.includes(name), depth, opts)])
+    .filter(([, c]) => c);
   const plain = controls.filter(([, c]) => c.root.tagName !== 'DETAILS');
   const nested = controls.filter(([, c]) => c.root.tagName === 'DETAILS');
   const root = el('div', { class: 'kindform' },
@@ -201,6 +236,7 @@ function form(properties, required, path, depth) {
     ...nested.map(([, c]) => c.root));
   return {
     root,
+    count: controls.length,
     value: () => {
       const out = {};
       for (const [name, c] of controls) {
@@ -209,31 +245,60 @@ function form(properties, required, path, depth) {
       }
       return out;
     },
+    /** Put `v` (a params object) into the controls; absent fields go back to their defaults. */
+    set: (v) => {
+      for (const [name, c] of controls) c.set(v ? v[name] : undefined);
+    },
   };
+}
+
+const isObject = (v) => v !== null && typeof v === 'object' && !Array.isArray(v);
+
+/**
+ * `formValue` (a form's params) with the page's own values `own` merged in,
+ * nested objects merged field by field: `withOwn({options: {lk: …}}, {initial,
+ * options: {corrections}})`. The page's values win.
+ */
+export function withOwn(formValue, own) {
+  const out = { ...formValue };
+  for (const [k, v] of Object.entries(own || {})) {
+    if (v === undefined) continue;
+    out[k] = isObject(v) && isObject(out[k]) ? withOwn(out[k], v) : v;
+  }
+  return out;
 }
 
 /**
  * A form for the params `schema` (a kind's JSON Schema from /v1/kinds).
- * `omit`: top-level properties the page supplies itself (drawn annotations,
- * clicked joints, a keyframe timeline). Returns {root, value()}; `value()`
- * throws an Error naming the `params.<field>` that is out of bounds.
+ * Options: `omit`, the params the page supplies itself (drawn annotations,
+ * clicked joints, a keyframe timeline), as paths (`vehicles`,
+ * `options.corrections`); `open`, nested objects shown expanded
+ * (`options`); `labels`, a label per path instead of the field name.
+ * Returns {root, value(), set(params)}; `value()` throws an Error naming the
+ * `params.<field>` that is out of bounds.
  */
-export function paramsForm(schema, { omit = [] } = {}) {
-  const props = Object.fromEntries(Object.entries(schema.properties || {}).filter(([n]) => !omit.includes(n)));
+export function paramsForm(schema, { omit = [], open = [], labels = {} } = {}) {
   const required = (schema.required || []).filter((n) => !omit.includes(n));
-  return form(props, required, [], 0);
+  return form(schema.properties || {}, required, [], 0, { omit, open, labels });
 }
 
 /**
  * [`paramsForm`] for job kind `kind`, filled in when /v1/kinds answers.
- * Returns {root, ready (a promise), value()}; `value()` before the schema
- * arrived throws.
+ * Returns {root, ready (a promise), value(), set(params)}; `value()` before
+ * the schema arrived throws; `set()` before it is applied when it arrives.
+ * `onChange()` runs when the user edits a control (e.g. to save a draft).
  */
 export function kindForm(kind, opts = {}) {
   const root = el('div', { class: 'kindform-host', dataset: { kind } }, el('small', { class: 'hint' }, `loading the ${kind} parameters…`));
   let inner = null;
+  let wanted = null;
+  if (opts.onChange) {
+    root.addEventListener('input', () => opts.onChange());
+    root.addEventListener('change', () => opts.onChange());
+  }
   const ready = kindSchema(kind).then((schema) => {
     inner = paramsForm(schema, opts);
+    if (wanted) inner.set(wanted);
     root.replaceChildren(inner.root);
     root.dataset.ready = 'true';
   }, (e) => {
@@ -245,6 +310,19 @@ export function kindForm(kind, opts = {}) {
     value: () => {
       if (!inner) throw new Error(`the ${kind} parameters are not loaded yet`);
       return inner.value();
+    },
+    /** The params to show (a restored draft); unknown fields are ignored. */
+    set: (params) => {
+      wanted = params || {};
+      if (inner) inner.set(wanted);
+    },
+    /** The form's params, or `{}` when they are not loaded or invalid (for drafts). */
+    draft: () => {
+      try {
+        return inner ? inner.value() : wanted || {};
+      } catch {
+        return wanted || {};
+      }
     },
   };
 }

@@ -3,13 +3,16 @@
 // drawing and the panorama, set virtual-camera keyframes on a timeline,
 // render and play. Each step's params form is rendered from the kind's JSON
 // Schema (GET /v1/kinds, kindform.js); only the keyframe timeline is the page's.
+// The chosen video, the camera keyframes, every form's params and the
+// registration are a draft on the server (per video), restored after a reload.
 
 import * as api from './api.js';
 import {
   el, numberInput, errorSlot, showError, action, section, figure,
   AssetPicker, FrameView, assetSource, Player, JobProgress, runJob,
-  summaryTable, warningList,
+  summaryTable, warningList, Draft, lastChoice, rememberChoice, assets, status, needs,
 } from './ui.js';
+import { linePlot, topologyPlot } from './plots.js';
 import { kindForm } from './kindform.js';
 
 export function mount(root) {
@@ -17,14 +20,53 @@ export function mount(root) {
   const view = new FrameView({ label: 'Panorama source frame' });
   const picker = new AssetPicker({
     label: 'Panning video', kind: 'video', accept: 'video/*,.y4m,.zip,.tar',
-    onChange: (a) => {
+    onChange: async (a) => {
       s.asset = a;
       s.reg = null;
       regState.textContent = 'Not registered yet.';
+      regOut.replaceChildren();
+      if (a) rememberChoice('panorama.video', a.id);
       view.setSource(assetSource(a));
       drawCamera();
+      const doc = await draft.open(a ? `panorama.${a.id}` : null);
+      if (doc && s.asset === a) await restore(a, doc);
     },
   });
+  lastChoice('panorama.video').then((id) => {
+    if (id && !s.asset && assets.get(id)) picker.set(id);
+  });
+
+  // Work that survives a reload: keyframes, params and the registration, per video.
+  const draft = new Draft(root);
+  function saveDraft() {
+    if (!s.asset || s.restoring || draft.key !== `panorama.${s.asset.id}`) return;
+    draft.save(() => ({
+      keyframes: keyframes(),
+      registration: s.reg ? s.reg.id : null,
+      params: { register: regForm.draft(), background: bgForm.draft(), segment: segForm.draft(), augment: augForm.draft() },
+    }));
+  }
+  async function restore(a, doc) {
+    s.restoring = true;
+    try {
+      const ps = doc.params || {};
+      regForm.set(ps.register);
+      bgForm.set(ps.background);
+      segForm.set(ps.segment);
+      augForm.set(ps.augment);
+      kfBody.replaceChildren();
+      for (const k of Array.isArray(doc.keyframes) ? doc.keyframes : []) addKf(k);
+      if (doc.registration) {
+        const job = await api.getJSON(`/v1/jobs/${doc.registration}`).catch(() => null);
+        if (job && job.status === 'succeeded' && s.asset === a) await showRegistration(job);
+      }
+      drawCamera();
+    } finally {
+      s.restoring = false;
+    }
+    root.dataset.draftKeyframes = String(keyframes().length);
+    status(`Restored the saved draft of ${a.filename || a.id}: ${keyframes().length} camera keyframe(s)${s.reg ? ', its registration' : ''}`);
+  }
   const needReg = () => {
     if (!s.asset) throw new Error('choose a video first');
     if (!s.reg) throw new Error('run the registration first');
@@ -32,7 +74,7 @@ export function mount(root) {
   };
 
   // register
-  const regForm = kindForm('panorama.register');
+  const regForm = kindForm('panorama.register', { onChange: () => saveDraft() });
   const regBtn = el('button', { type: 'button', class: 'primary' }, 'Register (panorama.register)');
   const regProg = new JobProgress();
   const regErr = errorSlot();
@@ -41,26 +83,31 @@ export function mount(root) {
   regBtn.addEventListener('click', () => action(regBtn, regErr, async () => {
     if (!s.asset) throw new Error('choose a video first');
     const job = await runJob({ kind: 'panorama.register', inputs: { video: s.asset.id }, params: regForm.value() }, regProg);
+    await showRegistration(job);
+    saveDraft();
+  }));
+  async function showRegistration(job) {
     s.reg = job;
     const doc = await api.getJSON(api.outputOf(job, 'registration').url);
     regState.replaceChildren(`Registered to frame ${doc.reference}; ${doc.unlinked.length} unlinked frame(s).`,
       warningList({ warnings: [...new Set([...(doc.warnings || []), ...(job.warnings || [])])] }));
-    regOut.replaceChildren(figure('Topology (frame outlines and links)', api.outputOf(job, 'topology').url), figure('Mosaic', api.outputOf(job, 'mosaic').url));
-  }));
+    regOut.replaceChildren(topologyPlot(doc), figure('Topology (frame outlines and links)', api.outputOf(job, 'topology').url), figure('Mosaic', api.outputOf(job, 'mosaic').url));
+    root.dataset.registered = job.id;
+  }
 
   // background
-  const bgForm = kindForm('panorama.background');
+  const bgForm = kindForm('panorama.background', { onChange: () => saveDraft() });
   const bgBtn = el('button', { type: 'button' }, 'Static background (panorama.background)');
   const bgProg = new JobProgress();
   const bgErr = errorSlot();
   const bgOut = el('div', { class: 'figs' });
   bgBtn.addEventListener('click', () => action(bgBtn, bgErr, async () => {
     const job = await runJob({ kind: 'panorama.background', inputs: needReg(), params: bgForm.value() }, bgProg);
-    bgOut.replaceChildren(...['background', 'projected', 'coverage'].filter((n) => api.outputOf(job, n)).map((n) => figure(n === 'background' ? 'Panorama (static background)' : n, api.outputOf(job, n).url)));
+    bgOut.replaceChildren(...['background', 'projected', 'coverage'].filter((n) => api.outputOf(job, n)).map((n) => figure(n === 'background' ? 'Panorama (static background)' : n, api.outputOf(job, n).url)), warningList(job));
   }));
 
   // segment
-  const segForm = kindForm('panorama.segment');
+  const segForm = kindForm('panorama.segment', { onChange: () => saveDraft() });
   const segBtn = el('button', { type: 'button' }, 'Segment actors (panorama.segment)');
   const segProg = new JobProgress();
   const segErr = errorSlot();
@@ -68,7 +115,7 @@ export function mount(root) {
   const masks = new Player({ label: 'Foreground masks video' });
   segBtn.addEventListener('click', () => action(segBtn, segErr, async () => {
     const job = await runJob({ kind: 'panorama.segment', inputs: needReg(), params: segForm.value() }, segProg);
-    segOut.replaceChildren(figure('Dynamic background (orange)', api.outputOf(job, 'labels').url));
+    segOut.replaceChildren(figure('Dynamic background (orange)', api.outputOf(job, 'labels').url), warningList(job));
     await masks.load(job, 'masks');
   }));
 
@@ -79,16 +126,21 @@ export function mount(root) {
       const i = numberInput(k[n], { step: n === 'frame' ? 1 : 0.5, min: n === 'frame' ? 0 : undefined });
       i.dataset.name = n;
       i.setAttribute('aria-label', n.replace('_deg', ' (°)'));
-      i.addEventListener('input', drawCamera);
+      i.addEventListener('input', () => {
+        drawCamera();
+        saveDraft();
+      });
       return i;
     });
     const tr = el('tr', {}, ...ins.map((i) => el('td', {}, i)),
       el('td', {}, el('button', { type: 'button', class: 'small', onclick: () => {
         tr.remove();
         drawCamera();
+        saveDraft();
       } }, 'Remove')));
     kfBody.append(tr);
     drawCamera();
+    saveDraft();
   };
   const keyframes = () => [...kfBody.children].map((tr) => Object.fromEntries([...tr.querySelectorAll('input')].map((i) => [i.dataset.name, +i.value || 0])))
     .sort((a, b) => a.frame - b.frame);
@@ -121,7 +173,7 @@ export function mount(root) {
     ctx.fillText(`±${m}°`, 12, 10);
     ctx.fillText(`frame ${n - 1}`, c.width - 60, c.height - 4);
   }
-  const augForm = kindForm('panorama.augment', { omit: ['keyframes'] });
+  const augForm = kindForm('panorama.augment', { omit: ['keyframes'], onChange: () => saveDraft() });
   const augBtn = el('button', { type: 'button', class: 'primary' }, 'Render (panorama.augment)');
   const augProg = new JobProgress();
   const augErr = errorSlot();
@@ -134,7 +186,11 @@ export function mount(root) {
     const sum = api.outputOf(job, 'summary');
     if (sum) {
       const d = await api.getJSON(sum.url);
-      augOut.append(summaryTable(d, 'Summary'));
+      augOut.append(focalPlot(d));
+      const { calibration, ...rest } = d;
+      const cal = calibration ? { ...calibration } : null;
+      if (cal) delete cal.frames;
+      augOut.append(summaryTable(cal ? { ...rest, calibration: cal } : rest, 'Summary'));
     }
     augOut.append(warningList(job));
     // Not awaited: the button is free once the job is done; the player shows its own loading and errors.
@@ -142,8 +198,9 @@ export function mount(root) {
   }));
 
   root.append(el('h2', {}, 'Augmented panoramic video'),
+    needs('a video from a camera that pans, tilts or zooms about a fixed point (a static camera cannot be registered: the page warns), with some frames overlapping one another.', 'demo-out/pan.y4m'),
     el('div', { class: 'cols' },
-      section('1 · Video', picker.root, view.root),
+      section('1 · Video', picker.root, view.root, draft.info),
       section('2 · Registration',
         regForm.root, el('div', { class: 'row' }, regBtn), regProg.root, regErr, regState)),
     section('Registration results', regOut),
@@ -156,4 +213,14 @@ export function mount(root) {
       augProg.root, augErr, augOut, player.root));
   showError(regErr, null);
   drawCamera();
+}
+
+/** The focal length per frame of a panorama.augment summary (calibration), and the virtual camera's. */
+function focalPlot(d) {
+  const frames = (d.calibration && d.calibration.frames) || [];
+  const xs = frames.map((_, i) => i);
+  const series = [{ name: 'estimated (original camera)', ys: frames.map((f) => (f && f.k ? f.k[0][0] : null)), colour: '#4aa8ff' }];
+  if (Array.isArray(d.focal)) series.push({ name: 'virtual camera', ys: d.focal.map(Number), colour: '#f2d13a' });
+  else if (Number.isFinite(d.focal)) series.push({ name: 'virtual camera', ys: xs.map(() => d.focal), colour: '#f2d13a' });
+  return linePlot({ title: 'Focal length per frame (pixels)', xs, series, xlabel: 'frame', ylabel: 'focal px' });
 }

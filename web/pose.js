@@ -2,15 +2,19 @@
 // plate or a chroma key), place a skeleton on each, drag a target skeleton,
 // run pose.synthesize, and compare the result with the inputs. The synthesis
 // settings form is rendered from the kind's JSON Schema (GET /v1/kinds).
+// The chosen photos, masks and plate, every skeleton, the target and the
+// settings are a draft on the server, restored after a reload.
 
 import * as api from './api.js';
 import {
   el, field, numberInput, errorSlot, showError, action, section, figure,
   AssetPicker, FrameView, assetSource, JobProgress, runJob, nextId,
-  summaryTable, warningList,
+  summaryTable, warningList, Draft, assets, status, needs,
 } from './ui.js';
 import { J, drawSkeleton, JointEditor, roundJoints } from './skeleton.js';
 import { kindForm } from './kindform.js';
+
+const DRAFT = 'pose.page';
 
 class PhotoCard {
   constructor(i, onChange) {
@@ -33,8 +37,11 @@ class PhotoCard {
       },
     });
     this.view.pointer = this.editor.pointer(this.view);
-    this.photo = new AssetPicker({ label: `Photo ${i}`, kind: 'image', accept: 'image/png,image/jpeg', onChange: (a) => this.view.setSource(assetSource(a)) });
-    this.mask = new AssetPicker({ label: `Mask ${i} (optional)`, kind: 'image', accept: 'image/png', optional: true });
+    this.photo = new AssetPicker({ label: `Photo ${i}`, kind: 'image', accept: 'image/png,image/jpeg', onChange: (a) => {
+      this.view.setSource(assetSource(a));
+      onChange();
+    } });
+    this.mask = new AssetPicker({ label: `Mask ${i} (optional)`, kind: 'image', accept: 'image/png', optional: true, onChange: () => onChange() });
     this.json = field(`Skeleton ${i} (JSON)`, el('textarea', { rows: 2, spellcheck: 'false', class: 'json' }));
     this.err = errorSlot();
     const apply = el('button', { type: 'button', class: 'small' }, 'Apply JSON');
@@ -46,10 +53,12 @@ class PhotoCard {
         this.joints = v;
         this.editor.refresh();
         this.view.draw();
+        onChange();
       } catch (e) {
         showError(this.err, e);
       }
     });
+    this.onChange = onChange;
     this.root = section(`Photo ${i}`, this.photo.root, this.mask.root, this.view.root, this.editor.current,
       el('details', {}, el('summary', {}, 'Joint list and JSON'), this.editor.list, this.json.wrap, apply), this.err);
   }
@@ -62,14 +71,18 @@ export function mount(root) {
   const removePhoto = el('button', { type: 'button' }, 'Remove last photo');
   const add = () => {
     if (cards.length >= 8) return;
-    const c = new PhotoCard(cards.length + 1, () => {});
+    const c = new PhotoCard(cards.length + 1, () => saveDraft());
     cards.push(c);
     grid.append(c.root);
   };
-  addPhoto.addEventListener('click', add);
+  addPhoto.addEventListener('click', () => {
+    add();
+    saveDraft();
+  });
   removePhoto.addEventListener('click', () => {
     if (cards.length <= 2) return;
     cards.pop().root.remove();
+    saveDraft();
   });
   add();
   add();
@@ -79,12 +92,13 @@ export function mount(root) {
   const cutMask = el('input', { type: 'radio', name: cutName, value: 'mask', checked: true });
   const cutPlate = el('input', { type: 'radio', name: cutName, value: 'plate' });
   const cutChroma = el('input', { type: 'radio', name: cutName, value: 'chroma' });
-  const plate = new AssetPicker({ label: 'Shared background plate', kind: 'image', accept: 'image/png,image/jpeg', optional: true });
+  const plate = new AssetPicker({ label: 'Shared background plate', kind: 'image', accept: 'image/png,image/jpeg', optional: true, onChange: () => saveDraft() });
   const chroma = el('input', { type: 'color', value: '#00ff00' });
   const tolerance = numberInput(60, { min: 0, max: 442, step: 1 });
-  const background = new AssetPicker({ label: 'Background to composite over (optional)', kind: 'image', accept: 'image/png,image/jpeg', optional: true });
+  const background = new AssetPicker({ label: 'Background to composite over (optional)', kind: 'image', accept: 'image/png,image/jpeg', optional: true, onChange: () => saveDraft() });
+  for (const i of [cutMask, cutPlate, cutChroma, chroma, tolerance]) i.addEventListener('change', () => saveDraft());
   // Everything but what the page draws and picks: skeletons, target, chroma key, topology.
-  const settings = kindForm('pose.synthesize', { omit: ['skeletons', 'target', 'chroma', 'topology'] });
+  const settings = kindForm('pose.synthesize', { omit: ['skeletons', 'target', 'chroma', 'topology'], onChange: () => saveDraft() });
 
   // target
   let target = null;
@@ -102,7 +116,10 @@ export function mount(root) {
       if (!target) target = new Array(J).fill(null);
       target[j] = [Math.round(p[0] * 10) / 10, Math.round(p[1] * 10) / 10];
     },
-    onChange: () => tview.draw(),
+    onChange: () => {
+      tview.draw();
+      saveDraft();
+    },
   });
   tview.pointer = teditor.pointer(tview);
   const fromPhoto = el('button', { type: 'button' }, 'Start from photo 1 skeleton');
@@ -114,6 +131,60 @@ export function mount(root) {
     target = c.joints.map((p) => p && [...p]);
     tview.setSource(assetSource(c.photo.asset));
     teditor.refresh();
+    saveDraft();
+  });
+
+  // Work that survives a reload: one draft for the page.
+  const draft = new Draft(root);
+  let restoring = false;
+  const ids = (p) => (p.asset ? p.asset.id : null);
+  function saveDraft() {
+    if (restoring || draft.key !== DRAFT) return;
+    draft.save(() => ({
+      photos: cards.map((c) => ({ photo: ids(c.photo), mask: ids(c.mask), joints: c.joints })),
+      cut: cutPlate.checked ? 'plate' : cutChroma.checked ? 'chroma' : 'mask',
+      plate: ids(plate),
+      chroma: chroma.value,
+      tolerance: +tolerance.value,
+      background: ids(background),
+      target,
+      params: settings.draft(),
+    }));
+  }
+  const pick = (picker, id) => id && assets.get(id) && picker.set(id);
+  const joints = (v) => (Array.isArray(v) && v.length === J ? v.map((p) => (Array.isArray(p) ? [+p[0], +p[1]] : null)) : new Array(J).fill(null));
+  draft.open(DRAFT).then((doc) => {
+    if (!doc) return;
+    restoring = true;
+    try {
+      const photos = Array.isArray(doc.photos) ? doc.photos.slice(0, 8) : [];
+      while (cards.length < photos.length) add();
+      photos.forEach((p, k) => {
+        const c = cards[k];
+        pick(c.photo, p.photo);
+        pick(c.mask, p.mask);
+        c.joints = joints(p.joints);
+        c.json.input.value = JSON.stringify(roundJoints(c.joints));
+        c.editor.refresh();
+        c.view.draw();
+      });
+      ({ plate: cutPlate, chroma: cutChroma }[doc.cut] || cutMask).checked = true;
+      pick(plate, doc.plate);
+      pick(background, doc.background);
+      if (typeof doc.chroma === 'string') chroma.value = doc.chroma;
+      if (Number.isFinite(doc.tolerance)) tolerance.value = String(doc.tolerance);
+      settings.set(doc.params);
+      if (Array.isArray(doc.target)) {
+        target = joints(doc.target);
+        if (cards[0].photo.asset) tview.setSource(assetSource(cards[0].photo.asset));
+        teditor.refresh();
+        tview.draw();
+      }
+    } finally {
+      restoring = false;
+    }
+    root.dataset.restored = String(cards.filter((c) => c.joints.some(Boolean)).length);
+    status(`Restored the saved pose draft: ${cards.length} photo(s)${target ? ', the target skeleton' : ''}`);
   });
 
   const runBtn = el('button', { type: 'button', class: 'primary' }, 'Synthesise (pose.synthesize)');
@@ -158,7 +229,8 @@ export function mount(root) {
 
   root.append(el('h2', {}, 'Image-based pose synthesis'),
     el('p', { class: 'hint' }, 'Pick 2–8 photos of the person, click the 21 joints on each, then drag a target skeleton into the new pose. Parts of the photos are chosen, deformed and fused into the new pose.'),
-    el('div', { class: 'row' }, addPhoto, removePhoto), grid,
+    needs('2–8 photos (PNG or JPEG) of the same person in different poses, each with a mask (white = person), or one clean background plate, or a chroma-key backdrop; optionally a background to composite over.', 'demo-out/pose-inputs/photo1.png … photo3.png with mask1.png … mask3.png (and background.png)'),
+    el('div', { class: 'row' }, addPhoto, removePhoto), draft.info, grid,
     el('div', { class: 'cols' },
       section('Cut-out and background',
         el('fieldset', { class: 'tools' }, el('legend', {}, 'Cut the person out by'),

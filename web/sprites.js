@@ -2,23 +2,33 @@
 // frame, sprites.track, scrub the tracked skeleton, drag joints to correct
 // them on any frame and re-track, import a BVH/AMC target or draw target
 // poses, sprites.animate, and view the plot and result next to the targets.
+// The params of each step are rendered from the kind's JSON Schema (GET
+// /v1/kinds, kindform.js); the page supplies what it draws: the joints, the
+// corrections and occlusion marks, the skeleton sequences.
 
 import * as api from './api.js';
 import {
   el, field, numberInput, errorSlot, showError, action, status, section, figure,
   AssetPicker, FrameView, assetSource, Player, JobProgress, runJob,
-  Draft, lastChoice, rememberChoice, warningList, assets,
+  Draft, lastChoice, rememberChoice, warningList, assets, needs,
 } from './ui.js';
+import { linePlot } from './plots.js';
 import { NAMES, J, drawSkeleton, JointEditor, roundJoints, interpolatePoses } from './skeleton.js';
 import { ConfidenceTimeline } from './timeline.js';
+import { kindForm, withOwn } from './kindform.js';
 
 export function mount(root) {
   const s = {
     asset: null,
     initial: new Array(J).fill(null),
-    track: null, // the sprites.track job
-    tracked: null, // its skeletons document
-    corrections: [], // {frame, joint, position}
+    track: null, // the latest sprites.track job
+    tracked: null, // the tracking result shown (see `segments`)
+    // Which job's frames make up `tracked`: [{job, from}], ascending; a
+    // re-track replaces the frames from the first edited frame on only.
+    segments: [],
+    lastRun: null, // {settings, corrections, occlusions} of the latest run
+    corrections: [], // {frame, joint, position, lock?}; a lock pins the tracked position
+    occlusions: [], // {start, end, joints} (joints [] = all)
     drag: null, // {frame, joint, position} while dragging
     target: null, // a skeleton sequence document
     keyposes: [],
@@ -71,8 +81,16 @@ export function mount(root) {
     onChange: () => view.draw(),
   });
   view.pointer = editor.pointer(view);
-  // Per-joint confidence under the video; click to go to a frame.
-  const timeline = new ConfidenceTimeline({ onSeek: (n) => view.seek(n) });
+  // Per-joint confidence under the video; click to go to a frame, drag to mark occlusions.
+  const timeline = new ConfidenceTimeline({
+    onSeek: (n) => view.seek(n),
+    onMark: (m) => {
+      s.occlusions.push(m);
+      s.occlusions.sort((a, b) => a.start - b.start);
+      syncCorrections();
+      status(`Marked ${m.joints.length ? `${m.joints[0]} ${NAMES[m.joints[0]]}` : 'every joint'} occluded in frames ${m.start}–${m.end}; re-run the tracking to apply it`);
+    },
+  });
   /** Show the tracking result in the timeline; `open`: go to its first failure. */
   function showTracking(open) {
     if (!s.tracked) {
@@ -81,11 +99,14 @@ export function mount(root) {
     }
     const first = (s.tracked.tracking && s.tracked.tracking.first_failure) || {};
     const firstFailure = NAMES.map((name) => (first[name] == null ? null : first[name]));
-    timeline.set({ frames: s.tracked.frames, firstFailure, corrections: s.corrections });
+    const from = (s.tracked.tracking && s.tracked.tracking.retracked_from) || 0;
+    timeline.set({ frames: s.tracked.frames, firstFailure, corrections: s.corrections, occlusions: s.occlusions, from: from || null });
     const fails = firstFailure.filter((f) => f != null);
     root.dataset.firstFailure = fails.length ? String(Math.min(...fails)) : '';
-    if (open && fails.length) {
-      const f = Math.min(...fails);
+    // After a re-track, the first failure it can have changed.
+    const later = fails.filter((f) => f >= from);
+    if (open && later.length) {
+      const f = Math.min(...later);
       view.seek(f);
       status(`Tracking lost ${fails.length} joint(s); showing the first failure, frame ${f}: drag the joints back and re-track`);
     }
@@ -104,22 +125,46 @@ export function mount(root) {
   function saveDraft() {
     // Only into this video's draft (not while switching or restoring).
     if (!s.asset || s.restoring || draft.key !== `sprites.${s.asset.id}`) return;
-    draft.save(() => ({ initial: s.initial, corrections: s.corrections, track_job: s.track ? s.track.id : null }));
+    draft.save(() => ({
+      initial: s.initial,
+      corrections: s.corrections,
+      occlusions: s.occlusions,
+      track_segments: s.segments,
+      last_run: s.lastRun,
+      params: { track: trackForm.draft(), animate: animateForm.draft(), import: importForm.draft() },
+    }));
   }
   async function restore(a, doc) {
     s.restoring = true;
     try {
       if (Array.isArray(doc.initial) && doc.initial.length === J) s.initial = doc.initial.map((p) => (p ? [+p[0], +p[1]] : null));
       if (Array.isArray(doc.corrections)) s.corrections = doc.corrections;
-      if (doc.track_job) {
-        const job = await api.getJSON(`/v1/jobs/${doc.track_job}`).catch(() => null);
+      if (Array.isArray(doc.occlusions)) s.occlusions = doc.occlusions;
+      const ps = doc.params || {};
+      trackForm.set(ps.track);
+      animateForm.set(ps.animate);
+      importForm.set(ps.import);
+      // The result: each segment's frames from its job (older drafts kept one job).
+      const segments = Array.isArray(doc.track_segments) ? doc.track_segments : doc.track_job ? [{ job: doc.track_job, from: 0 }] : [];
+      let result = null;
+      let last = null;
+      for (const seg of segments) {
+        const job = await api.getJSON(`/v1/jobs/${seg.job}`).catch(() => null);
         const out = job && job.status === 'succeeded' ? api.outputOf(job, 'skeletons') : null;
-        if (out && s.asset === a) {
-          s.track = job;
-          s.tracked = await api.getJSON(out.url);
-          root.dataset.tracked = String(s.tracked.frames.length);
-          showTracking(false);
+        if (!out) {
+          result = null;
+          break;
         }
+        result = spliceTracks(result, await api.getJSON(out.url), seg.from);
+        last = job;
+      }
+      if (result && s.asset === a) {
+        s.track = last;
+        s.tracked = result;
+        s.segments = segments;
+        s.lastRun = doc.last_run || null;
+        root.dataset.tracked = String(s.tracked.frames.length);
+        showTracking(false);
       }
       syncInitial();
       syncCorrections();
@@ -135,7 +180,10 @@ export function mount(root) {
       s.asset = a;
       s.track = null;
       s.tracked = null;
+      s.segments = [];
+      s.lastRun = null;
       s.corrections = [];
+      s.occlusions = [];
       showTracking(false);
       syncCorrections();
       if (a) rememberChoice('sprites.video', a.id);
@@ -180,23 +228,78 @@ export function mount(root) {
   });
 
   // ------------------------------------------------------------ track
-  const maxFrames = numberInput('', { min: 2, step: 1 });
-  maxFrames.placeholder = 'all';
+  const trackForm = kindForm('sprites.track', {
+    omit: ['initial', 'topology', 'options.corrections', 'options.occlusions'],
+    open: ['options'],
+    labels: { options: 'Tracker settings (sprites.track)', 'options.max_frames': 'Track frames', 'options.lk': 'Lucas–Kanade' },
+    onChange: () => saveDraft(),
+  });
   const trackBtn = el('button', { type: 'button', class: 'primary' }, 'Track (sprites.track)');
   const trackProg = new JobProgress();
   const trackErr = errorSlot();
   const corrList = el('ul', { class: 'kf-list', 'aria-label': 'Corrections' });
+  const occList = el('ul', { class: 'kf-list', 'aria-label': 'Occlusion marks' });
+  const lockBtn = el('button', { type: 'button', title: 'Pin the selected joint where it is on this frame: the tracker restarts from there, like a correction' }, 'Lock the selected joint here');
+  const lockErr = errorSlot();
+  lockBtn.addEventListener('click', () => {
+    showError(lockErr, null);
+    const j = editor.selected;
+    const p = s.tracked && view.n > 0 && j >= 0 ? jointsAt(view.n)[j] : null;
+    if (!p) return showError(lockErr, new Error('track first, then choose a frame after 0 and a joint'));
+    s.corrections = s.corrections.filter((c) => !(c.frame === view.n && c.joint === j));
+    s.corrections.push({ frame: view.n, joint: j, position: [Math.round(p[0] * 10) / 10, Math.round(p[1] * 10) / 10], lock: true });
+    s.corrections.sort((a, b) => a.frame - b.frame || a.joint - b.joint);
+    syncCorrections();
+    status(`Locked ${j} ${NAMES[j]} at frame ${view.n}`);
+  });
+  const downloadTrack = el('button', { type: 'button', disabled: true }, 'Download the skeletons (JSON)');
+  downloadTrack.addEventListener('click', () => {
+    if (!s.tracked) return;
+    const url = URL.createObjectURL(new Blob([JSON.stringify(s.tracked)], { type: 'application/json' }));
+    const a = el('a', { href: url, download: 'skeletons.json' });
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(url), 10000);
+  });
   const preview = new Player({ label: 'Tracking preview video' });
   const trackInfo = el('div', { class: 'hint', 'aria-live': 'polite' });
   function syncCorrections() {
-    corrList.replaceChildren(...s.corrections.map((c, i) => el('li', {}, `frame ${c.frame}: ${c.joint} ${NAMES[c.joint]} → (${c.position[0]}, ${c.position[1]}) `,
+    corrList.replaceChildren(...s.corrections.map((c, i) => el('li', {}, `frame ${c.frame}: ${c.joint} ${NAMES[c.joint]} ${c.lock ? 'locked at' : '→'} (${c.position[0]}, ${c.position[1]}) `,
       el('button', { type: 'button', class: 'small', onclick: () => view.seek(c.frame) }, 'Go to'),
       el('button', { type: 'button', class: 'small', onclick: () => {
         s.corrections.splice(i, 1);
         syncCorrections();
       } }, 'Delete'))));
-    trackBtn.textContent = s.corrections.length ? `Re-run tracking with ${s.corrections.length} correction(s)` : 'Track (sprites.track)';
+    occList.replaceChildren(...s.occlusions.map((o, i) => {
+      const start = numberInput(o.start, { min: 1, step: 1 });
+      const end = numberInput(o.end, { min: 1, step: 1 });
+      start.setAttribute('aria-label', `first occluded frame of mark ${i + 1}`);
+      end.setAttribute('aria-label', `last occluded frame of mark ${i + 1}`);
+      const edit = () => {
+        const a = Math.max(1, Math.round(+start.value || 1));
+        const b = Math.max(a, Math.round(+end.value || a));
+        Object.assign(o, { start: a, end: b });
+        timeline.draw();
+        saveDraft();
+      };
+      start.addEventListener('change', edit);
+      end.addEventListener('change', edit);
+      return el('li', { class: 'occlusion' }, `${o.joints.length ? o.joints.map((j) => `${j} ${NAMES[j]}`).join(', ') : 'every joint'} occluded in frames `, start, ' – ', end, ' ',
+        el('button', { type: 'button', class: 'small', onclick: () => view.seek(o.start) }, 'Go to'),
+        el('button', { type: 'button', class: 'small', onclick: () => {
+          s.occlusions.splice(i, 1);
+          syncCorrections();
+        } }, 'Delete'));
+    }));
+    const edits = s.corrections.length + s.occlusions.length;
+    trackBtn.textContent = edits
+      ? `Re-run tracking with ${[s.corrections.length ? `${s.corrections.length} correction(s)` : '', s.occlusions.length ? `${s.occlusions.length} occlusion mark(s)` : ''].filter(Boolean).join(' and ')}`
+      : 'Track (sprites.track)';
+    lockBtn.disabled = !s.tracked;
+    downloadTrack.disabled = !s.tracked;
     timeline.corrections = s.corrections;
+    timeline.occlusions = s.occlusions;
     timeline.draw();
     view.draw();
     saveDraft();
@@ -205,14 +308,29 @@ export function mount(root) {
     if (!s.asset) throw new Error('choose a video first');
     const missing = s.initial.findIndex((p) => !p);
     if (missing >= 0) throw new Error(`place all 21 joints on frame 0 first (missing ${missing} ${NAMES[missing]})`);
+    const settings = trackForm.value();
+    const run = {
+      settings: JSON.stringify([settings, s.initial]),
+      corrections: s.corrections.map(({ frame, joint, position }) => ({ frame, joint, position })),
+      occlusions: s.occlusions.map(({ start, end, joints }) => ({ start, end, joints })),
+    };
     const options = {};
-    if (s.corrections.length) options.corrections = s.corrections;
-    if (maxFrames.value) options.max_frames = +maxFrames.value;
-    const job = await runJob({ kind: 'sprites.track', inputs: { video: s.asset.id }, params: { initial: s.initial, options } }, trackProg);
+    if (run.corrections.length) options.corrections = run.corrections;
+    if (run.occlusions.length) options.occlusions = run.occlusions;
+    const params = withOwn(settings, { initial: s.initial, options });
+    // Only the frames from the first edit on are replaced: earlier ones keep the shown result.
+    const from = s.tracked ? firstEdited(s.lastRun, run) : 0;
+    const job = await runJob({ kind: 'sprites.track', inputs: { video: s.asset.id }, params }, trackProg);
     s.track = job;
-    s.tracked = await api.getJSON(api.outputOf(job, 'skeletons').url);
+    const doc = await api.getJSON(api.outputOf(job, 'skeletons').url);
+    const keep = from > 0 && s.tracked && from < s.tracked.frames.length && from < doc.frames.length;
+    s.tracked = keep ? spliceTracks(s.tracked, doc, from) : doc;
+    s.segments = keep ? [...s.segments.filter((g) => g.from < from), { job: job.id, from }] : [{ job: job.id, from: 0 }];
+    s.lastRun = run;
+    root.dataset.retrackedFrom = String(keep ? from : 0);
     const low = s.tracked.frames.reduce((n, f) => n + (f.confidence || []).filter((c) => c < 0.5).length, 0);
-    trackInfo.replaceChildren(`Tracked ${s.tracked.frames.length} frames; ${low} joint-frames with low confidence (red).`, warningList(job));
+    trackInfo.replaceChildren(`Tracked ${s.tracked.frames.length} frames${keep ? ` (frames ${from}– re-tracked, 0–${from - 1} kept)` : ''}; ${low} joint-frames with low confidence (red).`, warningList(job));
+    syncCorrections();
     saveDraft();
     root.dataset.tracked = String(s.tracked.frames.length);
     root.dataset.trackRuns = String(+(root.dataset.trackRuns || 0) + 1);
@@ -226,25 +344,24 @@ export function mount(root) {
   // ------------------------------------------------------------ target
   const fileSel = new AssetPicker({ label: 'Motion file (BVH, AMC, COCO/OpenPose JSON)', kind: 'document', accept: '.bvh,.amc,.json,text/plain' });
   const asfSel = new AssetPicker({ label: 'ASF skeleton (for AMC)', kind: 'document', accept: '.asf,text/plain', optional: true });
-  const format = el('select', {}, ...['bvh', 'amc', 'coco17', 'openpose25', 'json'].map((f) => el('option', { value: f }, f)));
-  const yaw = numberInput(0, { step: 5 });
-  const pitch = numberInput(0, { step: 5 });
-  const importFps = numberInput('', { min: 1, max: 240, step: 1 });
-  importFps.placeholder = 'file';
+  // The camera's image size is the source video's (targets and source share a scale).
+  const importForm = kindForm('skeleton.import', {
+    omit: ['options.camera.width', 'options.camera.height'],
+    labels: { options: 'Import settings', 'options.camera': 'Camera (BVH, AMC)' },
+  });
   const importBtn = el('button', { type: 'button' }, 'Import (skeleton.import)');
   const importProg = new JobProgress();
   const importErr = errorSlot();
+  const importWarn = el('div');
   importBtn.addEventListener('click', () => action(importBtn, importErr, async () => {
     if (!fileSel.asset) throw new Error('choose or upload a motion file');
     const inputs = { file: fileSel.asset.id };
     if (asfSel.asset) inputs.asf = asfSel.asset.id;
-    const camera = { yaw_deg: +yaw.value || 0, pitch_deg: +pitch.value || 0 };
     // Project into the source video's frame so targets and source share a scale.
-    if (s.asset && s.asset.video) Object.assign(camera, { width: s.asset.video.width, height: s.asset.video.height });
-    const options = { camera };
-    if (importFps.value) options.fps = +importFps.value;
-    const job = await runJob({ kind: 'skeleton.import', inputs, params: { format: format.value, options } }, importProg);
+    const own = s.asset && s.asset.video ? { options: { camera: { width: s.asset.video.width, height: s.asset.video.height } } } : {};
+    const job = await runJob({ kind: 'skeleton.import', inputs, params: withOwn(importForm.value(), own) }, importProg);
     setTarget(await api.getJSON(api.outputOf(job, 'skeletons').url), 'imported');
+    importWarn.replaceChildren(warningList(job));
   }));
 
   // draw target poses on a frame backdrop
@@ -336,12 +453,10 @@ export function mount(root) {
   }
 
   // ------------------------------------------------------------ animate
-  const synthAbove = numberInput('', { min: 0, step: 0.05 });
-  synthAbove.placeholder = 'off';
-  const alpha = numberInput('', { min: 0, step: 0.1 });
-  alpha.placeholder = '1.0';
-  const beta = numberInput('', { min: 0, step: 0.1 });
-  beta.placeholder = '0.5';
+  const animateForm = kindForm('sprites.animate', {
+    omit: ['source_skeletons', 'target_skeletons'],
+    labels: { options: 'Matching settings (α, β, locks)', synthesize_above: 'Synthesise frames costing above' },
+  });
   const animateBtn = el('button', { type: 'button', class: 'primary' }, 'Animate (sprites.animate)');
   const animateProg = new JobProgress();
   const animateErr = errorSlot();
@@ -354,13 +469,17 @@ export function mount(root) {
     if (!s.tracked) throw new Error('track the source video first (its skeletons are the source poses)');
     if (!s.target) throw new Error('import or draw a target motion first');
     const source = { topology: s.tracked.topology, fps: s.tracked.fps, frames: s.tracked.frames.map((f, i) => ({ joints: jointsAt(i) })) };
-    const params = { source_skeletons: source, target_skeletons: s.target };
-    if (synthAbove.value) params.synthesize_above = +synthAbove.value;
-    if (alpha.value || beta.value) params.options = { cost: { ...(alpha.value ? { angle_weight: +alpha.value } : {}), ...(beta.value ? { length_weight: +beta.value } : {}) } };
+    const params = withOwn(animateForm.value(), { source_skeletons: source, target_skeletons: s.target });
     const job = await runJob({ kind: 'sprites.animate', inputs: { video: s.asset.id }, params }, animateProg);
     results.replaceChildren(figure('Frame-order plot (chosen source frame per target frame)', api.outputOf(job, 'plot').url));
     const order = await api.getJSON(api.outputOf(job, 'frame_order').url);
     results.append(el('p', { class: 'hint' }, `Total cost ${Number(order.total_cost).toFixed(3)}, longest freeze ${order.max_freeze_frames} frames.`));
+    const rows = order.frames || [];
+    const xs = rows.map((r) => r.target);
+    results.append(
+      linePlot({ title: 'Frame order: the source frame shown at each target frame', xs, series: [{ name: 'source frame', ys: rows.map((r) => r.source), colour: '#f2d13a' }], xlabel: 'target frame', ylabel: 'source frame', markers: true }),
+      linePlot({ title: 'Pose cost per target frame (chosen vs best)', xs, series: [{ name: 'chosen', ys: rows.map((r) => r.cost), colour: '#ff8a3d' }, { name: 'best', ys: rows.map((r) => r.best_cost), colour: '#4aa8ff' }], xlabel: 'target frame', ylabel: 'cost' }),
+      warningList(job));
     root.dataset.animated = job.id;
     // Not awaited: the button is free once the job is done; the player shows its own loading and errors.
     player.load(job, 'video');
@@ -369,8 +488,7 @@ export function mount(root) {
   const side = el('div', { class: 'side-by-side' }, player.root, el('div', {}, targetCanvas, field('Target frame', targetSlider).wrap, targetInfo));
   const targetTabs = el('div', { class: 'cols' },
     section('Import motion capture', fileSel.root, asfSel.root,
-      el('div', { class: 'row' }, field('Format', format).wrap, field('Camera yaw (°)', yaw).wrap, field('Camera pitch (°)', pitch).wrap, field('Frame rate', importFps).wrap),
-      el('div', { class: 'row' }, importBtn), importProg.root, importErr),
+      importForm.root, el('div', { class: 'row' }, importBtn), importProg.root, importErr, importWarn),
     section('Or draw target poses', poseView.root,
       el('div', { class: 'row' }, startPose, addPose, clearPoses), poseEditor.current, poseInfo,
       el('details', {}, el('summary', {}, 'Target joint list'), poseEditor.list),
@@ -378,18 +496,57 @@ export function mount(root) {
 
   root.append(
     el('h2', {}, 'Articulated video sprites'),
+    needs('a video of one articulated figure (a person, a puppet) seen whole and from the side it moves across, and a target motion (a BVH or AMC file, COCO/OpenPose keypoints, or poses drawn here).', 'demo-out/puppet.y4m'),
     el('div', { class: 'cols' },
       section('1 · Video and joints', picker.root, view.root, timeline.root, frameInfo, draft.info),
       section('Joints on frame 0', editor.root, initialJson.wrap, el('div', { class: 'row' }, applyInitial, clearInitial), initErr)),
     section('2 · Tracking',
-      el('div', { class: 'row' }, field('Track frames', maxFrames).wrap, trackBtn), trackProg.root, trackErr, trackInfo,
-      el('h4', {}, 'Corrections'), corrList, el('details', {}, el('summary', {}, 'Tracking preview (skeleton drawn by the server)'), preview.root)),
+      trackForm.root, el('div', { class: 'row' }, trackBtn), trackProg.root, trackErr, trackInfo,
+      el('h4', {}, 'Corrections and locks'), corrList, el('div', { class: 'row' }, lockBtn, downloadTrack), lockErr,
+      el('h4', {}, 'Occlusion marks'),
+      el('p', { class: 'hint' }, 'Drag over a joint’s row of the confidence timeline (Shift+drag, or choose the drag mode under it) to mark the joint occluded in those frames: the tracker interpolates it there. Edit or delete the marks here.'),
+      occList, el('details', {}, el('summary', {}, 'Tracking preview (skeleton drawn by the server)'), preview.root)),
     section('3 · Target motion', targetTabs),
     section('4 · Animation',
-      el('div', { class: 'row' }, field('Synthesise frames costing above', synthAbove, '§3.4 fallback; empty = off').wrap, field('α (angle weight)', alpha).wrap, field('β (length weight)', beta).wrap, animateBtn),
+      animateForm.root, el('div', { class: 'row' }, animateBtn),
       animateProg.root, animateErr, results, side),
   );
   syncInitial();
   syncCorrections();
   poseView.setSource(null);
+}
+
+/**
+ * The tracking result `next` with the frames before `from` taken from `prev`
+ * (a re-track from the first edited frame: earlier frames stay as they were).
+ */
+export function spliceTracks(prev, next, from) {
+  if (!prev || from <= 0) return next;
+  const k = Math.min(from, prev.frames.length, next.frames.length);
+  const out = { ...next, frames: [...prev.frames.slice(0, k), ...next.frames.slice(k)] };
+  if (Array.isArray(prev.sources) && Array.isArray(next.sources)) out.sources = [...prev.sources.slice(0, k), ...next.sources.slice(k)];
+  const pf = (prev.tracking && prev.tracking.first_failure) || {};
+  const nf = (next.tracking && next.tracking.first_failure) || {};
+  const first = {};
+  for (const name of Object.keys(nf)) first[name] = pf[name] != null && pf[name] < k ? pf[name] : nf[name] != null && nf[name] >= k ? nf[name] : null;
+  out.tracking = { ...(next.tracking || {}), first_failure: first, retracked_from: k };
+  return out;
+}
+
+/**
+ * The first frame where the edits of `run` differ from those of `last` (the
+ * run that produced the shown result): a changed correction's frame or a
+ * changed occlusion mark's start; 0 when the settings or initial joints
+ * changed (everything is re-tracked) or there was no earlier run.
+ */
+export function firstEdited(last, run) {
+  if (!last || last.settings !== run.settings) return 0;
+  const key = (x) => JSON.stringify(x);
+  const diff = (a, b) => a.filter((x) => !b.some((y) => key(y) === key(x)));
+  const frames = [
+    ...diff(run.corrections, last.corrections), ...diff(last.corrections, run.corrections),
+  ].map((c) => c.frame).concat([
+    ...diff(run.occlusions, last.occlusions), ...diff(last.occlusions, run.occlusions),
+  ].map((o) => o.start));
+  return frames.length ? Math.min(...frames) : 0;
 }

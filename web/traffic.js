@@ -2,14 +2,18 @@
 // or more keyframes, or accept traffic.propose proposals), traffic.analyze,
 // inspect background / occlusion map / vehicle previews, edit and upload the
 // occlusion map, compose a scenario (preset or timeline), traffic.synthesize,
-// and play the result with its ground-truth boxes.
+// and play the result with its ground-truth boxes. The params of each step
+// are rendered from the kind's JSON Schema (GET /v1/kinds, kindform.js); the
+// page supplies only what it draws: the vehicles and the scenario timeline.
 
 import * as api from './api.js';
 import {
   el, field, numberInput, errorSlot, showError, action, status, section, figure,
   AssetPicker, FrameView, assetSource, Player, JobProgress, runJob, assets, downloadButton, nextId,
-  Draft, lastChoice, rememberChoice, warningList,
+  Draft, lastChoice, rememberChoice, warningList, needs,
 } from './ui.js';
+import { barChart } from './plots.js';
+import { kindForm, withOwn } from './kindform.js';
 
 const COLORS = ['#ffd400', '#00d1ff', '#ff5ad1', '#7dff5a', '#ff8a3d', '#b48cff', '#3dffc5', '#ff3d5a'];
 const color = (i) => COLORS[i % COLORS.length];
@@ -313,13 +317,14 @@ export function mount(root) {
   });
 
   // propose
+  const proposeForm = kindForm('traffic.propose', { onChange: () => saveDraft() });
   const proposeBtn = el('button', { type: 'button' }, 'Propose vehicles (traffic.propose)');
   const proposeProg = new JobProgress();
   const proposeErr = errorSlot();
   const proposeWarn = el('div');
   proposeBtn.addEventListener('click', () => action(proposeBtn, proposeErr, async () => {
     if (!s.asset) throw new Error('choose a video first');
-    const job = await runJob({ kind: 'traffic.propose', inputs: { video: s.asset.id } }, proposeProg);
+    const job = await runJob({ kind: 'traffic.propose', inputs: { video: s.asset.id }, params: proposeForm.value() }, proposeProg);
     const doc = await api.getJSON(api.outputOf(job, 'proposals').url);
     s.vehicles = (doc.vehicles || []).map((v) => ({ ...v }));
     s.cur = s.vehicles.length ? 0 : -1;
@@ -340,7 +345,11 @@ export function mount(root) {
   function saveDraft() {
     // Only into this video's draft (not while switching or restoring).
     if (!s.asset || s.restoring || draft.key !== `traffic.${s.asset.id}`) return;
-    draft.save(() => ({ vehicles: annotations(), timeline: timelineRows() }));
+    draft.save(() => ({
+      vehicles: annotations(),
+      timeline: timelineRows(),
+      params: { propose: proposeForm.draft(), analyze: analyzeForm.draft(), synthesize: synthForm.draft() },
+    }));
   }
   const picker = new AssetPicker({
     label: 'Traffic video', kind: 'video', accept: 'video/*,.y4m,.zip,.tar,.avi,.mkv',
@@ -355,6 +364,10 @@ export function mount(root) {
         s.vehicles = doc.vehicles.map((v) => ({ ...v, keyframes: v.keyframes || [] }));
         s.cur = s.vehicles.length ? 0 : -1;
         if (Array.isArray(doc.timeline) && doc.timeline.length) timeline.load(doc.timeline);
+        const ps = doc.params || {};
+        proposeForm.set(ps.propose);
+        analyzeForm.set(ps.analyze);
+        synthForm.set(ps.synthesize);
         syncVehicles();
         s.restoring = false;
         status(`Restored the saved draft of ${a.filename || a.id}: ${s.vehicles.length} vehicle(s)`);
@@ -373,8 +386,12 @@ export function mount(root) {
   const cvatPicker = new AssetPicker({ label: 'CVAT annotations (optional, CVAT for video 1.1 XML)', kind: 'document', accept: '.xml,application/xml,text/xml', optional: true });
   const cvatHint = el('p', { class: 'hint' }, 'With a CVAT file the vehicles come from its polygon tracks (every keyframe of each track) and the vehicles drawn above are not sent. Export from CVAT as “CVAT for video 1.1”.');
   const analyzeBtn = el('button', { type: 'button', class: 'primary' }, 'Run analysis (traffic.analyze)');
-  const pcaInput = numberInput('', { min: 1, max: 64, step: 1 });
-  pcaInput.placeholder = 'default';
+  // Everything but the vehicles (drawn above): CVAT import settings and the analysis options.
+  const analyzeForm = kindForm('traffic.analyze', {
+    omit: ['vehicles'],
+    labels: { cvat: 'CVAT import settings', options: 'Analysis settings (traffic.analyze)' },
+    onChange: () => saveDraft(),
+  });
   const analyzeProg = new JobProgress();
   const analyzeErr = errorSlot();
   const sceneBox = el('div', { class: 'scene' });
@@ -385,7 +402,7 @@ export function mount(root) {
     const inputs = { video: s.asset.id };
     if (occPicker.asset) inputs.occlusion_map = occPicker.asset.id;
     if (cvatPicker.asset) inputs.cvat = cvatPicker.asset.id;
-    const params = { vehicles: cvatPicker.asset ? [] : annotations() };
+    const params = withOwn(analyzeForm.value(), { vehicles: cvatPicker.asset ? [] : annotations() });
     const job = await runJob({ kind: 'traffic.analyze', inputs, params }, analyzeProg);
     s.analysis = job;
     await showScene(job);
@@ -428,6 +445,12 @@ export function mount(root) {
     }
     table.append(tb);
     sceneBox.append(table);
+    sceneBox.append(barChart({
+      title: 'Reconstruction PSNR per vehicle (PCA model vs the observed vehicle)',
+      labels: scene.vehicles.map((v) => v.id || `#${v.index}`),
+      values: scene.vehicles.map((v) => Number(v.recon_psnr_db)),
+      unit: 'dB',
+    }));
     occEditor.load(scene.occlusion_map_url, scene.width, scene.height);
     fillVehicleOptions();
     root.dataset.scene = job.id;
@@ -446,13 +469,21 @@ export function mount(root) {
   const modeName = nextId('mode');
   const modePreset = el('input', { type: 'radio', name: modeName, value: 'preset', checked: true });
   const modeTimeline = el('input', { type: 'radio', name: modeName, value: 'timeline' });
+  // The preset names (the schema's `preset` is a string); its settings and the
+  // rendering options come from the traffic.synthesize schema.
   const preset = el('select', {}, ...['normal', 'jam', 'sudden_stop', 'reverse'].map((p) => el('option', { value: p }, p)));
   preset.value = 'sudden_stop';
+  const synthForm = kindForm('traffic.synthesize', {
+    omit: ['preset', 'scenario'],
+    open: ['preset_options'],
+    labels: { preset_options: 'Preset settings', 'preset_options.duration_s': 'Duration (s)', options: 'Rendering settings' },
+    onChange: () => saveDraft(),
+  });
+  // The timeline scenario's own fields (an explicit scenario is the page's).
   const duration = numberInput(4, { min: 0.5, max: 3600, step: 0.5 });
   const fps = numberInput('', { min: 1, max: 240, step: 1 });
   fps.placeholder = 'scene fps';
   const seed = numberInput(7, { min: 0, step: 1 });
-  const density = numberInput(1, { min: 0.1, max: 10, step: 0.1 });
   const allowOverlap = el('input', { type: 'checkbox' });
   const timeline = new Timeline(() => (s.scene ? s.scene.vehicles : []), () => +duration.value || 4, () => saveDraft());
   duration.addEventListener('input', () => timeline.draw());
@@ -471,13 +502,13 @@ export function mount(root) {
 
   renderBtn.addEventListener('click', () => action(renderBtn, renderErr, async () => {
     if (!s.analysis) throw new Error('run the analysis first');
+    const form = synthForm.value();
     let params;
     if (modeTimeline.checked) {
-      params = { scenario: { duration_s: +duration.value, fps: +fps.value || s.scene.fps, seed: +seed.value || 0, allow_overlap: allowOverlap.checked, instances: timeline.instances() } };
+      delete form.preset_options;
+      params = withOwn(form, { scenario: { duration_s: +duration.value, fps: +fps.value || s.scene.fps, seed: +seed.value || 0, allow_overlap: allowOverlap.checked, instances: timeline.instances() } });
     } else {
-      const po = { duration_s: +duration.value, seed: +seed.value || 0, density: +density.value || 1 };
-      if (fps.value) po.fps = +fps.value;
-      params = { preset: preset.value, preset_options: po };
+      params = withOwn(form, { preset: preset.value });
     }
     const job = await runJob({ kind: 'traffic.synthesize', inputs: { scene: s.analysis.id }, params }, renderProg);
     s.synth = job;
@@ -529,10 +560,12 @@ export function mount(root) {
   }
 
   // ------------------------------------------------------------ layout
-  const presetFields = el('div', { class: 'row' },
-    field('Preset', preset).wrap, field('Density', density).wrap);
+  const presetFields = el('div', { class: 'row' }, field('Preset', preset).wrap);
+  const timelineFields = el('div', { class: 'row' }, field('Timeline length (s)', duration).wrap, field('Timeline frame rate', fps).wrap,
+    field('Timeline seed', seed).wrap, el('label', { class: 'check' }, allowOverlap, ' allow overlap'));
   root.append(
     el('h2', {}, 'Traffic synthesis'),
+    needs('a video from a static camera over a road with vehicles (Y4M, a ZIP/TAR of frames, AVI, MP4 or MKV); annotate three or more keyframes per vehicle, or let traffic.propose find them.', 'demo-out/road.y4m'),
     el('div', { class: 'cols' },
       section('1 · Video and annotation', picker.root, view.root, tools,
         el('div', { class: 'row' }, saveKf, snapBtn, clearKf, showAllLabel), kfError, pendingText, draft.info),
@@ -541,16 +574,15 @@ export function mount(root) {
         el('div', { class: 'row' }, addVehicle, delVehicle),
         field('Selected vehicle', vehicleSel).wrap,
         el('div', { class: 'row' }, field('Vehicle id', vehicleId).wrap, field('Lane', vehicleLane).wrap),
-        kfList, el('div', { class: 'row' }, proposeBtn), proposeProg.root, proposeErr, proposeWarn,
+        kfList, el('details', {}, el('summary', {}, 'Proposal settings (traffic.propose)'), proposeForm.root),
+        el('div', { class: 'row' }, proposeBtn), proposeProg.root, proposeErr, proposeWarn,
         json.wrap, el('div', { class: 'row' }, applyJson), jsonError)),
-    section('2 · Analysis', occPicker.root, cvatPicker.root, cvatHint, el('div', { class: 'row' }, analyzeBtn), analyzeProg.root, analyzeErr, sceneBox, occEditor.root),
+    section('2 · Analysis', occPicker.root, cvatPicker.root, cvatHint, analyzeForm.root, el('div', { class: 'row' }, analyzeBtn), analyzeProg.root, analyzeErr, sceneBox, occEditor.root),
     section('3 · Scenario and rendering',
       el('fieldset', { class: 'tools' }, el('legend', {}, 'Scenario'),
         el('label', {}, modePreset, ' Preset scenario'), el('label', {}, modeTimeline, ' Timeline scenario (below)')),
-      presetFields,
-      el('div', { class: 'row' }, field('Duration (s)', duration).wrap, field('Frame rate', fps).wrap, field('Seed', seed).wrap,
-        el('label', { class: 'check' }, allowOverlap, ' allow overlap (timeline)')),
-      timeline.root,
+      presetFields, synthForm.root,
+      timelineFields, timeline.root,
       el('div', { class: 'row' }, renderBtn, toTimeline), renderProg.root, renderErr, renderWarn, toTimelineErr,
       player.root, truthInfo, gtLinks),
   );

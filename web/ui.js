@@ -580,3 +580,9 @@ export function summaryTable(obj, caption) {
     el('td', {}, v !== null && typeof v === 'object' ? JSON.stringify(v) : typeof v === 'number' ? String(Math.round(v * 1000) / 1000) : String(v))));
   return el('table', { class: 'summary' }, caption ? el('caption', {}, caption) : '', el('tbody', {}, ...rows));
 }
+
+/** What a page needs as input, with the example `vsynth demo` writes (a <p class="needs">). */
+export function needs(what, example) {
+  return el('p', { class: 'needs' }, el('strong', {}, 'Input: '), what, ' ',
+    el('span', { class: 'hint' }, 'Example: run ', el('code', {}, 'vsynth demo'), ' and upload ', el('code', {}, example), '.'));
+}

@@ -89,6 +89,11 @@ const ASSETS: &[Asset] = &[
         body: include_str!("../../web/kindform.js"),
     },
     Asset {
+        name: "plots.js",
+        content_type: JS,
+        body: include_str!("../../web/plots.js"),
+    },
+    Asset {
         name: "favicon.svg",
         content_type: "image/svg+xml",
         body: include_str!("../../web/favicon.svg"),

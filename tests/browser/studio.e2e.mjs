@@ -5,6 +5,12 @@
 // vehicle annotations, drawn here with the mouse), PUPPET_CLIP, PUPPET_JOINTS
 // (21 [x, y] of frame 0, clicked here), SCREENSHOT_DIR, CHROMIUM.
 //
+// The sprites part also runs the correction workflow: a joint dragged at
+// frame k re-tracks from k only (the page's result keeps frames < k exactly),
+// an occlusion mark dragged on the confidence timeline and a lock reach the
+// tracker as `options.occlusions` / `options.corrections`, and the marked
+// frames come back interpolated.
+//
 // Run by hand: node tests/browser/studio.e2e.mjs with those variables set.
 
 import assert from 'node:assert/strict';
@@ -322,12 +328,19 @@ try {
   log(`tracked; skeleton pixels ${coloured}`);
 
   // Correct a joint by dragging it on frame 12, then re-run the tracking from there.
-  const tracked12 = await page.evaluate(async (key) => {
+  const lastTrack = () => page.evaluate(async (key) => {
     const jobs = await (await fetch('/v1/jobs?kind=sprites.track&limit=1', { headers: { Authorization: `Bearer ${key}` } })).json();
     const out = jobs.jobs[0].outputs.find((o) => o.name === 'skeletons');
     const doc = await (await fetch(out.url, { headers: { Authorization: `Bearer ${key}` } })).json();
-    return doc.frames[12].joints;
+    return { job: jobs.jobs[0], doc };
   }, KEY);
+  const run1 = (await lastTrack()).doc;
+  const tracked12 = run1.frames[12].joints;
+  /** The tracking result the page shows, as its download. */
+  const pageResult = async () => {
+    const [dl] = await Promise.all([page.waitForEvent('download'), sprites.getByRole('button', { name: 'Download the skeletons (JSON)' }).click()]);
+    return JSON.parse(fs.readFileSync(await dl.path(), 'utf8'));
+  };
   await centre(sc);
   const from = await toPage(sc, tracked12[11]);
   const to = await toPage(sc, [tracked12[11][0] + 4, tracked12[11][1] + 3]);
@@ -341,7 +354,58 @@ try {
   assert.equal(await sc.getAttribute('data-joints'), '21');
   await centre(sc);
   await shot('sprites-corrected');
-  log('re-tracked with a correction');
+  // Re-tracked from frame 12 only: every earlier frame is the first result, exactly.
+  assert.equal(await sprites.getAttribute('data-retracked-from'), '12');
+  const shown2 = await pageResult();
+  assert.equal(shown2.frames.length, 24);
+  for (let n = 0; n < 12; n++) assert.deepEqual(shown2.frames[n], run1.frames[n], `frame ${n} before the correction is unchanged`);
+  const run2 = (await lastTrack()).doc;
+  for (let n = 12; n < 24; n++) assert.deepEqual(shown2.frames[n], run2.frames[n], `frame ${n} is the re-track's`);
+  const c12 = shown2.frames[12].joints[11];
+  assert.ok(Math.hypot(c12[0] - tracked12[11][0] - 4, c12[1] - tracked12[11][1] - 3) < 1.5, `the corrected joint is where it was dropped: ${c12}`);
+  log('re-tracked from the corrected frame only');
+
+  // Occlusion mark and lock from the confidence timeline.
+  const tl = sprites.locator('.confidence-timeline canvas');
+  await sprites.getByLabel('Dragging on the timeline').selectOption('joint');
+  await tl.scrollIntoViewIfNeeded();
+  const tb = await tl.boundingBox();
+  const [tw, th] = await tl.evaluate((c) => [c.width, c.height]);
+  const KNEE = 14;
+  const at = (f, j) => [tb.x + ((f + 0.5) / 24) * tb.width, tb.y + ((2 + j * 6 + 2.5) / th) * tb.height];
+  const m0 = at(16, KNEE);
+  const m1 = at(19, KNEE);
+  await page.mouse.move(m0[0], m0[1]);
+  await page.mouse.down();
+  await page.mouse.move(m1[0], m1[1], { steps: 4 });
+  await page.mouse.up();
+  assert.equal(await tl.getAttribute('data-occlusions'), '1', `an occlusion mark from the drag (timeline ${tw}×${th})`);
+  assert.equal(await sprites.getByLabel('first occluded frame of mark 1').inputValue(), '16');
+  assert.equal(await sprites.getByLabel('last occluded frame of mark 1').inputValue(), '19');
+  await seek(sprites, 20);
+  await sprites.locator('.joint-editor button.joint[data-joint="3"]').first().click();
+  await sprites.getByRole('button', { name: 'Lock the selected joint here' }).click();
+  const head20 = shown2.frames[20].joints[3].map((v) => Math.round(v * 10) / 10);
+  const rerun = sprites.getByRole('button', { name: /Re-run tracking with 2 correction\(s\) and 1 occlusion mark/ });
+  await rerun.waitFor({ timeout: 5000 });
+  await rerun.click();
+  await page.waitForFunction(() => document.querySelector('#page-sprites').dataset.trackRuns === '3', null, { timeout: 120000 });
+  const { job: job3, doc: run3 } = await lastTrack();
+  assert.deepEqual(job3.params.options.occlusions, [{ start: 16, end: 19, joints: [KNEE] }], 'the mark reaches the tracker');
+  assert.deepEqual(job3.params.options.corrections.find((c) => c.frame === 20), { frame: 20, joint: 3, position: head20 }, 'the lock is a correction at the shown position');
+  for (let n = 16; n <= 19; n++) {
+    assert.ok(['interpolated', 'held'].includes(run3.sources[n][KNEE]), `frame ${n}: the marked knee is filled in, not tracked (${run3.sources[n][KNEE]})`);
+    assert.ok(run3.frames[n].confidence[KNEE] < 0.5, `frame ${n}: the marked knee has low confidence`);
+  }
+  assert.ok([16, 17, 18, 19].some((n) => run2.sources[n][KNEE] === 'tracked'), 'before the mark the knee was tracked there');
+  assert.equal(run3.frames[20].confidence[3], 1, 'the locked head has confidence 1');
+  assert.equal(await sprites.getAttribute('data-retracked-from'), '16', 'the re-track starts at the first edit');
+  const shown3 = await pageResult();
+  for (let n = 0; n < 16; n++) assert.deepEqual(shown3.frames[n], shown2.frames[n], `frame ${n} before the mark is unchanged`);
+  for (let n = 16; n < 24; n++) assert.deepEqual(shown3.frames[n], run3.frames[n], `frame ${n} is the re-track's`);
+  await tl.scrollIntoViewIfNeeded();
+  await shot('sprites-occlusion-and-lock');
+  log('occlusion mark and lock re-tracked from frame 16');
 
   assert.deepEqual(pageErrors.map(String), [], 'no uncaught page errors');
   log('studio e2e passed');
