@@ -326,6 +326,13 @@ try {
   await page.waitForFunction(() => document.querySelector('#page-sprites').dataset.tracked === '4', null, { timeout: 20000 });
   log('drafts restored after a reload: panorama, pose, traffic and sprites params');
 
+  // Each page says what input it needs, with the file `vsynth demo` writes for it.
+  for (const [id, file] of [['traffic', 'road.y4m'], ['sprites', 'puppet.y4m'], ['pose', 'photo1.png'], ['panorama', 'pan.y4m']]) {
+    const text = await page.locator(`#page-${id} p.needs`).textContent();
+    assert.match(text, /vsynth demo/, `${id}: ${text}`);
+    assert.ok(text.includes(`demo-out/`) && text.includes(file), `${id} names its demo input ${file}: ${text}`);
+  }
+
   assert.deepEqual(pageErrors.map(String), [], 'no uncaught page errors');
   log('kindform e2e passed');
 } catch (e) {

@@ -147,6 +147,16 @@ try {
   await traffic.locator('figure.result img').nth(1).waitFor({ timeout: 20000 });
   await traffic.locator('table.vehicles img.sprite').first().waitFor({ timeout: 20000 });
   assert.equal(await analysisCard.locator('.error:not(:empty)').count(), 0, 'no error after the analysis');
+  // The summary as a picture: one PSNR bar per vehicle, with the scene's numbers.
+  {
+    const sceneId = await traffic.getAttribute('data-scene');
+    const scene = await page.evaluate(async ([id, key]) => (await fetch(`/v1/traffic/scenes/${id}`, { headers: { Authorization: `Bearer ${key}` } })).json(), [sceneId, KEY]);
+    const plot = analysisCard.locator('figure.plot', { hasText: 'Reconstruction PSNR per vehicle' });
+    assert.equal(await plot.getAttribute('data-points'), String(scene.vehicles.length), 'one bar per vehicle');
+    assert.equal(await plot.locator('svg rect').count(), scene.vehicles.length);
+    const shown = await plot.locator('table.plot-data tbody tr td:nth-child(2)').allTextContents();
+    assert.deepEqual(shown.map(Number).map((v) => v.toFixed(1)), scene.vehicles.map((v) => Number(v.recon_psnr_db).toFixed(1)), 'the bars are the scene\'s PSNR');
+  }
   await traffic.locator('figure.result').first().scrollIntoViewIfNeeded();
   await shot('traffic-analysis');
   log('analysis done');
