@@ -157,7 +157,7 @@ try {
   await page.getByRole('link', { name: 'Panorama' }).click();
   const pano = page.locator('#page-panorama');
   await pano.waitFor();
-  await pano.locator('.kindform-host[data-kind="panorama.register"][data-ready="true"]').waitFor({ timeout: 10000 });
+  await pano.locator('.kindform-host[data-kind="panorama.register"][data-ready="true"]').waitFor({ state: 'attached', timeout: 10000 });
   await pano.locator('select').first().selectOption(ASSET);
   const reg = pano.locator('.kindform-host[data-kind="panorama.register"]');
   const width = reg.locator('[data-param="preview_width"]');
@@ -168,7 +168,7 @@ try {
   await width.fill('10');
   await pano.getByRole('button', { name: /Register/ }).click();
   const card = pano.locator('section', { has: page.getByRole('button', { name: /Register/ }) });
-  await card.locator('.error:not(:empty)').first().waitFor({ timeout: 10000 });
+  await card.locator('.error:not(:empty)').first().waitFor({ state: 'attached', timeout: 10000 });
   assert.match(await card.locator('.error:not(:empty)').first().textContent(), /params\.preview_width must be ≥ 64/);
   assert.equal((await api('/v1/jobs?kind=panorama.register')).jobs.length, before, 'an invalid form submits nothing');
   // Changed values are what the server receives.
@@ -196,7 +196,7 @@ try {
   await page.getByRole('link', { name: 'Pose' }).click();
   await page.locator('#page-pose summary', { hasText: 'Synthesis settings' }).click();
   const pose = page.locator('#page-pose .kindform-host[data-kind="pose.synthesize"][data-ready="true"]');
-  await pose.waitFor({ timeout: 10000 });
+  await pose.waitFor({ state: 'attached', timeout: 10000 });
   const fusion = await pose.locator('[data-param="fusion"] option').allTextContents();
   assert.deepEqual(fusion, ['default', 'mrf', 'average'], 'the fusion enum is a select');
   for (const own of ['skeletons', 'target', 'chroma', 'topology']) {
@@ -212,7 +212,7 @@ try {
   await page.getByRole('link', { name: 'Traffic' }).click();
   const traffic = page.locator('#page-traffic');
   const host = (root, kind) => root.locator(`.kindform-host[data-kind="${kind}"][data-ready="true"]`);
-  for (const k of ['traffic.propose', 'traffic.analyze', 'traffic.synthesize']) await host(traffic, k).waitFor({ timeout: 10000 });
+  for (const k of ['traffic.propose', 'traffic.analyze', 'traffic.synthesize']) await host(traffic, k).waitFor({ state: 'attached', timeout: 10000 });
   await assertFields(host(traffic, 'traffic.propose'), schemas['traffic.propose'], {});
   await assertFields(host(traffic, 'traffic.analyze'), schemas['traffic.analyze'], { nested: ['options', 'cvat'], omit: ['vehicles'] });
   await assertFields(host(traffic, 'traffic.synthesize'), schemas['traffic.synthesize'], { nested: ['options', 'preset_options'], omit: ['preset', 'scenario'] });
@@ -239,7 +239,7 @@ try {
   // ---------------------------------------------------------------- sprites
   await page.getByRole('link', { name: 'Sprites' }).click();
   const sprites = page.locator('#page-sprites');
-  for (const k of ['sprites.track', 'sprites.animate', 'skeleton.import']) await host(sprites, k).waitFor({ timeout: 10000 });
+  for (const k of ['sprites.track', 'sprites.animate', 'skeleton.import']) await host(sprites, k).waitFor({ state: 'attached', timeout: 10000 });
   const trackHost = host(sprites, 'sprites.track');
   await assertFields(trackHost, schemas['sprites.track'], { nested: ['options'], omit: ['initial', 'topology', 'options.corrections', 'options.occlusions'] });
   await assertFields(host(sprites, 'sprites.animate'), schemas['sprites.animate'], { nested: ['options'], omit: ['source_skeletons', 'target_skeletons'] });
@@ -294,7 +294,7 @@ try {
   assert.equal(await pose2.locator('.picker select').first().inputValue(), ASSET, 'photo 1 is chosen again');
   assert.deepEqual(JSON.parse(await pose2.getByLabel('Skeleton 1 (JSON)').inputValue()), joints, 'its skeleton is back');
   assert.equal(await pose2.getByLabel('a clean plate').isChecked(), true, 'the cut-out choice is back');
-  await pose2.locator('.kindform-host[data-kind="pose.synthesize"][data-ready="true"]').waitFor({ timeout: 10000 });
+  await pose2.locator('.kindform-host[data-kind="pose.synthesize"][data-ready="true"]').waitFor({ state: 'attached', timeout: 10000 });
   assert.equal(await pose2.locator('[data-param="plate_threshold"]').inputValue(), '40', 'the setting is back');
   await pose2.locator('summary', { hasText: 'Synthesis settings' }).click();
   await shot('pose-restored');
@@ -305,7 +305,7 @@ try {
   assert.equal(await pano2.locator('select').first().inputValue(), ASSET, 'the panorama video is chosen again');
   assert.equal(await pano2.getByLabel('pan (°)').count(), 1, 'one camera keyframe');
   assert.equal(await pano2.getByLabel('pan (°)').first().inputValue(), '12', 'the camera keyframe is back');
-  await pano2.locator('.kindform-host[data-kind="panorama.register"][data-ready="true"]').waitFor({ timeout: 10000 });
+  await pano2.locator('.kindform-host[data-kind="panorama.register"][data-ready="true"]').waitFor({ state: 'attached', timeout: 10000 });
   assert.equal(await pano2.locator('[data-param="preview_width"]').inputValue(), '320', 'the register params are back');
   assert.equal(await pano2.locator('[data-param="bundle_adjust"]').isChecked(), false);
   await shot('panorama-restored');
@@ -313,14 +313,14 @@ try {
   await page.getByRole('link', { name: 'Traffic' }).click();
   await restored('traffic');
   const traffic2 = page.locator('#page-traffic');
-  await host(traffic2, 'traffic.analyze').waitFor({ timeout: 10000 });
+  await host(traffic2, 'traffic.analyze').waitFor({ state: 'attached', timeout: 10000 });
   assert.equal(await traffic2.locator('[data-param="options.components"]').inputValue(), '4', 'the analysis params are back');
   assert.equal(await traffic2.locator('[data-param="max_proposals"]').inputValue(), '3', 'the proposal params are back');
 
   await page.getByRole('link', { name: 'Sprites' }).click();
   await restored('sprites');
   const sprites2 = page.locator('#page-sprites');
-  await host(sprites2, 'sprites.track').waitFor({ timeout: 10000 });
+  await host(sprites2, 'sprites.track').waitFor({ state: 'attached', timeout: 10000 });
   assert.equal(await sprites2.getByLabel('Track frames').inputValue(), '4', 'the tracker params are back');
   assert.equal(await sprites2.locator('[data-param="options.predict_velocity"]').isChecked(), false);
   await page.waitForFunction(() => document.querySelector('#page-sprites').dataset.tracked === '4', null, { timeout: 20000 });
