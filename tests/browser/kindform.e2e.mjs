@@ -189,8 +189,23 @@ try {
   assert.equal(job.params.bundle_adjust, false, JSON.stringify(job.params));
   assert.equal(job.params.relink, true, JSON.stringify(job.params));
   assert.equal(job.inputs.video, ASSET);
-  await page.screenshot({ path: path.join(SHOTS, 'kindform-panorama.png') });
   log(`submitted ${job.id} with ${JSON.stringify(job.params)}`);
+  // The registration as a picture, its warnings next to the step (a static camera is warned about).
+  await page.waitForFunction(() => document.querySelector('#page-panorama').dataset.registered, null, { timeout: 120000 });
+  const done = await api(`/v1/jobs/${job.id}`);
+  const regDoc = await api(new URL(done.outputs.find((o) => o.name === 'registration').url, BASE).pathname + new URL(done.outputs.find((o) => o.name === 'registration').url, BASE).search);
+  const topo = pano.locator('figure.plot', { hasText: 'Registration topology' });
+  const registered = regDoc.homographies.filter(Boolean).length;
+  assert.equal(await topo.getAttribute('data-points'), String(registered), 'one point per registered frame');
+  assert.equal(await topo.locator('svg circle').count(), registered);
+  assert.equal(await topo.locator('table.plot-data tbody tr').count(), regDoc.edges.length, 'one row per link');
+  const warned = [...new Set([...(regDoc.warnings || []), ...(done.warnings || [])])];
+  assert.ok(warned.length > 0, `a static camera is warned about: ${JSON.stringify(done.warnings)}`);
+  const shownWarnings = await card.locator('ul.warnings li').allTextContents();
+  assert.deepEqual(shownWarnings.map((w) => w.replace(/^⚠ /, '')), warned, 'every warning is shown next to the registration step');
+  await topo.scrollIntoViewIfNeeded();
+  await shot('panorama');
+  log(`registration drawn: ${registered} frames, ${regDoc.edges.length} links, ${warned.length} warning(s)`);
 
   // The pose page's settings come from the schema too, less what it draws itself.
   await page.getByRole('link', { name: 'Pose' }).click();
@@ -308,6 +323,8 @@ try {
   await pano2.locator('.kindform-host[data-kind="panorama.register"][data-ready="true"]').waitFor({ state: 'attached', timeout: 10000 });
   assert.equal(await pano2.locator('[data-param="preview_width"]').inputValue(), '320', 'the register params are back');
   assert.equal(await pano2.locator('[data-param="bundle_adjust"]').isChecked(), false);
+  await page.waitForFunction((id) => document.querySelector('#page-panorama').dataset.registered === id, job.id, { timeout: 20000 });
+  assert.equal(await pano2.locator('figure.plot', { hasText: 'Registration topology' }).count(), 1, 'the registration is back, drawn');
   await shot('panorama-restored');
 
   await page.getByRole('link', { name: 'Traffic' }).click();
