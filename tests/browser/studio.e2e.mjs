@@ -417,6 +417,28 @@ try {
   await shot('sprites-occlusion-and-lock');
   log('occlusion mark and lock re-tracked from frame 16');
 
+  // Animate into a drawn target: the frame order as a plot, with the job's numbers.
+  await sprites.getByRole('button', { name: 'Start from the skeleton on this frame' }).click();
+  await sprites.getByRole('button', { name: 'Add key pose' }).click();
+  await sprites.getByLabel('Frames', { exact: true }).fill('8');
+  await sprites.getByRole('button', { name: 'Use key poses as target' }).click();
+  assert.equal(await sprites.getAttribute('data-target'), '8');
+  await sprites.getByRole('button', { name: /^Animate/ }).click();
+  await page.waitForFunction(() => document.querySelector('#page-sprites').dataset.animated, null, { timeout: 180000 });
+  const order = await page.evaluate(async ([id, key]) => {
+    const h = { headers: { Authorization: `Bearer ${key}` } };
+    const job = await (await fetch(`/v1/jobs/${id}`, h)).json();
+    return (await fetch(job.outputs.find((o) => o.name === 'frame_order').url, h)).json();
+  }, [await sprites.getAttribute('data-animated'), KEY]);
+  const orderPlot = sprites.locator('figure.plot', { hasText: 'Frame order' });
+  assert.equal(await orderPlot.getAttribute('data-points'), String(order.frames.length), 'one point per target frame');
+  const plotted = await orderPlot.locator('table.plot-data tbody tr td:nth-child(2)').allTextContents();
+  assert.deepEqual(plotted.map(Number), order.frames.map((f) => f.source), 'the plot is the job\'s frame order');
+  assert.equal(await sprites.locator('figure.plot', { hasText: 'Pose cost per target frame' }).count(), 1);
+  await orderPlot.scrollIntoViewIfNeeded();
+  await shot('sprites-animated-plots');
+  log(`animated: frame order of ${order.frames.length} target frames plotted`);
+
   assert.deepEqual(pageErrors.map(String), [], 'no uncaught page errors');
   log('studio e2e passed');
 } catch (e) {
