@@ -150,9 +150,7 @@ fn chromium_or_skip() -> Option<PathBuf> {
 fn screenshot_dir() -> PathBuf {
     let shots = std::env::var_os("STUDIO_SCREENSHOTS")
         .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/studio-screens")
-        });
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/studio-screens"));
     std::fs::create_dir_all(&shots).unwrap();
     shots
 }

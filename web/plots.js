@@ -19,7 +19,7 @@ function svg(tag, attrs = {}, ...children) {
   return e;
 }
 
-const fmt = (v) => (Math.abs(v) >= 100 ? v.toFixed(0) : Math.abs(v) >= 10 ? v.toFixed(1) : v.toFixed(2));
+const fmt = (v) => (Number.isInteger(v) ? String(v) : Math.abs(v) >= 100 ? v.toFixed(0) : Math.abs(v) >= 10 ? v.toFixed(1) : v.toFixed(2));
 
 /** `n` round tick values covering [lo, hi]. */
 function ticks(lo, hi, n = 4) {
