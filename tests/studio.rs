@@ -3,12 +3,16 @@
 //! tests/browser) against a real server: traffic annotate → analyze →
 //! sudden_stop synthesis → playback with boxes → a painted occluder hides
 //! the vehicles behind it in a second render, sprite joint marking →
-//! tracking → skeleton overlay; and the work flow on the shared pedestrian
+//! tracking → skeleton overlay → a correction re-tracked from its frame only
+//! → an occlusion mark and a lock from the confidence timeline → animation
+//! with its frame-order plot; and the work flow on the shared pedestrian
 //! clip: a tus upload resumed after dropped connections, zoom and place
 //! joints, reload and find the draft, re-upload without a duplicate, a long
 //! output streamed by signed URL, a tracking failure corrected from the
 //! confidence timeline, seven jobs over one event stream; and job forms
-//! rendered from `GET /v1/kinds` (web/kindform.js) that send the changed params.
+//! rendered from `GET /v1/kinds` (web/kindform.js) on every page that send the
+//! changed params, and the drafts of the panorama, pose, traffic and sprites
+//! pages restored after a reload. Screenshots: `target/studio-screens/`.
 
 mod common;
 
