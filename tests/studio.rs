@@ -3,12 +3,16 @@
 //! tests/browser) against a real server: traffic annotate → analyze →
 //! sudden_stop synthesis → playback with boxes → a painted occluder hides
 //! the vehicles behind it in a second render, sprite joint marking →
-//! tracking → skeleton overlay; and the work flow on the shared pedestrian
+//! tracking → skeleton overlay → a correction re-tracked from its frame only
+//! → an occlusion mark and a lock from the confidence timeline → animation
+//! with its frame-order plot; and the work flow on the shared pedestrian
 //! clip: a tus upload resumed after dropped connections, zoom and place
 //! joints, reload and find the draft, re-upload without a duplicate, a long
 //! output streamed by signed URL, a tracking failure corrected from the
 //! confidence timeline, seven jobs over one event stream; and job forms
-//! rendered from `GET /v1/kinds` (web/kindform.js) that send the changed params.
+//! rendered from `GET /v1/kinds` (web/kindform.js) on every page that send the
+//! changed params, and the drafts of the panorama, pose, traffic and sprites
+//! pages restored after a reload. Screenshots: `target/studio-screens/`.
 
 mod common;
 
@@ -150,9 +154,7 @@ fn chromium_or_skip() -> Option<PathBuf> {
 fn screenshot_dir() -> PathBuf {
     let shots = std::env::var_os("STUDIO_SCREENSHOTS")
         .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/studio-screenshots")
-        });
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/studio-screens"));
     std::fs::create_dir_all(&shots).unwrap();
     shots
 }
