@@ -153,7 +153,11 @@ pub(crate) fn fit_four(src: &[[f64; 2]; 4], dst: &[[f64; 2]; 4]) -> Option<Matri
     fn norm(p: &[[f64; 2]; 4]) -> Option<(f64, f64, f64)> {
         let cx = (p[0][0] + p[1][0] + p[2][0] + p[3][0]) * 0.25;
         let cy = (p[0][1] + p[1][1] + p[2][1] + p[3][1]) * 0.25;
-        let d: f64 = p.iter().map(|q| (q[0] - cx).hypot(q[1] - cy)).sum::<f64>() * 0.25;
+        let d: f64 = p
+            .iter()
+            .map(|q| ((q[0] - cx) * (q[0] - cx) + (q[1] - cy) * (q[1] - cy)).sqrt())
+            .sum::<f64>()
+            * 0.25;
         (d > 1e-12).then(|| (std::f64::consts::SQRT_2 / d, cx, cy))
     }
     let (ss, scx, scy) = norm(src)?;

@@ -45,9 +45,11 @@ fn has_collinear_triple(p: &[[f64; 2]]) -> bool {
         for j in i + 1..n {
             for k in j + 1..n {
                 let (a, b, c) = (p[i], p[j], p[k]);
-                let cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-                let scale = ((b[0] - a[0]).hypot(b[1] - a[1])) * ((c[0] - a[0]).hypot(c[1] - a[1]));
-                if cross.abs() <= 1e-3 * scale.max(1e-12) {
+                let (u, v) = ([b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]);
+                let cross = u[0] * v[1] - u[1] * v[0];
+                // |cross| ≤ 1e-3·|u|·|v|, squared (no square roots).
+                let scale2 = (u[0] * u[0] + u[1] * u[1]) * (v[0] * v[0] + v[1] * v[1]);
+                if cross * cross <= 1e-6 * scale2.max(1e-24) {
                     return true;
                 }
             }

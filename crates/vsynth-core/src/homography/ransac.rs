@@ -87,6 +87,16 @@ pub fn ransac<E: Estimator>(
         return Err(CoreError::invalid("data", format!("at least {k} items"), n));
     }
     let mut rng = SplitMix64::new(params.seed);
+    // Hypotheses are verified in a fixed random order of the data, so that
+    // the sequential test below sees a fair sample of it however the caller
+    // ordered the data (e.g. by image position). Its own generator: the
+    // minimal samples are the same as without the test.
+    let mut order: Vec<&E::Datum> = data.iter().collect();
+    let mut shuffle = SplitMix64::new(params.seed ^ 0x9e37_79b9_7f4a_7c15);
+    for i in (1..n).rev() {
+        order.swap(i, shuffle.below(i + 1));
+    }
+    let mut sprt = Sprt::new(n);
     let mut idx = Vec::with_capacity(k);
     let mut sample: Vec<&E::Datum> = Vec::with_capacity(k);
     let mut best: Option<(E::Model, usize)> = None;
@@ -101,24 +111,36 @@ pub fn ransac<E: Estimator>(
             continue;
         };
         // Score, stopping once the model can no longer beat the best count
-        // (it replaces the best only with strictly more inliers).
+        // (it replaces the best only with strictly more inliers), or once the
+        // sequential probability ratio test calls it bad.
         let best_count = best.as_ref().map_or(0, |(_, c)| *c);
+        let test = best.is_some().then(|| sprt.test());
         let mut count = 0;
-        let mut hopeless = false;
-        for (i, d) in data.iter().enumerate() {
-            if est.is_inlier(&model, d, params.threshold) {
-                count += 1;
+        let mut rejected = false;
+        let mut log_lr = 0.0;
+        for (i, d) in order.iter().enumerate() {
+            let inlier = est.is_inlier(&model, d, params.threshold);
+            count += usize::from(inlier);
+            if let Some(t) = &test {
+                log_lr += if inlier { t.inlier_step } else { t.outlier_step };
+                if log_lr > t.log_a {
+                    sprt.rejected(count, i + 1);
+                    rejected = true;
+                    break;
+                }
             }
             if best.is_some() && count + (n - 1 - i) <= best_count {
-                hopeless = true;
+                rejected = true;
                 break;
             }
         }
-        if !hopeless && best.as_ref().is_none_or(|(_, c)| count > *c) {
+        if !rejected && best.as_ref().is_none_or(|(_, c)| count > *c) {
             best = Some((model, count));
-            // Adaptive count: N = log(1-p) / log(1 - w^k).
+            sprt.set_inlier_ratio(count as f64 / n as f64);
+            // Adaptive count: N = log(1-p) / log(1 - w^k·(1 - α)), where α
+            // is the chance that the test rejects a good model.
             let w = count as f64 / n as f64;
-            let pk = w.powi(k as i32);
+            let pk = w.powi(k as i32) * (1.0 - sprt.false_rejection());
             needed = if pk >= 1.0 - 1e-12 {
                 it
             } else if pk <= 0.0 {
@@ -168,6 +190,104 @@ pub fn ransac<E: Estimator>(
         inlier_count: count,
         iterations: it,
     })
+}
+
+/// Wald's sequential probability ratio test of a hypothesis during
+/// verification (Matas & Chum, "Randomized RANSAC with sequential probability
+/// ratio test", ICCV 2005): each datum multiplies the likelihood ratio of
+/// "bad model" against "good model" by `δ/ε` when it agrees with the model and
+/// by `(1−δ)/(1−ε)` when it does not; the model is rejected once the ratio
+/// exceeds `A`. `ε` is the inlier ratio of the best model so far, `δ` the mean
+/// agreement of the rejected ones, and `A` the optimal threshold for a model
+/// that costs about 200 datum checks to fit.
+struct Sprt {
+    n: usize,
+    epsilon: f64,
+    delta: f64,
+    /// Sums over rejected models of their agreeing and checked data.
+    agreed: usize,
+    checked: usize,
+    log_a: f64,
+}
+
+/// The test's per-datum steps and threshold, fixed for one hypothesis.
+struct SprtTest {
+    inlier_step: f64,
+    outlier_step: f64,
+    /// `ln A`; infinite when the test cannot tell the two apart.
+    log_a: f64,
+}
+
+impl Sprt {
+    /// Cost of a model fit in datum checks (`t_M` of the paper).
+    const MODEL_COST: f64 = 200.0;
+
+    fn new(n: usize) -> Self {
+        let mut s = Self {
+            n,
+            epsilon: 0.1,
+            delta: 0.01,
+            agreed: 0,
+            checked: 0,
+            log_a: f64::INFINITY,
+        };
+        s.update_threshold();
+        s
+    }
+
+    fn test(&self) -> SprtTest {
+        if !(self.epsilon > 1.5 * self.delta && self.epsilon < 1.0) {
+            return SprtTest {
+                inlier_step: 0.0,
+                outlier_step: 0.0,
+                log_a: f64::INFINITY,
+            };
+        }
+        SprtTest {
+            inlier_step: (self.delta / self.epsilon).ln(),
+            outlier_step: ((1.0 - self.delta) / (1.0 - self.epsilon)).ln(),
+            log_a: self.log_a,
+        }
+    }
+
+    fn set_inlier_ratio(&mut self, epsilon: f64) {
+        self.epsilon = epsilon;
+        self.update_threshold();
+    }
+
+    /// A model was rejected after `checked` data, `agreed` of them inliers.
+    fn rejected(&mut self, agreed: usize, checked: usize) {
+        self.agreed += agreed;
+        self.checked += checked;
+        // Re-estimate δ when it has moved by more than 5 %.
+        let d = ((self.agreed as f64 + 1.0) / (self.checked as f64 + 100.0)).clamp(1e-4, 0.5);
+        if (d - self.delta).abs() > 0.05 * self.delta {
+            self.delta = d;
+            self.update_threshold();
+        }
+    }
+
+    /// `A* = t_M·C + 1 + ln A*` (fixed point), with
+    /// `C = (1−δ) ln((1−δ)/(1−ε)) + δ ln(δ/ε)`.
+    fn update_threshold(&mut self) {
+        let (e, d) = (self.epsilon, self.delta);
+        if !(e > 1.5 * d && e < 1.0) || self.n == 0 {
+            self.log_a = f64::INFINITY;
+            return;
+        }
+        let c = (1.0 - d) * ((1.0 - d) / (1.0 - e)).ln() + d * (d / e).ln();
+        let k = Self::MODEL_COST * c + 1.0;
+        let mut a = k;
+        for _ in 0..10 {
+            a = k + a.ln();
+        }
+        self.log_a = a.ln();
+    }
+
+    /// Probability that the test rejects a good model: about `1/A`.
+    fn false_rejection(&self) -> f64 {
+        (-self.log_a).exp()
+    }
 }
 
 #[cfg(test)]

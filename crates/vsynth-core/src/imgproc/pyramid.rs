@@ -8,9 +8,11 @@ use super::Plane;
 /// pixel. The output is `ceil(w/2) × ceil(h/2)`; sample `(x, y)` of the output
 /// sits at `(2x, 2y)` of the input. Borders are clamped.
 ///
-/// Each output row is one vertical pass over five contiguous input rows (which
-/// autovectorises) followed by the horizontal taps at even columns; rows are
-/// computed in parallel.
+/// Each output row is one vertical pass over five contiguous input rows that
+/// writes the even and the odd columns to two separate buffers, then the
+/// horizontal taps read those contiguously (both passes vectorise); rows are
+/// computed in parallel. On x86-64 CPUs with AVX2 the row kernel is compiled
+/// a second time for AVX2 and chosen at run time.
 pub fn downsample(plane: &Plane) -> Plane {
     let (w, h) = (plane.width, plane.height);
     let (ow, oh) = (w.div_ceil(2), h.div_ceil(2));
@@ -22,45 +24,103 @@ pub fn downsample(plane: &Plane) -> Plane {
         let y = y.clamp(0, h as isize - 1) as usize;
         &plane.data[y * w..y * w + w]
     };
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
     out.data
         .par_chunks_mut(ow)
         .enumerate()
         .with_min_len(8)
         .for_each_init(
-            || vec![0f32; w],
-            |tmp, (oy, orow)| {
+            || (vec![0f32; w], vec![0f32; ow], vec![0f32; w / 2]),
+            |(tmp, even, odd), (oy, orow)| {
                 let cy = 2 * oy as isize;
-                let (r0, r1, r2, r3, r4) =
-                    (row(cy - 2), row(cy - 1), row(cy), row(cy + 1), row(cy + 2));
-                let rows = r0.iter().zip(r4).zip(r1.iter().zip(r3)).zip(r2);
-                for (t, (((a, e), (b, d)), c)) in tmp.iter_mut().zip(rows) {
-                    *t = (a + e) * (1.0 / 16.0) + (b + d) * (4.0 / 16.0) + c * (6.0 / 16.0);
+                let rows = [row(cy - 2), row(cy - 1), row(cy), row(cy + 1), row(cy + 2)];
+                #[cfg(target_arch = "x86_64")]
+                if avx2 {
+                    // SAFETY: the CPU supports AVX2, checked above.
+                    unsafe { downsample_row_avx2(rows, tmp, even, odd, orow) };
+                    return;
                 }
-                let at = |x: isize| tmp[x.clamp(0, w as isize - 1) as usize];
-                let tap = |c: isize| {
-                    (at(c - 2) + at(c + 2)) * (1.0 / 16.0)
-                        + (at(c - 1) + at(c + 1)) * (4.0 / 16.0)
-                        + at(c) * (6.0 / 16.0)
-                };
-                // Interior columns need no clamping.
-                let lo = 1usize.min(ow);
-                let hi = if w >= 3 { (w - 3) / 2 + 1 } else { 0 }.max(lo).min(ow);
-                for (ox, o) in orow.iter_mut().enumerate().take(lo) {
-                    *o = tap(2 * ox as isize);
-                }
-                // Output `ox` reads `tmp[2ox-2 ..= 2ox+2]`.
-                let windows = tmp[2 * lo - 2..].windows(5).step_by(2);
-                for (o, t) in orow[lo..hi].iter_mut().zip(windows) {
-                    *o = (t[0] + t[4]) * (1.0 / 16.0)
-                        + (t[1] + t[3]) * (4.0 / 16.0)
-                        + t[2] * (6.0 / 16.0);
-                }
-                for (ox, o) in orow.iter_mut().enumerate().skip(hi) {
-                    *o = tap(2 * ox as isize);
-                }
+                downsample_row(rows, tmp, even, odd, orow);
             },
         );
     out
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn downsample_row_avx2(
+    rows: [&[f32]; 5],
+    tmp: &mut [f32],
+    even: &mut [f32],
+    odd: &mut [f32],
+    out: &mut [f32],
+) {
+    downsample_row(rows, tmp, even, odd, out);
+}
+
+/// One output row from its five input rows (each `w` long): `tmp` holds `w`
+/// values, `even` `ceil(w/2)`, `odd` `floor(w/2)`, `out` `ceil(w/2)`.
+#[inline(always)]
+fn downsample_row(
+    rows: [&[f32]; 5],
+    tmp: &mut [f32],
+    even: &mut [f32],
+    odd: &mut [f32],
+    out: &mut [f32],
+) {
+    let w = rows[2].len();
+    let half = w / 2;
+    // Vertical taps over contiguous rows into `tmp`, then split into the
+    // even and odd columns.
+    let [r0, r1, r2, r3, r4] = rows;
+    let taps = r0.iter().zip(r4).zip(r1.iter().zip(r3)).zip(r2);
+    for (t, (((a, e), (b, d)), c)) in tmp.iter_mut().zip(taps) {
+        *t = (a + e) * (1.0 / 16.0) + (b + d) * (4.0 / 16.0) + c * (6.0 / 16.0);
+    }
+    for ((pair, e), o) in tmp.chunks_exact(2).zip(even.iter_mut()).zip(odd.iter_mut()) {
+        *e = pair[0];
+        *o = pair[1];
+    }
+    if w % 2 == 1 {
+        even[half] = tmp[w - 1];
+    }
+    let (ev, od): (&[f32], &[f32]) = (even, odd);
+    // Input column x of the vertical result, clamped to the row.
+    let at = |x: isize| {
+        let x = x.clamp(0, w as isize - 1) as usize;
+        if x % 2 == 0 {
+            ev[x / 2]
+        } else {
+            od[x / 2]
+        }
+    };
+    let tap = |c: isize| {
+        (at(c - 2) + at(c + 2)) * (1.0 / 16.0)
+            + (at(c - 1) + at(c + 1)) * (4.0 / 16.0)
+            + at(c) * (6.0 / 16.0)
+    };
+    let ow = out.len();
+    // Interior columns need no clamping: output `ox` reads input columns
+    // `2ox-2 ..= 2ox+2`, i.e. even[ox-1..=ox+1] and odd[ox-1..=ox].
+    let lo = 1usize.min(ow);
+    let hi = if w >= 3 { (w - 3) / 2 + 1 } else { 0 }.max(lo).min(ow);
+    for (ox, o) in out.iter_mut().enumerate().take(lo) {
+        *o = tap(2 * ox as isize);
+    }
+    if hi > lo {
+        let (em, e0, ep) = (&ev[lo - 1..hi - 1], &ev[lo..hi], &ev[lo + 1..hi + 1]);
+        let (om, o0) = (&od[lo - 1..hi - 1], &od[lo..hi]);
+        let o = &mut out[lo..hi];
+        for i in 0..o.len() {
+            o[i] = (em[i] + ep[i]) * (1.0 / 16.0)
+                + (om[i] + o0[i]) * (4.0 / 16.0)
+                + e0[i] * (6.0 / 16.0);
+        }
+    }
+    for (ox, o) in out.iter_mut().enumerate().skip(hi) {
+        *o = tap(2 * ox as isize);
+    }
 }
 
 /// A Gaussian pyramid: level 0 is the input, each further level half the size.

@@ -216,7 +216,8 @@ pub fn track_points(
             && p[0] <= w - 1.0
             && p[1] <= h - 1.0
     };
-    let track = |(i, &p): (usize, &[f32; 2])| {
+    let track = |scratch: &mut Scratch, i: usize| {
+        let p = points[i];
         if !inside(p) {
             return TrackedPoint {
                 position: p,
@@ -228,7 +229,7 @@ pub fn track_points(
         let guess = guesses
             .map(|g| g[i])
             .filter(|g| g[0].is_finite() && g[1].is_finite());
-        let fwd = track_one(prev, next, p, guess, params);
+        let fwd = track_one(prev, next, p, guess, params, scratch);
         let mut tp = TrackedPoint {
             position: fwd.position,
             status: fwd.status,
@@ -239,7 +240,7 @@ pub fn track_points(
             tp.status = PointStatus::OutOfBounds;
         }
         if tp.status == PointStatus::Ok && params.forward_backward {
-            let back = track_one(next, prev, tp.position, Some(p), params);
+            let back = track_one(next, prev, tp.position, Some(p), params, scratch);
             let fb = ((back.position[0] - p[0]).powi(2) + (back.position[1] - p[1]).powi(2)).sqrt();
             tp.fb_error = fb;
             if back.status != PointStatus::Ok || fb > params.max_fb_error {
@@ -248,7 +249,13 @@ pub fn track_points(
         }
         tp
     };
-    // Points are independent: split them over the thread pool in chunks.
+    let window = Window::new(params.window_radius);
+    if points.len() <= 1 {
+        let mut scratch = Scratch::new(window);
+        return Ok((0..points.len()).map(|i| track(&mut scratch, i)).collect());
+    }
+    // Points are independent: split them over the thread pool in chunks,
+    // each with its own scratch buffers (no allocation per point).
     // Visit them in raster order of 32-pixel bands so that neighbouring windows
     // share cache lines, then put the results back in the caller's order.
     let mut order: Vec<usize> = (0..points.len()).collect();
@@ -261,7 +268,7 @@ pub fn track_points(
     let tracked: Vec<TrackedPoint> = order
         .par_iter()
         .with_min_len(16)
-        .map(|&i| track((i, &points[i])))
+        .map_init(|| Scratch::new(window), |s, &i| track(s, i))
         .collect();
     let mut out = tracked.clone();
     for (&i, t) in order.iter().zip(tracked) {
@@ -276,16 +283,108 @@ struct OneResult {
     residual: f32,
 }
 
+/// Accumulator lanes: independent partial sums let the reductions vectorise
+/// (one AVX register of `f32`).
+const LANES: usize = 8;
+
+/// Largest window radius [`LkParams::validate`] accepts.
+const MAX_RADIUS: usize = 64;
+
+/// The integration window's geometry. Window buffers hold `side` rows of
+/// `stride` values: the side rounded up to whole [`LANES`]-wide blocks, so
+/// that every inner loop runs over full blocks. The padding columns of the
+/// template and its gradients are zero, so they add nothing to any sum.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    r: usize,
+    side: usize,
+    stride: usize,
+}
+
+impl Window {
+    fn new(r: usize) -> Self {
+        let side = 2 * r + 1;
+        Self {
+            r,
+            side,
+            stride: side.div_ceil(LANES) * LANES,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.side * self.stride
+    }
+}
+
+/// One thread's window buffers, reused from point to point.
+struct Scratch {
+    /// The template patch, one pixel larger than the window on every side.
+    patch: Vec<f32>,
+    tmpl: Vec<f32>,
+    gx: Vec<f32>,
+    gy: Vec<f32>,
+    warped: Vec<f32>,
+}
+
+impl Scratch {
+    fn new(win: Window) -> Self {
+        let n = win.len();
+        Self {
+            patch: vec![0.0; (win.side + 2) * (win.stride + 2)],
+            tmpl: vec![0.0; n],
+            gx: vec![0.0; n],
+            gy: vec![0.0; n],
+            warped: vec![0.0; n],
+        }
+    }
+}
+
+/// Track one point. On x86-64 CPUs with AVX2 the same code is compiled a
+/// second time for AVX2 (eight `f32` lanes) and chosen at run time.
 fn track_one(
     prev: &LkPyramid,
     next: &LkPyramid,
     p: [f32; 2],
     guess: Option<[f32; 2]>,
     params: &LkParams,
+    scratch: &mut Scratch,
+) -> OneResult {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+        return unsafe { track_one_avx2(prev, next, p, guess, params, scratch) };
+    }
+    track_one_impl::<false>(prev, next, p, guess, params, scratch)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn track_one_avx2(
+    prev: &LkPyramid,
+    next: &LkPyramid,
+    p: [f32; 2],
+    guess: Option<[f32; 2]>,
+    params: &LkParams,
+    scratch: &mut Scratch,
+) -> OneResult {
+    track_one_impl::<true>(prev, next, p, guess, params, scratch)
+}
+
+/// The tracker of one point; `AVX` selects the kernels of [`super::lk_avx2`]
+/// (only from [`track_one_avx2`]).
+#[inline(always)]
+fn track_one_impl<const AVX: bool>(
+    prev: &LkPyramid,
+    next: &LkPyramid,
+    p: [f32; 2],
+    guess: Option<[f32; 2]>,
+    params: &LkParams,
+    scratch: &mut Scratch,
 ) -> OneResult {
     let mut levels = prev.images.len().min(next.images.len());
-    let r = params.window_radius as isize;
-    let n = ((2 * r + 1) * (2 * r + 1)) as usize;
+    let win = Window::new(params.window_radius);
+    let r = win.r as isize;
+    let n = win.side * win.side;
     let mut g0 = match guess {
         Some(q) => [q[0] - p[0], q[1] - p[1]],
         None => [0.0, 0.0],
@@ -305,15 +404,16 @@ fn track_one(
     let scale_top = (1u32 << top) as f32;
     // Flow guess at the coarsest level.
     let mut g = [g0[0] / scale_top, g0[1] / scale_top];
-    let side = 2 * r as usize + 1;
-    let mut patch = vec![0.0f32; (side + 2) * (side + 2)];
-    let mut tmpl = vec![0.0f32; n];
-    let mut gxs = vec![0.0f32; n];
-    let mut gys = vec![0.0f32; n];
-    let mut warped = vec![0.0f32; n];
+    let Scratch {
+        patch,
+        tmpl,
+        gx: gxs,
+        gy: gys,
+        warped,
+    } = scratch;
     let mut status = PointStatus::Ok;
     let mut residual = 0.0;
-    let ru = r as usize;
+    let lim = 4.0 * (r as f32 + 1.0);
     for level in (0..levels).rev() {
         let s = (1u32 << level) as f32;
         let u = [p[0] / s, p[1] / s];
@@ -325,15 +425,19 @@ fn track_one(
         // Windows crossing the border sample the (clamped) gradient images
         // instead, as the clamped patch would differentiate differently there.
         let at = Bilinear::new(u[0], u[1]);
-        if at.inside(img_i, ru + 1) {
-            at.window(img_i, ru + 1, &mut patch);
-            patch_scharr(&patch, side, &mut tmpl, &mut gxs, &mut gys);
+        let (pw, ph) = (win.stride + 2, win.side + 2);
+        let [gxx, gxy, gyy] = if at.inside(img_i, win.r + 1, pw, ph) {
+            at.fill::<AVX>(img_i, win.r + 1, pw, ph, patch);
+            window_gradients::<AVX>(patch, win, tmpl, gxs, gys)
         } else {
-            at.window(img_i, ru, &mut tmpl);
-            at.window(prev.grad_x(level), ru, &mut gxs);
-            at.window(prev.grad_y(level), ru, &mut gys);
-        }
-        let [gxx, gxy, gyy] = structure_tensor(&gxs, &gys);
+            at.fill::<AVX>(img_i, win.r, win.stride, win.side, tmpl);
+            at.fill::<AVX>(prev.grad_x(level), win.r, win.stride, win.side, gxs);
+            at.fill::<AVX>(prev.grad_y(level), win.r, win.stride, win.side, gys);
+            clear_padding(win, tmpl);
+            clear_padding(win, gxs);
+            clear_padding(win, gys);
+            structure_tensor(gxs, gys)
+        };
         let det = gxx * gyy - gxy * gxy;
         let tr = gxx + gyy;
         let min_eig = 0.5 * (tr - ((gxx - gyy).powi(2) + 4.0 * gxy * gxy).sqrt());
@@ -350,8 +454,15 @@ fn track_one(
         let mut nu = [0.0f32, 0.0f32];
         for _ in 0..params.max_iterations {
             let (ox, oy) = (u[0] + g[0] + nu[0], u[1] + g[1] + nu[1]);
-            Bilinear::new(ox, oy).window(img_j, ru, &mut warped);
-            let (bx, by) = mismatch(&tmpl, &warped, &gxs, &gys);
+            let (bx, by) = mismatch_at::<AVX>(
+                img_j,
+                &Bilinear::new(ox, oy),
+                win,
+                tmpl,
+                gxs,
+                gys,
+                warped,
+            );
             let ex = (gyy * bx - gxy * by) / det;
             let ey = (gxx * by - gxy * bx) / det;
             if !(ex.is_finite() && ey.is_finite()) {
@@ -360,7 +471,6 @@ fn track_one(
             nu[0] += ex;
             nu[1] += ey;
             // Keep wild updates from running away.
-            let lim = 4.0 * (r as f32 + 1.0);
             nu[0] = nu[0].clamp(-lim, lim);
             nu[1] = nu[1].clamp(-lim, lim);
             if ex * ex + ey * ey < params.epsilon * params.epsilon {
@@ -371,8 +481,17 @@ fn track_one(
             g = [2.0 * (g[0] + nu[0]), 2.0 * (g[1] + nu[1])];
         } else {
             g = [g[0] + nu[0], g[1] + nu[1]];
-            Bilinear::new(u[0] + g[0], u[1] + g[1]).window(img_j, ru, &mut warped);
-            let acc: f32 = tmpl.iter().zip(&warped).map(|(t, j)| (t - j).abs()).sum();
+            let at = Bilinear::new(u[0] + g[0], u[1] + g[1]);
+            at.fill::<AVX>(img_j, win.r, win.stride, win.side, warped);
+            let mut acc = 0.0f32;
+            for (t, j) in tmpl
+                .chunks_exact(win.stride)
+                .zip(warped.chunks_exact(win.stride))
+            {
+                for (a, b) in t[..win.side].iter().zip(&j[..win.side]) {
+                    acc += (a - b).abs();
+                }
+            }
             residual = acc / n as f32;
             if status == PointStatus::Ok && residual > params.max_residual {
                 status = PointStatus::LargeResidual;
@@ -396,6 +515,7 @@ struct Bilinear {
 }
 
 impl Bilinear {
+    #[inline(always)]
     fn new(x: f32, y: f32) -> Self {
         let (xf, yf) = (x.floor(), y.floor());
         let (fx, fy) = (x - xf, y - yf);
@@ -411,30 +531,34 @@ impl Bilinear {
         }
     }
 
-    /// The `(2r+1)²` window centred here, row by row, into `out`. Windows
-    /// entirely inside the image read contiguous rows; others clamp.
-    /// Whether the `(2r+1)²` window here reads no pixel past the border.
-    fn inside(&self, img: &Plane, r: usize) -> bool {
+    /// Whether the `cols × rows` block whose top-left sample sits `r` pixels
+    /// up and left of here reads no pixel past the border (bilinear sampling
+    /// reads one more column and row).
+    #[inline(always)]
+    fn inside(&self, img: &Plane, r: usize, cols: usize, rows: usize) -> bool {
         let ri = r as isize;
         self.x0 - ri >= 0
             && self.y0 - ri >= 0
-            && self.x0 + ri + 1 < img.width as isize
-            && self.y0 + ri + 1 < img.height as isize
+            && self.x0 - ri + (cols as isize) < img.width as isize
+            && self.y0 - ri + (rows as isize) < img.height as isize
     }
 
-    fn window(&self, img: &Plane, r: usize, out: &mut [f32]) {
-        let side = 2 * r + 1;
+    /// The `cols × rows` block of samples starting `r` pixels up and left of
+    /// here, row by row, into `out` (`rows · cols` values). Blocks entirely
+    /// inside the image read contiguous rows; others clamp.
+    #[inline(always)]
+    fn fill<const AVX: bool>(&self, img: &Plane, r: usize, cols: usize, rows: usize, out: &mut [f32]) {
         let ri = r as isize;
-        let inside = self.inside(img, r);
         let [w00, w01, w10, w11] = self.w;
-        if !inside {
+        let out = &mut out[..cols * rows];
+        if !self.inside(img, r, cols, rows) {
             // Clamp the rows and columns once, not every sample.
             let clamp = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
-            let mut xs = [0usize; 2 * MAX_RADIUS + 4];
-            for (k, v) in xs.iter_mut().enumerate().take(side + 1) {
+            let mut xs = [0usize; 2 * MAX_RADIUS + 2 * LANES + 4];
+            for (k, v) in xs.iter_mut().enumerate().take(cols + 1) {
                 *v = clamp(self.x0 - ri + k as isize, img.width);
             }
-            for (row, o) in out.chunks_exact_mut(side).enumerate().take(side) {
+            for (row, o) in out.chunks_exact_mut(cols).enumerate() {
                 let y0 = clamp(self.y0 - ri + row as isize, img.height) * img.width;
                 let y1 = clamp(self.y0 - ri + row as isize + 1, img.height) * img.width;
                 let (r0, r1) = (&img.data[y0..y0 + img.width], &img.data[y1..y1 + img.width]);
@@ -448,10 +572,19 @@ impl Bilinear {
         let stride = img.width;
         let left = (self.x0 - ri) as usize;
         let top = (self.y0 - ri) as usize;
-        for (row, o) in out.chunks_exact_mut(side).enumerate().take(side) {
+        for (row, o) in out.chunks_exact_mut(cols).enumerate() {
             let a = (top + row) * stride + left;
-            let r0 = &img.data[a..a + side + 1];
-            let r1 = &img.data[a + stride..a + stride + side + 1];
+            let (r0, r1) = (
+                &img.data[a..a + cols + 1],
+                &img.data[a + stride..a + stride + cols + 1],
+            );
+            #[cfg(target_arch = "x86_64")]
+            if AVX {
+                // SAFETY: only reached from `track_one_avx2`, whose caller
+                // checked that the CPU has AVX2 and FMA.
+                unsafe { super::lk_avx2::interp_row(r0, r1, self.w, o) };
+                continue;
+            }
             for (k, v) in o.iter_mut().enumerate() {
                 *v = w00 * r0[k] + w01 * r0[k + 1] + w10 * r1[k] + w11 * r1[k + 1];
             }
@@ -459,41 +592,97 @@ impl Bilinear {
     }
 }
 
-/// Largest window radius [`LkParams::validate`] accepts.
-const MAX_RADIUS: usize = 64;
+/// Zero the padding columns of a window buffer.
+#[inline(always)]
+fn clear_padding(win: Window, buf: &mut [f32]) {
+    for row in buf.chunks_exact_mut(win.stride) {
+        row[win.side..].fill(0.0);
+    }
+}
 
-/// Accumulator lanes: independent partial sums let the reductions vectorise.
-const LANES: usize = 8;
+/// `Σ (t − j)·gx` and `Σ (t − j)·gy` over the window, where `j` is `img`
+/// sampled at `at`. Inside the image the samples are interpolated and used
+/// in the same pass, block by block, without being stored; near the border
+/// they are clamped into `warped` first.
+#[inline(always)]
+fn mismatch_at<const AVX: bool>(
+    img: &Plane,
+    at: &Bilinear,
+    win: Window,
+    t: &[f32],
+    gx: &[f32],
+    gy: &[f32],
+    warped: &mut [f32],
+) -> (f32, f32) {
+    let (bx, by) = if at.inside(img, win.r, win.stride, win.side) {
+        let [w00, w01, w10, w11] = at.w;
+        let stride = img.width;
+        let left = (at.x0 - win.r as isize) as usize;
+        let top = (at.y0 - win.r as isize) as usize;
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: only reached from `track_one_avx2`, whose caller
+            // checked that the CPU has AVX2 and FMA.
+            return unsafe {
+                super::lk_avx2::mismatch(
+                    &img.data, stride, left, top, win.side, win.stride, at.w, t, gx, gy,
+                )
+            };
+        }
+        let (mut bx, mut by) = ([0f32; LANES], [0f32; LANES]);
+        let rows = t
+            .chunks_exact(win.stride)
+            .zip(gx.chunks_exact(win.stride).zip(gy.chunks_exact(win.stride)));
+        for (row, (tr, (ar, br))) in rows.enumerate() {
+            let a = (top + row) * stride + left;
+            let (r0, r1) = (
+                &img.data[a..a + win.stride + 1],
+                &img.data[a + stride..a + stride + win.stride + 1],
+            );
+            let blocks = r0[..win.stride]
+                .chunks_exact(LANES)
+                .zip(r0[1..].chunks_exact(LANES))
+                .zip(r1[..win.stride].chunks_exact(LANES).zip(r1[1..].chunks_exact(LANES)))
+                .zip(
+                    tr.chunks_exact(LANES)
+                        .zip(ar.chunks_exact(LANES).zip(br.chunks_exact(LANES))),
+                );
+            for (((p00, p01), (p10, p11)), (tv, (av, bv))) in blocks {
+                for l in 0..LANES {
+                    let j = w00 * p00[l] + w01 * p01[l] + w10 * p10[l] + w11 * p11[l];
+                    let d = tv[l] - j;
+                    bx[l] += d * av[l];
+                    by[l] += d * bv[l];
+                }
+            }
+        }
+        (bx, by)
+    } else {
+        at.fill(img, win.r, win.stride, win.side, warped);
+        let (mut bx, mut by) = ([0f32; LANES], [0f32; LANES]);
+        let blocks = t
+            .chunks_exact(LANES)
+            .zip(warped.chunks_exact(LANES))
+            .zip(gx.chunks_exact(LANES).zip(gy.chunks_exact(LANES)));
+        for ((tv, jv), (av, bv)) in blocks {
+            for l in 0..LANES {
+                let d = tv[l] - jv[l];
+                bx[l] += d * av[l];
+                by[l] += d * bv[l];
+            }
+        }
+        (bx, by)
+    };
+    (hsum(bx), hsum(by))
+}
 
+#[inline(always)]
 fn hsum(v: [f32; LANES]) -> f32 {
     v.iter().sum()
 }
 
-/// `Σ (t − j)·gx` and `Σ (t − j)·gy` over the window.
-fn mismatch(t: &[f32], j: &[f32], gx: &[f32], gy: &[f32]) -> (f32, f32) {
-    let (mut bx, mut by) = ([0f32; LANES], [0f32; LANES]);
-    let chunks = t
-        .chunks_exact(LANES)
-        .zip(j.chunks_exact(LANES))
-        .zip(gx.chunks_exact(LANES).zip(gy.chunks_exact(LANES)));
-    for ((t, j), (a, b)) in chunks {
-        for l in 0..LANES {
-            let d = t[l] - j[l];
-            bx[l] += d * a[l];
-            by[l] += d * b[l];
-        }
-    }
-    let tail = t.len() - t.len() % LANES;
-    let (mut sx, mut sy) = (hsum(bx), hsum(by));
-    for k in tail..t.len() {
-        let d = t[k] - j[k];
-        sx += d * gx[k];
-        sy += d * gy[k];
-    }
-    (sx, sy)
-}
-
-/// `[Σ gx², Σ gx·gy, Σ gy²]` over the window.
+/// `[Σ gx², Σ gx·gy, Σ gy²]` over the window (whole blocks: the padding is zero).
+#[inline(always)]
 fn structure_tensor(gx: &[f32], gy: &[f32]) -> [f32; 3] {
     let (mut xx, mut xy, mut yy) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
     for (a, b) in gx.chunks_exact(LANES).zip(gy.chunks_exact(LANES)) {
@@ -503,39 +692,58 @@ fn structure_tensor(gx: &[f32], gy: &[f32]) -> [f32; 3] {
             yy[l] += b[l] * b[l];
         }
     }
-    let tail = gx.len() - gx.len() % LANES;
-    let (mut sxx, mut sxy, mut syy) = (hsum(xx), hsum(xy), hsum(yy));
-    for k in tail..gx.len() {
-        sxx += gx[k] * gx[k];
-        sxy += gx[k] * gy[k];
-        syy += gy[k] * gy[k];
-    }
-    [sxx, sxy, syy]
+    [hsum(xx), hsum(xy), hsum(yy)]
 }
 
-/// Split a `(side+2)²` patch into its `side²` interior (the template) and the
-/// Scharr derivatives there (`[3 10 3]`, central difference, divided by 32).
-fn patch_scharr(patch: &[f32], side: usize, tmpl: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
-    let ps = side + 2;
+/// The template, its Scharr gradients (padding cleared) and the structure
+/// tensor from the interpolated patch.
+#[inline(always)]
+fn window_gradients<const AVX: bool>(
+    patch: &[f32],
+    win: Window,
+    tmpl: &mut [f32],
+    gx: &mut [f32],
+    gy: &mut [f32],
+) -> [f32; 3] {
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        // SAFETY: only reached from `track_one_avx2`, whose caller checked
+        // that the CPU has AVX2 and FMA.
+        return unsafe { super::lk_avx2::scharr_tensor(patch, win.side, win.stride, tmpl, gx, gy) };
+    }
+    patch_scharr(patch, win, tmpl, gx, gy);
+    clear_padding(win, tmpl);
+    clear_padding(win, gx);
+    clear_padding(win, gy);
+    structure_tensor(gx, gy)
+}
+
+/// Split a `(side+2) × (stride+2)` patch into the template (its interior)
+/// and the Scharr derivatives there (`[3 10 3]`, central difference, divided
+/// by 32), rows of `stride` values; the caller clears the padding columns.
+#[inline(always)]
+fn patch_scharr(patch: &[f32], win: Window, tmpl: &mut [f32], gx: &mut [f32], gy: &mut [f32]) {
+    let (side, stride) = (win.side, win.stride);
+    let ps = stride + 2;
     for y in 0..side {
         let (rm, r0, rp) = (
             &patch[y * ps..y * ps + ps],
             &patch[(y + 1) * ps..(y + 1) * ps + ps],
             &patch[(y + 2) * ps..(y + 2) * ps + ps],
         );
-        let o = y * side;
+        let o = y * stride;
         let (t, ox, oy) = (
-            &mut tmpl[o..o + side],
-            &mut gx[o..o + side],
-            &mut gy[o..o + side],
+            &mut tmpl[o..o + stride],
+            &mut gx[o..o + stride],
+            &mut gy[o..o + stride],
         );
-        for x in 0..side {
+        for x in 0..stride {
             t[x] = r0[x + 1];
-            ox[x] =
-                (3.0 * (rm[x + 2] - rm[x] + rp[x + 2] - rp[x]) + 10.0 * (r0[x + 2] - r0[x])) / 32.0;
+            ox[x] = (3.0 * (rm[x + 2] - rm[x] + rp[x + 2] - rp[x]) + 10.0 * (r0[x + 2] - r0[x]))
+                * (1.0 / 32.0);
             oy[x] = (3.0 * (rp[x] - rm[x] + rp[x + 2] - rm[x + 2])
                 + 10.0 * (rp[x + 1] - rm[x + 1]))
-                / 32.0;
+                * (1.0 / 32.0);
         }
     }
 }

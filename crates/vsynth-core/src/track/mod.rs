@@ -7,6 +7,8 @@
 //! pipeline tracks Shi–Tomasi corners.
 
 pub mod corners;
+#[cfg(target_arch = "x86_64")]
+mod lk_avx2;
 pub mod lucas_kanade;
 
 pub use corners::{shi_tomasi, Corner, CornerParams};
