@@ -658,7 +658,7 @@ fn mismatch_at<const AVX: bool>(
         }
         (bx, by)
     } else {
-        at.fill(img, win.r, win.stride, win.side, warped);
+        at.fill::<AVX>(img, win.r, win.stride, win.side, warped);
         let (mut bx, mut by) = ([0f32; LANES], [0f32; LANES]);
         let blocks = t
             .chunks_exact(LANES)
