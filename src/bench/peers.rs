@@ -34,15 +34,33 @@ pub type Metrics = BTreeMap<String, f64>;
 pub type BenchError = Box<dyn std::error::Error + Send + Sync>;
 
 /// Every pair, in order; a pair's failure is an error (a skipped peer is not).
+/// `VSYNTH_PEERS_PAIRS` (e.g. `homography,lk`) runs only the pairs it names.
 pub fn run(quick: bool) -> Result<Metrics, BenchError> {
     let peer = Peer::from_env();
+    let only = std::env::var("VSYNTH_PEERS_PAIRS").ok();
+    let wanted = |pair: &str| {
+        only.as_deref()
+            .is_none_or(|list| list.split(',').any(|p| p.trim() == pair))
+    };
     let mut m = Metrics::new();
-    m.extend(homography::run(&peer, quick)?);
-    m.extend(median::run(&peer, quick)?);
-    m.extend(lk::run(&peer, quick)?);
-    m.extend(poisson::run(&peer, quick)?);
-    m.extend(register::run(&peer, quick)?);
-    m.extend(segment::run(quick)?);
+    if wanted("homography") {
+        m.extend(homography::run(&peer, quick)?);
+    }
+    if wanted("median") {
+        m.extend(median::run(&peer, quick)?);
+    }
+    if wanted("lk") {
+        m.extend(lk::run(&peer, quick)?);
+    }
+    if wanted("poisson") {
+        m.extend(poisson::run(&peer, quick)?);
+    }
+    if wanted("register") {
+        m.extend(register::run(&peer, quick)?);
+    }
+    if wanted("segment") {
+        m.extend(segment::run(quick)?);
+    }
     Ok(m)
 }
 

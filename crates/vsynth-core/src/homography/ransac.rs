@@ -353,6 +353,36 @@ mod tests {
     }
 
     #[test]
+    fn data_sorted_inliers_first_is_scored_fairly_by_the_sequential_test() {
+        // Outliers first, then the line: the test sees the data shuffled,
+        // so a good model is not rejected on a run of leading outliers.
+        let mut rng = SplitMix64::new(9);
+        let mut data: Vec<[f64; 2]> = (0..300)
+            .map(|_| [rng.unit() * 100.0, rng.unit() * 400.0 - 100.0])
+            .collect();
+        data.extend((0..200).map(|i| [i as f64 * 0.5, 3.0 - 0.5 * i as f64 * 0.5]));
+        let p = RansacParams {
+            threshold: 0.01,
+            ..RansacParams::default()
+        };
+        let r = ransac(&Line, &data, &p).unwrap();
+        assert!(r.inliers[300..].iter().all(|b| *b), "{:?}", r.model);
+        assert!((r.model.0 + 0.5).abs() < 1e-9 && (r.model.1 - 3.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_sequential_test_rejects_a_bad_model_within_a_few_data() {
+        let mut s = Sprt::new(1000);
+        s.set_inlier_ratio(0.6);
+        let t = s.test();
+        // A model no datum agrees with is rejected after a handful of checks.
+        let steps = (t.log_a / t.outlier_step).ceil();
+        assert!(steps > 1.0 && steps < 12.0, "{steps}");
+        // The chance of rejecting a good model is small.
+        assert!(s.false_rejection() < 0.02, "{}", s.false_rejection());
+    }
+
+    #[test]
     fn too_few_data_and_bad_params_are_errors() {
         assert!(ransac(&Line, &[[0.0, 0.0]], &RansacParams::default()).is_err());
         let bad = RansacParams {

@@ -562,6 +562,21 @@ impl Bilinear {
                 let y0 = clamp(self.y0 - ri + row as isize, img.height) * img.width;
                 let y1 = clamp(self.y0 - ri + row as isize + 1, img.height) * img.width;
                 let (r0, r1) = (&img.data[y0..y0 + img.width], &img.data[y1..y1 + img.width]);
+                #[cfg(target_arch = "x86_64")]
+                if AVX {
+                    // Gather the clamped rows once, then interpolate them
+                    // like an inside row.
+                    let mut g0 = [0f32; 2 * MAX_RADIUS + 2 * LANES + 4];
+                    let mut g1 = [0f32; 2 * MAX_RADIUS + 2 * LANES + 4];
+                    for ((x, a), b) in xs[..=cols].iter().zip(&mut g0).zip(&mut g1) {
+                        *a = r0[*x];
+                        *b = r1[*x];
+                    }
+                    // SAFETY: only reached from `track_one_avx2`, whose
+                    // caller checked that the CPU has AVX2 and FMA.
+                    unsafe { super::lk_avx2::interp_row(&g0[..=cols], &g1[..=cols], self.w, o) };
+                    continue;
+                }
                 for (k, v) in o.iter_mut().enumerate() {
                     let (a, b) = (xs[k], xs[k + 1]);
                     *v = w00 * r0[a] + w01 * r0[b] + w10 * r1[a] + w11 * r1[b];
@@ -956,6 +971,35 @@ mod tests {
             assert_eq!(pyr.grad_x(l), &gx);
             assert_eq!(pyr.grad_y(l), &gy);
         }
+    }
+
+    #[test]
+    fn the_avx2_kernels_track_like_the_portable_loops_inside_and_at_the_border() {
+        let a = LkPyramid::new(textured(160, 120, [0.0, 0.0]), 3);
+        let b = LkPyramid::new(textured(160, 120, [3.3, -2.6]), 3);
+        let params = LkParams {
+            window_radius: 10,
+            ..LkParams::default()
+        };
+        let mut s1 = Scratch::new(Window::new(params.window_radius));
+        let mut s2 = Scratch::new(Window::new(params.window_radius));
+        // Centre, near each border (clamped windows), and a corner.
+        for p in [[80.0, 60.0], [5.5, 60.2], [150.3, 40.0], [70.0, 3.0], [155.0, 116.0]] {
+            let fast = track_one(&a, &b, p, None, &params, &mut s1);
+            let portable = track_one_impl::<false>(&a, &b, p, None, &params, &mut s2);
+            assert_eq!(fast.status, portable.status, "{p:?}");
+            for k in 0..2 {
+                assert!(
+                    (fast.position[k] - portable.position[k]).abs() < 1e-3,
+                    "{p:?}: {:?} vs {:?}",
+                    fast.position,
+                    portable.position
+                );
+            }
+            assert!((fast.residual - portable.residual).abs() < 1e-4);
+        }
+        let ok = track_one(&a, &b, [80.0, 60.0], None, &params, &mut s1);
+        assert!((ok.position[0] - 83.3).abs() < 0.05 && (ok.position[1] - 57.4).abs() < 0.05);
     }
 
     #[test]
