@@ -122,7 +122,11 @@ pub fn ransac<E: Estimator>(
             let inlier = est.is_inlier(&model, d, params.threshold);
             count += usize::from(inlier);
             if let Some(t) = &test {
-                log_lr += if inlier { t.inlier_step } else { t.outlier_step };
+                log_lr += if inlier {
+                    t.inlier_step
+                } else {
+                    t.outlier_step
+                };
                 if log_lr > t.log_a {
                     sprt.rejected(count, i + 1);
                     rejected = true;

@@ -71,7 +71,11 @@ pub(super) unsafe fn scharr_tensor(
 ) -> [f32; 3] {
     let ps = stride + 2;
     let n = side * stride;
-    if stride % 8 != 0 || patch.len() < (side + 2) * ps || tmpl.len() < n || gx.len() < n || gy.len() < n
+    if stride % 8 != 0
+        || patch.len() < (side + 2) * ps
+        || tmpl.len() < n
+        || gx.len() < n
+        || gy.len() < n
     {
         return [0.0; 3];
     }
@@ -94,23 +98,58 @@ pub(super) unsafe fn scharr_tensor(
         for x in (0..stride).step_by(8) {
             let m = lanes_below(side as isize - x as isize);
             let dx = _mm256_add_ps(
-                _mm256_sub_ps(_mm256_loadu_ps(rm.add(x + 2)), _mm256_loadu_ps(rm.add(x + 0))),
-                _mm256_sub_ps(_mm256_loadu_ps(rp.add(x + 2)), _mm256_loadu_ps(rp.add(x + 0))),
+                _mm256_sub_ps(
+                    _mm256_loadu_ps(rm.add(x + 2)),
+                    _mm256_loadu_ps(rm.add(x + 0)),
+                ),
+                _mm256_sub_ps(
+                    _mm256_loadu_ps(rp.add(x + 2)),
+                    _mm256_loadu_ps(rp.add(x + 0)),
+                ),
             );
             let gxv = _mm256_mul_ps(
-                _mm256_fmadd_ps(k3, dx, _mm256_mul_ps(k10, _mm256_sub_ps(_mm256_loadu_ps(r0.add(x + 2)), _mm256_loadu_ps(r0.add(x + 0))))),
+                _mm256_fmadd_ps(
+                    k3,
+                    dx,
+                    _mm256_mul_ps(
+                        k10,
+                        _mm256_sub_ps(
+                            _mm256_loadu_ps(r0.add(x + 2)),
+                            _mm256_loadu_ps(r0.add(x + 0)),
+                        ),
+                    ),
+                ),
                 k32,
             );
             let dy = _mm256_add_ps(
-                _mm256_sub_ps(_mm256_loadu_ps(rp.add(x + 0)), _mm256_loadu_ps(rm.add(x + 0))),
-                _mm256_sub_ps(_mm256_loadu_ps(rp.add(x + 2)), _mm256_loadu_ps(rm.add(x + 2))),
+                _mm256_sub_ps(
+                    _mm256_loadu_ps(rp.add(x + 0)),
+                    _mm256_loadu_ps(rm.add(x + 0)),
+                ),
+                _mm256_sub_ps(
+                    _mm256_loadu_ps(rp.add(x + 2)),
+                    _mm256_loadu_ps(rm.add(x + 2)),
+                ),
             );
             let gyv = _mm256_mul_ps(
-                _mm256_fmadd_ps(k3, dy, _mm256_mul_ps(k10, _mm256_sub_ps(_mm256_loadu_ps(rp.add(x + 1)), _mm256_loadu_ps(rm.add(x + 1))))),
+                _mm256_fmadd_ps(
+                    k3,
+                    dy,
+                    _mm256_mul_ps(
+                        k10,
+                        _mm256_sub_ps(
+                            _mm256_loadu_ps(rp.add(x + 1)),
+                            _mm256_loadu_ps(rm.add(x + 1)),
+                        ),
+                    ),
+                ),
                 k32,
             );
             let (gxv, gyv) = (_mm256_and_ps(gxv, m), _mm256_and_ps(gyv, m));
-            _mm256_storeu_ps(tmpl.as_mut_ptr().add(o + x), _mm256_and_ps(_mm256_loadu_ps(r0.add(x + 1)), m));
+            _mm256_storeu_ps(
+                tmpl.as_mut_ptr().add(o + x),
+                _mm256_and_ps(_mm256_loadu_ps(r0.add(x + 1)), m),
+            );
             _mm256_storeu_ps(gx.as_mut_ptr().add(o + x), gxv);
             _mm256_storeu_ps(gy.as_mut_ptr().add(o + x), gyv);
             xx = _mm256_fmadd_ps(gxv, gxv, xx);
@@ -184,8 +223,5 @@ pub(super) unsafe fn mismatch(
             x += 8;
         }
     }
-    (
-        hsum(_mm256_add_ps(bx, bx2)),
-        hsum(_mm256_add_ps(by, by2)),
-    )
+    (hsum(_mm256_add_ps(bx, bx2)), hsum(_mm256_add_ps(by, by2)))
 }

@@ -454,15 +454,8 @@ fn track_one_impl<const AVX: bool>(
         let mut nu = [0.0f32, 0.0f32];
         for _ in 0..params.max_iterations {
             let (ox, oy) = (u[0] + g[0] + nu[0], u[1] + g[1] + nu[1]);
-            let (bx, by) = mismatch_at::<AVX>(
-                img_j,
-                &Bilinear::new(ox, oy),
-                win,
-                tmpl,
-                gxs,
-                gys,
-                warped,
-            );
+            let (bx, by) =
+                mismatch_at::<AVX>(img_j, &Bilinear::new(ox, oy), win, tmpl, gxs, gys, warped);
             let ex = (gyy * bx - gxy * by) / det;
             let ey = (gxx * by - gxy * bx) / det;
             if !(ex.is_finite() && ey.is_finite()) {
@@ -547,7 +540,14 @@ impl Bilinear {
     /// here, row by row, into `out` (`rows · cols` values). Blocks entirely
     /// inside the image read contiguous rows; others clamp.
     #[inline(always)]
-    fn fill<const AVX: bool>(&self, img: &Plane, r: usize, cols: usize, rows: usize, out: &mut [f32]) {
+    fn fill<const AVX: bool>(
+        &self,
+        img: &Plane,
+        r: usize,
+        cols: usize,
+        rows: usize,
+        out: &mut [f32],
+    ) {
         let ri = r as isize;
         let [w00, w01, w10, w11] = self.w;
         let out = &mut out[..cols * rows];
@@ -657,7 +657,11 @@ fn mismatch_at<const AVX: bool>(
             let blocks = r0[..win.stride]
                 .chunks_exact(LANES)
                 .zip(r0[1..].chunks_exact(LANES))
-                .zip(r1[..win.stride].chunks_exact(LANES).zip(r1[1..].chunks_exact(LANES)))
+                .zip(
+                    r1[..win.stride]
+                        .chunks_exact(LANES)
+                        .zip(r1[1..].chunks_exact(LANES)),
+                )
                 .zip(
                     tr.chunks_exact(LANES)
                         .zip(ar.chunks_exact(LANES).zip(br.chunks_exact(LANES))),
@@ -984,7 +988,13 @@ mod tests {
         let mut s1 = Scratch::new(Window::new(params.window_radius));
         let mut s2 = Scratch::new(Window::new(params.window_radius));
         // Centre, near each border (clamped windows), and a corner.
-        for p in [[80.0, 60.0], [5.5, 60.2], [150.3, 40.0], [70.0, 3.0], [155.0, 116.0]] {
+        for p in [
+            [80.0, 60.0],
+            [5.5, 60.2],
+            [150.3, 40.0],
+            [70.0, 3.0],
+            [155.0, 116.0],
+        ] {
             let fast = track_one(&a, &b, p, None, &params, &mut s1);
             let portable = track_one_impl::<false>(&a, &b, p, None, &params, &mut s2);
             assert_eq!(fast.status, portable.status, "{p:?}");
