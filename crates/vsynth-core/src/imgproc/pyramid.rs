@@ -89,7 +89,7 @@ fn downsample_row(
     // Input column x of the vertical result, clamped to the row.
     let at = |x: isize| {
         let x = x.clamp(0, w as isize - 1) as usize;
-        if x % 2 == 0 {
+        if x.is_multiple_of(2) {
             ev[x / 2]
         } else {
             od[x / 2]

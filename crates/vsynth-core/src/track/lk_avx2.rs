@@ -71,7 +71,7 @@ pub(super) unsafe fn scharr_tensor(
 ) -> [f32; 3] {
     let ps = stride + 2;
     let n = side * stride;
-    if stride % 8 != 0
+    if !stride.is_multiple_of(8)
         || patch.len() < (side + 2) * ps
         || tmpl.len() < n
         || gx.len() < n
@@ -98,14 +98,8 @@ pub(super) unsafe fn scharr_tensor(
         for x in (0..stride).step_by(8) {
             let m = lanes_below(side as isize - x as isize);
             let dx = _mm256_add_ps(
-                _mm256_sub_ps(
-                    _mm256_loadu_ps(rm.add(x + 2)),
-                    _mm256_loadu_ps(rm.add(x + 0)),
-                ),
-                _mm256_sub_ps(
-                    _mm256_loadu_ps(rp.add(x + 2)),
-                    _mm256_loadu_ps(rp.add(x + 0)),
-                ),
+                _mm256_sub_ps(_mm256_loadu_ps(rm.add(x + 2)), _mm256_loadu_ps(rm.add(x))),
+                _mm256_sub_ps(_mm256_loadu_ps(rp.add(x + 2)), _mm256_loadu_ps(rp.add(x))),
             );
             let gxv = _mm256_mul_ps(
                 _mm256_fmadd_ps(
@@ -113,19 +107,13 @@ pub(super) unsafe fn scharr_tensor(
                     dx,
                     _mm256_mul_ps(
                         k10,
-                        _mm256_sub_ps(
-                            _mm256_loadu_ps(r0.add(x + 2)),
-                            _mm256_loadu_ps(r0.add(x + 0)),
-                        ),
+                        _mm256_sub_ps(_mm256_loadu_ps(r0.add(x + 2)), _mm256_loadu_ps(r0.add(x))),
                     ),
                 ),
                 k32,
             );
             let dy = _mm256_add_ps(
-                _mm256_sub_ps(
-                    _mm256_loadu_ps(rp.add(x + 0)),
-                    _mm256_loadu_ps(rm.add(x + 0)),
-                ),
+                _mm256_sub_ps(_mm256_loadu_ps(rp.add(x)), _mm256_loadu_ps(rm.add(x))),
                 _mm256_sub_ps(
                     _mm256_loadu_ps(rp.add(x + 2)),
                     _mm256_loadu_ps(rm.add(x + 2)),
@@ -182,7 +170,7 @@ pub(super) unsafe fn mismatch(
 ) -> (f32, f32) {
     let n = side * stride;
     let last = (top + side) * img_stride + left + stride;
-    if stride % 8 != 0
+    if !stride.is_multiple_of(8)
         || left + stride >= img_stride
         || last >= img.len()
         || t.len() < n
