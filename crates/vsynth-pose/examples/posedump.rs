@@ -4,7 +4,7 @@
 use vsynth_core::NoProgress;
 use vsynth_pose::{synthesize_pose, FusionMode, PoseInput, PoseParams, SpriteSource};
 use vsynth_scenes::wardrobe;
-use vsynth_sprites::skeleton::{human21, SkeletonFrame};
+use vsynth_skeleton::{human21, SkeletonFrame};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();

@@ -13,7 +13,7 @@ use std::time::Instant;
 use vsynth_core::geometry::BinaryMask;
 use vsynth_core::NoProgress;
 use vsynth_scenes::wardrobe::{self, WardrobeScene};
-use vsynth_sprites::skeleton::{human21, SkeletonFrame};
+use vsynth_skeleton::{human21, SkeletonFrame};
 
 /// Bench metrics (dB, SSIM in 0–1, pixels, seconds).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

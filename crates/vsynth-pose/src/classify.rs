@@ -5,7 +5,7 @@
 
 use crate::mesh::{Mesh, VertexTag};
 use crate::parts::{limb_part, Part};
-use vsynth_sprites::skeleton::{SkeletonFrame, Topology};
+use vsynth_skeleton::{SkeletonFrame, Topology};
 
 /// The class of one mesh triangle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -116,7 +116,7 @@ mod tests {
     use crate::mesh::{build_mesh, MeshParams};
     use crate::segment::{segment, SpriteSource};
     use vsynth_scenes::wardrobe;
-    use vsynth_sprites::skeleton::human21;
+    use vsynth_skeleton::human21;
 
     #[test]
     fn limbs_are_confident_and_the_armpit_is_uncertain() {

@@ -1,7 +1,7 @@
 //! vsynth-pose: image-based pose synthesis (thesis §3.4, Vanaken).
 //!
 //! Given 2–8 photos of a person with their 21-joint skeletons
-//! (`vsynth_sprites::skeleton::human21`) and a target skeleton, synthesise the
+//! (`vsynth_skeleton::human21`) and a target skeleton, synthesise the
 //! person in the target pose from 2D operations only:
 //!
 //! 1. [`segment`] — sprite cut-out by background plate, chroma key or mask;

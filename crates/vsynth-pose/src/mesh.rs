@@ -11,7 +11,7 @@ use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 use vsynth_core::geometry::{
     connected_components, douglas_peucker, erode, trace_outer_contour, BinaryMask,
 };
-use vsynth_sprites::skeleton::{SkeletonFrame, Topology};
+use vsynth_skeleton::{SkeletonFrame, Topology};
 
 /// Mesh-building parameters.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -432,7 +432,7 @@ mod tests {
     use super::*;
     use crate::segment::{segment, SpriteSource};
     use vsynth_scenes::wardrobe;
-    use vsynth_sprites::skeleton::human21;
+    use vsynth_skeleton::human21;
 
     #[test]
     fn the_mesh_covers_the_sprite_has_joint_vertices_and_is_finer_where_textured() {

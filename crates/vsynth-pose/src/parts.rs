@@ -1,11 +1,11 @@
 //! Body parts and body-part selection (thesis §3.4.1.1): the 21-joint skeleton
 //! is split into torso, head, arms and legs; each target part is matched against
 //! every input's part with the skeleton cost of §3.3.2 (angles and length ratios
-//! of adjacent limbs, `vsynth_sprites::matching`), keeping the winner or, when
+//! of adjacent limbs, `vsynth_skeleton::cost`), keeping the winner or, when
 //! costs differ by less than a threshold, all near-best candidates.
 
-use vsynth_sprites::matching::cost::{feature_cost, pose_features, CostParams};
-use vsynth_sprites::skeleton::{SkeletonFrame, Topology};
+use vsynth_skeleton::cost::{feature_cost, pose_features, CostParams};
+use vsynth_skeleton::{SkeletonFrame, Topology};
 
 /// A body part of the 21-joint human skeleton.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -148,7 +148,7 @@ pub fn select_parts(
 mod tests {
     use super::*;
     use vsynth_scenes::wardrobe;
-    use vsynth_sprites::skeleton::human21;
+    use vsynth_skeleton::human21;
 
     #[test]
     fn each_wardrobe_part_is_won_by_the_input_that_has_it() {

@@ -19,8 +19,8 @@ use vsynth_core::geometry::BinaryMask;
 use vsynth_core::mrf::BpParams;
 use vsynth_core::progress::SubProgress;
 use vsynth_core::Progress;
-use vsynth_sprites::matching::CostParams;
-use vsynth_sprites::skeleton::{SkeletonFrame, Topology};
+use vsynth_skeleton::cost::CostParams;
+use vsynth_skeleton::{SkeletonFrame, Topology};
 
 /// Fewest and most input images accepted.
 pub const MIN_INPUTS: usize = 2;
@@ -138,13 +138,13 @@ fn check_skeleton(field: &str, sk: &SkeletonFrame, n: usize) -> Result<(), PoseE
     }
     for (j, p) in sk.joints.iter().enumerate() {
         match p {
-            Some(p) if vsynth_sprites::skeleton::coordinate_ok(*p) => {}
+            Some(p) if vsynth_skeleton::coordinate_ok(*p) => {}
             Some(p) => {
                 return Err(PoseError::invalid(
                     format!("{field}.joints[{j}]"),
                     format!(
                         "finite coordinates within ±{}",
-                        vsynth_sprites::skeleton::MAX_COORDINATE
+                        vsynth_skeleton::MAX_COORDINATE
                     ),
                     format!("{p:?}"),
                 ))

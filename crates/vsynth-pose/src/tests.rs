@@ -5,7 +5,7 @@ use image::{GrayImage, RgbImage};
 use vsynth_core::geometry::BinaryMask;
 use vsynth_core::NoProgress;
 use vsynth_scenes::wardrobe;
-use vsynth_sprites::skeleton::{human21, SkeletonFrame, Topology};
+use vsynth_skeleton::{human21, SkeletonFrame, Topology};
 
 fn inputs(s: &wardrobe::WardrobeScene) -> Vec<PoseInput> {
     s.inputs

@@ -9,7 +9,7 @@ use crate::classify::{bones, segment_distance, TriangleClass};
 use crate::mesh::{barycentric, for_each_pixel, Mesh};
 use image::RgbImage;
 use vsynth_core::geometry::BinaryMask;
-use vsynth_sprites::skeleton::{SkeletonFrame, Topology};
+use vsynth_skeleton::{SkeletonFrame, Topology};
 
 /// One input rendered in target space.
 #[derive(Debug, Clone)]
@@ -178,7 +178,7 @@ mod tests {
     use crate::mesh::{build_mesh, MeshParams};
     use crate::segment::{segment, SpriteSource};
     use vsynth_scenes::wardrobe;
-    use vsynth_sprites::skeleton::human21;
+    use vsynth_skeleton::human21;
 
     #[test]
     fn placing_an_input_on_its_own_skeleton_reproduces_the_image() {

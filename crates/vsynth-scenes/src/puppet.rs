@@ -2,11 +2,11 @@
 //! (thesis §3.3, Figure 3.10), rendered at any pose over a background with
 //! exact joint positions: ground truth for joint tracking and matching.
 //!
-//! Joint order and parents are those of `vsynth_sprites::skeleton::human21`
+//! Joint order and parents are those of `vsynth_skeleton::human21`
 //! (pelvis, spine, neck, head, head_top, left shoulder/elbow/wrist/hand, right
-//! shoulder/elbow/wrist/hand, left hip/knee/ankle/foot, right hip/knee/ankle/foot);
-//! they are repeated here as plain arrays so this crate needs no dependency on
-//! the sprites crate. Coordinates are image pixels, y down.
+//! shoulder/elbow/wrist/hand, left hip/knee/ankle/foot, right hip/knee/ankle/foot):
+//! [`PARENTS`] is `vsynth_skeleton::HUMAN21_PARENTS`. Coordinates are image
+//! pixels, y down.
 //!
 //! Limbs are capsules whose texture is fixed in the limb's own frame, and each
 //! joint carries a small smooth "saddle" marker that translates with the joint,
@@ -20,29 +20,7 @@ pub const JOINTS: usize = 21;
 /// A pose: one position per joint.
 pub type Pose = [[f32; 2]; JOINTS];
 /// Parent of each joint (`None` for the pelvis).
-pub const PARENTS: [Option<usize>; JOINTS] = [
-    None,
-    Some(0),
-    Some(1),
-    Some(2),
-    Some(3),
-    Some(2),
-    Some(5),
-    Some(6),
-    Some(7),
-    Some(2),
-    Some(9),
-    Some(10),
-    Some(11),
-    Some(0),
-    Some(13),
-    Some(14),
-    Some(15),
-    Some(0),
-    Some(17),
-    Some(18),
-    Some(19),
-];
+pub const PARENTS: [Option<usize>; JOINTS] = vsynth_skeleton::HUMAN21_PARENTS;
 
 /// Limb lengths (joint to parent) for a figure about 1 unit tall.
 pub const LENGTHS: [f32; JOINTS] = [

@@ -105,6 +105,53 @@ impl From<CoreError> for SpritesError {
     }
 }
 
+impl From<vsynth_skeleton::SkeletonError> for SpritesError {
+    /// Each skeleton error becomes the sprites variant of the same name and message.
+    fn from(e: vsynth_skeleton::SkeletonError) -> Self {
+        use vsynth_skeleton::SkeletonError as S;
+        match e {
+            S::InvalidInput {
+                field,
+                expected,
+                got,
+            } => SpritesError::InvalidInput {
+                field,
+                expected,
+                got,
+            },
+            S::BadJoint {
+                frame,
+                joint,
+                name,
+                expected,
+                got,
+            } => SpritesError::BadJoint {
+                frame,
+                joint,
+                name,
+                expected,
+                got,
+            },
+            S::JointCount {
+                frame,
+                expected,
+                got,
+            } => SpritesError::JointCount {
+                frame,
+                expected,
+                got,
+            },
+            S::TopologyMismatch { details, joints } => {
+                SpritesError::TopologyMismatch { details, joints }
+            }
+            S::LimitExceeded { what, limit, got } => {
+                SpritesError::LimitExceeded { what, limit, got }
+            }
+            S::Json(e) => SpritesError::Json(e),
+        }
+    }
+}
+
 impl Classify for SpritesError {
     fn kind(&self) -> ErrorKind {
         use SpritesError::*;

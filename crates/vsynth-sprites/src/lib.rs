@@ -3,10 +3,11 @@
 //! Animate a filmed person by reordering its own frames so that it performs a
 //! new motion given as a sequence of 2D skeletons:
 //!
-//! 1. [`skeleton`] — the 21-joint topology (§3.3.1, Figure 3.10), sequences and validation.
+//! 1. [`skeleton`] — the 21-joint topology (§3.3.1, Figure 3.10), sequences and
+//!    validation (the `vsynth-skeleton` crate, re-exported).
 //! 2. [`import`] — BVH, CMU ASF/AMC, COCO-17 and OpenPose BODY_25 → skeleton sequences.
 //! 3. [`track`] — semi-automatic joint tracking with pyramidal Lucas–Kanade (§3.3.1).
-//! 4. [`matching`] — the skeleton matching cost (eqs. 3.1–3.3), the dynamic
+//! 4. [`matching`] — the skeleton matching cost (eqs. 3.1–3.3, `vsynth_skeleton::cost`), the dynamic
 //!    program of Table 3.1 and the block refinement of §3.3.2.1.
 //! 5. [`render`] — the animation by frame reordering, plots and sprite cut-out.
 //!
@@ -46,8 +47,10 @@ mod error;
 pub mod import;
 pub mod matching;
 pub mod render;
-pub mod skeleton;
 pub mod track;
+
+/// The skeletons (topologies, sequences, `human21`) live in `vsynth-skeleton`.
+pub use vsynth_skeleton as skeleton;
 
 pub use bench::bench_metrics;
 pub(crate) use error::checkpoint;

@@ -27,7 +27,8 @@ fn error_field(e: &SpritesError, prefix: &str) -> String {
     }
 }
 
-fn failure(e: SpritesError, prefix: &str) -> JobFailure {
+fn failure(e: impl Into<SpritesError>, prefix: &str) -> JobFailure {
+    let e: SpritesError = e.into();
     match e {
         SpritesError::Core(c) => c.into(),
         // Not a bad field: the video defeated the tracker.
@@ -43,7 +44,8 @@ fn failure(e: SpritesError, prefix: &str) -> JobFailure {
     }
 }
 
-fn problem(e: SpritesError, prefix: &str) -> ApiError {
+fn problem(e: impl Into<SpritesError>, prefix: &str) -> ApiError {
+    let e: SpritesError = e.into();
     ApiError::validation(error_field(&e, prefix), e.to_string())
 }
 

@@ -3,7 +3,7 @@
 //! §3.3.2.1 ([`refine`]). [`match_skeletons`] runs the whole pipeline.
 
 mod beam;
-pub mod cost;
+pub use vsynth_skeleton::cost;
 pub mod dp;
 pub mod plot;
 pub mod refine;

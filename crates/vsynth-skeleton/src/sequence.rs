@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::topology::{human21, Topology};
-use crate::SpritesError;
+use crate::SkeletonError;
 
 /// One pose: a position per joint (`None` when unknown), optionally with a
 /// per-joint confidence in 0..1 (set by the tracker).
@@ -88,28 +88,28 @@ impl SkeletonSequence {
     }
 
     /// Parse JSON and validate the structure (not the frame size).
-    pub fn from_json(json: &str) -> Result<Self, SpritesError> {
+    pub fn from_json(json: &str) -> Result<Self, SkeletonError> {
         let s: SkeletonSequence = serde_json::from_str(json)?;
         s.validate(None)?;
         Ok(s)
     }
 
-    pub fn to_json(&self) -> Result<String, SpritesError> {
+    pub fn to_json(&self) -> Result<String, SkeletonError> {
         Ok(serde_json::to_string(self)?)
     }
 
     /// Validate the topology, fps, joint counts, that coordinates are finite
     /// and within ±[`MAX_COORDINATE`] and, when `frame_size` (width, height) is given, that joints lie inside
     /// the frame. Errors name the frame and joint.
-    pub fn validate(&self, frame_size: Option<(u32, u32)>) -> Result<(), SpritesError> {
+    pub fn validate(&self, frame_size: Option<(u32, u32)>) -> Result<(), SkeletonError> {
         self.topology.validate()?;
         if !(self.fps.is_finite() && self.fps > 0.0) {
-            return Err(SpritesError::invalid("fps", "a positive number", self.fps));
+            return Err(SkeletonError::invalid("fps", "a positive number", self.fps));
         }
         let n = self.topology.len();
         for (f, frame) in self.frames.iter().enumerate() {
             if frame.joints.len() != n {
-                return Err(SpritesError::JointCount {
+                return Err(SkeletonError::JointCount {
                     frame: f,
                     expected: n,
                     got: frame.joints.len(),
@@ -117,7 +117,7 @@ impl SkeletonSequence {
             }
             if let Some(c) = &frame.confidence {
                 if c.len() != n {
-                    return Err(SpritesError::invalid(
+                    return Err(SkeletonError::invalid(
                         format!("frames[{f}].confidence.len()"),
                         n.to_string(),
                         c.len(),
@@ -126,7 +126,7 @@ impl SkeletonSequence {
             }
             for (j, p) in frame.joints.iter().enumerate() {
                 let Some(p) = p else { continue };
-                let bad = |expected: String| SpritesError::BadJoint {
+                let bad = |expected: String| SkeletonError::BadJoint {
                     frame: f,
                     joint: j,
                     name: self.topology.name(j).to_string(),
@@ -191,7 +191,7 @@ pub fn coordinate_ok(p: [f32; 2]) -> bool {
 
 /// Check that source and target share a topology (same joint names and
 /// parents, in order); the error names the joints that differ.
-pub fn check_compatible(source: &Topology, target: &Topology) -> Result<(), SpritesError> {
+pub fn check_compatible(source: &Topology, target: &Topology) -> Result<(), SkeletonError> {
     if source == target {
         return Ok(());
     }
@@ -204,7 +204,7 @@ pub fn check_compatible(source: &Topology, target: &Topology) -> Result<(), Spri
             differing.push(name);
         }
     }
-    Err(SpritesError::TopologyMismatch {
+    Err(SkeletonError::TopologyMismatch {
         details: format!(
             "source has {} joints, target has {}; differing joints (name or parent): {}",
             source.len(),
@@ -218,7 +218,7 @@ pub fn check_compatible(source: &Topology, target: &Topology) -> Result<(), Spri
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::skeleton::JointDef;
+    use crate::JointDef;
 
     fn seq_json(frames: &str) -> String {
         format!(
@@ -247,7 +247,7 @@ mod tests {
         ))
         .unwrap();
         match s.validate(Some((100, 100))).unwrap_err() {
-            SpritesError::BadJoint {
+            SkeletonError::BadJoint {
                 frame, joint, name, ..
             } => assert_eq!((frame, joint, name.as_str()), (1, 1, "b")),
             e => panic!("{e}"),
@@ -258,7 +258,7 @@ mod tests {
         let e = SkeletonSequence::from_json(&seq_json(r#"{"joints":[[1,2]]}"#)).unwrap_err();
         assert!(matches!(
             e,
-            SpritesError::JointCount {
+            SkeletonError::JointCount {
                 frame: 0,
                 expected: 2,
                 got: 1
@@ -275,7 +275,7 @@ mod tests {
             parent: Some(2),
         };
         match check_compatible(&a, &b).unwrap_err() {
-            SpritesError::TopologyMismatch { joints, .. } => {
+            SkeletonError::TopologyMismatch { joints, .. } => {
                 assert_eq!(joints, vec!["left_shoulder"])
             }
             e => panic!("{e}"),

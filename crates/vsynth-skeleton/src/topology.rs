@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::SpritesError;
+use crate::SkeletonError;
 
 /// Most joints a topology may have (hardening against hostile input).
 pub const MAX_JOINTS: usize = 4096;
@@ -165,7 +165,7 @@ impl Topology {
     }
 
     /// Parse and validate a topology from JSON.
-    pub fn from_json(json: &str) -> Result<Self, SpritesError> {
+    pub fn from_json(json: &str) -> Result<Self, SkeletonError> {
         let t: Topology = serde_json::from_str(json)?;
         t.validate()?;
         Ok(t)
@@ -173,17 +173,17 @@ impl Topology {
 
     /// Check sizes, unique non-empty names, parent indices in range and an
     /// acyclic hierarchy no deeper than [`MAX_DEPTH`] (no recursion).
-    pub fn validate(&self) -> Result<(), SpritesError> {
+    pub fn validate(&self) -> Result<(), SkeletonError> {
         let n = self.joints.len();
         if n == 0 {
-            return Err(SpritesError::invalid(
+            return Err(SkeletonError::invalid(
                 "topology.joints",
                 "at least one joint",
                 0,
             ));
         }
         if n > MAX_JOINTS {
-            return Err(SpritesError::LimitExceeded {
+            return Err(SkeletonError::LimitExceeded {
                 what: "topology joints".into(),
                 limit: MAX_JOINTS as u64,
                 got: n as u64,
@@ -192,7 +192,7 @@ impl Topology {
         let mut seen = std::collections::HashSet::new();
         for (i, j) in self.joints.iter().enumerate() {
             if j.name.is_empty() || !seen.insert(j.name.as_str()) {
-                return Err(SpritesError::invalid(
+                return Err(SkeletonError::invalid(
                     format!("topology.joints[{i}].name"),
                     "a non-empty unique name",
                     format!("{:?}", j.name),
@@ -200,7 +200,7 @@ impl Topology {
             }
             if let Some(p) = j.parent {
                 if p >= n || p == i {
-                    return Err(SpritesError::invalid(
+                    return Err(SkeletonError::invalid(
                         format!("topology.joints[{i}].parent"),
                         format!("an index in 0..{n} other than {i}"),
                         p,
@@ -215,7 +215,7 @@ impl Topology {
                 depth += 1;
                 if depth > MAX_DEPTH.min(n) {
                     let what = if depth > n { "cyclic" } else { "too deep" };
-                    return Err(SpritesError::invalid(
+                    return Err(SkeletonError::invalid(
                         format!("topology.joints[{i}] (`{}`)", self.joints[i].name),
                         format!("an acyclic hierarchy at most {MAX_DEPTH} deep"),
                         what,
@@ -314,7 +314,7 @@ mod tests {
             })
             .collect();
         let e = Topology { joints }.validate().unwrap_err();
-        assert!(matches!(e, SpritesError::LimitExceeded { .. }));
+        assert!(matches!(e, SkeletonError::LimitExceeded { .. }));
         let deep = Topology {
             joints: (0..1000usize)
                 .map(|i| JointDef {

@@ -1,9 +1,9 @@
-//! The 21-joint parent table stands in three places until they share one
-//! crate: `vsynth_sprites::skeleton` (the reference), the procedural puppet
-//! of `vsynth-scenes`, and the web studio's `web/skeleton.js` (`PARENTS`).
-//! These tests keep the copies equal.
+//! The 21-joint parent table has one Rust home, `vsynth_skeleton`
+//! (`HUMAN21_PARENTS`, also the procedural puppet's table in `vsynth-scenes`),
+//! and one copy in the web studio's `web/skeleton.js` (`PARENTS`). These
+//! tests keep the studio's copy and the `human21` topology equal to it.
 
-use vsynth_sprites::skeleton::{human21, HUMAN21_PARENTS};
+use vsynth_skeleton::{human21, HUMAN21_PARENTS};
 
 /// The entries of `export const PARENTS = [...]` in `web/skeleton.js`.
 fn studio_parents() -> Vec<Option<usize>> {
@@ -32,8 +32,7 @@ fn the_studio_parent_table_matches_the_rust_table() {
 }
 
 #[test]
-fn the_puppet_parent_table_matches_the_rust_table() {
-    assert_eq!(vsynth_scenes::puppet::PARENTS, HUMAN21_PARENTS);
+fn the_human21_topology_has_the_parent_table() {
     let topo = human21();
     let parents: Vec<Option<usize>> = topo.joints.iter().map(|j| j.parent).collect();
     assert_eq!(parents, HUMAN21_PARENTS.to_vec());

@@ -8,8 +8,8 @@
 
 use rayon::prelude::*;
 
-use crate::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
-use crate::SpritesError;
+use crate::{SkeletonFrame, SkeletonSequence, Topology};
+use crate::SkeletonError;
 
 /// Weights of eq. 3.3.
 #[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
@@ -36,13 +36,15 @@ impl Default for CostParams {
 }
 
 impl CostParams {
-    pub(crate) fn validate(&self) -> Result<(), SpritesError> {
+    /// Check the weights (the only check of their bounds); errors name the
+    /// field as `cost.<name>`.
+    pub fn validate(&self) -> Result<(), SkeletonError> {
         for (n, v) in [
             ("angle_weight", self.angle_weight),
             ("length_weight", self.length_weight),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(SpritesError::invalid(
+                return Err(SkeletonError::invalid(
                     format!("cost.{n}"),
                     "a finite non-negative number",
                     v,
@@ -50,7 +52,7 @@ impl CostParams {
             }
         }
         if !(self.max_ratio.is_finite() && self.max_ratio > 0.0) {
-            return Err(SpritesError::invalid(
+            return Err(SkeletonError::invalid(
                 "cost.max_ratio",
                 "a positive number",
                 self.max_ratio,
@@ -204,7 +206,7 @@ pub fn cost_matrix(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::skeleton::human21;
+    use crate::human21;
 
     fn pose(seed: f32) -> SkeletonFrame {
         let pts: Vec<[f32; 2]> = (0..21)
@@ -248,7 +250,7 @@ mod tests {
         let p = CostParams::default();
         let a = pose(0.0);
         let mut b = pose(0.0);
-        b.joints[crate::skeleton::joints::LEFT_HAND] = None;
+        b.joints[crate::joints::LEFT_HAND] = None;
         let fa = pose_features(&t, &t.adjacent_limb_pairs(), &b, &p);
         assert_eq!(fa.angles.iter().filter(|v| v.is_nan()).count(), 1);
         assert_eq!(skeleton_cost(&t, &a, &b, &p), 0.0);
