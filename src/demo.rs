@@ -67,7 +67,7 @@ pub fn run(out: &Path) -> DemoResult {
 /// Traffic (thesis ch. 2): analyse a procedural road clip with exact annotations, render `sudden_stop`.
 fn traffic(out: &Path, workers: usize, limits: &MediaLimits) -> DemoResult {
     println!("== traffic: procedural road, 3 annotated vehicles");
-    let clip = vsynth_traffic::procedural::procedural_clip(320, 240, 3, 90, 5);
+    let clip = vsynth_bench::traffic::procedural::procedural_clip(320, 240, 3, 90, 5);
     let mut src = vsynth_core::video::MemorySource::new(clip.frames.clone(), 30.0)?;
     let input = out.join("road.y4m");
     write_y4m(&mut src, &input, limits)?;

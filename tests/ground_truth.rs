@@ -65,7 +65,7 @@ fn python_has_the_parsers() -> bool {
 #[tokio::test]
 async fn cvat_tracks_analyse_and_the_ground_truth_reads_back_in_pycocotools_and_motmetrics() {
     let t = TestServer::start();
-    let clip = vsynth_traffic::procedural::procedural_clip(320, 240, 3, 90, 5);
+    let clip = vsynth_bench::traffic::procedural::procedural_clip(320, 240, 3, 90, 5);
     let aid = &t.upload_frames(&clip.frames, 30.0, "road").await;
     let upload_xml = |name: &str, xml: String| {
         let path = t.dir.path().join(name);

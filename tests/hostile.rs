@@ -799,7 +799,7 @@ async fn kind_cases(t: &TestServer) -> Vec<KindCase> {
         .to_string();
 
     // A procedural road, its exact annotations and analysed scene.
-    let clip = vsynth_traffic::procedural::procedural_clip(192, 144, 2, 40, 3);
+    let clip = vsynth_bench::traffic::procedural::procedural_clip(192, 144, 2, 40, 3);
     let road = t.upload_frames(&clip.frames, 25.0, "road").await;
     let vehicles = serde_json::to_value(&clip.annotations).unwrap();
     let scene = t

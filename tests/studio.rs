@@ -236,7 +236,7 @@ async fn studio_runs_the_traffic_and_sprites_flows_in_headless_chromium() {
 
     // A short procedural road: 320×240, two isolated vehicles, exact annotations
     // (three keyframes each) that the browser draws with the mouse.
-    let clip = vsynth_traffic::procedural::procedural_clip(320, 240, 2, 60, 5);
+    let clip = vsynth_bench::traffic::procedural::procedural_clip(320, 240, 2, 60, 5);
     let mut src = MemorySource::new(clip.frames.clone(), 30.0).unwrap();
     let road = dir.join("road.zip");
     write_video(&mut src, &road, OutputFormat::Zip);

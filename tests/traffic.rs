@@ -11,7 +11,7 @@ use serde_json::{json, Value};
 #[tokio::test]
 async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_truth() {
     let t = TestServer::start();
-    let clip = vsynth_traffic::procedural::procedural_clip(320, 240, 3, 90, 5);
+    let clip = vsynth_bench::traffic::procedural::procedural_clip(320, 240, 3, 90, 5);
     let aid = &t.upload_frames(&clip.frames, 30.0, "road").await;
 
     // Proposals find vehicles on their own.
@@ -170,7 +170,7 @@ async fn real_traffic_footage_runs_propose_analyze_and_all_presets() {
 #[tokio::test]
 async fn one_unfittable_vehicle_does_not_fail_the_analysis_and_a_scene_cut_is_warned_about() {
     let t = TestServer::start();
-    let clip = vsynth_traffic::procedural::procedural_clip(240, 180, 3, 90, 5);
+    let clip = vsynth_bench::traffic::procedural::procedural_clip(240, 180, 3, 90, 5);
     let aid = &t.upload_frames(&clip.frames, 25.0, "road").await;
     // A zig-zag vehicle no trajectory of eq. 2.1 follows (middle keyframe right, last left).
     let mut vehicles = serde_json::to_value(&clip.annotations).unwrap();
@@ -219,7 +219,7 @@ async fn one_unfittable_vehicle_does_not_fail_the_analysis_and_a_scene_cut_is_wa
 
     // Two shots in one video (the second another road, seen upside down so that it
     // certainly differs): the proposals job says so.
-    let other = vsynth_traffic::procedural::procedural_clip(240, 180, 2, 40, 9);
+    let other = vsynth_bench::traffic::procedural::procedural_clip(240, 180, 2, 40, 9);
     let mut frames = clip.frames.clone();
     frames.extend(other.frames.iter().map(image::imageops::flip_vertical));
     let cut = &t.upload_frames(&frames, 25.0, "two-shots").await;

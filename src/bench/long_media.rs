@@ -2,7 +2,7 @@
 //! real server and API (issue "Real footage at real length").
 //!
 //! A 10-minute 1920×1080 25 fps clip is rendered from the procedural
-//! traffic scene ([`vsynth_traffic::long_clip::LongClip`], 5 vehicles with
+//! traffic scene ([`vsynth_bench::traffic::long_clip::LongClip`], 5 vehicles with
 //! exact annotations) and encoded with ffmpeg (libx264, keyframes every 2 s)
 //! once into `target/bench-media/`; a second, 60 s clip with x264's default
 //! keyframe interval (250 frames) measures random access on long groups of
@@ -340,7 +340,7 @@ fn render_clip(
     if path.is_file() && annotations.is_file() {
         return Ok(false);
     }
-    let mut clip = vsynth_traffic::long_clip::LongClip::new(w, h, 25.0, secs, 5, 6.0, 21);
+    let mut clip = vsynth_bench::traffic::long_clip::LongClip::new(w, h, 25.0, secs, 5, 6.0, 21);
     let tmp = path.with_extension("part.mp4");
     let gop = gop.unwrap_or(50).to_string();
     let mut cmd = std::process::Command::new("ffmpeg");

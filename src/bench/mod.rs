@@ -15,7 +15,7 @@ pub async fn run(suite: &str, quick: bool, long: bool, load_secs: Option<u64>) -
     let mut metrics = run_suite(suite, quick, load_secs).await?;
     if long && suite == "traffic" {
         let m = tokio::task::spawn_blocking(move || {
-            vsynth_traffic::bench::long_analysis_metrics(quick)
+            vsynth_bench::traffic::bench::long_analysis_metrics(quick)
         })
         .await??;
         metrics.extend(m);
@@ -54,25 +54,25 @@ async fn run_suite(suite: &str, quick: bool, load_secs: Option<u64>) -> BenchRes
         "service" => service::run(quick, load_secs).await,
         "traffic" => {
             tokio::task::spawn_blocking(move || {
-                vsynth_traffic::bench_metrics(quick).map_err(Into::into)
+                vsynth_bench::traffic::bench_metrics(quick).map_err(Into::into)
             })
             .await?
         }
         "sprites" => {
             tokio::task::spawn_blocking(move || {
-                vsynth_sprites::bench_metrics(quick).map_err(Into::into)
+                vsynth_bench::sprites::bench_metrics(quick).map_err(Into::into)
             })
             .await?
         }
         "pose" => {
             tokio::task::spawn_blocking(move || {
-                flatten(&vsynth_pose::bench_metrics(quick).map_err(|e| e.to_string())?)
+                flatten(&vsynth_bench::pose::bench_metrics(quick).map_err(|e| e.to_string())?)
             })
             .await?
         }
         "panorama" => {
             tokio::task::spawn_blocking(move || {
-                flatten(&vsynth_panorama::bench::bench(quick).map_err(|e| e.to_string())?)
+                flatten(&vsynth_bench::panorama::bench::bench(quick).map_err(|e| e.to_string())?)
             })
             .await?
         }

@@ -10,7 +10,8 @@
 //!    compositing ([`augment::augment_panorama`]) and the virtual camera
 //!    ([`augment::augment`], §4.3.5–4.3.7); [`augment::pipeline::run_pipeline`]
 //!    chains stages 2–4 for a `FrameSource` plus homographies.
-//! 5. [`bench`] — measured goals on the procedural camera scene.
+//! 5. [`accuracy`] — registration error and foreground F1 against exact
+//!    truth (the measured goals live in `vsynth-bench`).
 //!
 //! [`lens::RadialDistortion`]: optional radial lens distortion estimated by
 //! the registration (`RegisterParams::radial_distortion`); homographies act
@@ -22,11 +23,9 @@
 
 #![forbid(unsafe_code)]
 
+pub mod accuracy;
 pub mod augment;
 pub mod background;
-pub mod bench;
-pub mod bench_augment;
-pub mod bench_segment;
 pub mod error;
 pub mod lens;
 pub mod register;

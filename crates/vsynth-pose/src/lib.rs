@@ -17,13 +17,12 @@
 //!
 //! Entry points for service adapters: [`synthesize_pose`] (inputs, topology,
 //! target, optional background, [`PoseParams`] → [`PoseOutput`]) and, for the
-//! `sprites.animate` fallback, [`synthesize_frame`]. [`bench::bench_metrics`]
+//! `sprites.animate` fallback, [`synthesize_frame`]. `vsynth_bench::pose`
 //! measures quality against the procedural wardrobe scene and speed.
 
 #![forbid(unsafe_code)]
 
 pub mod arap;
-pub mod bench;
 pub mod classify;
 mod error;
 pub mod fusion;
@@ -34,7 +33,6 @@ pub mod segment;
 mod synth;
 pub mod warp;
 
-pub use bench::{bench_metrics, PoseBench};
 pub use error::PoseError;
 pub use fusion::FusionMode;
 pub use mesh::MeshParams;

@@ -11,7 +11,7 @@
 //!    program of Table 3.1 and the block refinement of §3.3.2.1.
 //! 5. [`render`] — the animation by frame reordering, plots and sprite cut-out.
 //!
-//! [`bench_metrics`] measures tracking accuracy, matching quality and DP speed.
+//! `vsynth_bench::sprites` measures tracking accuracy, matching quality and DP speed.
 //!
 //! The default skeleton ([`skeleton::human21`], indices in [`skeleton::joints`]):
 //!
@@ -42,7 +42,6 @@
 //! [`matching::match_skeletons`] + [`matching::plot::plot_matching`] +
 //! [`render::render_animation`] (`sprites.animate`).
 
-pub mod bench;
 mod error;
 pub mod import;
 pub mod matching;
@@ -52,6 +51,5 @@ pub mod track;
 /// The skeletons (topologies, sequences, `human21`) live in `vsynth-skeleton`.
 pub use vsynth_skeleton as skeleton;
 
-pub use bench::bench_metrics;
 pub(crate) use error::checkpoint;
 pub use error::SpritesError;

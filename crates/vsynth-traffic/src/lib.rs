@@ -17,19 +17,15 @@
 pub mod analyze;
 pub mod annotation;
 pub mod ar;
-pub mod bench;
 pub mod blur;
-pub mod checks_bench;
 pub mod cvat;
 mod error;
 pub mod extract;
 pub mod follow;
-pub mod long_clip;
 pub mod masks;
 pub mod model;
 pub mod occlusion;
 pub mod pca;
-pub mod procedural;
 pub mod propose;
 pub mod render;
 pub mod scenario;
@@ -41,7 +37,6 @@ pub use error::TrafficError;
 
 pub use analyze::{analyze, analyze_with_background, AnalyzeParams};
 pub use annotation::{Keyframe, Rect, VehicleAnnotation};
-pub use bench::bench_metrics;
 pub use propose::{propose, propose_with_background, Proposal, ProposeParams};
 pub use render::{synthesize, SynthParams, SynthSummary};
 pub use scenario::{preset, PresetParams, Scenario, SpeedProfile, VehicleInstance};

@@ -46,7 +46,7 @@ pub fn truth(i: usize, n: usize) -> Matrix3<f64> {
 /// The crops of the first `n` frames of the pedestrians video; `None` when
 /// the file or ffmpeg is missing.
 fn pan(n: usize) -> Result<Option<Vec<Frame>>, BenchError> {
-    let Some(path) = vsynth_panorama::register::bench::find_pedestrians_video() else {
+    let Some(path) = vsynth_bench::panorama::register_bench::find_pedestrians_video() else {
         return Ok(None);
     };
     let limits = MediaLimits::default();

@@ -271,7 +271,7 @@ pub fn self_calibrate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bench_augment::procedural_camera;
+    use crate::augment::synthetic::procedural_camera;
 
     #[test]
     fn self_calibration_recovers_an_off_centre_non_square_zooming_camera() {

@@ -22,6 +22,7 @@ pub mod camera;
 pub(crate) mod dynamic;
 pub mod output_map;
 pub mod pipeline;
+pub mod synthetic;
 
 use crate::background::mosaic::apply;
 use crate::background::{BackgroundResult, Mosaic};

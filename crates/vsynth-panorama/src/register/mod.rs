@@ -48,7 +48,6 @@
 //! through the lens ([`crate::background::MosaicParams::lens`]).
 
 mod align;
-pub mod bench;
 mod bundle;
 mod features;
 mod render;
@@ -60,7 +59,6 @@ use vsynth_core::progress::{Progress, SubProgress};
 use vsynth_core::video::{FrameSource, MemorySource};
 use vsynth_core::Frame;
 
-pub use bench::{bench, RegisterBench};
 pub use render::{encode_png, render_mosaic_preview, render_topology};
 
 use crate::lens::RadialDistortion;
@@ -776,9 +774,9 @@ mod tests {
         let reg = register_frames(&frames, &RegisterParams::default(), &NoProgress).unwrap();
         assert!(reg.unlinked.is_empty(), "{:?}", reg.warnings);
         let (rms, worst) =
-            bench::registration_error(&reg.homographies, world.homographies(), 320, 180);
+            crate::accuracy::registration_error(&reg.homographies, world.homographies(), 320, 180);
         let (tree, _) =
-            bench::registration_error(&reg.tree_homographies, world.homographies(), 320, 180);
+            crate::accuracy::registration_error(&reg.tree_homographies, world.homographies(), 320, 180);
         eprintln!(
             "rms {rms:.3} worst {worst:.3} tree {tree:.3} bundle {:?}",
             reg.bundle
@@ -816,7 +814,7 @@ mod tests {
         let t = std::time::Instant::now();
         let reg = register_frames(&frames, &params, &NoProgress).unwrap();
         let truth = RadialDistortion::new(k1, k2, 320, 180);
-        let (rms, worst) = bench::registration_error_with_lens(
+        let (rms, worst) = crate::accuracy::registration_error_with_lens(
             &reg.homographies,
             &reg.lens,
             world.homographies(),
@@ -912,7 +910,7 @@ mod tests {
             .warnings
             .iter()
             .any(|w| w.contains("could not be linked")));
-        let (rms, _) = bench::registration_error(&reg.homographies, world.homographies(), 320, 180);
+        let (rms, _) = crate::accuracy::registration_error(&reg.homographies, world.homographies(), 320, 180);
         assert!(rms < 0.5, "{rms}");
     }
 

@@ -513,7 +513,7 @@ fn compensate_flicker(frames: &[Frame]) -> (Vec<Frame>, Vec<[f32; 3]>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bench_segment::fg_f1;
+    use crate::accuracy::fg_f1;
     use vsynth_core::NoProgress;
     use vsynth_scenes::dynamic_bg::{render, DynamicBgParams, DynamicBgScene};
 

@@ -1,9 +1,0 @@
-//! The registration bench by hand (release), printing JSON:
-//! `cargo run --release -p vsynth-panorama --example register_bench [-- quick]`.
-
-fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let quick = std::env::args().nth(1).as_deref() == Some("quick");
-    let b = vsynth_panorama::register::bench(quick)?;
-    println!("{}", serde_json::to_string_pretty(&b)?);
-    Ok(())
-}
