@@ -7,12 +7,12 @@
 
 use nalgebra::Matrix3;
 use std::time::Instant;
+use vsynth_bench::panorama::bench::cpu_seconds;
 use vsynth_core::geometry::{dilate, erode};
 use vsynth_core::NoProgress;
 use vsynth_panorama::background::{
     build_mosaic, estimate_background, BackgroundParams, MosaicParams,
 };
-use vsynth_bench::panorama::bench::cpu_seconds;
 use vsynth_panorama::segment::{segment, SegmentParams};
 use vsynth_scenes::camera::{render, CameraSceneParams};
 

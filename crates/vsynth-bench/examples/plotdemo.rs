@@ -1,6 +1,6 @@
 //! Match a puppet target performance against a puppet source and write the plot PNG.
-use vsynth_core::NoProgress;
 use vsynth_bench::sprites::puppet_performance;
+use vsynth_core::NoProgress;
 use vsynth_sprites::matching::{match_skeletons, plot, MatchParams};
 fn main() {
     let out = std::env::args()

@@ -7,12 +7,12 @@
 //! quantised steps at sub-pixel shifts that no interpolation reproduces (bench 28.2 dB,
 //! ceiling 28.8 dB); with 4×4 n-rooks samples and a σ = 0.5 px point-spread the bench gives
 //! 34.2 dB and the ceiling 37.7 dB. `cargo run --release -p vsynth-bench --example resynth_ceiling`
+use vsynth_bench::traffic::procedural::procedural_clip_with_keyframes;
 use vsynth_core::imgproc::Plane;
 use vsynth_core::NoProgress;
 use vsynth_scenes::traffic::PlacedVehicle;
 use vsynth_traffic::analyze::{psnr, sample_window};
 use vsynth_traffic::extract::WindowMap;
-use vsynth_bench::traffic::procedural::procedural_clip_with_keyframes;
 use vsynth_traffic::{analyze_with_background, preset, synthesize, PresetParams, SynthParams};
 
 fn cr(t: f64) -> [f64; 4] {

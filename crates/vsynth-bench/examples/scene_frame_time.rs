@@ -16,8 +16,8 @@ fn thread_cpu_s() -> f64 {
     (tick(11) + tick(12)) / 100.0
 }
 
-use vsynth_scenes::traffic::{demo_tracks, TrafficScene, TrafficSceneConfig};
 use vsynth_bench::traffic::long_clip::LongClip;
+use vsynth_scenes::traffic::{demo_tracks, TrafficScene, TrafficSceneConfig};
 
 fn main() {
     let t0 = Instant::now();

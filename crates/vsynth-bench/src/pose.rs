@@ -3,15 +3,15 @@
 //! baseline against the exact truth, ARAP handle error, and the time to
 //! synthesise a 1-megapixel output from 4 inputs.
 
-use vsynth_pose::fusion::FusionMode;
-use vsynth_pose::metrics::{psnr_masked, ssim_masked};
-use vsynth_pose::segment::SpriteSource;
-use vsynth_pose::{synthesize_pose, PoseInput, PoseOutput, PoseParams};
-use vsynth_pose::PoseError;
 use image::RgbImage;
 use std::time::Instant;
 use vsynth_core::geometry::BinaryMask;
 use vsynth_core::NoProgress;
+use vsynth_pose::fusion::FusionMode;
+use vsynth_pose::metrics::{psnr_masked, ssim_masked};
+use vsynth_pose::segment::SpriteSource;
+use vsynth_pose::PoseError;
+use vsynth_pose::{synthesize_pose, PoseInput, PoseOutput, PoseParams};
 use vsynth_scenes::wardrobe::{self, WardrobeScene};
 use vsynth_skeleton::{human21, SkeletonFrame};
 

@@ -1,7 +1,7 @@
 //! Analysis of the procedural traffic scene against its exact truth.
 
-use vsynth_core::NoProgress;
 use vsynth_bench::traffic::procedural::procedural_clip;
+use vsynth_core::NoProgress;
 use vsynth_traffic::{analyze_with_background, AnalyzeParams, Scene};
 
 #[test]

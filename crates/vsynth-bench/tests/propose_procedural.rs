@@ -1,7 +1,7 @@
 //! Proposals on the procedural traffic clip: one per vehicle, usable as analysis input.
 
-use vsynth_core::NoProgress;
 use vsynth_bench::traffic::procedural::procedural_clip;
+use vsynth_core::NoProgress;
 use vsynth_traffic::{
     analyze_with_background, propose_with_background, AnalyzeParams, ProposeParams,
 };

@@ -2,8 +2,8 @@
 
 use std::sync::OnceLock;
 
-use vsynth_core::NoProgress;
 use vsynth_bench::traffic::procedural::procedural_clip;
+use vsynth_core::NoProgress;
 use vsynth_traffic::scenario::{Phase, PhaseEnd};
 use vsynth_traffic::{
     analyze_with_background, export_coco, export_mot, preset, synthesize, AnalyzeParams,

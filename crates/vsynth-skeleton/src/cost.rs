@@ -8,8 +8,8 @@
 
 use rayon::prelude::*;
 
-use crate::{SkeletonFrame, SkeletonSequence, Topology};
 use crate::SkeletonError;
+use crate::{SkeletonFrame, SkeletonSequence, Topology};
 
 /// Weights of eq. 3.3.
 #[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]

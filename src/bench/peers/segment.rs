@@ -8,8 +8,8 @@
 //! `segment_f1_gain` = ours − MOG2's). The script runs OpenCV with its
 //! default thread count; its figure stands in both thread columns.
 
-use vsynth_core::NoProgress;
 use vsynth_bench::panorama::bench_segment::{dyn_bg_scene_params, fg_f1, opencv_baselines};
+use vsynth_core::NoProgress;
 use vsynth_panorama::segment::static_camera::{segment_static_frames, StaticSegmentParams};
 
 use super::{in_pool, skipped, speed_metrics, time_ms, BenchError, Metrics, THREADS};

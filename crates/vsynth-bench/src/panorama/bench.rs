@@ -6,20 +6,20 @@
 //! *registered* homographies (`register::register`), whose error against the
 //! scene's truth is reported as `reg_rms_px`.
 
-use vsynth_panorama::augment::{augment, augment_panorama, AugmentParams};
-use vsynth_panorama::background::{
-    build_mosaic, build_mosaic_from_source, estimate_background, BackgroundParams, Mosaic,
-    MosaicParams,
-};
-use vsynth_panorama::PanoramaError;
-use vsynth_panorama::accuracy::registration_error;
-use vsynth_panorama::register::{register, register_frames, RegisterParams};
-use vsynth_panorama::segment::{segment, SegmentParams};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::Arc;
 use std::time::Instant;
 use vsynth_core::{Frame, NoProgress};
+use vsynth_panorama::accuracy::registration_error;
+use vsynth_panorama::augment::{augment, augment_panorama, AugmentParams};
+use vsynth_panorama::background::{
+    build_mosaic, build_mosaic_from_source, estimate_background, BackgroundParams, Mosaic,
+    MosaicParams,
+};
+use vsynth_panorama::register::{register, register_frames, RegisterParams};
+use vsynth_panorama::segment::{segment, SegmentParams};
+use vsynth_panorama::PanoramaError;
 use vsynth_scenes::camera::{render, CameraSceneParams, CameraWorld};
 
 /// Bench results (PSNR in dB over 8-bit RGB).

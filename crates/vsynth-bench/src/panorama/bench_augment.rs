@@ -18,14 +18,16 @@
 //! The homographies are the scene's truth, so the numbers measure the
 //! augmentation alone.
 
-use vsynth_panorama::augment::camera::calibrate;
-use vsynth_panorama::augment::{augment_panorama, AugmentParams};
-use vsynth_panorama::background::{build_mosaic, estimate_background, BackgroundParams, MosaicParams};
-use vsynth_panorama::PanoramaError;
-use vsynth_panorama::segment::{segment, SegmentParams};
 use nalgebra::Matrix3;
 use serde::Serialize;
 use vsynth_core::NoProgress;
+use vsynth_panorama::augment::camera::calibrate;
+use vsynth_panorama::augment::{augment_panorama, AugmentParams};
+use vsynth_panorama::background::{
+    build_mosaic, estimate_background, BackgroundParams, MosaicParams,
+};
+use vsynth_panorama::segment::{segment, SegmentParams};
+use vsynth_panorama::PanoramaError;
 use vsynth_scenes::camera::{CameraSceneParams, CameraWorld};
 use vsynth_scenes::dynamic_pan::{DynamicPan, DynamicPanParams};
 

@@ -14,8 +14,8 @@ use vsynth_core::geometry::BinaryMask;
 use vsynth_core::{Frame, NoProgress};
 use vsynth_scenes::dynamic_bg::{render, DynamicBgParams};
 
-use vsynth_panorama::PanoramaError;
 use vsynth_panorama::segment::static_camera::{segment_static_frames, StaticSegmentParams};
+use vsynth_panorama::PanoramaError;
 
 /// Static-camera segmentation metrics (flattened into the panorama bench).
 #[derive(Debug, Clone, Default, Serialize)]

@@ -13,8 +13,8 @@ use vsynth_core::video::{self, FrameSource, MediaLimits};
 use vsynth_core::{Frame, NoProgress};
 use vsynth_scenes::camera::{CameraSceneParams, CameraWorld};
 
-use vsynth_panorama::register::{register, register_frames, RegisterParams, Registration};
 use vsynth_panorama::lens::RadialDistortion;
+use vsynth_panorama::register::{register, register_frames, RegisterParams, Registration};
 use vsynth_panorama::PanoramaError;
 
 /// Registration error of one run against the truth.

@@ -12,12 +12,12 @@ use vsynth_core::video::FrameSource;
 use vsynth_core::NoProgress;
 use vsynth_scenes::traffic::{PlacedVehicle, ScriptTrack};
 
+use super::long_clip::LongClip;
+use super::procedural::{procedural_clip, procedural_clip_with_keyframes, ProceduralClip};
 use vsynth_traffic::analyze::{
     analyze, analyze_with_background, composite_se, psnr, sample_window, AnalyzeParams,
 };
 use vsynth_traffic::extract::WindowMap;
-use super::long_clip::LongClip;
-use super::procedural::{procedural_clip, procedural_clip_with_keyframes, ProceduralClip};
 use vsynth_traffic::propose::{propose, ProposeParams};
 use vsynth_traffic::render::{synthesize, SynthParams};
 use vsynth_traffic::scenario::{preset, PresetParams, Scenario, SpeedProfile, VehicleInstance};
@@ -112,7 +112,8 @@ pub fn extrapolation_psnr(scene: &Scene, params: &AnalyzeParams) -> Result<f64, 
                     (m.observed[i] && !held.contains(&i)).then(|| m.coeffs[i * k + comp] as f64)
                 })
                 .collect();
-            let filled = vsynth_traffic::ar::fill_gaps(&series, params.ar_max_order, params.ar_slack);
+            let filled =
+                vsynth_traffic::ar::fill_gaps(&series, params.ar_max_order, params.ar_slack);
             for &i in &held {
                 model.coeffs[i * k + comp] = filled[i] as f32;
             }

@@ -16,8 +16,8 @@ use vsynth_scenes::traffic::{
     PlacedVehicle, ScriptTrack, TrafficScene, TrafficSceneConfig, VehicleKind,
 };
 
-use vsynth_traffic::annotation::VehicleAnnotation;
 use super::procedural::annotate;
+use vsynth_traffic::annotation::VehicleAnnotation;
 use vsynth_traffic::scenario::rng;
 
 /// Distinct noise offsets between frames (the table is this much longer than a frame).

@@ -775,8 +775,12 @@ mod tests {
         assert!(reg.unlinked.is_empty(), "{:?}", reg.warnings);
         let (rms, worst) =
             crate::accuracy::registration_error(&reg.homographies, world.homographies(), 320, 180);
-        let (tree, _) =
-            crate::accuracy::registration_error(&reg.tree_homographies, world.homographies(), 320, 180);
+        let (tree, _) = crate::accuracy::registration_error(
+            &reg.tree_homographies,
+            world.homographies(),
+            320,
+            180,
+        );
         eprintln!(
             "rms {rms:.3} worst {worst:.3} tree {tree:.3} bundle {:?}",
             reg.bundle
@@ -910,7 +914,8 @@ mod tests {
             .warnings
             .iter()
             .any(|w| w.contains("could not be linked")));
-        let (rms, _) = crate::accuracy::registration_error(&reg.homographies, world.homographies(), 320, 180);
+        let (rms, _) =
+            crate::accuracy::registration_error(&reg.homographies, world.homographies(), 320, 180);
         assert!(rms < 0.5, "{rms}");
     }
 
