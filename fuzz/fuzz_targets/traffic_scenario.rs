@@ -8,9 +8,9 @@
 use std::sync::OnceLock;
 
 use libfuzzer_sys::fuzz_target;
+use vsynth_bench::traffic::procedural::procedural_clip;
 use vsynth_core::NoProgress;
 use vsynth_traffic::analyze::{analyze, AnalyzeParams};
-use vsynth_bench::traffic::procedural::procedural_clip;
 use vsynth_traffic::scenario::{preset, PresetParams, Scenario, PRESETS};
 use vsynth_traffic::scene::Scene;
 
