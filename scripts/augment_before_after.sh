@@ -32,5 +32,5 @@ else
   fi
 fi
 cd "$root"
-cargo run --profile "${AB_PROFILE:-dev}" -q -p vsynth-panorama --example augment_before_after -- "${args[@]}"
+cargo run --profile "${AB_PROFILE:-dev}" -q -p vsynth-bench --example augment_before_after -- "${args[@]}"
 ls -l "$out"/*.mp4

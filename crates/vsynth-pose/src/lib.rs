@@ -1,7 +1,7 @@
 //! vsynth-pose: image-based pose synthesis (thesis §3.4, Vanaken).
 //!
 //! Given 2–8 photos of a person with their 21-joint skeletons
-//! (`vsynth_sprites::skeleton::human21`) and a target skeleton, synthesise the
+//! (`vsynth_skeleton::human21`) and a target skeleton, synthesise the
 //! person in the target pose from 2D operations only:
 //!
 //! 1. [`segment`] — sprite cut-out by background plate, chroma key or mask;
@@ -17,13 +17,12 @@
 //!
 //! Entry points for service adapters: [`synthesize_pose`] (inputs, topology,
 //! target, optional background, [`PoseParams`] → [`PoseOutput`]) and, for the
-//! `sprites.animate` fallback, [`synthesize_frame`]. [`bench::bench_metrics`]
+//! `sprites.animate` fallback, [`synthesize_frame`]. `vsynth_bench::pose`
 //! measures quality against the procedural wardrobe scene and speed.
 
 #![forbid(unsafe_code)]
 
 pub mod arap;
-pub mod bench;
 pub mod classify;
 mod error;
 pub mod fusion;
@@ -34,7 +33,6 @@ pub mod segment;
 mod synth;
 pub mod warp;
 
-pub use bench::{bench_metrics, PoseBench};
 pub use error::PoseError;
 pub use fusion::FusionMode;
 pub use mesh::MeshParams;

@@ -3,14 +3,15 @@
 //! Animate a filmed person by reordering its own frames so that it performs a
 //! new motion given as a sequence of 2D skeletons:
 //!
-//! 1. [`skeleton`] — the 21-joint topology (§3.3.1, Figure 3.10), sequences and validation.
+//! 1. [`skeleton`] — the 21-joint topology (§3.3.1, Figure 3.10), sequences and
+//!    validation (the `vsynth-skeleton` crate, re-exported).
 //! 2. [`import`] — BVH, CMU ASF/AMC, COCO-17 and OpenPose BODY_25 → skeleton sequences.
 //! 3. [`track`] — semi-automatic joint tracking with pyramidal Lucas–Kanade (§3.3.1).
-//! 4. [`matching`] — the skeleton matching cost (eqs. 3.1–3.3), the dynamic
+//! 4. [`matching`] — the skeleton matching cost (eqs. 3.1–3.3, `vsynth_skeleton::cost`), the dynamic
 //!    program of Table 3.1 and the block refinement of §3.3.2.1.
 //! 5. [`render`] — the animation by frame reordering, plots and sprite cut-out.
 //!
-//! [`bench_metrics`] measures tracking accuracy, matching quality and DP speed.
+//! `vsynth_bench::sprites` measures tracking accuracy, matching quality and DP speed.
 //!
 //! The default skeleton ([`skeleton::human21`], indices in [`skeleton::joints`]):
 //!
@@ -41,14 +42,14 @@
 //! [`matching::match_skeletons`] + [`matching::plot::plot_matching`] +
 //! [`render::render_animation`] (`sprites.animate`).
 
-pub mod bench;
 mod error;
 pub mod import;
 pub mod matching;
 pub mod render;
-pub mod skeleton;
 pub mod track;
 
-pub use bench::bench_metrics;
+/// The skeletons (topologies, sequences, `human21`) live in `vsynth-skeleton`.
+pub use vsynth_skeleton as skeleton;
+
 pub(crate) use error::checkpoint;
 pub use error::SpritesError;

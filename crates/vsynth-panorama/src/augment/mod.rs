@@ -27,6 +27,7 @@ pub(crate) mod dynamic;
 pub mod output_map;
 pub mod pipeline;
 pub(crate) mod seam_blend;
+pub mod synthetic;
 
 use crate::background::mosaic::apply;
 use crate::background::{BackgroundResult, Mosaic};
