@@ -18,6 +18,10 @@ pub enum PanoramaError {
     /// The virtual camera could not be placed so that no output pixel is empty.
     #[error("virtual camera: {0}")]
     Camera(String),
+    /// A stored registration document is not one, is of a newer version, or
+    /// does not fit the video it is used with.
+    #[error("{0}")]
+    Registration(String),
     /// The caller canceled the work.
     #[error("canceled")]
     Canceled,
@@ -39,7 +43,9 @@ impl Classify for PanoramaError {
     fn kind(&self) -> ErrorKind {
         match self {
             PanoramaError::InvalidInput { field, .. } => ErrorKind::field(field.clone()),
-            PanoramaError::TooFewFrames { .. } | PanoramaError::Camera(_) => ErrorKind::invalid(),
+            PanoramaError::TooFewFrames { .. }
+            | PanoramaError::Camera(_)
+            | PanoramaError::Registration(_) => ErrorKind::invalid(),
             PanoramaError::Canceled => ErrorKind::Canceled,
             PanoramaError::Core(c) => c.kind(),
         }

@@ -17,7 +17,8 @@
 //!
 //! Entry points for service adapters: [`synthesize_pose`] (inputs, topology,
 //! target, optional background, [`PoseParams`] → [`PoseOutput`]) and, for the
-//! `sprites.animate` fallback, [`synthesize_frame`]. [`bench::bench_metrics`]
+//! `sprites.animate` fallback, [`synthesize_frame`] and [`fallback`] (which
+//! target frames to synthesise, from which source frames). [`bench::bench_metrics`]
 //! measures quality against the procedural wardrobe scene and speed.
 
 #![forbid(unsafe_code)]
@@ -26,6 +27,7 @@ pub mod arap;
 pub mod bench;
 pub mod classify;
 mod error;
+pub mod fallback;
 pub mod fusion;
 pub mod mesh;
 pub mod metrics;

@@ -27,6 +27,12 @@ use crate::trajectory::WindowTrajectory;
 use crate::TrafficError;
 use vsynth_core::progress::checkpoint;
 
+mod edited_occlusion;
+#[cfg(test)]
+mod test_clip;
+
+pub use edited_occlusion::analyze_with_occlusion_image;
+
 /// Most PCA components [`AnalyzeParams::components`] may ask for.
 pub const MAX_COMPONENTS: usize = 1000;
 

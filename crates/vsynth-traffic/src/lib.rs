@@ -39,7 +39,7 @@ pub mod truth;
 
 pub use error::TrafficError;
 
-pub use analyze::{analyze, analyze_with_background, AnalyzeParams};
+pub use analyze::{analyze, analyze_with_background, analyze_with_occlusion_image, AnalyzeParams};
 pub use annotation::{Keyframe, Rect, VehicleAnnotation};
 pub use bench::bench_metrics;
 pub use propose::{propose, propose_with_background, Proposal, ProposeParams};

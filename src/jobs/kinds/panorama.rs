@@ -9,11 +9,9 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::ToSchema;
-use vsynth_core::geometry::BinaryMask;
 use vsynth_core::progress::SubProgress;
 use vsynth_core::video::VideoInfo;
 use vsynth_core::Frame;
@@ -27,8 +25,10 @@ use vsynth_panorama::background::{
     build_mosaic_from_source, estimate_background, BackgroundParams, BackgroundResult, Mosaic,
     MosaicParams,
 };
-use vsynth_panorama::lens::RadialDistortion;
-use vsynth_panorama::register::{register, render_mosaic_preview, render_topology, RegisterParams};
+use vsynth_panorama::register::{
+    register, render_mosaic_preview, render_topology, RegisterParams, RegistrationDoc,
+};
+use vsynth_panorama::segment::labels::{lattice_labels, mask_frame, pixel_labels};
 use vsynth_panorama::segment::static_camera::{segment_static, StaticSegmentParams};
 use vsynth_panorama::segment::{segment, SegmentParams};
 use vsynth_panorama::PanoramaError;
@@ -55,88 +55,11 @@ fn problem(e: PanoramaError, prefix: &str) -> ApiError {
     }
 }
 
-/// The registration document: per-frame homographies (row-major, frame pixel
-/// → reference pixel; `null` for unlinked frames), the lens and the
-/// topology graph.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct RegistrationDoc {
-    pub reference: usize,
-    pub frame_size: (u32, u32),
-    pub homographies: Vec<Option<[[f64; 3]; 3]>>,
-    /// Radial lens distortion `{k1, k2, center, radius}` (all zero without
-    /// `radial_distortion`); the homographies act on pixels undistorted by it
-    /// (`vsynth_panorama::lens`). Missing in older documents = no lens.
-    #[serde(default)]
-    pub lens: RadialDistortion,
-    /// The tree solution before bundle adjustment.
-    pub tree_homographies: Vec<Option<[[f64; 3]; 3]>>,
-    pub bounds: vsynth_panorama::register::MosaicBounds,
-    pub edges: Vec<vsynth_panorama::register::Edge>,
-    pub parents: Vec<Option<usize>>,
-    pub unlinked: Vec<usize>,
-    pub warnings: Vec<String>,
-    pub bundle: Option<vsynth_panorama::register::BundleReport>,
-}
-
-fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
-    [
-        [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-        [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-        [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
-    ]
-}
-
-impl RegistrationDoc {
-    fn from_registration(r: &vsynth_panorama::register::Registration) -> Self {
-        let conv = |v: &[Option<Matrix3<f64>>]| v.iter().map(|h| h.as_ref().map(rows)).collect();
-        Self {
-            reference: r.reference,
-            frame_size: r.frame_size,
-            homographies: conv(&r.homographies),
-            lens: r.lens,
-            tree_homographies: conv(&r.tree_homographies),
-            bounds: r.bounds,
-            edges: r.edges.clone(),
-            parents: r.parents.clone(),
-            unlinked: r.unlinked.clone(),
-            warnings: r.warnings.clone(),
-            bundle: r.bundle,
-        }
-    }
-
-    /// The homographies as matrices.
-    pub fn matrices(&self) -> Vec<Option<Matrix3<f64>>> {
-        self.homographies
-            .iter()
-            .map(|h| {
-                h.map(|r| {
-                    Matrix3::new(
-                        r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1],
-                        r[2][2],
-                    )
-                })
-            })
-            .collect()
-    }
-
-    /// Mosaic parameters that warp through the registration's lens.
-    pub fn mosaic_params(&self) -> MosaicParams {
-        MosaicParams {
-            lens: self.lens,
-            ..MosaicParams::default()
-        }
-    }
-
-    /// Read the `registration` input of a later stage.
-    pub fn load(ctx: &JobContext) -> Result<Self, JobFailure> {
-        let text = std::fs::read_to_string(&ctx.input("registration")?.path)?;
-        serde_json::from_str(&text).map_err(|e| {
-            JobFailure::invalid(
-                "inputs.registration",
-                format!("not a panorama.register output: {e}"),
-            )
-        })
-    }
+/// Read the `registration` input of a later stage.
+fn load_registration(ctx: &JobContext) -> Result<RegistrationDoc, JobFailure> {
+    let text = std::fs::read_to_string(&ctx.input("registration")?.path)?;
+    RegistrationDoc::from_json(&text)
+        .map_err(|e| JobFailure::invalid("inputs.registration", e.to_string()))
 }
 
 /// Params of `panorama.register` (all optional).
@@ -251,7 +174,8 @@ impl TypedKind for Register {
         let doc = RegistrationDoc::from_registration(&reg);
         ctx.add_json_output(
             "registration",
-            &serde_json::to_value(&doc).map_err(|e| JobFailure::Internal(e.to_string()))?,
+            &doc.to_json_value()
+                .map_err(|e| JobFailure::Internal(e.to_string()))?,
         )
     }
 }
@@ -277,41 +201,16 @@ fn check_stage_inputs(inputs: &BTreeMap<String, InputFile>) -> Result<(), ApiErr
     ) else {
         return Ok(());
     };
-    let doc: RegistrationDoc = std::fs::read_to_string(&r.path)
+    let doc = std::fs::read_to_string(&r.path)
         .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
+        .and_then(|t| RegistrationDoc::from_json(&t).ok())
         .ok_or_else(|| {
             ApiError::validation("inputs.registration", "not a panorama.register output")
         })?;
-    if doc.homographies.len() as u64 != v.frame_count {
-        return Err(ApiError::validation(
-            "inputs.registration",
-            format!(
-                "the registration covers {} frames but the video has {}",
-                doc.homographies.len(),
-                v.frame_count
-            ),
-        ));
-    }
-    if !doc.lens.is_identity() && !doc.lens.is_plausible() {
-        return Err(ApiError::validation(
-            "inputs.registration",
-            format!(
-                "the registration's lens (k1 = {}, k2 = {}) is not a plausible radial distortion",
-                doc.lens.k1, doc.lens.k2
-            ),
-        ));
-    }
-    if doc.homographies.iter().flatten().count() < 2 {
-        return Err(ApiError::validation(
-            "inputs.registration",
-            "fewer than two frames of the video were registered",
-        ));
-    }
-    Ok(())
+    doc.check_video(v.frame_count)
+        .map_err(|e| ApiError::validation("inputs.registration", e.to_string()))
 }
 
-/// A binary mask as a black/white frame.
 /// The `masks` output: one exact (lossless) frame per video frame.
 fn store_masks(
     ctx: &mut JobContext,
@@ -331,30 +230,13 @@ fn store_masks(
     out.finish(ctx)
 }
 
-/// The orange of a dynamic-background pixel in the `labels` output.
-fn paint_dynamic(p: &mut image::Rgb<u8>) {
-    p.0 = [255, (p.0[1] / 2).saturating_add(60), 0];
-}
-
-fn mask_frame(m: Option<&BinaryMask>, width: u32, height: u32) -> Frame {
-    let mut f = Frame::new(width, height);
-    if let Some(m) = m.filter(|m| m.width == width as usize && m.height == height as usize) {
-        for (p, &v) in f.pixels_mut().zip(&m.data) {
-            if v {
-                p.0 = [255, 255, 255];
-            }
-        }
-    }
-    f
-}
-
 /// Mosaic and static background from the video and its registration.
 fn mosaic_and_background(
     ctx: &JobContext,
     src: &mut dyn vsynth_core::video::FrameSource,
     params: &BackgroundParams,
 ) -> Result<(Mosaic, BackgroundResult), JobFailure> {
-    let doc = RegistrationDoc::load(ctx)?;
+    let doc = load_registration(ctx)?;
     let hs = doc.matrices();
     let m = build_mosaic_from_source(
         src,
@@ -644,19 +526,7 @@ impl TypedKind for Segment {
                 .map(|i| mask_frame(seg.frame_mask(&m, i).as_ref(), info.width, info.height)),
         )?;
         // Static (grey) and dynamic (orange) lattice nodes over the background.
-        let mut labels = bg.image.clone();
-        let lat = &bg.lattice;
-        for (n, &dynamic) in seg.dynamic_nodes.iter().enumerate() {
-            if !dynamic {
-                continue;
-            }
-            let (x0, y0) = ((n % lat.nx) * lat.step_x, (n / lat.nx) * lat.step_y);
-            for y in y0..(y0 + lat.step_y).min(lat.height) {
-                for x in x0..(x0 + lat.step_x).min(lat.width) {
-                    paint_dynamic(labels.get_pixel_mut(x as u32, y as u32));
-                }
-            }
-        }
+        let labels = lattice_labels(&bg.image, &bg.lattice, &seg.dynamic_nodes);
         ctx.add_png_output("labels", &labels)?;
         ctx.add_png_output("background", &bg.image)?;
         ctx.add_json_output(
@@ -728,12 +598,7 @@ fn execute_static(p: &SegmentJobParams, ctx: &mut JobContext) -> Result<(), JobF
             .map(|m| mask_frame(Some(m), info.width, info.height)),
     )?;
     // Dynamic labels (orange) over the background.
-    let mut labels = seg.background.clone();
-    for (px, &d) in labels.pixels_mut().zip(&seg.dynamic.data) {
-        if d {
-            paint_dynamic(px);
-        }
-    }
+    let labels = pixel_labels(&seg.background, &seg.dynamic);
     ctx.add_png_output("labels", &labels)?;
     ctx.add_png_output("background", &seg.background)?;
     ctx.add_json_output(
@@ -848,7 +713,7 @@ impl TypedKind for Augment {
         Ok(())
     }
     fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let doc = RegistrationDoc::load(ctx)?;
+        let doc = load_registration(ctx)?;
         let hs = doc.matrices();
         let mut src = ctx.open_video("video")?;
         let info = src.info().clone();

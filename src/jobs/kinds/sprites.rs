@@ -7,6 +7,10 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::ToSchema;
 use vsynth_core::{Classify, ErrorKind};
+use vsynth_pose::fallback::{
+    select_fallback_frames, synthesize_fallback, FallbackInput, FallbackParams,
+};
+use vsynth_pose::PoseError;
 use vsynth_sprites::import::{import, ImportInput, ImportParams, SkeletonFormat};
 use vsynth_sprites::matching::plot::{plot_matching, PlotParams};
 use vsynth_sprites::matching::{match_skeletons, MatchParams};
@@ -302,52 +306,22 @@ fn default_synthesize_max() -> usize {
     50
 }
 
-/// Source frames offered to the pose-synthesis fallback per target frame.
-const FALLBACK_CANDIDATES: usize = 24;
+impl AnimateJobParams {
+    /// The §3.4 fallback's parameters (the rest at their defaults).
+    fn fallback_params(&self) -> FallbackParams {
+        FallbackParams {
+            synthesize_above: self.synthesize_above,
+            max_frames: self.synthesize_max_frames,
+            ..FallbackParams::default()
+        }
+    }
+}
 
-/// `target` moved and scaled onto `reference` (same root position, same mean
-/// bone length): matching is invariant to both, pose synthesis is not.
-fn align_skeleton(
-    topology: &Topology,
-    target: &SkeletonFrame,
-    reference: &SkeletonFrame,
-) -> SkeletonFrame {
-    let bone = |f: &SkeletonFrame| -> f32 {
-        let (mut sum, mut n) = (0.0f32, 0usize);
-        for j in 0..topology.len() {
-            if let (Some(a), Some(b)) = (
-                f.joints.get(j).copied().flatten(),
-                topology
-                    .parent(j)
-                    .and_then(|p| f.joints.get(p).copied().flatten()),
-            ) {
-                sum += ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
-                n += 1;
-            }
-        }
-        if n == 0 {
-            1.0
-        } else {
-            sum / n as f32
-        }
-    };
-    let root = (0..topology.len())
-        .find(|&j| topology.parent(j).is_none())
-        .unwrap_or(0);
-    let (Some(rt), Some(rr)) = (
-        target.joints.get(root).copied().flatten(),
-        reference.joints.get(root).copied().flatten(),
-    ) else {
-        return target.clone();
-    };
-    let k = bone(reference) / bone(target).max(1e-6);
-    SkeletonFrame {
-        joints: target
-            .joints
-            .iter()
-            .map(|p| p.map(|p| [rr[0] + k * (p[0] - rt[0]), rr[1] + k * (p[1] - rt[1])]))
-            .collect(),
-        confidence: None,
+/// A fallback error as a job failure (its fields are under `params`).
+fn fallback_failure(e: PoseError) -> JobFailure {
+    match e {
+        PoseError::Core(c) => c.into(),
+        other => JobFailure::classified(&other, Some("params")),
     }
 }
 
@@ -424,14 +398,13 @@ impl TypedKind for Animate {
                 }
             }
         }
-        if let Some(t) = p.synthesize_above {
-            if !(t.is_finite() && t >= 0.0) {
-                return Err(ApiError::validation(
-                    "params.synthesize_above",
-                    format!("must be a finite non-negative pose cost, got {t}"),
-                ));
-            }
-        }
+        p.fallback_params().validate().map_err(|e| {
+            let field = match e.kind() {
+                ErrorKind::Invalid { field: Some(f) } => crate::jobs::join_field("params", &f),
+                _ => "params".to_string(),
+            };
+            ApiError::validation(field, e.to_string())
+        })?;
         if p.cutout_threshold.is_some() && !inputs.contains_key("background") {
             return Err(ApiError::validation(
                 "inputs.background",
@@ -469,14 +442,8 @@ impl TypedKind for Animate {
         let mut src = ctx.open_video("video")?;
         let info = src.info().clone();
         // Frames to synthesise (thesis §3.4 fallback): the worst matches above the threshold.
-        let mut worst: Vec<usize> = match p.synthesize_above {
-            Some(t) => (0..result.cost.len())
-                .filter(|&i| result.cost[i] > t)
-                .collect(),
-            None => Vec::new(),
-        };
-        worst.sort_by(|&a, &b| result.cost[b].total_cmp(&result.cost[a]));
-        worst.truncate(p.synthesize_max_frames);
+        let fallback = p.fallback_params();
+        let worst = select_fallback_frames(&result.cost, &fallback);
         let plate = if p.cutout_threshold.is_some() || !worst.is_empty() {
             Some(vsynth_core::background::temporal_median(
                 src.as_mut(),
@@ -488,50 +455,24 @@ impl TypedKind for Animate {
         };
         let mut synthesized: BTreeMap<usize, image::RgbImage> = BTreeMap::new();
         if let (Some(plate), false) = (&plate, worst.is_empty()) {
-            let cp = &p.options.cost;
-            let sf = vsynth_sprites::matching::sequence_features(&source, cp);
-            let tf = vsynth_sprites::matching::sequence_features(&target, cp);
-            let pose_params = vsynth_pose::PoseParams::default();
-            for (n, &i) in worst.iter().enumerate() {
-                ctx.progress.report(
-                    "synthesize",
-                    n as f64 / worst.len() as f64,
-                    &format!("pose synthesis for target frame {i}"),
-                );
-                let costs = vsynth_sprites::matching::cost_matrix(&tf[i..i + 1], &sf, cp, 1.0);
-                let mut cand: Vec<usize> =
-                    (0..source.len().min(info.frame_count as usize)).collect();
-                cand.sort_by(|&a, &b| costs.get(0, a).total_cmp(&costs.get(0, b)));
-                cand.truncate(FALLBACK_CANDIDATES);
-                let frames = cand
-                    .iter()
-                    .map(|&k| src.frame(k as u64))
-                    .collect::<Result<Vec<_>, _>>()?;
-                let refs: Vec<&image::RgbImage> = frames.iter().collect();
-                let skels: Vec<SkeletonFrame> =
-                    cand.iter().map(|&k| source.frames[k].clone()).collect();
-                let aligned =
-                    align_skeleton(&source.topology, &target.frames[i], &source.frames[cand[0]]);
-                match vsynth_pose::synthesize_frame(
-                    &refs,
-                    &skels,
+            let out = synthesize_fallback(
+                FallbackInput {
+                    source: &source,
+                    target: &target,
+                    cost: &p.options.cost,
+                    video: src.as_mut(),
                     plate,
-                    30.0,
-                    &source.topology,
-                    &aligned,
-                    &pose_params,
-                    ctx.progress,
-                ) {
-                    Ok(img) => {
-                        synthesized.insert(i, img);
-                    }
-                    Err(vsynth_pose::PoseError::Canceled) => return Err(JobFailure::Canceled),
-                    // A frame that cannot be synthesised keeps its matched source frame.
-                    Err(e) => {
-                        tracing::warn!(frame = i, error = %e, "pose synthesis fallback failed")
-                    }
-                }
+                },
+                &worst,
+                &fallback,
+                ctx.progress,
+            )
+            .map_err(fallback_failure)?;
+            // A frame that cannot be synthesised keeps its matched source frame.
+            for (i, e) in &out.failed {
+                tracing::warn!(frame = i, error = %e, "pose synthesis fallback failed");
             }
+            synthesized = out.frames;
         }
         let cutout = match (p.cutout_threshold, ctx.inputs.contains_key("background")) {
             (Some(threshold), true) => {

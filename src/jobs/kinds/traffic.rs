@@ -14,8 +14,8 @@ use vsynth_traffic::truth::kitti::kitti_lines;
 use vsynth_traffic::truth::masks::MaskZipWriter;
 use vsynth_traffic::truth::mot::{mot_lines, write_trackeval_zip, SeqInfo};
 use vsynth_traffic::{
-    analyze, analyze_with_background, preset, propose, AnalyzeParams, FrameTruth, PresetParams,
-    ProposeParams, Scenario, Scene, SynthParams, TrafficError, VehicleAnnotation,
+    analyze, analyze_with_occlusion_image, preset, propose, AnalyzeParams, FrameTruth,
+    PresetParams, ProposeParams, Scenario, Scene, SynthParams, TrafficError, VehicleAnnotation,
 };
 
 use super::{TypedKind, VIDEO, VIDEO_ONLY};
@@ -192,30 +192,13 @@ impl TypedKind for Analyze {
             .0;
         super::warn_static_camera(ctx, src.as_mut(), Some(&p.options.background))?;
         let scene = if ctx.inputs.contains_key("occlusion_map") {
+            // A user-edited occlusion map replaces the computed one (§2.3.1.2).
             let mut occ_src = ctx.open_video("occlusion_map")?;
             let occ_img = image::DynamicImage::ImageRgb8(occ_src.frame(0)?).to_luma8();
-            let bg = vsynth_core::background::temporal_median(
+            analyze_with_occlusion_image(
                 src.as_mut(),
-                &p.options.background,
-                ctx.progress,
-            )?;
-            // The probe only decodes the user's map; its warnings come again below.
-            let mut probe_scene = analyze_with_background(
-                src.as_mut(),
-                &bg,
-                None,
                 &p.vehicles,
-                &p.options,
-                &NoWarnings(ctx.progress),
-            )
-            .map_err(failure)?;
-            probe_scene.set_occlusion_map(&occ_img).map_err(failure)?;
-            let occ = probe_scene.occlusion_map().map_err(failure)?;
-            analyze_with_background(
-                src.as_mut(),
-                &bg,
-                Some(occ),
-                &p.vehicles,
+                &occ_img,
                 &p.options,
                 ctx.progress,
             )
@@ -257,18 +240,6 @@ fn analyze_vehicles(
         other => ApiError::validation("inputs.cvat", other.to_string()),
     })?;
     Ok((vehicles, "inputs.cvat"))
-}
-
-/// Forwards progress and cancel, drops warnings (for a run whose warnings repeat).
-struct NoWarnings<'a>(&'a dyn vsynth_core::Progress);
-
-impl vsynth_core::Progress for NoWarnings<'_> {
-    fn report(&self, stage: &str, fraction: f64, message: &str) {
-        self.0.report(stage, fraction, message);
-    }
-    fn is_canceled(&self) -> bool {
-        self.0.is_canceled()
-    }
 }
 
 /// Stage a scene and its viewable parts as the outputs of an analysis job.

@@ -50,6 +50,7 @@
 mod align;
 pub mod bench;
 mod bundle;
+mod document;
 mod features;
 mod render;
 
@@ -61,6 +62,7 @@ use vsynth_core::video::{FrameSource, MemorySource};
 use vsynth_core::Frame;
 
 pub use bench::{bench, RegisterBench};
+pub use document::{HomographyRows, RegistrationDoc};
 pub use render::{encode_png, render_mosaic_preview, render_topology};
 
 use crate::lens::RadialDistortion;

@@ -12,6 +12,7 @@
 //! exceeds `dynamic_kappa` (eq. 4.23); κ does not depend on the label's frame.
 
 pub mod chi2;
+pub mod labels;
 pub mod modes;
 pub mod smooth;
 pub mod static_camera;
