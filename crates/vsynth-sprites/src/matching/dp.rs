@@ -22,12 +22,30 @@
 //! (`states > 0`, symmetric costs) a row is solved by the `beam` module in
 //! time proportional to its few hundred states instead of S: bit-set states,
 //! 8 states per AVX2 block, best matches selected for 64 target rows at once.
+//!
+//! The solver is split along its seams: [`checks`] validates the problem,
+//! [`rows`] applies rules and locks to the match-cost rows, [`state`] is the
+//! one state every mode works on (`Prev`, runs, directions, back-links),
+//! [`row`] builds a row from a mode's predecessor search, and the modes are
+//! [`exact`], [`pruned`] and the pruned mode's beam ([`beam_rows`]).
 
-use rayon::prelude::*;
+mod beam_rows;
+mod checks;
+mod exact;
+mod pruned;
+mod row;
+mod rows;
+mod state;
 
-use super::beam::{self, BeamBuffers, BeamTables, KNN, NEAR};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use self::beam_rows::BeamRows;
+use self::exact::Exact;
+use self::pruned::{looks_symmetric, Pruned};
+use self::row::{relax_row, RowInput};
+use self::rows::Rows;
+use self::state::DpState;
 use super::cost::CostMatrix;
-use super::scan::{block_search, min_update, row_min, row_min_with_jump, BlockSearch, BLOCK};
 use crate::SpritesError;
 use vsynth_core::Progress;
 
@@ -109,572 +127,114 @@ pub struct DpResult {
     pub work_fraction: f64,
 }
 
+/// The predecessor search of the chosen mode.
+enum Solver {
+    Exact(Exact),
+    /// The pruned mode, with a beam for symmetric costs and `states > 0`.
+    Pruned(Pruned, Option<BeamRows>),
+}
+
+impl Solver {
+    fn new(sc: &CostMatrix, mode: DpMode) -> Self {
+        match mode {
+            DpMode::Exact => Solver::Exact(Exact::new(sc)),
+            DpMode::Pruned { candidates, states } => {
+                // A symmetric C(S_j, S_k) (the case for eq. 3.3) lets the pruned
+                // mode read candidate rows contiguously instead of gathering one
+                // value per (j, k).
+                let symmetric = looks_symmetric(sc);
+                let beam_states = if states > 0 && states < sc.cols && symmetric {
+                    states
+                } else {
+                    0
+                };
+                let pruned = Pruned::new(sc, candidates, symmetric, beam_states == 0);
+                let beam = (beam_states > 0)
+                    .then(|| BeamRows::new(sc, pruned.knn(), beam_states, candidates));
+                Solver::Pruned(pruned, beam)
+            }
+        }
+    }
+}
+
 /// Solve the DP of Table 3.1.
 pub fn solve(
     problem: &DpProblem<'_>,
     params: &DpParams,
     progress: &dyn Progress,
 ) -> Result<DpResult, SpritesError> {
-    let mc = problem.match_cost;
-    let sc = problem.source_cost;
+    let lock_of = checks::check(problem, params)?;
+    let (mc, sc) = (problem.match_cost, problem.source_cost);
     let (t, s) = (mc.rows, mc.cols);
-    if t == 0 {
-        return Err(SpritesError::EmptyTarget);
-    }
-    if s == 0 {
-        return Err(SpritesError::EmptySource);
-    }
-    if sc.rows != s || sc.cols != s {
-        return Err(SpritesError::invalid(
-            "source_cost size",
-            format!("{s}x{s}"),
-            format!("{}x{}", sc.rows, sc.cols),
-        ));
-    }
-    for (n, v) in [
-        ("repeat_weight", params.repeat_weight),
-        ("fluctuation_weight", params.fluctuation_weight),
-    ] {
-        if !(v.is_finite() && v >= 0.0) {
-            return Err(SpritesError::invalid(
-                format!("dp.{n}"),
-                "a finite non-negative number",
-                v,
-            ));
-        }
-    }
-    if let DpMode::Pruned { candidates, .. } = params.mode {
-        if candidates == 0 {
-            return Err(SpritesError::invalid("dp.mode.candidates", "at least 1", 0));
-        }
-    }
-    let mut lock_of = vec![None; t];
-    for &(ti, si) in problem.locks {
-        if ti >= t || si >= s {
-            return Err(SpritesError::invalid(
-                "locks",
-                format!("target < {t} and source < {s}"),
-                format!("({ti}, {si})"),
-            ));
-        }
-        if lock_of[ti].is_some_and(|x| x != si) {
-            return Err(SpritesError::invalid(
-                "locks",
-                "at most one source frame per target frame",
-                format!("target {ti} locked twice"),
-            ));
-        }
-        lock_of[ti] = Some(si);
-    }
-    if let Some(r) = problem.rules {
-        if r.len() != t {
-            return Err(SpritesError::invalid("rules.len()", t.to_string(), r.len()));
-        }
-        if let Some((i, _)) = r.iter().enumerate().find(|(_, q)| q.lo >= q.hi || q.hi > s) {
-            return Err(SpritesError::invalid(
-                format!("rules[{i}]"),
-                format!("lo < hi <= {s}"),
-                format!("{}..{}", r[i].lo, r[i].hi),
-            ));
-        }
-    }
-    let alpha = params.repeat_weight;
-    let beta = params.fluctuation_weight;
-    let row_for = |i: usize| -> Vec<f32> {
-        let mut row = mc.row(i).to_vec();
-        if let Some(r) = problem.rules {
-            let q = r[i];
-            row[..q.lo].iter_mut().for_each(|v| *v = f32::INFINITY);
-            row[q.hi..].iter_mut().for_each(|v| *v = f32::INFINITY);
-        }
-        if let Some(si) = lock_of[i] {
-            let keep = mc.get(i, si);
-            row.iter_mut().for_each(|v| *v = f32::INFINITY);
-            row[si] = keep;
-        }
-        row
-    };
-    let mut prev = row_for(0);
-    let mut run = vec![1u32; s];
-    let mut dir = vec![0i8; s];
-    let mut linkback = vec![0u32; (t - 1) * s];
-    let mut next = vec![0f32; s];
-    let mut next_run = vec![0u32; s];
-    let mut next_dir = vec![0i8; s];
-    let mut prev_up = vec![0f32; s];
-    let mut prev_dn = vec![0f32; s];
-    let mut cand: Vec<usize> = Vec::new();
-    let (block_min, nb) = if params.mode == DpMode::Exact {
-        block_minima(sc)
-    } else {
-        (Vec::new(), 0)
-    };
-    // A symmetric C(S_j, S_k) (the case for eq. 3.3) lets the pruned mode read
-    // candidate rows contiguously instead of gathering one value per (j, k).
-    let symmetric = matches!(params.mode, DpMode::Pruned { .. }) && looks_symmetric(sc);
+    let (alpha, beta) = (params.repeat_weight, params.fluctuation_weight);
+    let rows = Rows::new(problem, lock_of);
+    let mut state = DpState::new(rows.owned(0), t);
     let diag: Vec<f32> = (0..s).map(|j| sc.get(j, j)).collect();
-    let mut gbest = vec![f32::INFINITY; s];
-    let mut gk = vec![0u32; s];
-    let knn = if let DpMode::Pruned { .. } = params.mode {
-        nearest_sources(sc)
-    } else {
-        Vec::new()
-    };
-    let beam_states = match params.mode {
-        DpMode::Pruned { states, .. } if states > 0 && states < s && symmetric => states,
-        _ => 0,
-    };
-    // Per j: the neighbours j±NEAR and the KNN most similar frames with their
-    // costs (a beam has its own tables).
-    let local: Vec<(u32, f32)> = if symmetric && beam_states == 0 {
-        (0..s)
-            .into_par_iter()
-            .flat_map_iter(|j| {
-                let near = (j.saturating_sub(NEAR)..(j + NEAR + 1).min(s)).filter(move |&k| k != j);
-                let sim = knn[j * KNN..(j + 1) * KNN].iter().map(|&k| k as usize);
-                let mut v: Vec<(u32, f32)> =
-                    near.chain(sim).map(|k| (k as u32, sc.get(j, k))).collect();
-                v.resize(LOCAL, (j as u32, f32::INFINITY));
-                v
-            })
-            .collect()
-    } else {
-        Vec::new()
-    };
-    let work = std::sync::atomic::AtomicU64::new(0);
-    let tables = (beam_states > 0).then(|| BeamTables::new(sc, &knn));
-    let mut beam_buf = tables.as_ref().map(BeamBuffers::new);
-    // The best matches of the next STATE_BATCH target frames (computed together in parallel).
-    let mut batch: Vec<Vec<u32>> = Vec::new();
-    let mut batch_start = 0usize;
-    let mut pmin_up = vec![f32::INFINITY; nb];
-    let mut pmin_dn = vec![f32::INFINITY; nb];
+    let mut solver = Solver::new(sc, params.mode);
+    let work = AtomicU64::new(0);
     for i in 1..t {
         if i % 16 == 0 {
             crate::checkpoint(progress)?;
             progress.report("matching", i as f64 / t as f64, "dynamic programming");
         }
-        let cost_i: std::borrow::Cow<'_, [f32]> = if problem.rules.is_none() && lock_of[i].is_none()
-        {
-            std::borrow::Cow::Borrowed(mc.row(i))
-        } else {
-            std::borrow::Cow::Owned(row_for(i))
+        let cost_i = rows.cost(i);
+        let step = rows.step(i);
+        let repeat = alpha * step.repeat_scale;
+        if let Solver::Pruned(_, Some(beam)) = &mut solver {
+            if step.jump.is_none() {
+                // A beam row: work proportional to the beam, not to S.
+                let evals = beam.row(i, t, &rows, sc, &mut state, &cost_i, repeat, beta)?;
+                work.fetch_add(evals, Ordering::Relaxed);
+                state.advance();
+                continue;
+            }
+            beam.invalidate();
+        }
+        state.directional(beta);
+        if let Solver::Exact(exact) = &mut solver {
+            exact.prepare(&state.prev_up, &state.prev_dn);
+        }
+        let (plo, phi) = state.finite_range(i)?;
+        let input = RowInput {
+            i,
+            cost: &cost_i,
+            repeat,
+            diag: &diag,
+            plo,
+            phi,
+            jump: step.jump,
         };
-        let cost_i = &cost_i[..];
-        let rule = problem.rules.map(|r| r[i]);
-        let same_block = problem
-            .rules
-            .is_some_and(|r| r[i - 1].lo == r[i].lo && r[i - 1].hi == r[i].hi);
-        let (rep_scale, jump) = match rule {
-            Some(q) => (
-                q.repeat_scale,
-                if same_block && q.jump_weight > 0.0 {
-                    Some((q.free_jump, q.jump_weight))
-                } else {
-                    None
-                },
-            ),
-            None => (1.0, None),
-        };
-        if let (Some(tabs), Some(buf), true) = (&tables, &mut beam_buf, jump.is_none()) {
-            // A beam row: work proportional to the beam, not to S.
-            if i >= batch_start + batch.len() {
-                batch_start = i;
-                let n = STATE_BATCH_ROWS.min(t - i);
-                batch.resize_with(n, Vec::new);
-                batch.truncate(n);
-                batch.par_iter_mut().enumerate().for_each_init(
-                    || (Vec::new(), Vec::new()),
-                    |(keys, sample), (o, out)| {
-                        let r = i + o;
-                        if problem.rules.is_none() && lock_of[r].is_none() {
-                            beam::best_states(mc.row(r), beam_states, keys, sample, out);
-                        } else {
-                            beam::best_states(&row_for(r), beam_states, keys, sample, out);
-                        }
+        match &mut solver {
+            Solver::Exact(exact) => relax_row(&*exact, sc, &mut state, &input, &work),
+            Solver::Pruned(pruned, _) => {
+                pruned.prepare(
+                    sc,
+                    &state.prev,
+                    &row::PrevView {
+                        prev_up: &state.prev_up,
+                        prev_dn: &state.prev_dn,
+                        plo,
+                        phi,
+                        jump: step.jump,
                     },
                 );
-            }
-            let candidates = match params.mode {
-                DpMode::Pruned { candidates, .. } => candidates,
-                DpMode::Exact => unreachable!(),
-            };
-            let evals = beam::row(
-                tabs,
-                sc,
-                &beam::PrevRow {
-                    value: &prev,
-                    run: &run,
-                    dir: &dir,
-                },
-                &beam::RowParams {
-                    cost: cost_i,
-                    states: &batch[i - batch_start],
-                    candidates,
-                    repeat: alpha * rep_scale,
-                    beta,
-                },
-                buf,
-                beam::NextRow {
-                    value: &mut next,
-                    run: &mut next_run,
-                    dir: &mut next_dir,
-                    link: &mut linkback[(i - 1) * s..i * s],
-                },
-            )
-            .ok_or_else(|| {
-                SpritesError::invalid(
-                    "locks/rules",
-                    "a feasible frame order",
-                    format!("no reachable source frame at target {}", i - 1),
-                )
-            })?;
-            work.fetch_add(evals, std::sync::atomic::Ordering::Relaxed);
-            std::mem::swap(&mut prev, &mut next);
-            std::mem::swap(&mut run, &mut next_run);
-            std::mem::swap(&mut dir, &mut next_dir);
-            continue;
-        }
-        if let Some(buf) = &mut beam_buf {
-            buf.prev_valid = false;
-        }
-        for k in 0..s {
-            prev_up[k] = prev[k] + if dir[k] < 0 { beta } else { 0.0 };
-            prev_dn[k] = prev[k] + if dir[k] > 0 { beta } else { 0.0 };
-        }
-        for b in 0..nb {
-            let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(s));
-            pmin_up[b] = prev_up[lo..hi]
-                .iter()
-                .copied()
-                .fold(f32::INFINITY, f32::min);
-            pmin_dn[b] = prev_dn[lo..hi]
-                .iter()
-                .copied()
-                .fold(f32::INFINITY, f32::min);
-        }
-        // Finite range of Prev: predecessors outside it cannot win.
-        let plo = prev.iter().position(|v| v.is_finite()).unwrap_or(0);
-        let phi = prev
-            .iter()
-            .rposition(|v| v.is_finite())
-            .map_or(0, |x| x + 1);
-        if plo >= phi {
-            return Err(SpritesError::invalid(
-                "locks/rules",
-                "a feasible frame order",
-                format!("no reachable source frame at target {}", i - 1),
-            ));
-        }
-        if let DpMode::Pruned { candidates, .. } = params.mode {
-            cand.clear();
-            cand.extend(plo..phi);
-            let kk = candidates.min(cand.len());
-            if kk < cand.len() {
-                cand.select_nth_unstable_by(kk, |&a, &b| prev[a].total_cmp(&prev[b]));
-                cand.truncate(kk);
-            }
-            cand.sort_unstable();
-            if symmetric && jump.is_none() {
-                // Best over the candidates k for every j, reading the rows
-                // M[k][·] = M[·][k] contiguously (vectorised).
-                let chunk = 256;
-                let (cand, prev_up, prev_dn) = (&cand, &prev_up, &prev_dn);
-                gbest
-                    .par_chunks_mut(chunk)
-                    .zip(gk.par_chunks_mut(chunk))
-                    .enumerate()
-                    .for_each(|(c, (gb, gkk))| {
-                        let j0 = c * chunk;
-                        gb.iter_mut().for_each(|v| *v = f32::INFINITY);
-                        let j1 = j0 + gb.len();
-                        for &k in cand.iter() {
-                            let row = &sc.row(k)[j0..j1];
-                            // j < k: a downward step from k (prev_dn); j > k: upward (prev_up).
-                            let split = k.clamp(j0, j1) - j0;
-                            let after = (k + 1).clamp(j0, j1) - j0;
-                            let segs = [(0, split, prev_dn[k]), (after, gb.len(), prev_up[k])];
-                            for (lo, hi, p) in segs {
-                                if lo < hi {
-                                    min_update(
-                                        &mut gb[lo..hi],
-                                        &mut gkk[lo..hi],
-                                        &row[lo..hi],
-                                        p,
-                                        k as u32,
-                                    );
-                                }
-                            }
-                        }
-                    });
+                relax_row(&*pruned, sc, &mut state, &input, &work);
             }
         }
-        let link = &mut linkback[(i - 1) * s..i * s];
-        {
-            let (prev, run, dir, prev_up, prev_dn, cand) =
-                (&prev, &run, &dir, &prev_up, &prev_dn, &cand);
-            let (pmin_up, pmin_dn, block_min, knn) = (&pmin_up, &pmin_dn, &block_min, &knn);
-            let (gbest, gk, local, diag) = (&gbest, &gk, &local, &diag);
-            let chunk = 64;
-            let body = |(c, (((nv, nr), nd), lk)): RowChunk<'_>| {
-                let mut evals = 0u64;
-                let mut lbuf = vec![f32::INFINITY; nb];
-                // The best predecessor of the previous state (a hint for the next).
-                let mut hint = usize::MAX;
-                for o in 0..nv.len() {
-                    let j = c * chunk + o;
-                    let w = cost_i[j];
-                    if !w.is_finite() {
-                        nv[o] = f32::INFINITY;
-                        nr[o] = 1;
-                        nd[o] = 0;
-                        lk[o] = j as u32;
-                        continue;
-                    }
-                    let mrow = sc.row(j);
-                    // k == j: repetition.
-                    let mut best = prev[j] + diag[j] + alpha * rep_scale * run[j] as f32;
-                    let mut bk = j;
-                    match params.mode {
-                        DpMode::Exact => {
-                            let (lo_up, hi_up) = (plo, j.min(phi));
-                            let (lo_dn, hi_dn) = ((j + 1).max(plo), phi);
-                            if let Some((free, jw)) = jump {
-                                evals += (phi - plo) as u64;
-                                if lo_up < hi_up {
-                                    let (v, k) = row_min_with_jump(
-                                        &prev_up[lo_up..hi_up],
-                                        &mrow[lo_up..hi_up],
-                                        lo_up,
-                                        j,
-                                        free,
-                                        jw,
-                                    );
-                                    upd(&mut best, &mut bk, lo_up + k, v);
-                                }
-                                if lo_dn < hi_dn {
-                                    let (v, k) = row_min_with_jump(
-                                        &prev_dn[lo_dn..hi_dn],
-                                        &mrow[lo_dn..hi_dn],
-                                        lo_dn,
-                                        j,
-                                        free,
-                                        jw,
-                                    );
-                                    upd(&mut best, &mut bk, lo_dn + k, v);
-                                }
-                            } else {
-                                // Exact with block lower bounds: a block of predecessors
-                                // is scanned only if min(Prev') + min(C(S_j, ·)) over the
-                                // block can beat the best found so far.
-                                let bj = j / BLOCK;
-                                let (bs, be) = (bj * BLOCK, ((bj + 1) * BLOCK).min(s));
-                                if bs < j {
-                                    let (v, k) = row_min(&prev_up[bs..j], &mrow[bs..j]);
-                                    upd(&mut best, &mut bk, bs + k, v);
-                                }
-                                if j + 1 < be {
-                                    let (v, k) = row_min(&prev_dn[j + 1..be], &mrow[j + 1..be]);
-                                    upd(&mut best, &mut bk, j + 1 + k, v);
-                                }
-                                evals += (be - bs + nb) as u64;
-                                let search = BlockSearch {
-                                    prev_up,
-                                    prev_dn,
-                                    row: mrow,
-                                    pmin_up,
-                                    pmin_dn,
-                                    row_block_min: &block_min[j * nb..(j + 1) * nb],
-                                    own_block: bj,
-                                    hint: if hint == usize::MAX {
-                                        hint
-                                    } else {
-                                        hint / BLOCK
-                                    },
-                                };
-                                evals += block_search(&search, &mut lbuf, &mut best, &mut bk);
-                            }
-                        }
-                        DpMode::Pruned { .. } => {
-                            let jp = |k: usize| match jump {
-                                Some((free, jw)) => {
-                                    jw * ((k as f32 - j as f32).abs() - free).max(0.0)
-                                }
-                                None => 0.0,
-                            };
-                            if symmetric && jump.is_none() {
-                                // Candidate rows were scanned contiguously into gbest; the
-                                // per-j neighbours come with their costs precomputed.
-                                upd(&mut best, &mut bk, gk[j] as usize, gbest[j]);
-                                evals += (cand.len() + LOCAL) as u64;
-                                for &(k, m) in &local[j * LOCAL..(j + 1) * LOCAL] {
-                                    let k = k as usize;
-                                    if k != j {
-                                        let p = if k < j { prev_up[k] } else { prev_dn[k] };
-                                        upd(&mut best, &mut bk, k, p + m);
-                                    }
-                                }
-                            } else {
-                                let near = j.saturating_sub(NEAR)..(j + NEAR + 1).min(s);
-                                let similar =
-                                    knn[j * KNN..(j + 1) * KNN].iter().map(|&k| k as usize);
-                                evals += (cand.len() + 2 * NEAR + 1 + KNN) as u64;
-                                for k in cand.iter().copied().chain(near).chain(similar) {
-                                    if k == j {
-                                        continue;
-                                    }
-                                    let p = if k < j { prev_up[k] } else { prev_dn[k] };
-                                    upd(&mut best, &mut bk, k, p + mrow[k] + jp(k));
-                                }
-                            }
-                        }
-                    }
-                    nv[o] = best + w;
-                    lk[o] = bk as u32;
-                    hint = bk;
-                    if bk == j {
-                        nr[o] = run[j].saturating_add(1);
-                        nd[o] = dir[j];
-                    } else {
-                        nr[o] = 1;
-                        nd[o] = if bk < j { 1 } else { -1 };
-                    }
-                }
-                work.fetch_add(evals, std::sync::atomic::Ordering::Relaxed);
-            };
-            next.par_chunks_mut(chunk)
-                .zip(next_run.par_chunks_mut(chunk))
-                .zip(next_dir.par_chunks_mut(chunk))
-                .zip(link.par_chunks_mut(chunk))
-                .enumerate()
-                .for_each(body);
-        }
-        std::mem::swap(&mut prev, &mut next);
-        std::mem::swap(&mut run, &mut next_run);
-        std::mem::swap(&mut dir, &mut next_dir);
+        state.advance();
     }
-    let (mut bj, mut bv) = (0usize, f32::INFINITY);
-    for (j, &v) in prev.iter().enumerate() {
-        if v < bv {
-            bv = v;
-            bj = j;
-        }
-    }
-    if !bv.is_finite() {
-        return Err(SpritesError::invalid(
-            "locks/rules",
-            "a feasible frame order",
-            "no reachable source frame at the last target frame",
-        ));
-    }
-    let mut chosen = vec![0usize; t];
-    chosen[t - 1] = bj;
-    for i in (1..t).rev() {
-        chosen[i - 1] = linkback[(i - 1) * s + chosen[i]] as usize;
-    }
+    let (chosen, bv) = state.backtrack(t)?;
     progress.report("matching", 1.0, "dynamic programming done");
     let naive = ((t - 1) as f64 * s as f64 * s as f64).max(1.0);
     Ok(DpResult {
         chosen,
         total_cost: bv as f64,
         work_fraction: if t > 1 {
-            work.load(std::sync::atomic::Ordering::Relaxed) as f64 / naive
+            work.load(Ordering::Relaxed) as f64 / naive
         } else {
             0.0
         },
     })
-}
-
-#[inline(always)]
-fn upd(best: &mut f32, bk: &mut usize, k: usize, v: f32) {
-    if v < *best {
-        *best = v;
-        *bk = k;
-    }
-}
-
-/// True when `M[j][k] == M[k][j]` on a grid of ~10⁶ sampled pairs (all pairs for small S).
-fn looks_symmetric(sc: &CostMatrix) -> bool {
-    let s = sc.rows.min(sc.cols);
-    let step = (s / 1000).max(1);
-    (0..s)
-        .into_par_iter()
-        .step_by(step)
-        .all(|j| (0..j).step_by(step).all(|k| sc.get(j, k) == sc.get(k, j)))
-}
-
-/// One chunk of a DP row: (chunk index, (((next, run), dir), linkback)).
-type RowChunk<'a> = (
-    usize,
-    (
-        ((&'a mut [f32], &'a mut [u32]), &'a mut [i8]),
-        &'a mut [u32],
-    ),
-);
-
-/// Target rows whose best matches a beam selects together.
-const STATE_BATCH_ROWS: usize = beam::STATE_BATCH;
-
-/// Per-j precomputed candidates of the pruned mode.
-const LOCAL: usize = 2 * NEAR + KNN;
-
-/// `out[j * KNN ..]` = the `KNN` source frames `k != j` with the smallest `M[j][k]`.
-fn nearest_sources(sc: &CostMatrix) -> Vec<u32> {
-    let mut out = vec![0u32; sc.rows * KNN];
-    out.par_chunks_mut(KNN).enumerate().for_each(|(j, o)| {
-        // One pass keeping the KNN smallest in a sorted array: far cheaper
-        // than an indirect selection over the whole row.
-        // Chunks of 64 whose (vectorised) minimum cannot enter are skipped.
-        let mut best = [(f32::INFINITY, j as u32); KNN];
-        for (c, chunk) in sc.row(j).chunks(64).enumerate() {
-            let mut acc = [f32::INFINITY; 8];
-            for part in chunk.chunks(8) {
-                for (a, &v) in acc.iter_mut().zip(part) {
-                    *a = if v < *a { v } else { *a };
-                }
-            }
-            let m = acc
-                .iter()
-                .fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
-            if m >= best[KNN - 1].0 {
-                continue;
-            }
-            for (o, &v) in chunk.iter().enumerate() {
-                let k = c * 64 + o;
-                if v < best[KNN - 1].0 && k != j {
-                    let mut p = KNN - 1;
-                    while p > 0 && best[p - 1].0 > v {
-                        best[p] = best[p - 1];
-                        p -= 1;
-                    }
-                    best[p] = (v, k as u32);
-                }
-            }
-        }
-        for (slot, b) in o.iter_mut().zip(best) {
-            *slot = b.1;
-        }
-    });
-    out
-}
-
-/// `out[j * nb + b] = min over k in block b of M[j][k]`.
-fn block_minima(sc: &CostMatrix) -> (Vec<f32>, usize) {
-    let s = sc.cols;
-    let nb = s.div_ceil(BLOCK);
-    let mut out = vec![0f32; sc.rows * nb];
-    out.par_chunks_mut(nb.max(1))
-        .enumerate()
-        .for_each(|(j, o)| {
-            let row = sc.row(j);
-            for (b, v) in o.iter_mut().enumerate() {
-                *v = row[b * BLOCK..((b + 1) * BLOCK).min(s)]
-                    .iter()
-                    .copied()
-                    .fold(f32::INFINITY, f32::min);
-            }
-        });
-    (out, nb)
 }
 
 /// Evaluate the DP objective of a given path (same penalties, no rules).
