@@ -448,7 +448,7 @@ mod tests {
             &log,
         );
         // Everything static: no vehicle is usable, and each is named in a warning.
-        let e = scene.err().expect("no vehicle left");
+        let e = scene.expect_err("no vehicle left");
         assert_eq!(e.kind(), ErrorKind::field("vehicles"));
         let warnings = log.warnings();
         let skipped = warnings.iter().filter(|w| w.contains("skipped")).count();
@@ -459,8 +459,7 @@ mod tests {
         };
         let e =
             analyze_with_occlusion_image(&mut src, &vehicles, &all_static, &strict, &NoProgress)
-                .err()
-                .expect("strict");
+                .expect_err("strict");
         assert!(
             matches!(
                 e,

@@ -212,7 +212,9 @@ mod tests {
     #[test]
     fn a_document_without_a_lens_has_none() {
         let mut v = doc(2).to_json_value().expect("json");
-        v.as_object_mut().map(|o| o.remove("lens"));
+        if let Some(o) = v.as_object_mut() {
+            o.remove("lens");
+        }
         let d = RegistrationDoc::from_json(&v.to_string()).expect("reads");
         assert!(d.lens.is_identity());
     }

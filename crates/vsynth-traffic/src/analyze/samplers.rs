@@ -144,8 +144,8 @@ mod tests {
         let f = ramp();
         let v = sample_rgb_cubic(&f, 5.0, 4.0);
         let want = [50.0 / 255.0, 80.0 / 255.0, 77.0 / 255.0];
-        for c in 0..3 {
-            assert!((v[c] - want[c]).abs() < 1e-5, "{v:?}");
+        for (a, b) in v.iter().zip(&want) {
+            assert!((a - b).abs() < 1e-5, "{v:?}");
         }
     }
 

@@ -72,4 +72,3 @@ pub fn clip() -> (MemorySource, Vec<VehicleAnnotation>) {
         annotations,
     )
 }
-
