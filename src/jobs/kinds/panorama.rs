@@ -23,7 +23,6 @@ use vsynth_panorama::background::projection::{
 };
 use vsynth_panorama::background::{
     build_mosaic_from_source, estimate_background, BackgroundParams, BackgroundResult, Mosaic,
-    MosaicParams,
 };
 use vsynth_panorama::register::{
     register, render_mosaic_preview, render_topology, RegisterParams, RegistrationDoc,
