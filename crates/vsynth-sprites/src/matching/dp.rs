@@ -131,7 +131,7 @@ pub struct DpResult {
 enum Solver {
     Exact(Exact),
     /// The pruned mode, with a beam for symmetric costs and `states > 0`.
-    Pruned(Pruned, Option<BeamRows>),
+    Pruned(Pruned, Option<Box<BeamRows>>),
 }
 
 impl Solver {
@@ -150,7 +150,7 @@ impl Solver {
                 };
                 let pruned = Pruned::new(sc, candidates, symmetric, beam_states == 0);
                 let beam = (beam_states > 0)
-                    .then(|| BeamRows::new(sc, pruned.knn(), beam_states, candidates));
+                    .then(|| Box::new(BeamRows::new(sc, pruned.knn(), beam_states, candidates)));
                 Solver::Pruned(pruned, beam)
             }
         }

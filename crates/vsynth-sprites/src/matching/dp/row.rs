@@ -163,6 +163,7 @@ mod tests {
     struct Every;
 
     impl Relax for Every {
+        #[allow(clippy::needless_range_loop)]
         fn relax(
             &self,
             j: usize,
