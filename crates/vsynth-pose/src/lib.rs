@@ -17,7 +17,8 @@
 //!
 //! Entry points for service adapters: [`synthesize_pose`] (inputs, topology,
 //! target, optional background, [`PoseParams`] → [`PoseOutput`]) and, for the
-//! `sprites.animate` fallback, [`synthesize_frame`]. `vsynth_bench::pose`
+//! `sprites.animate` fallback, [`synthesize_frame`] and [`fallback`] (which
+//! target frames to synthesise, from which source frames). `vsynth_bench::pose`
 //! measures quality against the procedural wardrobe scene and speed.
 
 #![forbid(unsafe_code)]
@@ -25,6 +26,7 @@
 pub mod arap;
 pub mod classify;
 mod error;
+pub mod fallback;
 pub mod fusion;
 pub mod mesh;
 pub mod metrics;

@@ -35,7 +35,7 @@ pub mod truth;
 
 pub use error::TrafficError;
 
-pub use analyze::{analyze, analyze_with_background, AnalyzeParams};
+pub use analyze::{analyze, analyze_with_background, analyze_with_occlusion_image, AnalyzeParams};
 pub use annotation::{Keyframe, Rect, VehicleAnnotation};
 pub use propose::{propose, propose_with_background, Proposal, ProposeParams};
 pub use render::{synthesize, SynthParams, SynthSummary};

@@ -49,6 +49,7 @@
 
 mod align;
 mod bundle;
+mod document;
 mod features;
 mod render;
 
@@ -59,6 +60,7 @@ use vsynth_core::progress::{Progress, SubProgress};
 use vsynth_core::video::{FrameSource, MemorySource};
 use vsynth_core::Frame;
 
+pub use document::{HomographyRows, RegistrationDoc};
 pub use render::{encode_png, render_mosaic_preview, render_topology};
 
 use crate::lens::RadialDistortion;
