@@ -7,8 +7,8 @@
 //! e.g. `-- 0,0,4 1,0,4 0,4,4 1,4,4` (before, eq. 4.25 alone, seam blending
 //! alone, both).
 
-use vsynth_panorama::augment::AugmentParams;
 use vsynth_bench::panorama::bench_augment::dynamic_pan_metrics;
+use vsynth_panorama::augment::AugmentParams;
 use vsynth_scenes::dynamic_pan::DynamicPanParams;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

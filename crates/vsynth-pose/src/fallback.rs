@@ -18,9 +18,9 @@ use image::RgbImage;
 use serde::{Deserialize, Serialize};
 use vsynth_core::video::FrameSource;
 use vsynth_core::Progress;
-use vsynth_sprites::matching::cost::PoseFeatures;
-use vsynth_sprites::matching::{cost_matrix, sequence_features, CostParams};
-use vsynth_sprites::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
+use vsynth_skeleton::cost::PoseFeatures;
+use vsynth_skeleton::cost::{cost_matrix, sequence_features, CostParams};
+use vsynth_skeleton::{SkeletonFrame, SkeletonSequence, Topology};
 
 use crate::{synthesize_frame, PoseError, PoseParams};
 
@@ -263,7 +263,7 @@ mod tests {
     use super::*;
     use vsynth_core::video::MemorySource;
     use vsynth_core::NoProgress;
-    use vsynth_sprites::skeleton::human21;
+    use vsynth_skeleton::human21;
 
     fn pose(dx: f32, scale: f32) -> SkeletonFrame {
         let pts: Vec<[f32; 2]> = (0..21)
