@@ -219,9 +219,31 @@ pub fn analyze(
     params: &AnalyzeParams,
     progress: &dyn Progress,
 ) -> Result<Scene, TrafficError> {
+    analyze_over_median(source, None, vehicles, params, progress)
+}
+
+/// Check the inputs, compute the temporal median, then analyse over it with
+/// `occlusion` (computed when `None`).
+fn analyze_over_median(
+    source: &mut dyn FrameSource,
+    occlusion: Option<OcclusionMap>,
+    vehicles: &[VehicleAnnotation],
+    params: &AnalyzeParams,
+    progress: &dyn Progress,
+) -> Result<Scene, TrafficError> {
     params.validate()?;
     let info = source.info().clone();
     validate_annotations(vehicles, info.width, info.height, info.frame_count)?;
+    // Checked before the median, which is the expensive part.
+    if let Some(o) = &occlusion {
+        if (o.width, o.height) != (info.width, info.height) {
+            return Err(TrafficError::invalid(
+                "occlusion_map",
+                format!("{}x{}", info.width, info.height),
+                format!("{}x{}", o.width, o.height),
+            ));
+        }
+    }
     let bg = temporal_median(
         source,
         &params.background,
@@ -230,7 +252,7 @@ pub fn analyze(
     analyze_with_background(
         source,
         &bg,
-        None,
+        occlusion,
         vehicles,
         params,
         &SubProgress::new(progress, 0.3, 1.0),

@@ -4,13 +4,11 @@
 //! the computed one.
 
 use image::GrayImage;
-use vsynth_core::background::temporal_median;
-use vsynth_core::progress::SubProgress;
 use vsynth_core::video::FrameSource;
 use vsynth_core::Progress;
 
-use super::{analyze_with_background, AnalyzeParams};
-use crate::annotation::{validate_annotations, VehicleAnnotation};
+use super::AnalyzeParams;
+use crate::annotation::VehicleAnnotation;
 use crate::occlusion::OcclusionMap;
 use crate::scene::Scene;
 use crate::TrafficError;
@@ -29,35 +27,21 @@ pub fn analyze_with_occlusion_image(
     params: &AnalyzeParams,
     progress: &dyn Progress,
 ) -> Result<Scene, TrafficError> {
-    params.validate()?;
-    let info = source.info().clone();
-    validate_annotations(vehicles, info.width, info.height, info.frame_count)?;
-    if occlusion.dimensions() != (info.width, info.height) {
-        return Err(TrafficError::invalid(
-            "occlusion_map",
-            format!("{}x{}", info.width, info.height),
-            format!("{}x{}", occlusion.width(), occlusion.height()),
-        ));
-    }
-    let bg = temporal_median(
+    super::analyze_over_median(
         source,
-        &params.background,
-        &SubProgress::new(progress, 0.0, 0.3),
-    )?;
-    analyze_with_background(
-        source,
-        &bg,
         Some(OcclusionMap::from_image(occlusion)),
         vehicles,
         params,
-        &SubProgress::new(progress, 0.3, 1.0),
+        progress,
     )
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::analyze_with_background;
     use super::super::test_clip::{clip, CLIP_H, CLIP_W};
     use super::*;
+    use vsynth_core::background::temporal_median;
     use vsynth_core::{Classify, ErrorKind, NoProgress};
 
     /// The analysis before this function existed: a probe analysis whose
