@@ -16,7 +16,14 @@
 //! gets a confidence: tracked ≈ 1 (lowered by the forward–backward error),
 //! corrected 1, interpolated 0.3, and 0 when no later good frame exists (the
 //! joint then follows its parent rigidly from its last good position).
+//!
+//! A correction need not re-track the whole clip: [`resume`] continues an
+//! earlier result from the corrected frame `k` ([`TrackParams::resume_from`],
+//! the [`resume`](self::resume) module): frames before `k` are copied from it
+//! and the tracker's state at `k` is rebuilt from it, so frames `k..` are what
+//! a full [`track`] with the same params gives, bit for bit.
 
+use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use image::Rgb;
@@ -26,6 +33,9 @@ use vsynth_core::{Frame, Progress};
 
 use crate::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
 use crate::SpritesError;
+
+pub mod resume;
+pub use resume::PreviousTrack;
 
 /// A user correction: joint `joint` is at `position` in frame `frame`.
 #[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
@@ -78,6 +88,12 @@ pub struct TrackParams {
     /// joint-frames ([`TrackResult::tracked_fraction`]) is below this (0..=1).
     #[serde(default)]
     pub min_tracked_fraction: Option<f64>,
+    /// Continue an earlier result of the same video from this frame (which
+    /// must have a correction in `corrections`): frames before it are copied
+    /// from the previous result, the video is tracked from it on ([`resume`]).
+    /// None = track the whole clip.
+    #[serde(default)]
+    pub resume_from: Option<usize>,
 }
 
 impl Default for TrackParams {
@@ -100,6 +116,7 @@ impl Default for TrackParams {
             max_drift_correction: 2.0,
             min_key_support: 0.5,
             min_tracked_fraction: None,
+            resume_from: None,
         }
     }
 }
@@ -170,6 +187,15 @@ impl TrackParams {
                 ));
             }
         }
+        if let Some(k) = self.resume_from {
+            if !self.corrections.iter().any(|c| c.frame == k) {
+                return Err(SpritesError::invalid(
+                    "resume_from",
+                    "a frame with a correction in `corrections` (tracking restarts from it)",
+                    format!("frame {k}, which has none"),
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -199,6 +225,49 @@ pub struct TrackResult {
     pub tracked_fraction: f64,
     /// Per joint, the first frame where its tracking failed (None = never).
     pub first_failure: Vec<Option<usize>>,
+    /// The frame a [`resume`] started from (None for a full [`track`]).
+    pub resumed_from: Option<usize>,
+    /// Frames this run computed: all of them for a full track, the frames
+    /// from `resumed_from` on for a resume (the others were copied).
+    pub tracked_frames: usize,
+    /// Frames read from the video.
+    pub decoded_frames: usize,
+    /// Of those, the frames before `resumed_from` (the anchors and key
+    /// templates of the tracker's state: typically frame 0 and the frame
+    /// before the resume); empty for a full track.
+    pub decoded_before_resume: Vec<usize>,
+}
+
+impl TrackResult {
+    /// The `skeletons` document of a `sprites.track` job: the skeleton
+    /// sequence (with per-joint confidence), `sources[frame][joint]`, and
+    /// `tracking` (tracked and lost fractions, failures, each joint's first
+    /// failure by name, and which frames this run tracked and read).
+    /// [`PreviousTrack::from_json`] reads it back.
+    pub fn to_document(&self) -> Result<serde_json::Value, SpritesError> {
+        let mut doc: serde_json::Value = serde_json::from_str(&self.sequence.to_json()?)?;
+        doc["sources"] = serde_json::to_value(&self.sources)?;
+        let first: serde_json::Map<String, serde_json::Value> = self
+            .sequence
+            .topology
+            .joints
+            .iter()
+            .zip(&self.first_failure)
+            .map(|(j, f)| (j.name.clone(), serde_json::json!(f)))
+            .collect();
+        doc["tracking"] = serde_json::json!({
+            "tracked_fraction": self.tracked_fraction,
+            "lost_fraction": 1.0 - self.tracked_fraction,
+            "failures": self.failures,
+            "first_failure": first,
+            "resumed_from": self.resumed_from,
+            "tracked_frames": self.tracked_frames,
+            "copied_frames": self.sequence.len() - self.tracked_frames,
+            "decoded_frames": self.decoded_frames,
+            "decoded_before_resume": self.decoded_before_resume,
+        });
+        Ok(doc)
+    }
 }
 
 const CONF_INTERPOLATED: f32 = 0.3;
@@ -211,12 +280,90 @@ pub fn track(
     params: &TrackParams,
     progress: &dyn Progress,
 ) -> Result<TrackResult, SpritesError> {
+    if let Some(k) = params.resume_from {
+        return Err(SpritesError::invalid(
+            "resume_from",
+            "no frame without the previous result to resume (see `resume`)",
+            k,
+        ));
+    }
+    run(source, topology, initial, params, None, progress)
+}
+
+/// Re-track from frame `params.resume_from` (`k`, which has a correction)
+/// on, continuing `previous`, the result of an earlier run on the same video
+/// with the same settings and the same edits before `k`.
+///
+/// Frames `< k` are `previous`'s, verbatim (positions, confidences,
+/// sources). The tracker's state at `k` (each joint's last good frame and
+/// position, velocity and key template) is rebuilt from `previous`, so the
+/// frames `>= k` equal those of a full [`track`] with `params` (see the
+/// [`resume`](self::resume) module for the exact conditions). The video is
+/// read from `k` on, plus the few earlier frames that state points to (each
+/// joint's last good frame and key template: typically `k - 1` and 0).
+/// `failures` and `tracked_fraction` count the frames `>= k` only.
+pub fn resume(
+    source: &mut dyn FrameSource,
+    topology: &Topology,
+    initial: &SkeletonFrame,
+    params: &TrackParams,
+    previous: &PreviousTrack,
+    progress: &dyn Progress,
+) -> Result<TrackResult, SpritesError> {
+    if params.resume_from.is_none() {
+        return Err(SpritesError::invalid(
+            "resume_from",
+            "the frame to resume from (it needs a correction)",
+            "none",
+        ));
+    }
+    run(source, topology, initial, params, Some(previous), progress)
+}
+
+/// Frame 0's joints: `initial` with the frame-0 corrections applied.
+pub(crate) fn first_frame(
+    initial: &SkeletonFrame,
+    params: &TrackParams,
+    nj: usize,
+) -> Vec<Option<[f32; 2]>> {
+    let mut first: Vec<Option<[f32; 2]>> = initial.joints.clone();
+    for c in params.corrections.iter().filter(|c| c.frame == 0) {
+        if c.joint < nj && c.joint < first.len() {
+            first[c.joint] = Some(c.position);
+        }
+    }
+    first
+}
+
+/// The number of frames a run tracks: the video's, capped by `max_frames`.
+pub fn frames_to_track(params: &TrackParams, video_frames: u64) -> usize {
+    params
+        .max_frames
+        .map_or(video_frames as usize, |m| m.min(video_frames as usize))
+}
+
+fn pyramid(
+    source: &mut dyn FrameSource,
+    f: usize,
+    levels: usize,
+    decoded: &mut usize,
+) -> Result<Arc<LkPyramid>, SpritesError> {
+    *decoded += 1;
+    Ok(Arc::new(LkPyramid::from_frame(&source.frame(f as u64)?, levels)))
+}
+
+fn run(
+    source: &mut dyn FrameSource,
+    topology: &Topology,
+    initial: &SkeletonFrame,
+    params: &TrackParams,
+    previous: Option<&PreviousTrack>,
+    progress: &dyn Progress,
+) -> Result<TrackResult, SpritesError> {
     topology.validate()?;
     params.validate()?;
     let info = source.info().clone();
-    let n_frames = params.max_frames.map_or(info.frame_count as usize, |m| {
-        m.min(info.frame_count as usize)
-    });
+    let n_frames = frames_to_track(params, info.frame_count);
     if n_frames == 0 {
         return Err(SpritesError::Core(vsynth_core::CoreError::NoFrames));
     }
@@ -228,12 +375,7 @@ pub fn track(
             got: initial.joints.len(),
         });
     }
-    let mut first: Vec<Option<[f32; 2]>> = initial.joints.clone();
-    for c in params.corrections.iter().filter(|c| c.frame == 0) {
-        if c.joint < nj {
-            first[c.joint] = Some(c.position);
-        }
-    }
+    let first = first_frame(initial, params, nj);
     let missing: Vec<String> = (0..nj)
         .filter(|&j| first[j].is_none())
         .map(|j| topology.name(j).to_string())
@@ -307,36 +449,95 @@ pub fn track(
             }
         }
     }
+    let resume_at = match previous {
+        Some(prev) => {
+            prev.validate(params, topology, initial, n_frames)?;
+            params.resume_from.filter(|&k| k > 0)
+        }
+        None => None,
+    };
 
     let levels = params.lk.levels;
-    let pyr0 = Arc::new(LkPyramid::from_frame(&source.frame(0)?, levels));
+    let mut decoded = 0usize;
+    let mut decoded_before_resume = Vec::new();
     let mut pos: Vec<Vec<Option<[f32; 2]>>> = vec![vec![None; nj]; n_frames];
     let mut conf = vec![vec![0.0f32; nj]; n_frames];
     let mut src = vec![vec![JointSource::Held; nj]; n_frames];
-    for j in 0..nj {
-        pos[0][j] = first[j];
-        conf[0][j] = 1.0;
-        src[0][j] = if params
-            .corrections
-            .iter()
-            .any(|c| c.frame == 0 && c.joint == j)
-        {
-            JointSource::Corrected
-        } else {
-            JointSource::Initial
-        };
-    }
-    // Per joint: anchor (pyramid, frame, position) of the last good observation and velocity.
-    let mut anchor: Vec<(Arc<LkPyramid>, usize, [f32; 2])> = (0..nj)
-        .map(|j| (pyr0.clone(), 0, first[j].unwrap_or([0.0, 0.0])))
-        .collect();
-    // Per joint: the key template (frame where the user placed it, and where) that
-    // every frame-to-frame result is re-aligned to, so the template drift of
-    // chained frame-to-frame tracking does not accumulate.
-    let mut key: Vec<(Arc<LkPyramid>, [f32; 2])> = (0..nj)
-        .map(|j| (pyr0.clone(), first[j].unwrap_or([0.0, 0.0])))
-        .collect();
     let mut velocity = vec![[0.0f32; 2]; nj];
+    let mut first_failure: Vec<Option<usize>> = vec![None; nj];
+    // Per joint: anchor (pyramid, frame, position) of the last good
+    // observation, and the key template (pyramid of the frame where the user
+    // placed it, and where) that every frame-to-frame result is re-aligned
+    // to, so the template drift of chained tracking does not accumulate.
+    let mut anchor: Vec<(Arc<LkPyramid>, usize, [f32; 2])>;
+    let mut key: Vec<(Arc<LkPyramid>, [f32; 2])>;
+    let start = match (resume_at, previous) {
+        (Some(k), Some(prev)) => {
+            let state = resume::restore(prev, k, &first, &corrections);
+            // The frames the state points to, each read once.
+            let mut wanted: Vec<usize> = state
+                .anchor
+                .iter()
+                .map(|a| a.0)
+                .chain(state.key.iter().map(|a| a.0))
+                .collect();
+            wanted.sort_unstable();
+            wanted.dedup();
+            let mut pyramids = BTreeMap::new();
+            for f in wanted {
+                crate::checkpoint(progress)?;
+                pyramids.insert(f, pyramid(source, f, levels, &mut decoded)?);
+                decoded_before_resume.push(f);
+            }
+            let get = |f: usize| {
+                pyramids
+                    .get(&f)
+                    .cloned()
+                    .ok_or_else(|| SpritesError::invalid("resume_from", "a frame read", f))
+            };
+            anchor = state
+                .anchor
+                .iter()
+                .map(|&(f, p)| Ok((get(f)?, f, p)))
+                .collect::<Result<_, SpritesError>>()?;
+            key = state
+                .key
+                .iter()
+                .map(|&(f, p)| Ok((get(f)?, p)))
+                .collect::<Result<_, SpritesError>>()?;
+            velocity = state.velocity;
+            for (f, row) in state.pos.into_iter().enumerate() {
+                pos[f] = row;
+            }
+            for (j, f) in prev.first_failure.iter().enumerate().take(nj) {
+                first_failure[j] = f.filter(|&f| f < k);
+            }
+            k
+        }
+        _ => {
+            let pyr0 = pyramid(source, 0, levels, &mut decoded)?;
+            for j in 0..nj {
+                pos[0][j] = first[j];
+                conf[0][j] = 1.0;
+                src[0][j] = if params
+                    .corrections
+                    .iter()
+                    .any(|c| c.frame == 0 && c.joint == j)
+                {
+                    JointSource::Corrected
+                } else {
+                    JointSource::Initial
+                };
+            }
+            anchor = (0..nj)
+                .map(|j| (pyr0.clone(), 0, first[j].unwrap_or([0.0, 0.0])))
+                .collect();
+            key = (0..nj)
+                .map(|j| (pyr0.clone(), first[j].unwrap_or([0.0, 0.0])))
+                .collect();
+            1
+        }
+    };
     let order = parent_first_order(topology);
     let lk_wide = LkParams {
         search_radius: params.lk.search_radius.saturating_mul(2).min(64),
@@ -352,17 +553,16 @@ pub fn track(
         .collect();
     let mut failures = 0;
     let mut examined = 0usize;
-    let mut first_failure: Vec<Option<usize>> = vec![None; nj];
-    for f in 1..n_frames {
+    for f in start..n_frames {
         crate::checkpoint(progress)?;
         if f % 8 == 0 {
             progress.report(
                 "tracking",
-                f as f64 / n_frames as f64,
+                (f - start) as f64 / (n_frames - start) as f64,
                 &format!("frame {f} of {n_frames}"),
             );
         }
-        let pyr = Arc::new(LkPyramid::from_frame(&source.frame(f as u64)?, levels));
+        let pyr = pyramid(source, f, levels, &mut decoded)?;
         // Joints in parent-first order so a child can use its parent's new position.
         for &j in &order {
             if occluded[f][j] {
@@ -496,7 +696,7 @@ pub fn track(
         }
     }
     progress.report("tracking", 1.0, "done");
-    let frames = pos
+    let mut frames: Vec<SkeletonFrame> = pos
         .into_iter()
         .zip(conf)
         .map(|(joints, c)| SkeletonFrame {
@@ -504,6 +704,13 @@ pub fn track(
             confidence: Some(c),
         })
         .collect();
+    // A resume keeps the frames before `k` exactly as they were (the fill
+    // above also ran over them, as a full track's does, so that the frames
+    // from `k` on that follow a parent filled there are a full track's).
+    if let (Some(k), Some(prev)) = (resume_at, previous) {
+        frames[..k].clone_from_slice(&prev.sequence.frames[..k]);
+        src[..k].clone_from_slice(&prev.sources[..k]);
+    }
     let tracked_fraction = if examined == 0 {
         1.0
     } else {
@@ -526,12 +733,17 @@ pub fn track(
             first: first.join(", "),
         });
     }
+    let k = resume_at.unwrap_or(0);
     Ok(TrackResult {
         sequence: SkeletonSequence::new(topology.clone(), info.fps, frames),
         sources: src,
         failures,
         tracked_fraction,
         first_failure,
+        resumed_from: previous.and(params.resume_from),
+        tracked_frames: n_frames - k,
+        decoded_frames: decoded,
+        decoded_before_resume,
     })
 }
 
@@ -691,21 +903,24 @@ pub fn draw_skeleton(frame: &mut Frame, topology: &Topology, skeleton: &Skeleton
     }
 }
 
-/// Render the tracking preview: every frame of `source` with its skeleton drawn, sent to `sink`.
+/// Render the tracking preview: the frames of `source` from `from` on (0 for
+/// all; a resume's first frame for the frames it tracked) with their
+/// skeletons drawn, sent to `sink`.
 pub fn render_preview(
     source: &mut dyn FrameSource,
     skeletons: &SkeletonSequence,
+    from: usize,
     sink: &mut dyn FnMut(&Frame) -> Result<(), SpritesError>,
     progress: &dyn Progress,
 ) -> Result<(), SpritesError> {
     let n = skeletons.len().min(source.info().frame_count as usize);
-    for f in 0..n {
+    for f in from..n {
         crate::checkpoint(progress)?;
         let mut img = source.frame(f as u64)?;
         draw_skeleton(&mut img, &skeletons.topology, &skeletons.frames[f]);
         sink(&img)?;
         if f % 16 == 0 {
-            progress.report("preview", f as f64 / n as f64, "");
+            progress.report("preview", (f - from) as f64 / (n - from) as f64, "");
         }
     }
     Ok(())
