@@ -419,6 +419,63 @@ mod tests {
     }
 
     #[test]
+    fn the_rebuilt_state_is_each_joints_last_good_frame_velocity_and_latest_key() {
+        // Two joints, five frames: joint 0 tracked at 1 and 3 (lost at 2 and
+        // filled in), joint 1 corrected at 2, lost at 3; resume at 4.
+        let topology = Topology {
+            joints: vec![
+                crate::skeleton::JointDef {
+                    name: "a".into(),
+                    parent: None,
+                },
+                crate::skeleton::JointDef {
+                    name: "b".into(),
+                    parent: Some(0),
+                },
+            ],
+        };
+        use JointSource::*;
+        let at = |x: f32| Some([x, 2.0 * x]);
+        let previous = PreviousTrack {
+            sequence: SkeletonSequence::new(
+                topology,
+                25.0,
+                [[1.0, 10.0], [2.0, 11.0], [3.0, 13.0], [5.0, 13.5], [6.0, 14.0]]
+                    .iter()
+                    .map(|r| SkeletonFrame {
+                        joints: vec![at(r[0]), at(r[1])],
+                        confidence: None,
+                    })
+                    .collect(),
+            ),
+            sources: vec![
+                vec![Initial, Initial],
+                vec![Tracked, Tracked],
+                vec![Interpolated, Corrected],
+                vec![Tracked, Held],
+                vec![Tracked, Held],
+            ],
+            first_failure: vec![Some(2), Some(3)],
+        };
+        let mut corrections = vec![Vec::new(); 5];
+        corrections[2].push((1, [13.0, 26.0]));
+        let first = vec![at(1.0), at(10.0)];
+        let s = restore(&previous, 4, &first, &corrections);
+        assert_eq!(s.pos[2], vec![None, at(13.0)]);
+        assert_eq!(s.pos[3], vec![at(5.0), None]);
+        assert_eq!(s.pos[4], vec![None, None]);
+        assert_eq!(s.anchor, vec![(3, [5.0, 10.0]), (2, [13.0, 26.0])]);
+        // (5 - 2) / 2 over the gap 1 → 3; (13 - 11) / 1.
+        assert_eq!(s.velocity, vec![[1.5, 3.0], [2.0, 4.0]]);
+        assert_eq!(s.key, vec![(0, [1.0, 2.0]), (2, [13.0, 26.0])]);
+        // Resuming at 2: only frames 0 and 1 count, joint 1's key is frame 0's.
+        let s = restore(&previous, 2, &first, &corrections);
+        assert_eq!(s.anchor, vec![(1, [2.0, 4.0]), (1, [11.0, 22.0])]);
+        assert_eq!(s.velocity, vec![[1.0, 2.0], [1.0, 2.0]]);
+        assert_eq!(s.key, vec![(0, [1.0, 2.0]), (0, [10.0, 20.0])]);
+    }
+
+    #[test]
     fn a_resume_of_a_result_it_cannot_continue_is_refused_naming_the_field() {
         let (frames, poses, first_params) = scene();
         let n = frames.len();
