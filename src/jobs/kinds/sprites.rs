@@ -16,10 +16,12 @@ use vsynth_sprites::matching::plot::{plot_matching, PlotParams};
 use vsynth_sprites::matching::{match_skeletons, MatchParams};
 use vsynth_sprites::render::{render_animation, Cutout, RenderParams};
 use vsynth_sprites::skeleton::{human21, SkeletonFrame, SkeletonSequence, Topology};
-use vsynth_sprites::track::{render_preview, track, TrackParams};
+use vsynth_sprites::track::{
+    frames_to_track, render_preview, resume, track, PreviousTrack, TrackParams,
+};
 use vsynth_sprites::SpritesError;
 
-use super::{TypedKind, VIDEO, VIDEO_ONLY};
+use super::{TypedKind, VIDEO};
 use crate::error::ApiError;
 use crate::jobs::{InputFile, InputKind, InputSpec, JobContext, JobFailure, VideoContent};
 
@@ -177,9 +179,66 @@ pub struct TrackJobParams {
     #[serde(default)]
     #[schema(value_type = Option<Object>)]
     pub topology: Option<Topology>,
-    /// Tracker settings, corrections and occlusion marks.
+    /// Tracker settings, corrections and occlusion marks; `resume_from`
+    /// (with the input `previous`) re-tracks from a corrected frame only.
     #[serde(default)]
     pub options: TrackParams,
+}
+
+/// The `previous` input: the `skeletons` of an earlier `sprites.track` job.
+const PREVIOUS: InputSpec = InputSpec {
+    name: "previous",
+    kind: InputKind::JobOutput {
+        kind: "sprites.track",
+        output: "skeletons",
+    },
+    required: false,
+};
+
+static TRACK_INPUTS: [InputSpec; 2] = [VIDEO, PREVIOUS];
+
+/// A resume error as a problem field: the previous document's fields are
+/// under `inputs.previous`, the others under `params.options`.
+fn resume_field(e: &SpritesError) -> String {
+    match e.kind() {
+        ErrorKind::Invalid { field: Some(f) } => match f.strip_prefix("previous") {
+            Some(rest) => format!("inputs.previous{rest}"),
+            None => crate::jobs::join_field("params.options", &f),
+        },
+        _ => "inputs.previous".to_string(),
+    }
+}
+
+/// Read and check the `previous` input against the job (at submission and
+/// again in the run): the same video, and a result `resume_from` continues.
+fn previous_track(
+    path: &std::path::Path,
+    video_sha256: &str,
+    p: &TrackJobParams,
+    topology: &Topology,
+    video_frames: u64,
+) -> Result<PreviousTrack, (String, String)> {
+    let text = std::fs::read_to_string(path).map_err(|e| ("inputs.previous".into(), e.to_string()))?;
+    let doc: Value =
+        serde_json::from_str(&text).map_err(|e| ("inputs.previous".into(), e.to_string()))?;
+    if let Some(sha) = doc.pointer("/video/sha256").and_then(Value::as_str) {
+        if sha != video_sha256 {
+            return Err((
+                "inputs.previous".into(),
+                "the previous track is of another video than `inputs.video`".into(),
+            ));
+        }
+    }
+    let prev = PreviousTrack::from_json(&text)
+        .map_err(|e| (error_field(&e, "inputs.previous"), e.to_string()))?;
+    prev.validate(
+        &p.options,
+        topology,
+        &SkeletonFrame::from_points(&p.initial),
+        frames_to_track(&p.options, video_frames),
+    )
+    .map_err(|e| (resume_field(&e), e.to_string()))?;
+    Ok(prev)
 }
 
 pub struct Track;
@@ -187,16 +246,16 @@ pub struct Track;
 impl TypedKind for Track {
     type Params = TrackJobParams;
     fn outputs(&self) -> &'static [&'static str] {
-        &["skeletons", "preview"]
+        &["skeletons", "preview", "summary"]
     }
     fn name(&self) -> &'static str {
         "sprites.track"
     }
     fn summary(&self) -> &'static str {
-        "Track a 2D skeleton through a video with pyramidal Lucas–Kanade, corrections and occlusion marks (thesis §3.3.1)."
+        "Track a 2D skeleton through a video with pyramidal Lucas–Kanade, corrections and occlusion marks (thesis §3.3.1); with `previous` and `options.resume_from`, re-track from a corrected frame only."
     }
     fn inputs(&self) -> &'static [InputSpec] {
-        VIDEO_ONLY
+        &TRACK_INPUTS
     }
     fn check(
         &self,
@@ -210,24 +269,62 @@ impl TypedKind for Track {
         topology
             .validate()
             .map_err(|e| problem(e, "params.topology"))?;
-        let first =
-            SkeletonSequence::new(topology, 25.0, vec![SkeletonFrame::from_points(&p.initial)]);
-        let size = inputs
-            .get("video")
-            .and_then(|i| i.video.as_ref())
-            .map(|v| (v.width, v.height));
+        let first = SkeletonSequence::new(
+            topology.clone(),
+            25.0,
+            vec![SkeletonFrame::from_points(&p.initial)],
+        );
+        let video = inputs.get("video");
+        let info = video.and_then(|i| i.video.as_ref());
         first
-            .validate(size)
+            .validate(info.map(|v| (v.width, v.height)))
             .map_err(|e| problem(e, "params.initial"))?;
-        Ok(())
+        match (p.options.resume_from, inputs.get("previous")) {
+            (Some(_), None) => Err(ApiError::validation(
+                "inputs.previous",
+                "`options.resume_from` continues an earlier result: give that sprites.track job's id as input `previous`",
+            )),
+            (None, Some(_)) => Err(ApiError::validation(
+                "params.options.resume_from",
+                "input `previous` is only used to resume: give the corrected frame to re-track from",
+            )),
+            (Some(_), Some(prev)) => {
+                let (Some(video), Some(info)) = (video, info) else {
+                    return Ok(());
+                };
+                previous_track(&prev.path, &video.sha256, p, &topology, info.frame_count)
+                    .map(|_| ())
+                    .map_err(|(field, detail)| ApiError::validation(field, detail))
+            }
+            (None, None) => Ok(()),
+        }
     }
     fn execute(&self, p: Self::Params, ctx: &mut JobContext) -> Result<(), JobFailure> {
-        let topology = p.topology.unwrap_or_else(human21);
+        let topology = p.topology.clone().unwrap_or_else(human21);
         let mut src = ctx.open_video("video")?;
         let info = src.info().clone();
         let initial = SkeletonFrame::from_points(&p.initial);
-        let result = track(src.as_mut(), &topology, &initial, &p.options, ctx.progress)
-            .map_err(|e| failure(e, "params"))?;
+        let video_sha256 = ctx.input("video")?.sha256.clone();
+        let result = match ctx.inputs.get("previous") {
+            Some(prev) if p.options.resume_from.is_some() => {
+                let previous =
+                    previous_track(&prev.path, &video_sha256, &p, &topology, info.frame_count)
+                        .map_err(|(field, detail)| JobFailure::Invalid {
+                            field: Some(field),
+                            detail,
+                        })?;
+                resume(
+                    src.as_mut(),
+                    &topology,
+                    &initial,
+                    &p.options,
+                    &previous,
+                    ctx.progress,
+                )
+            }
+            _ => track(src.as_mut(), &topology, &initial, &p.options, ctx.progress),
+        }
+        .map_err(|e| failure(e, "params"))?;
         if result.failures > 0 {
             ctx.progress.warn(&format!(
                 "{} joint-frames ({:.1} %) lost track and were interpolated or held; add corrections where confidence is low (first failures in `tracking.first_failure`)",
@@ -235,27 +332,14 @@ impl TypedKind for Track {
                 100.0 * (1.0 - result.tracked_fraction)
             ));
         }
-        let mut doc: Value = serde_json::from_str(
-            &result
-                .sequence
-                .to_json()
-                .map_err(|e| failure(e, "skeletons"))?,
-        )
-        .map_err(|e| JobFailure::Internal(e.to_string()))?;
-        doc["sources"] = serde_json::to_value(&result.sources).unwrap_or(Value::Null);
-        let first: serde_json::Map<String, Value> = topology
-            .joints
-            .iter()
-            .zip(&result.first_failure)
-            .map(|(j, f)| (j.name.clone(), serde_json::json!(f)))
-            .collect();
-        doc["tracking"] = serde_json::json!({
-            "tracked_fraction": result.tracked_fraction,
-            "lost_fraction": 1.0 - result.tracked_fraction,
-            "failures": result.failures,
-            "first_failure": first,
-        });
+        let mut doc = result.to_document().map_err(|e| failure(e, "skeletons"))?;
+        doc["video"] = serde_json::json!({ "sha256": video_sha256 });
         ctx.add_json_output("skeletons", &doc)?;
+        let from = result.resumed_from.unwrap_or(0);
+        let mut summary = doc["tracking"].clone();
+        summary["frames"] = serde_json::json!(result.sequence.len());
+        summary["preview_from"] = serde_json::json!(from);
+        ctx.add_json_output("summary", &summary)?;
         let mut preview = ctx.start_video_output(
             "preview",
             info.width,
@@ -266,6 +350,7 @@ impl TypedKind for Track {
         render_preview(
             src.as_mut(),
             &result.sequence,
+            from,
             &mut |f| preview.push(f).map_err(SpritesError::from),
             ctx.progress,
         )
