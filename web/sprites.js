@@ -1,6 +1,7 @@
 // Articulated video sprites (thesis §3.3): click the 21 joints on the first
 // frame, sprites.track, scrub the tracked skeleton, drag joints to correct
-// them on any frame and re-track, import a BVH/AMC target or draw target
+// them on any frame and re-track from that frame (the server resumes the
+// last tracking job there: `inputs.previous` + `options.resume_from`), import a BVH/AMC target or draw target
 // poses, sprites.animate, and view the plot and result next to the targets.
 // The params of each step are rendered from the kind's JSON Schema (GET
 // /v1/kinds, kindform.js); the page supplies what it draws: the joints, the
@@ -22,10 +23,7 @@ export function mount(root) {
     asset: null,
     initial: new Array(J).fill(null),
     track: null, // the latest sprites.track job
-    tracked: null, // the tracking result shown (see `segments`)
-    // Which job's frames make up `tracked`: [{job, from}], ascending; a
-    // re-track replaces the frames from the first edited frame on only.
-    segments: [],
+    tracked: null, // its skeletons document (a resumed job's holds every frame)
     lastRun: null, // {settings, corrections, occlusions} of the latest run
     corrections: [], // {frame, joint, position, lock?}; a lock pins the tracked position
     occlusions: [], // {start, end, joints} (joints [] = all)
@@ -99,7 +97,7 @@ export function mount(root) {
     }
     const first = (s.tracked.tracking && s.tracked.tracking.first_failure) || {};
     const firstFailure = NAMES.map((name) => (first[name] == null ? null : first[name]));
-    const from = (s.tracked.tracking && s.tracked.tracking.retracked_from) || 0;
+    const from = (s.tracked.tracking && s.tracked.tracking.resumed_from) || 0;
     timeline.set({ frames: s.tracked.frames, firstFailure, corrections: s.corrections, occlusions: s.occlusions, from: from || null });
     const fails = firstFailure.filter((f) => f != null);
     root.dataset.firstFailure = fails.length ? String(Math.min(...fails)) : '';
@@ -129,7 +127,7 @@ export function mount(root) {
       initial: s.initial,
       corrections: s.corrections,
       occlusions: s.occlusions,
-      track_segments: s.segments,
+      track_job: s.track && s.track.id,
       last_run: s.lastRun,
       params: { track: trackForm.draft(), animate: animateForm.draft(), import: importForm.draft() },
     }));
@@ -144,24 +142,15 @@ export function mount(root) {
       trackForm.set(ps.track);
       animateForm.set(ps.animate);
       importForm.set(ps.import);
-      // The result: each segment's frames from its job (older drafts kept one job).
-      const segments = Array.isArray(doc.track_segments) ? doc.track_segments : doc.track_job ? [{ job: doc.track_job, from: 0 }] : [];
-      let result = null;
-      let last = null;
-      for (const seg of segments) {
-        const job = await api.getJSON(`/v1/jobs/${seg.job}`).catch(() => null);
-        const out = job && job.status === 'succeeded' ? api.outputOf(job, 'skeletons') : null;
-        if (!out) {
-          result = null;
-          break;
-        }
-        result = spliceTracks(result, await api.getJSON(out.url), seg.from);
-        last = job;
-      }
+      // The result is the last tracking job's (older drafts listed segments: the last one's job).
+      const segs = Array.isArray(doc.track_segments) ? doc.track_segments : [];
+      const id = doc.track_job || (segs.length ? segs[segs.length - 1].job : null);
+      const last = id ? await api.getJSON(`/v1/jobs/${id}`).catch(() => null) : null;
+      const out = last && last.status === 'succeeded' ? api.outputOf(last, 'skeletons') : null;
+      const result = out ? await api.getJSON(out.url).catch(() => null) : null;
       if (result && s.asset === a) {
         s.track = last;
         s.tracked = result;
-        s.segments = segments;
         s.lastRun = doc.last_run || null;
         root.dataset.tracked = String(s.tracked.frames.length);
         showTracking(false);
@@ -180,7 +169,6 @@ export function mount(root) {
       s.asset = a;
       s.track = null;
       s.tracked = null;
-      s.segments = [];
       s.lastRun = null;
       s.corrections = [];
       s.occlusions = [];
@@ -229,7 +217,7 @@ export function mount(root) {
 
   // ------------------------------------------------------------ track
   const trackForm = kindForm('sprites.track', {
-    omit: ['initial', 'topology', 'options.corrections', 'options.occlusions'],
+    omit: ['initial', 'topology', 'options.corrections', 'options.occlusions', 'options.resume_from'],
     open: ['options'],
     labels: { options: 'Tracker settings (sprites.track)', 'options.max_frames': 'Track frames', 'options.lk': 'Lucas–Kanade' },
     onChange: () => saveDraft(),
@@ -317,19 +305,27 @@ export function mount(root) {
     const options = {};
     if (run.corrections.length) options.corrections = run.corrections;
     if (run.occlusions.length) options.occlusions = run.occlusions;
-    const params = withOwn(settings, { initial: s.initial, options });
-    // Only the frames from the first edit on are replaced: earlier ones keep the shown result.
+    // A re-track after edits from frame k on resumes the last job at k on
+    // the server (frames < k are that job's; only k.. is tracked): k is the
+    // first edited frame when it holds a correction (a dragged joint), else
+    // the latest correction before it; with none, or other settings, the
+    // whole clip is tracked again.
     const from = s.tracked ? firstEdited(s.lastRun, run) : 0;
-    const job = await runJob({ kind: 'sprites.track', inputs: { video: s.asset.id }, params }, trackProg);
+    const k = from > 0 ? resumeFrame(run.corrections, from) : 0;
+    const inputs = { video: s.asset.id };
+    if (k > 0) {
+      options.resume_from = k;
+      inputs.previous = s.track.id;
+    }
+    const params = withOwn(settings, { initial: s.initial, options });
+    const job = await runJob({ kind: 'sprites.track', inputs, params }, trackProg);
     s.track = job;
-    const doc = await api.getJSON(api.outputOf(job, 'skeletons').url);
-    const keep = from > 0 && s.tracked && from < s.tracked.frames.length && from < doc.frames.length;
-    s.tracked = keep ? spliceTracks(s.tracked, doc, from) : doc;
-    s.segments = keep ? [...s.segments.filter((g) => g.from < from), { job: job.id, from }] : [{ job: job.id, from: 0 }];
+    s.tracked = await api.getJSON(api.outputOf(job, 'skeletons').url);
     s.lastRun = run;
-    root.dataset.retrackedFrom = String(keep ? from : 0);
+    root.dataset.retrackedFrom = String(k);
     const low = s.tracked.frames.reduce((n, f) => n + (f.confidence || []).filter((c) => c < 0.5).length, 0);
-    trackInfo.replaceChildren(`Tracked ${s.tracked.frames.length} frames${keep ? ` (frames ${from}– re-tracked, 0–${from - 1} kept)` : ''}; ${low} joint-frames with low confidence (red).`, warningList(job));
+    const t = s.tracked.tracking || {};
+    trackInfo.replaceChildren(`Tracked ${t.tracked_frames ?? s.tracked.frames.length} of ${s.tracked.frames.length} frames${k ? ` (re-tracked from frame ${k}; frames 0–${k - 1} kept from the previous run)` : ''}; ${low} joint-frames with low confidence (red).`, warningList(job));
     syncCorrections();
     saveDraft();
     root.dataset.tracked = String(s.tracked.frames.length);
@@ -517,20 +513,13 @@ export function mount(root) {
 }
 
 /**
- * The tracking result `next` with the frames before `from` taken from `prev`
- * (a re-track from the first edited frame: earlier frames stay as they were).
+ * The frame a re-track whose first edit is at `from` resumes at: the latest
+ * frame <= `from` (and > 0) with a correction, 0 when there is none (track
+ * the whole clip). The server needs a correction at the frame it resumes from.
  */
-export function spliceTracks(prev, next, from) {
-  if (!prev || from <= 0) return next;
-  const k = Math.min(from, prev.frames.length, next.frames.length);
-  const out = { ...next, frames: [...prev.frames.slice(0, k), ...next.frames.slice(k)] };
-  if (Array.isArray(prev.sources) && Array.isArray(next.sources)) out.sources = [...prev.sources.slice(0, k), ...next.sources.slice(k)];
-  const pf = (prev.tracking && prev.tracking.first_failure) || {};
-  const nf = (next.tracking && next.tracking.first_failure) || {};
-  const first = {};
-  for (const name of Object.keys(nf)) first[name] = pf[name] != null && pf[name] < k ? pf[name] : nf[name] != null && nf[name] >= k ? nf[name] : null;
-  out.tracking = { ...(next.tracking || {}), first_failure: first, retracked_from: k };
-  return out;
+export function resumeFrame(corrections, from) {
+  const frames = corrections.map((c) => c.frame).filter((f) => f > 0 && f <= from);
+  return frames.length ? Math.max(...frames) : 0;
 }
 
 /**

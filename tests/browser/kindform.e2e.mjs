@@ -256,7 +256,7 @@ try {
   const sprites = page.locator('#page-sprites');
   for (const k of ['sprites.track', 'sprites.animate', 'skeleton.import']) await host(sprites, k).waitFor({ state: 'attached', timeout: 10000 });
   const trackHost = host(sprites, 'sprites.track');
-  await assertFields(trackHost, schemas['sprites.track'], { nested: ['options'], omit: ['initial', 'topology', 'options.corrections', 'options.occlusions'] });
+  await assertFields(trackHost, schemas['sprites.track'], { nested: ['options'], omit: ['initial', 'topology', 'options.corrections', 'options.occlusions', 'options.resume_from'] });
   await assertFields(host(sprites, 'sprites.animate'), schemas['sprites.animate'], { nested: ['options'], omit: ['source_skeletons', 'target_skeletons'] });
   await assertFields(host(sprites, 'skeleton.import'), schemas['skeleton.import'], { nested: ['options'] });
   assert.deepEqual(await host(sprites, 'skeleton.import').locator('[data-param="format"] option').allTextContents(), schemas['skeleton.import'].properties.format.enum,

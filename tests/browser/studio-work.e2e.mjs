@@ -346,12 +346,12 @@ try {
   assert.ok(Math.hypot(p2[0] - corr[0].position[0], p2[1] - corr[0].position[1]) < 0.05, `the re-track puts ${order[j]} where it was dragged: ${p2} vs ${corr[0].position}`);
   assert.ok(Math.hypot(p2[0] - target[0], p2[1] - target[1]) < 1.0, `the drop point ${target} vs ${p2}`);
   assert.equal(run2.frames[f0].confidence[j], 1, 'a corrected joint has confidence 1');
-  // Frames before the correction keep their tracked positions; after it the joint follows the correction.
-  for (let n = 0; n < f0; n++) {
-    const a = run1.frames[n].joints[j];
-    const b = run2.frames[n].joints[j];
-    if (run1.frames[n].confidence[j] > 0.5) assert.ok(Math.hypot(a[0] - b[0], a[1] - b[1]) < 1e-3, `frame ${n} before the correction is unchanged`);
-  }
+  // The server re-tracked from the corrected frame only, continuing run 1:
+  // frames before it are run 1's exactly; after it the joint follows the correction.
+  assert.equal(run2Job.params.options.resume_from, f0, 'the job that ran resumed at the corrected frame');
+  assert.equal(run2Job.inputs.previous, jobsList[0].id, 'it continues the first tracking job');
+  assert.equal(run2.tracking.tracked_frames, run1.frames.length - f0, `only frames ${f0}– were tracked`);
+  for (let n = 0; n < f0; n++) assert.deepEqual(run2.frames[n], run1.frames[n], `frame ${n} before the correction is unchanged`);
   const moved = run2.frames.slice(f0 + 1, f0 + 6).map((f, i) => Math.hypot(f.joints[j][0] - run1.frames[f0 + 1 + i].joints[j][0], f.joints[j][1] - run1.frames[f0 + 1 + i].joints[j][1]));
   assert.ok(moved.some((d) => d > 0.5), `the re-track moved ${order[j]} after frame ${f0}: ${moved.map((d) => d.toFixed(2))}`);
   await shot('tracking-corrected');

@@ -6,7 +6,9 @@
 // (21 [x, y] of frame 0, clicked here), SCREENSHOT_DIR, CHROMIUM.
 //
 // The sprites part also runs the correction workflow: a joint dragged at
-// frame k re-tracks from k only (the page's result keeps frames < k exactly),
+// frame k re-tracks from k only (the server resumes the last job: the job
+// that ran has `options.resume_from` = k and `inputs.previous`, and its
+// result keeps frames < k exactly; the page shows it as it is),
 // an occlusion mark dragged on the confidence timeline and a lock reach the
 // tracker as `options.occlusions` / `options.corrections`, and the marked
 // frames come back interpolated.
@@ -344,7 +346,7 @@ try {
     const doc = await (await fetch(out.url, { headers: { Authorization: `Bearer ${key}` } })).json();
     return { job: jobs.jobs[0], doc };
   }, KEY);
-  const run1 = (await lastTrack()).doc;
+  const { job: job1, doc: run1 } = await lastTrack();
   const tracked12 = run1.frames[12].joints;
   /** The tracking result the page shows, as its download. */
   const pageResult = async () => {
@@ -364,13 +366,23 @@ try {
   assert.equal(await sc.getAttribute('data-joints'), '21');
   await centre(sc);
   await shot('sprites-corrected');
-  // Re-tracked from frame 12 only: every earlier frame is the first result, exactly.
+  // Re-tracked from frame 12 only, on the server: the job resumed the first
+  // one at 12, tracked 12 frames, and every earlier frame is the first result, exactly.
   assert.equal(await sprites.getAttribute('data-retracked-from'), '12');
+  const { job: job2, doc: run2 } = await lastTrack();
+  assert.notEqual(job2.id, job1.id);
+  assert.equal(job2.params.options.resume_from, 12, 'the job that ran resumed at the corrected frame');
+  assert.equal(job2.inputs.previous, job1.id, 'it continues the first tracking job');
+  assert.equal(run2.tracking.resumed_from, 12);
+  assert.equal(run2.tracking.tracked_frames, 12, 'only frames 12–23 were tracked');
+  assert.ok(run2.tracking.decoded_before_resume.every((f) => f < 12), 'frames read before 12: the tracker state only');
+  assert.equal(run2.frames.length, 24);
+  for (let n = 0; n < 12; n++) {
+    assert.deepEqual(run2.frames[n], run1.frames[n], `frame ${n} before the correction is unchanged`);
+    assert.deepEqual(run2.sources[n], run1.sources[n], `frame ${n}: sources unchanged`);
+  }
   const shown2 = await pageResult();
-  assert.equal(shown2.frames.length, 24);
-  for (let n = 0; n < 12; n++) assert.deepEqual(shown2.frames[n], run1.frames[n], `frame ${n} before the correction is unchanged`);
-  const run2 = (await lastTrack()).doc;
-  for (let n = 12; n < 24; n++) assert.deepEqual(shown2.frames[n], run2.frames[n], `frame ${n} is the re-track's`);
+  assert.deepEqual(shown2.frames, run2.frames, 'the page shows the job\'s result as it is (it merges nothing)');
   const c12 = shown2.frames[12].joints[11];
   assert.ok(Math.hypot(c12[0] - tracked12[11][0] - 4, c12[1] - tracked12[11][1] - 3) < 1.5, `the corrected joint is where it was dropped: ${c12}`);
   log('re-tracked from the corrected frame only');
@@ -409,13 +421,18 @@ try {
   }
   assert.ok([16, 17, 18, 19].some((n) => run2.sources[n][KNEE] === 'tracked'), 'before the mark the knee was tracked there');
   assert.equal(run3.frames[20].confidence[3], 1, 'the locked head has confidence 1');
-  assert.equal(await sprites.getAttribute('data-retracked-from'), '16', 'the re-track starts at the first edit');
+  // The first edit is the mark at 16, which holds no correction: the server
+  // resumes at the latest correction before it (12, unchanged since run 2).
+  assert.equal(await sprites.getAttribute('data-retracked-from'), '12', 'the re-track resumes at the correction before the first edit');
+  assert.equal(job3.params.options.resume_from, 12);
+  assert.equal(job3.inputs.previous, job2.id);
+  assert.equal(run3.tracking.tracked_frames, 12);
+  for (let n = 0; n < 12; n++) assert.deepEqual(run3.frames[n], run2.frames[n], `frame ${n} before the resume is unchanged`);
   const shown3 = await pageResult();
-  for (let n = 0; n < 16; n++) assert.deepEqual(shown3.frames[n], shown2.frames[n], `frame ${n} before the mark is unchanged`);
-  for (let n = 16; n < 24; n++) assert.deepEqual(shown3.frames[n], run3.frames[n], `frame ${n} is the re-track's`);
+  assert.deepEqual(shown3.frames, run3.frames, 'the page shows the job\'s result as it is');
   await tl.scrollIntoViewIfNeeded();
   await shot('sprites-occlusion-and-lock');
-  log('occlusion mark and lock re-tracked from frame 16');
+  log('occlusion mark and lock re-tracked from frame 12 (the correction before the mark)');
 
   // Animate into a drawn target: the frame order as a plot, with the job's numbers.
   await sprites.getByRole('button', { name: 'Start from the skeleton on this frame' }).click();
