@@ -199,7 +199,10 @@ async fn a_correction_re_tracks_from_its_frame_only_continuing_the_previous_job(
     // Drag the right wrist at frame k and resume from there.
     let k = 14;
     let was = run1["frames"][k]["joints"][11].clone();
-    let moved = [was[0].as_f64().unwrap() + 3.0, was[1].as_f64().unwrap() - 2.0];
+    let moved = [
+        was[0].as_f64().unwrap() + 3.0,
+        was[1].as_f64().unwrap() - 2.0,
+    ];
     let corrections = json!([{"frame": k, "joint": 11, "position": moved}]);
     let body = json!({"kind": "sprites.track", "inputs": {"video": aid, "previous": first["id"]},
         "params": {"initial": initial, "options": {"corrections": corrections, "resume_from": k}}});
@@ -209,7 +212,10 @@ async fn a_correction_re_tracks_from_its_frame_only_continuing_the_previous_job(
     eprintln!("resume summary: {summary}");
     assert_eq!(run2["frames"].as_array().unwrap().len(), n);
     for f in 0..k {
-        assert_eq!(run2["frames"][f], run1["frames"][f], "frame {f} is the first job's");
+        assert_eq!(
+            run2["frames"][f], run1["frames"][f],
+            "frame {f} is the first job's"
+        );
         assert_eq!(run2["sources"][f], run1["sources"][f], "frame {f}");
     }
     assert_eq!(run2["sources"][k][11], "corrected");
@@ -224,9 +230,15 @@ async fn a_correction_re_tracks_from_its_frame_only_continuing_the_previous_job(
         .iter()
         .map(|f| f.as_u64().unwrap())
         .collect();
-    assert!(before.iter().all(|&f| f < k as u64) && before.len() <= 6, "{before:?}");
+    assert!(
+        before.iter().all(|&f| f < k as u64) && before.len() <= 6,
+        "{before:?}"
+    );
     assert_eq!(summary["decoded_frames"], (n - k + before.len()) as u64);
-    assert_eq!(run2["tracking"]["tracked_frames"], summary["tracked_frames"]);
+    assert_eq!(
+        run2["tracking"]["tracked_frames"],
+        summary["tracked_frames"]
+    );
     let preview = resumed["outputs"]
         .as_array()
         .unwrap()
@@ -234,31 +246,71 @@ async fn a_correction_re_tracks_from_its_frame_only_continuing_the_previous_job(
         .find(|o| o["name"] == "preview")
         .unwrap()
         .clone();
-    assert_eq!(preview["video"]["frame_count"], n - k, "the preview shows the re-tracked frames");
+    assert_eq!(
+        preview["video"]["frame_count"],
+        n - k,
+        "the preview shows the re-tracked frames"
+    );
 
     // The frames from k on are what a whole-clip track with the same correction gives.
-    let full = t.run_ok(json!({"kind": "sprites.track", "inputs": {"video": aid},
-        "params": {"initial": initial, "options": {"corrections": corrections}}}), Duration::from_secs(600)).await;
+    let full = t
+        .run_ok(
+            json!({"kind": "sprites.track", "inputs": {"video": aid},
+        "params": {"initial": initial, "options": {"corrections": corrections}}}),
+            Duration::from_secs(600),
+        )
+        .await;
     let run3: Value = t.output(&full, "skeletons").await.json().await.unwrap();
     for f in k..n {
         assert_eq!(run2["frames"][f], run3["frames"][f], "frame {f}");
     }
 
     // Refused at submission, naming the field.
-    let bad = |options: Value, inputs: Value| {
-        json!({"kind": "sprites.track", "inputs": inputs, "params": {"initial": initial, "options": options}})
-    };
+    let bad = |options: Value, inputs: Value| json!({"kind": "sprites.track", "inputs": inputs, "params": {"initial": initial, "options": options}});
     let with_prev = json!({"video": aid, "previous": first["id"]});
     for (options, inputs, field) in [
-        (json!({"corrections": corrections, "resume_from": k + 1}), with_prev.clone(), "params.options.resume_from"),
-        (json!({"corrections": corrections, "resume_from": k}), json!({"video": aid}), "inputs.previous"),
-        (json!({"corrections": corrections, "resume_from": k, "max_frames": 20}), with_prev.clone(), "inputs.previous.frames"),
-        (json!({"corrections": corrections}), with_prev.clone(), "params.options.resume_from"),
-        (json!({"corrections": [{"frame": 3, "joint": 2, "position": [50.0, 50.0]}, corrections[0]], "resume_from": k}), with_prev.clone(), "params.options.corrections[0]"),
+        (
+            json!({"corrections": corrections, "resume_from": k + 1}),
+            with_prev.clone(),
+            "params.options.resume_from",
+        ),
+        (
+            json!({"corrections": corrections, "resume_from": k}),
+            json!({"video": aid}),
+            "inputs.previous",
+        ),
+        (
+            json!({"corrections": corrections, "resume_from": k, "max_frames": 20}),
+            with_prev.clone(),
+            "inputs.previous.frames",
+        ),
+        (
+            json!({"corrections": corrections}),
+            with_prev.clone(),
+            "params.options.resume_from",
+        ),
+        (
+            json!({"corrections": [{"frame": 3, "joint": 2, "position": [50.0, 50.0]}, corrections[0]], "resume_from": k}),
+            with_prev.clone(),
+            "params.options.corrections[0]",
+        ),
     ] {
         let (s, b) = t.submit(bad(options.clone(), inputs)).await;
-        assert_eq!((s, b["field"].as_str()), (422, Some(field)), "{options}: {b}");
+        assert_eq!(
+            (s, b["field"].as_str()),
+            (422, Some(field)),
+            "{options}: {b}"
+        );
     }
-    let (s, b) = t.submit(bad(json!({"corrections": corrections, "resume_from": k}), json!({"video": aid, "previous": asset["id"]}))).await;
-    assert_eq!((s, b["field"].as_str()), (422, Some("inputs.previous")), "{b}");
+    let (s, b) = t
+        .submit(bad(
+            json!({"corrections": corrections, "resume_from": k}),
+            json!({"video": aid, "previous": asset["id"]}),
+        ))
+        .await;
+    assert_eq!(
+        (s, b["field"].as_str()),
+        (422, Some("inputs.previous")),
+        "{b}"
+    );
 }

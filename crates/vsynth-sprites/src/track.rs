@@ -349,7 +349,10 @@ fn pyramid(
     decoded: &mut usize,
 ) -> Result<Arc<LkPyramid>, SpritesError> {
     *decoded += 1;
-    Ok(Arc::new(LkPyramid::from_frame(&source.frame(f as u64)?, levels)))
+    Ok(Arc::new(LkPyramid::from_frame(
+        &source.frame(f as u64)?,
+        levels,
+    )))
 }
 
 fn run(

@@ -218,7 +218,8 @@ fn previous_track(
     topology: &Topology,
     video_frames: u64,
 ) -> Result<PreviousTrack, (String, String)> {
-    let text = std::fs::read_to_string(path).map_err(|e| ("inputs.previous".into(), e.to_string()))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| ("inputs.previous".into(), e.to_string()))?;
     let doc: Value =
         serde_json::from_str(&text).map_err(|e| ("inputs.previous".into(), e.to_string()))?;
     if let Some(sha) = doc.pointer("/video/sha256").and_then(Value::as_str) {

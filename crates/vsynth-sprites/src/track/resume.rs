@@ -255,10 +255,15 @@ pub(super) fn restore(
     let nj = first.len();
     let n = corrections.len();
     let mut pos = vec![vec![None; nj]; n];
-    for f in 0..k.min(n) {
-        for j in 0..nj {
-            if good(previous.sources[f][j]) {
-                pos[f][j] = previous.sequence.frames[f].joints[j];
+    for ((row, sources), frame) in pos
+        .iter_mut()
+        .zip(&previous.sources)
+        .zip(&previous.sequence.frames)
+        .take(k)
+    {
+        for ((p, &s), q) in row.iter_mut().zip(sources).zip(&frame.joints) {
+            if good(s) {
+                *p = *q;
             }
         }
     }
@@ -357,7 +362,10 @@ mod tests {
         let init = SkeletonFrame::from_points(&poses[0]);
         let mut src = MemorySource::new(frames.clone(), 25.0).unwrap();
         let first = track(&mut src, &human21(), &init, &first_params, &NoProgress).unwrap();
-        assert!(first.failures > 0, "the scene should lose some joint-frames");
+        assert!(
+            first.failures > 0,
+            "the scene should lose some joint-frames"
+        );
         // Through the job's JSON document, as the service passes it on.
         let doc = first.to_document().unwrap().to_string();
         let previous = PreviousTrack::from_json(&doc).unwrap();
@@ -405,17 +413,33 @@ mod tests {
 
         // Read: frames k.. once each, and before k only the state's frames
         // (frame 0's key templates, the corrected wrist's frame 4, anchors).
-        let before: Vec<u64> = counting.reads.iter().copied().filter(|&f| f < k as u64).collect();
-        let after: Vec<u64> = counting.reads.iter().copied().filter(|&f| f >= k as u64).collect();
+        let before: Vec<u64> = counting
+            .reads
+            .iter()
+            .copied()
+            .filter(|&f| f < k as u64)
+            .collect();
+        let after: Vec<u64> = counting
+            .reads
+            .iter()
+            .copied()
+            .filter(|&f| f >= k as u64)
+            .collect();
         assert_eq!(after, (k as u64..n as u64).collect::<Vec<_>>());
         assert_eq!(
             before,
-            r.decoded_before_resume.iter().map(|&f| f as u64).collect::<Vec<_>>()
+            r.decoded_before_resume
+                .iter()
+                .map(|&f| f as u64)
+                .collect::<Vec<_>>()
         );
         assert!(before.contains(&0) && before.contains(&4) && before.contains(&(k as u64 - 1)));
         assert!(before.len() <= 6, "{before:?}");
         assert_eq!(r.decoded_frames, counting.reads.len());
-        println!("resume at {k} of {n}: read {} frames ({before:?} before k)", counting.reads.len());
+        println!(
+            "resume at {k} of {n}: read {} frames ({before:?} before k)",
+            counting.reads.len()
+        );
     }
 
     #[test]
@@ -440,13 +464,19 @@ mod tests {
             sequence: SkeletonSequence::new(
                 topology,
                 25.0,
-                [[1.0, 10.0], [2.0, 11.0], [3.0, 13.0], [5.0, 13.5], [6.0, 14.0]]
-                    .iter()
-                    .map(|r| SkeletonFrame {
-                        joints: vec![at(r[0]), at(r[1])],
-                        confidence: None,
-                    })
-                    .collect(),
+                [
+                    [1.0, 10.0],
+                    [2.0, 11.0],
+                    [3.0, 13.0],
+                    [5.0, 13.5],
+                    [6.0, 14.0],
+                ]
+                .iter()
+                .map(|r| SkeletonFrame {
+                    joints: vec![at(r[0]), at(r[1])],
+                    confidence: None,
+                })
+                .collect(),
             ),
             sources: vec![
                 vec![Initial, Initial],
@@ -542,7 +572,9 @@ mod tests {
         // track() refuses a resume_from it cannot honour, resume() needs one.
         let mut src = MemorySource::new(vec![Frame::new(240, 200); 3], 25.0).unwrap();
         assert_eq!(
-            track(&mut src, &human21(), &init, &at(1), &NoProgress).map_err(field).err(),
+            track(&mut src, &human21(), &init, &at(1), &NoProgress)
+                .map_err(field)
+                .err(),
             Some("resume_from".into())
         );
     }
