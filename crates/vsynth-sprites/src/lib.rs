@@ -38,7 +38,7 @@
 //! ```
 //!
 //! Entry points for service adapters: [`import::import`] (`skeleton.import`),
-//! [`track::track`] (or [`track::resume`] from a corrected frame) +
+//! [`track::track`] (or [`track::resume()`] from a corrected frame) +
 //! [`track::render_preview`] (`sprites.track`), and
 //! [`matching::match_skeletons`] + [`matching::plot::plot_matching`] +
 //! [`render::render_animation`] (`sprites.animate`).

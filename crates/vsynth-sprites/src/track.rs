@@ -17,9 +17,9 @@
 //! corrected 1, interpolated 0.3, and 0 when no later good frame exists (the
 //! joint then follows its parent rigidly from its last good position).
 //!
-//! A correction need not re-track the whole clip: [`resume`] continues an
+//! A correction need not re-track the whole clip: [`resume()`] continues an
 //! earlier result from the corrected frame `k` ([`TrackParams::resume_from`],
-//! the [`resume`](self::resume) module): frames before `k` are copied from it
+//! the [`previous`] module): frames before `k` are copied from it
 //! and the tracker's state at `k` is rebuilt from it, so frames `k..` are what
 //! a full [`track`] with the same params gives, bit for bit.
 
@@ -34,8 +34,8 @@ use vsynth_core::{Frame, Progress};
 use crate::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
 use crate::SpritesError;
 
-pub mod resume;
-pub use resume::PreviousTrack;
+pub mod previous;
+pub use previous::PreviousTrack;
 
 /// A user correction: joint `joint` is at `position` in frame `frame`.
 #[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
@@ -90,7 +90,7 @@ pub struct TrackParams {
     pub min_tracked_fraction: Option<f64>,
     /// Continue an earlier result of the same video from this frame (which
     /// must have a correction in `corrections`): frames before it are copied
-    /// from the previous result, the video is tracked from it on ([`resume`]).
+    /// from the previous result, the video is tracked from it on ([`resume()`]).
     /// None = track the whole clip.
     #[serde(default)]
     pub resume_from: Option<usize>,
@@ -225,7 +225,7 @@ pub struct TrackResult {
     pub tracked_fraction: f64,
     /// Per joint, the first frame where its tracking failed (None = never).
     pub first_failure: Vec<Option<usize>>,
-    /// The frame a [`resume`] started from (None for a full [`track`]).
+    /// The frame a [`resume()`] started from (None for a full [`track`]).
     pub resumed_from: Option<usize>,
     /// Frames this run computed: all of them for a full track, the frames
     /// from `resumed_from` on for a resume (the others were copied).
@@ -298,7 +298,7 @@ pub fn track(
 /// sources). The tracker's state at `k` (each joint's last good frame and
 /// position, velocity and key template) is rebuilt from `previous`, so the
 /// frames `>= k` equal those of a full [`track`] with `params` (see the
-/// [`resume`](self::resume) module for the exact conditions). The video is
+/// [`previous`] module for the exact conditions). The video is
 /// read from `k` on, plus the few earlier frames that state points to (each
 /// joint's last good frame and key template: typically `k - 1` and 0).
 /// `failures` and `tracked_fraction` count the frames `>= k` only.
@@ -476,7 +476,7 @@ fn run(
     let mut key: Vec<(Arc<LkPyramid>, [f32; 2])>;
     let start = match (resume_at, previous) {
         (Some(k), Some(prev)) => {
-            let state = resume::restore(prev, k, &first, &corrections);
+            let state = previous::restore(prev, k, &first, &corrections);
             // The frames the state points to, each read once.
             let mut wanted: Vec<usize> = state
                 .anchor

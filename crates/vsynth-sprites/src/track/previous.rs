@@ -14,8 +14,8 @@
 //!
 //! What holds, exactly: when `previous` is the result of a run on the same
 //! video with the same settings, initial joints, corrections before `k` and
-//! occlusion marks before `k`, the frames `>= k` of [`super::resume`] are
-//! bit-identical to a full [`super::track`] with the new params. The frames
+//! occlusion marks before `k`, the frames `>= k` of [`super::resume()`] are
+//! bit-identical to a full [`super::track()`] with the new params. The frames
 //! `< k` are `previous`'s verbatim; they can differ from the full track's in
 //! one way only: a joint lost (or marked occluded) just before `k` whose next
 //! good frame is at or after `k` is filled by interpolation towards that
@@ -53,7 +53,7 @@ fn good(s: JointSource) -> bool {
 }
 
 impl PreviousTrack {
-    /// The result of [`super::track`] or [`super::resume`], to resume again.
+    /// The result of [`super::track()`] or [`super::resume()`], to resume again.
     pub fn from_result(r: &TrackResult) -> Self {
         Self {
             sequence: r.sequence.clone(),
