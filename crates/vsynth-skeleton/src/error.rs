@@ -3,8 +3,8 @@
 use vsynth_core::{Classify, ErrorKind};
 
 /// Errors from parsing and validating topologies, skeleton sequences and
-/// cost parameters. `vsynth_sprites::SpritesError` converts each variant to
-/// its own variant of the same name and message.
+/// cost parameters. `vsynth_sprites::SpritesError` carries them unchanged
+/// (`SpritesError::Skeleton`), with the same message and classification.
 #[derive(Debug, thiserror::Error)]
 pub enum SkeletonError {
     /// A parameter or input is outside what is accepted.

@@ -1,39 +1,21 @@
 //! The crate's one error type.
 
 use vsynth_core::{Classify, CoreError, ErrorKind};
+use vsynth_skeleton::SkeletonError;
 
-/// Errors from skeleton handling, importers, tracking and matching.
+/// Errors from importers, tracking and matching. Errors about a skeleton
+/// (its topology, its frames' joints, a skeleton document) are
+/// [`SpritesError::Skeleton`], classified as `vsynth-skeleton` classifies
+/// them.
 #[derive(Debug, thiserror::Error)]
 pub enum SpritesError {
-    /// A parameter or input is outside what the algorithm accepts.
+    /// A parameter of this crate's entry points, or an imported file's
+    /// content, is outside what the algorithm accepts.
     #[error("invalid `{field}`: expected {expected}, got {got}")]
     InvalidInput {
         field: String,
         expected: String,
         got: String,
-    },
-    /// One joint of one frame is unusable (NaN/inf, outside the frame, ...).
-    #[error("frame {frame}, joint {joint} (`{name}`): expected {expected}, got {got}")]
-    BadJoint {
-        frame: usize,
-        joint: usize,
-        name: String,
-        expected: String,
-        got: String,
-    },
-    /// A frame has the wrong number of joints for its topology.
-    #[error("frame {frame}: expected {expected} joints, got {got}")]
-    JointCount {
-        frame: usize,
-        expected: usize,
-        got: usize,
-    },
-    /// Source and target skeletons do not share one structure.
-    #[error("topology mismatch between source and target: {details}")]
-    TopologyMismatch {
-        details: String,
-        /// Names of the joints that differ (name or parent).
-        joints: Vec<String>,
     },
     /// The target sequence has no frames.
     #[error("the target skeleton sequence is empty")]
@@ -51,7 +33,7 @@ pub enum SpritesError {
         line: usize,
         message: String,
     },
-    /// A safety limit was exceeded.
+    /// A safety limit of an importer or of matching was exceeded.
     #[error("{what} exceeds the limit: limit {limit}, got {got}")]
     LimitExceeded { what: String, limit: u64, got: u64 },
     /// Tracking kept fewer joint-frames than [`crate::track::TrackParams::min_tracked_fraction`].
@@ -67,6 +49,10 @@ pub enum SpritesError {
     /// An error from vsynth-core (video I/O, tracking kernels).
     #[error(transparent)]
     Core(CoreError),
+    /// A skeleton (topology, sequence, frame or cost weights) is invalid.
+    #[error(transparent)]
+    Skeleton(#[from] SkeletonError),
+    /// A keypoint document is not JSON.
     #[error("json: {0}")]
     Json(#[from] serde_json::Error),
     #[error("image encoding: {0}")]
@@ -105,67 +91,14 @@ impl From<CoreError> for SpritesError {
     }
 }
 
-impl From<vsynth_skeleton::SkeletonError> for SpritesError {
-    /// Each skeleton error becomes the sprites variant of the same name and message.
-    fn from(e: vsynth_skeleton::SkeletonError) -> Self {
-        use vsynth_skeleton::SkeletonError as S;
-        match e {
-            S::InvalidInput {
-                field,
-                expected,
-                got,
-            } => SpritesError::InvalidInput {
-                field,
-                expected,
-                got,
-            },
-            S::BadJoint {
-                frame,
-                joint,
-                name,
-                expected,
-                got,
-            } => SpritesError::BadJoint {
-                frame,
-                joint,
-                name,
-                expected,
-                got,
-            },
-            S::JointCount {
-                frame,
-                expected,
-                got,
-            } => SpritesError::JointCount {
-                frame,
-                expected,
-                got,
-            },
-            S::TopologyMismatch { details, joints } => {
-                SpritesError::TopologyMismatch { details, joints }
-            }
-            S::LimitExceeded { what, limit, got } => {
-                SpritesError::LimitExceeded { what, limit, got }
-            }
-            S::Json(e) => SpritesError::Json(e),
-        }
-    }
-}
-
 impl Classify for SpritesError {
     fn kind(&self) -> ErrorKind {
         use SpritesError::*;
         match self {
             InvalidInput { field, .. } => ErrorKind::field(field.clone()),
-            BadJoint { frame, joint, .. } => {
-                ErrorKind::field(format!("frames[{frame}].joints[{joint}]"))
-            }
-            JointCount { frame, .. } => ErrorKind::field(format!("frames[{frame}].joints")),
-            TopologyMismatch { joints, .. } => {
-                ErrorKind::field(format!("topology ({})", joints.join(", ")))
-            }
             Canceled => ErrorKind::Canceled,
             Core(c) => c.kind(),
+            Skeleton(s) => s.kind(),
             EmptyTarget
             | EmptySource
             | MissingFirstFrameJoints { .. }
@@ -181,4 +114,67 @@ impl Classify for SpritesError {
 /// Return `Err(Canceled)` once the caller canceled.
 pub(crate) fn checkpoint(progress: &dyn vsynth_core::Progress) -> Result<(), SpritesError> {
     vsynth_core::progress::checkpoint(progress).map_err(SpritesError::from)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_skeleton_error_keeps_its_message_and_its_field_inside_a_sprites_error() {
+        let cases = [
+            (
+                SkeletonError::invalid("cost.max_ratio", "a positive number", 0),
+                Some("cost.max_ratio".to_string()),
+            ),
+            (
+                SkeletonError::BadJoint {
+                    frame: 2,
+                    joint: 4,
+                    name: "head_top".into(),
+                    expected: "a point inside the frame".into(),
+                    got: "[-1, 0]".into(),
+                },
+                Some("frames[2].joints[4]".to_string()),
+            ),
+            (
+                SkeletonError::JointCount {
+                    frame: 1,
+                    expected: 21,
+                    got: 20,
+                },
+                Some("frames[1].joints".to_string()),
+            ),
+            (
+                SkeletonError::TopologyMismatch {
+                    details: "joint 3".into(),
+                    joints: vec!["head".into(), "skull".into()],
+                },
+                Some("topology (head, skull)".to_string()),
+            ),
+            (
+                SkeletonError::LimitExceeded {
+                    what: "frames".into(),
+                    limit: 1,
+                    got: 2,
+                },
+                None,
+            ),
+        ];
+        for (e, field) in cases {
+            let message = e.to_string();
+            let wrapped = SpritesError::from(e);
+            assert_eq!(wrapped.to_string(), message);
+            assert_eq!(wrapped.kind(), ErrorKind::Invalid { field });
+        }
+    }
+
+    #[test]
+    fn a_core_cancellation_is_the_one_canceled_variant() {
+        assert!(matches!(
+            SpritesError::from(CoreError::Canceled),
+            SpritesError::Canceled
+        ));
+        assert_eq!(SpritesError::Canceled.kind(), ErrorKind::Canceled);
+    }
 }

@@ -24,7 +24,7 @@ use vsynth_core::track::{track_points, LkParams, LkPyramid};
 use vsynth_core::video::FrameSource;
 use vsynth_core::{Frame, Progress};
 
-use crate::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
+use crate::skeleton::{SkeletonError, SkeletonFrame, SkeletonSequence, Topology};
 use crate::SpritesError;
 
 /// A user correction: joint `joint` is at `position` in frame `frame`.
@@ -222,11 +222,12 @@ pub fn track(
     }
     let nj = topology.len();
     if initial.joints.len() != nj {
-        return Err(SpritesError::JointCount {
+        return Err(SkeletonError::JointCount {
             frame: 0,
             expected: nj,
             got: initial.joints.len(),
-        });
+        }
+        .into());
     }
     let mut first: Vec<Option<[f32; 2]>> = initial.joints.clone();
     for c in params.corrections.iter().filter(|c| c.frame == 0) {
@@ -251,13 +252,14 @@ pub fn track(
         if ok {
             Ok(())
         } else {
-            Err(SpritesError::BadJoint {
+            Err(SkeletonError::BadJoint {
                 frame,
                 joint,
                 name: topology.name(joint).to_string(),
                 expected: format!("a point inside the {}x{} frame", info.width, info.height),
                 got: format!("[{}, {}]", p[0], p[1]),
-            })
+            }
+            .into())
         }
     };
     for (j, p) in first.iter().enumerate() {
@@ -911,11 +913,11 @@ mod tests {
         assert!(
             matches!(
                 e,
-                SpritesError::BadJoint {
+                SpritesError::Skeleton(SkeletonError::BadJoint {
                     frame: 0,
                     joint: 4,
                     ..
-                }
+                })
             ),
             "{e}"
         );

@@ -242,7 +242,7 @@ pub fn match_skeletons(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::skeleton::{human21, SkeletonFrame};
+    use crate::skeleton::{human21, SkeletonError, SkeletonFrame};
     use vsynth_core::NoProgress;
 
     /// A figure whose left forearm angle is `a` and right arm `b`.
@@ -270,7 +270,9 @@ mod tests {
         other.topology.joints[3].name = "skull".into();
         assert!(matches!(
             match_skeletons(&s, &other, &p, &NoProgress),
-            Err(SpritesError::TopologyMismatch { .. })
+            Err(SpritesError::Skeleton(
+                SkeletonError::TopologyMismatch { .. }
+            ))
         ));
         let bad = MatchParams {
             locks: vec![Lock {
