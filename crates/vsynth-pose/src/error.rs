@@ -33,9 +33,9 @@ pub enum PoseError {
     /// The ARAP linear system could not be factorised (degenerate mesh).
     #[error("ARAP deformation failed for input {input}: {reason}")]
     Arap { input: usize, reason: String },
-    /// The fusion MRF failed.
+    /// The fusion MRF failed (its cancellation is [`PoseError::Canceled`]).
     #[error("fusion MRF: {0}")]
-    Mrf(#[from] MrfError),
+    Mrf(MrfError),
     /// The caller canceled the work.
     #[error("canceled")]
     Canceled,
@@ -49,6 +49,15 @@ impl From<CoreError> for PoseError {
         match e {
             CoreError::Canceled => PoseError::Canceled,
             other => PoseError::Core(other),
+        }
+    }
+}
+
+impl From<MrfError> for PoseError {
+    fn from(e: MrfError) -> Self {
+        match e {
+            MrfError::Canceled => PoseError::Canceled,
+            other => PoseError::Mrf(other),
         }
     }
 }
@@ -86,4 +95,23 @@ impl Classify for PoseError {
 /// Return `Err(PoseError::Canceled)` when the caller asked to stop.
 pub(crate) fn checkpoint(progress: &dyn vsynth_core::Progress) -> Result<(), PoseError> {
     vsynth_core::progress::checkpoint(progress).map_err(PoseError::from)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_canceled_core_or_mrf_step_is_the_one_canceled_variant() {
+        for e in [
+            PoseError::from(CoreError::Canceled),
+            PoseError::from(MrfError::Canceled),
+        ] {
+            assert!(matches!(e, PoseError::Canceled), "{e}");
+            assert_eq!(e.kind(), ErrorKind::Canceled);
+        }
+        let other = PoseError::from(MrfError::NoLabels { node: 3 });
+        assert!(matches!(other, PoseError::Mrf(_)), "{other}");
+        assert_eq!(other.kind(), ErrorKind::Internal);
+    }
 }
