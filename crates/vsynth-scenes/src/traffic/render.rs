@@ -1,189 +1,16 @@
-//! A procedural static-camera traffic scene with exact ground truth, for
-//! validating the rigid-object pipeline of thesis chapter 2 (§2.3–2.4).
-//!
-//! A pinhole camera at height `camera_height_m` looks down a straight road
-//! with several lanes; vehicles are textured boxes of different sizes and
-//! colours that drive toward the camera (so their image speed grows with
-//! perspective), cast soft shadows sideways on the road, and pass under a
-//! bridge and behind a lamp post. Sensor noise is seeded per frame and pixel.
-//!
-//! Sensor model: each pixel integrates the scene over its area with
-//! `supersampling`² stratified samples (an n-rooks pattern: every sample has its
-//! own sub-pixel column and row, so an edge moving across the pixel changes its
-//! value in `supersampling`² steps instead of `supersampling`), then a Gaussian
-//! optical point-spread of `psf_sigma_px` (lens + demosaicing) blurs the whole
-//! image — road, shadows, vehicles and occluders alike — before the sensor noise
-//! is added and the values are quantised to 8 bits.
-//!
-//! The scene renders any arrangement of vehicles ([`PlacedVehicle`]: kind,
-//! lane, distance) exactly, returning per vehicle its silhouette polygon,
-//! visible box, visible fraction and instance mask. It has no dependency on
-//! the traffic crate: scenarios are described with plain per-frame
-//! distances ([`ScriptTrack`]).
+//! Rendering the traffic scene: the background radiance (sky, road, verges,
+//! occluders), vehicles and their shadows composited far to near over the box
+//! they touch, the point-spread, sensor noise, and the exact per-vehicle
+//! truth (silhouette, visible box and fraction, instance mask).
 
 use image::Rgb;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
-use vsynth_core::geometry::{convex_hull, point_in_polygon, polygon_area, polygon_bounds, Point};
+use vsynth_core::geometry::{point_in_polygon, polygon_area, polygon_bounds, Point};
 use vsynth_core::Frame;
 
-/// A static screen-space occluder drawn over the vehicles.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum Occluder {
-    /// A bridge deck across the whole image between rows `y0..y1` (fractions of the height).
-    Bridge { y0: f64, y1: f64 },
-    /// A vertical lamp post at column `x` (fraction of the width), `width` pixels wide,
-    /// from the bottom of the image up to row `top` (fraction of the height).
-    LampPost { x: f64, width: f64, top: f64 },
-}
-
-/// Camera, road and rendering settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrafficSceneConfig {
-    pub width: u32,
-    pub height: u32,
-    /// Focal length in pixels.
-    pub focal_px: f64,
-    /// Camera height above the road in metres.
-    pub camera_height_m: f64,
-    /// Image row of the horizon (fraction of the height).
-    pub horizon: f64,
-    /// Number of lanes, all driving toward the camera.
-    pub lanes: usize,
-    pub lane_width_m: f64,
-    /// Lateral camera position relative to the left road edge, metres.
-    pub camera_lateral_m: f64,
-    /// Shadow offset on the road per metre of height: (lateral, along the road).
-    pub sun: [f64; 2],
-    /// Fraction of light removed inside the umbra (0..1).
-    pub shadow_strength: f64,
-    /// Std-dev of the additive Gaussian sensor noise, in 8-bit levels.
-    pub noise_sigma: f64,
-    pub occluders: Vec<Occluder>,
-    pub seed: u64,
-    /// Samples per pixel axis (n×n stratified samples per pixel, n ≥ 1).
-    #[serde(default = "default_supersampling")]
-    pub supersampling: u32,
-    /// Std-dev in pixels of the Gaussian optical point-spread (0 = none).
-    #[serde(default = "default_psf_sigma")]
-    pub psf_sigma_px: f64,
-}
-
-fn default_supersampling() -> u32 {
-    4
-}
-
-fn default_psf_sigma() -> f64 {
-    0.5
-}
-
-impl Default for TrafficSceneConfig {
-    fn default() -> Self {
-        Self::with_size(320, 240)
-    }
-}
-
-impl TrafficSceneConfig {
-    /// The default road scaled to `width`×`height`.
-    pub fn with_size(width: u32, height: u32) -> Self {
-        Self {
-            width,
-            height,
-            focal_px: width as f64,
-            camera_height_m: 6.0,
-            horizon: 0.22,
-            lanes: 3,
-            lane_width_m: 3.5,
-            camera_lateral_m: 5.25,
-            sun: [0.55, 0.15],
-            shadow_strength: 0.45,
-            noise_sigma: 2.0,
-            occluders: vec![
-                Occluder::Bridge { y0: 0.26, y1: 0.34 },
-                Occluder::LampPost {
-                    x: 0.93,
-                    width: 0.012 * width as f64 + 1.0,
-                    top: 0.3,
-                },
-            ],
-            seed: 1,
-            supersampling: default_supersampling(),
-            psf_sigma_px: default_psf_sigma(),
-        }
-    }
-}
-
-/// The shape and paint of one vehicle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct VehicleKind {
-    pub length_m: f64,
-    pub width_m: f64,
-    pub height_m: f64,
-    pub color: [u8; 3],
-    /// Varies stripes and window layout.
-    pub style: u64,
-}
-
-impl VehicleKind {
-    /// A palette of `n` distinct vehicles (cars, a van, a small truck, ...).
-    pub fn palette(n: usize) -> Vec<VehicleKind> {
-        const BASE: [(f64, f64, f64, [u8; 3]); 8] = [
-            (4.2, 1.8, 1.45, [190, 30, 35]),
-            (4.6, 1.85, 1.5, [40, 70, 170]),
-            (5.2, 2.0, 2.1, [225, 225, 215]),
-            (3.8, 1.7, 1.5, [40, 140, 60]),
-            (7.0, 2.4, 2.8, [230, 180, 40]),
-            (4.4, 1.8, 1.4, [60, 60, 65]),
-            (4.8, 1.9, 1.6, [150, 150, 160]),
-            (4.0, 1.75, 1.5, [120, 50, 140]),
-        ];
-        (0..n)
-            .map(|i| {
-                let (l, w, h, c) = BASE[i % BASE.len()];
-                VehicleKind {
-                    length_m: l,
-                    width_m: w,
-                    height_m: h,
-                    color: c,
-                    style: i as u64,
-                }
-            })
-            .collect()
-    }
-}
-
-/// One vehicle in one frame: its kind, lane and the distance of its front from the camera.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PlacedVehicle {
-    pub id: u64,
-    pub kind: VehicleKind,
-    pub lane: usize,
-    /// Distance of the front face from the camera along the road, metres.
-    pub z_m: f64,
-}
-
-/// Exact ground truth of one rendered vehicle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct VehicleTruth {
-    pub id: u64,
-    /// Silhouette polygon in image coordinates (unclipped).
-    pub outline: Vec<Point>,
-    /// Inclusive pixel box `[x0, y0, x1, y1]` of the visible instance mask; None when invisible.
-    pub visible_box: Option<[u32; 4]>,
-    /// Visible mask pixels over the silhouette area.
-    pub visible_fraction: f64,
-    /// Visible pixels of this vehicle (instance mask), as image indices `y*width+x`.
-    pub mask_pixels: Vec<u32>,
-}
-
-/// A vehicle's path through a clip: its distance per frame (None = absent).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ScriptTrack {
-    pub id: u64,
-    pub kind: VehicleKind,
-    pub lane: usize,
-    pub z_per_frame: Vec<Option<f64>>,
-}
+use super::config::{Occluder, PlacedVehicle, TrafficSceneConfig, VehicleTruth};
+use super::geometry::{bounds_union, clip_box, far_from_boundary, Faces};
+use super::sensor::{convolve, psf_taps, sample_pattern, unit, value_noise};
 
 /// The rendered road and its projection.
 pub struct TrafficScene {
@@ -197,99 +24,6 @@ pub struct TrafficScene {
     samples: Vec<(f64, f64)>,
     /// Normalised point-spread taps `-r..=r`.
     psf: Vec<f64>,
-}
-
-/// n×n stratified sub-pixel offsets in `(-0.5, 0.5)²` with distinct columns and rows
-/// (n-rooks): sample (i, j) sits in cell (i, j) of the n×n grid, at sub-cell (j, i).
-fn sample_pattern(n: u32) -> Vec<(f64, f64)> {
-    let n = n.max(1) as usize;
-    let nf = n as f64;
-    let mut out = Vec::with_capacity(n * n);
-    for j in 0..n {
-        for i in 0..n {
-            let sx = (i as f64 + (j as f64 + 0.5) / nf) / nf - 0.5;
-            let sy = (j as f64 + (i as f64 + 0.5) / nf) / nf - 0.5;
-            out.push((sx, sy));
-        }
-    }
-    out
-}
-
-/// Normalised Gaussian taps of std-dev `sigma` pixels over `-r..=r`, `r = ⌈3σ⌉` ([1] when σ ≤ 0).
-fn psf_taps(sigma: f64) -> Vec<f64> {
-    if !(sigma.is_finite() && sigma > 0.0) {
-        return vec![1.0];
-    }
-    let r = (3.0 * sigma).ceil() as i64;
-    let taps: Vec<f64> = (-r..=r)
-        .map(|k| (-(k * k) as f64 / (2.0 * sigma * sigma)).exp())
-        .collect();
-    let sum: f64 = taps.iter().sum();
-    taps.into_iter().map(|t| t / sum).collect()
-}
-
-/// Separable convolution of a `w`×`h` image (row order) with `taps`, edges replicated.
-fn convolve(img: &[[f64; 3]], w: usize, h: usize, taps: &[f64]) -> Vec<[f64; 3]> {
-    if taps.len() <= 1 || w == 0 || h == 0 {
-        return img.to_vec();
-    }
-    let r = (taps.len() / 2) as i64;
-    let mut tmp = vec![[0.0; 3]; w * h];
-    for y in 0..h {
-        let row = &img[y * w..(y + 1) * w];
-        for x in 0..w {
-            let mut acc = [0.0; 3];
-            for (k, t) in taps.iter().enumerate() {
-                let xx = (x as i64 + k as i64 - r).clamp(0, w as i64 - 1) as usize;
-                for c in 0..3 {
-                    acc[c] += t * row[xx][c];
-                }
-            }
-            tmp[y * w + x] = acc;
-        }
-    }
-    let mut out = vec![[0.0; 3]; w * h];
-    for y in 0..h {
-        for (k, t) in taps.iter().enumerate() {
-            let yy = (y as i64 + k as i64 - r).clamp(0, h as i64 - 1) as usize;
-            let src = &tmp[yy * w..(yy + 1) * w];
-            let dst = &mut out[y * w..(y + 1) * w];
-            for (d, s) in dst.iter_mut().zip(src) {
-                for c in 0..3 {
-                    d[c] += t * s[c];
-                }
-            }
-        }
-    }
-    out
-}
-
-fn hash64(mut x: u64) -> u64 {
-    x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    x ^ (x >> 31)
-}
-
-fn unit(x: u64) -> f64 {
-    (hash64(x) >> 11) as f64 / (1u64 << 53) as f64
-}
-
-fn value_noise(seed: u64, x: f64, y: f64) -> f64 {
-    let (x0, y0) = (x.floor(), y.floor());
-    let (fx, fy) = (x - x0, y - y0);
-    let (sx, sy) = (fx * fx * (3.0 - 2.0 * fx), fy * fy * (3.0 - 2.0 * fy));
-    let g = |i: f64, j: f64| {
-        unit(
-            seed ^ ((i as i64 as u64).wrapping_mul(73_856_093))
-                ^ ((j as i64 as u64).wrapping_mul(19_349_663)),
-        )
-    };
-    let a = g(x0, y0);
-    let b = g(x0 + 1.0, y0);
-    let c = g(x0, y0 + 1.0);
-    let d = g(x0 + 1.0, y0 + 1.0);
-    (a * (1.0 - sx) + b * sx) * (1.0 - sy) + (c * (1.0 - sx) + d * sx) * sy
 }
 
 impl TrafficScene {
@@ -319,100 +53,6 @@ impl TrafficScene {
     /// True for pixels covered by a static occluder.
     pub fn occluder_mask(&self) -> &[bool] {
         &self.occluder
-    }
-
-    fn horizon_px(&self) -> f64 {
-        self.config.horizon * self.config.height as f64
-    }
-
-    fn cx(&self) -> f64 {
-        self.config.width as f64 / 2.0
-    }
-
-    /// Lateral position (metres from the left road edge) of a lane centre.
-    pub fn lane_u(&self, lane: usize) -> f64 {
-        (lane as f64 + 0.5) * self.config.lane_width_m
-    }
-
-    /// Project a road point (lateral `u`, height `h`, distance `z`) to the image.
-    pub fn project(&self, u: f64, h: f64, z: f64) -> Point {
-        let c = &self.config;
-        let z = z.max(1e-3);
-        [
-            self.cx() + c.focal_px * (u - c.camera_lateral_m) / z,
-            self.horizon_px() + c.focal_px * (c.camera_height_m - h) / z,
-        ]
-    }
-
-    /// Distance at which the road point is seen at image row `y` (inverse of the ground projection).
-    pub fn ground_z_at_row(&self, y: f64) -> f64 {
-        let c = &self.config;
-        c.focal_px * c.camera_height_m / (y - self.horizon_px()).max(1e-6)
-    }
-
-    fn box_corners(&self, v: &PlacedVehicle) -> [[f64; 3]; 8] {
-        let u = self.lane_u(v.lane);
-        let (l, w, h) = (v.kind.length_m, v.kind.width_m, v.kind.height_m);
-        let mut out = [[0.0; 3]; 8];
-        let mut i = 0;
-        for dz in [0.0, l] {
-            for du in [-w / 2.0, w / 2.0] {
-                for hh in [0.0, h] {
-                    out[i] = [u + du, hh, v.z_m + dz];
-                    i += 1;
-                }
-            }
-        }
-        out
-    }
-
-    /// Silhouette polygon of a vehicle in the image.
-    pub fn outline(&self, v: &PlacedVehicle) -> Vec<Point> {
-        let pts: Vec<Point> = self
-            .box_corners(v)
-            .iter()
-            .map(|c| self.project(c[0], c[1], c[2]))
-            .collect();
-        convex_hull(&pts)
-    }
-
-    /// Cast shadow polygon on the road, for one sun direction.
-    fn shadow_outline_sun(&self, v: &PlacedVehicle, sun: [f64; 2]) -> Vec<Point> {
-        let pts: Vec<Point> = self
-            .box_corners(v)
-            .iter()
-            .map(|c| self.project(c[0] + sun[0] * c[1], 0.0, c[2] + sun[1] * c[1]))
-            .collect();
-        convex_hull(&pts)
-    }
-
-    /// A window `[x0, y0, x1, y1]` containing the vehicle and its shadow with a margin of
-    /// `margin_m` metres; each coordinate is the projection of one moving road point, so
-    /// for constant speed it follows thesis eq. 2.1 exactly.
-    pub fn window(&self, v: &PlacedVehicle, margin_m: f64) -> [f64; 4] {
-        let c = &self.config;
-        let u = self.lane_u(v.lane);
-        let (l, w, h) = (v.kind.length_m, v.kind.width_m, v.kind.height_m);
-        let pen = 0.25 * h;
-        let u_min = u - w / 2.0 + (c.sun[0] * h).min(0.0) - margin_m - pen;
-        let u_max = u + w / 2.0 + (c.sun[0] * h).max(0.0) + margin_m + pen;
-        let z_near = v.z_m - margin_m;
-        let z_far = v.z_m + l + margin_m + (c.sun[1] * h).max(0.0) + pen;
-        let zl = if u_min < c.camera_lateral_m {
-            z_near
-        } else {
-            z_far
-        };
-        let zr = if u_max > c.camera_lateral_m {
-            z_near
-        } else {
-            z_far
-        };
-        let x0 = self.project(u_min, 0.0, zl)[0];
-        let x1 = self.project(u_max, 0.0, zr)[0];
-        let y1 = self.project(u, 0.0, z_near)[1];
-        let y0 = self.project(u, h + margin_m, z_far)[1];
-        [x0, y0, x1, y1]
     }
 
     /// Paint the background radiance into `sharp`: sky, road and verges integrated over each
@@ -551,45 +191,6 @@ impl TrafficScene {
             return Some(lerp(base, 0.7));
         }
         None
-    }
-
-    fn faces(&self, v: &PlacedVehicle) -> Faces {
-        let k = &v.kind;
-        let u = self.lane_u(v.lane);
-        let (l, w, h, z) = (k.length_m, k.width_m, k.height_m, v.z_m);
-        let p = |du: f64, hh: f64, dz: f64| self.project(u + du, hh, z + dz);
-        let front = vec![
-            p(-w / 2.0, 0.0, 0.0),
-            p(w / 2.0, 0.0, 0.0),
-            p(w / 2.0, h, 0.0),
-            p(-w / 2.0, h, 0.0),
-        ];
-        let roof = vec![
-            p(-w / 2.0, h, 0.0),
-            p(w / 2.0, h, 0.0),
-            p(w / 2.0, h, l),
-            p(-w / 2.0, h, l),
-        ];
-        let mut sides = vec![];
-        let cam = self.config.camera_lateral_m;
-        for s in [-1.0, 1.0] {
-            let us = u + s * w / 2.0;
-            if (s < 0.0 && cam < us) || (s > 0.0 && cam > us) {
-                let du = s * w / 2.0;
-                sides.push(vec![
-                    p(du, 0.0, 0.0),
-                    p(du, 0.0, l),
-                    p(du, h, l),
-                    p(du, h, 0.0),
-                ]);
-            }
-        }
-        Faces {
-            hull: self.outline(v),
-            front,
-            roof,
-            sides,
-        }
     }
 
     /// Render one frame with `vehicles` (any order; drawn far to near). `frame_index`
@@ -753,15 +354,6 @@ impl TrafficScene {
         (Some([ox0, oy0, ox1, oy1]), pixels, labels, truths)
     }
 
-    /// Shadow polygons of a vehicle: sun directions spread around the nominal one (soft shadows).
-    fn shadow_polys(&self, v: &PlacedVehicle) -> Vec<Vec<Point>> {
-        let c = &self.config;
-        [0.85, 1.0, 1.15, 1.3]
-            .iter()
-            .map(|s| self.shadow_outline_sun(v, [c.sun[0] * s, c.sun[1] * s]))
-            .collect()
-    }
-
     /// Draw shadows and vehicles (far to near) into `img`, the pixels of the image box
     /// `region` = `[x0, y0, x1, y1)` in row order, labelling vehicle pixels in `label`
     /// (same layout) with the vehicle's index. Returns (index, silhouette) per drawn vehicle.
@@ -879,159 +471,12 @@ impl TrafficScene {
         }
         truths
     }
-
-    /// Render frame `f` of a script: every track present in that frame.
-    pub fn render_script_frame(
-        &self,
-        tracks: &[ScriptTrack],
-        f: usize,
-        noise: bool,
-    ) -> (Frame, Vec<VehicleTruth>) {
-        let placed: Vec<PlacedVehicle> = tracks
-            .iter()
-            .filter_map(|t| {
-                t.z_per_frame
-                    .get(f)
-                    .copied()
-                    .flatten()
-                    .map(|z| PlacedVehicle {
-                        id: t.id,
-                        kind: t.kind.clone(),
-                        lane: t.lane,
-                        z_m: z,
-                    })
-            })
-            .collect();
-        self.render(&placed, f as u64, noise)
-    }
-}
-
-struct Faces {
-    hull: Vec<Point>,
-    front: Vec<Point>,
-    roof: Vec<Point>,
-    sides: Vec<Vec<Point>>,
-}
-
-/// True when the point is farther than the pixel's half-diagonal (plus a margin) from every
-/// edge of `poly`: then every sample of the pixel lies on the same side as its centre.
-fn far_from_boundary(poly: &[Point], x: f64, y: f64) -> bool {
-    const R2: f64 = 0.75 * 0.75;
-    let n = poly.len();
-    let mut j = n.wrapping_sub(1);
-    for i in 0..n {
-        let (a, b) = (poly[j], poly[i]);
-        j = i;
-        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-        let l2 = dx * dx + dy * dy;
-        let t = if l2 > 0.0 {
-            (((x - a[0]) * dx + (y - a[1]) * dy) / l2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let (ex, ey) = (a[0] + t * dx - x, a[1] + t * dy - y);
-        if ex * ex + ey * ey <= R2 {
-            return false;
-        }
-    }
-    true
-}
-
-fn bounds_union(polys: &[Vec<Point>]) -> Option<(f64, f64, f64, f64)> {
-    let mut out: Option<(f64, f64, f64, f64)> = None;
-    for p in polys {
-        if let Some(b) = polygon_bounds(p) {
-            out = Some(match out {
-                None => b,
-                Some(o) => (o.0.min(b.0), o.1.min(b.1), o.2.max(b.2), o.3.max(b.3)),
-            });
-        }
-    }
-    out
-}
-
-fn clip_box(b: (f64, f64, f64, f64), w: usize, h: usize) -> (usize, usize, usize, usize) {
-    let x0 = (b.0.floor() - 1.0).clamp(0.0, w as f64) as usize;
-    let y0 = (b.1.floor() - 1.0).clamp(0.0, h as f64) as usize;
-    let x1 = (b.2.ceil() + 2.0).clamp(0.0, w as f64) as usize;
-    let y1 = (b.3.ceil() + 2.0).clamp(0.0, h as f64) as usize;
-    (x0, y0, x1, y1)
-}
-
-/// A clip of `frames` frames in which `n` vehicles of distinct kinds drive toward the
-/// camera at constant speeds on alternating lanes, entering one after another so that
-/// each is isolated from the others (the input of an analysis test). Speeds are in m/frame.
-pub fn demo_tracks(scene: &TrafficScene, n: usize, frames: usize) -> Vec<ScriptTrack> {
-    let kinds = VehicleKind::palette(n);
-    let c = &scene.config;
-    let z_start = 75.0;
-    let z_end = scene.ground_z_at_row(c.height as f64 * 1.05);
-    kinds
-        .into_iter()
-        .enumerate()
-        .map(|(i, kind)| {
-            let lane = i % c.lanes;
-            let speed = (z_start - z_end) / (frames as f64 * 0.55)
-                * (0.9 + 0.2 * unit(c.seed ^ (i as u64 + 99)));
-            let entry = (i as f64 * frames as f64 * 0.45 / n.max(1) as f64).round();
-            let z_per_frame = (0..frames)
-                .map(|f| {
-                    let z = z_start - speed * (f as f64 - entry);
-                    (f as f64 >= entry && z > z_end - kind.length_m).then_some(z)
-                })
-                .collect();
-            ScriptTrack {
-                id: i as u64,
-                kind,
-                lane,
-                z_per_frame,
-            }
-        })
-        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn car(z: f64, lane: usize) -> PlacedVehicle {
-        PlacedVehicle {
-            id: 7,
-            kind: VehicleKind::palette(1).remove(0),
-            lane,
-            z_m: z,
-        }
-    }
-
-    #[test]
-    fn nearer_vehicles_are_bigger_and_lower_in_the_image() {
-        let s = TrafficScene::new(TrafficSceneConfig::default());
-        let far = polygon_bounds(&s.outline(&car(40.0, 1))).unwrap();
-        let near = polygon_bounds(&s.outline(&car(20.0, 1))).unwrap();
-        assert!((near.2 - near.0) > 1.8 * (far.2 - far.0));
-        assert!(near.3 > far.3);
-    }
-
-    #[test]
-    fn the_window_contains_the_silhouette_and_the_shadow() {
-        let s = TrafficScene::new(TrafficSceneConfig::default());
-        for lane in 0..3 {
-            for z in [15.0, 30.0, 60.0] {
-                let v = car(z, lane);
-                let w = s.window(&v, 0.3);
-                let mut pts = s.outline(&v);
-                pts.extend(
-                    s.shadow_outline_sun(&v, [s.config.sun[0] * 1.3, s.config.sun[1] * 1.3]),
-                );
-                for p in pts {
-                    assert!(
-                        p[0] >= w[0] && p[0] <= w[2] && p[1] >= w[1] && p[1] <= w[3],
-                        "lane {lane} z {z}: {p:?} {w:?}"
-                    );
-                }
-            }
-        }
-    }
+    use crate::traffic::geometry::tests::car;
 
     #[test]
     fn a_rendered_patch_equals_the_same_box_of_the_noise_free_frame() {
@@ -1056,26 +501,6 @@ mod tests {
             }
         }
         assert!(s.render_patch(&[]).is_none());
-    }
-
-    #[test]
-    fn the_sample_pattern_has_one_sample_per_sub_column_and_sub_row() {
-        for n in 1..=5u32 {
-            let p = sample_pattern(n);
-            assert_eq!(p.len(), (n * n) as usize);
-            let m = (n * n) as f64;
-            let mut cols: Vec<i64> = p.iter().map(|s| ((s.0 + 0.5) * m).floor() as i64).collect();
-            let mut rows: Vec<i64> = p.iter().map(|s| ((s.1 + 0.5) * m).floor() as i64).collect();
-            cols.sort();
-            rows.sort();
-            let all: Vec<i64> = (0..(n * n) as i64).collect();
-            assert_eq!(cols, all);
-            assert_eq!(rows, all);
-        }
-        let t = psf_taps(0.5);
-        assert_eq!(t.len(), 5);
-        assert!((t.iter().sum::<f64>() - 1.0).abs() < 1e-12);
-        assert_eq!(psf_taps(0.0), vec![1.0]);
     }
 
     #[test]
