@@ -1,10 +1,12 @@
-//! PNG encoding of frames, in one place: [`encode`] for outputs and plots
+//! PNG encoding, in one place: [`encode`] for outputs, plots and maps
 //! (the `image` crate's default compression), [`encode_fast_into`] where
 //! speed matters more than a few bytes (frame archives, frames served over
 //! HTTP). Both encode the same pixels.
 
+use std::ops::Deref;
+
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-use image::ImageEncoder;
+use image::{ImageBuffer, ImageEncoder, Pixel, PixelWithColorType};
 
 use crate::{CoreError, Frame};
 
@@ -24,11 +26,16 @@ fn encode_with(
         .map_err(|e| CoreError::Io(std::io::Error::other(e.to_string())))
 }
 
-/// PNG bytes of an RGB frame as the `image` crate writes them by default
+/// PNG bytes of an 8-bit image (RGB frames, but also grey maps and RGBA
+/// sprites) as the `image` crate writes them by default
 /// (`write_to(…, ImageFormat::Png)`, the bytes outputs always had).
-pub fn encode(frame: &Frame) -> Result<Vec<u8>, CoreError> {
+pub fn encode<P, C>(image: &ImageBuffer<P, C>) -> Result<Vec<u8>, CoreError>
+where
+    P: Pixel<Subpixel = u8> + PixelWithColorType,
+    C: Deref<Target = [u8]>,
+{
     let mut out = std::io::Cursor::new(Vec::new());
-    frame
+    image
         .write_to(&mut out, image::ImageFormat::Png)
         .map_err(|e| CoreError::Io(std::io::Error::other(e.to_string())))?;
     Ok(out.into_inner())

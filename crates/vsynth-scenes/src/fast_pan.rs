@@ -20,9 +20,10 @@
 //!   measures it).
 
 use crate::camera::{CameraSceneParams, CameraWorld};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Matrix3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use vsynth_core::homography::frame_overlap;
 use vsynth_core::{CoreError, Frame};
 
 /// Parameters of the fast-pan clip.
@@ -165,7 +166,7 @@ impl FastPan {
             .collect::<Result<_, _>>()?;
         let overlaps = homographies
             .windows(2)
-            .map(|h| overlap(&h[0], &h[1], params.width, params.height))
+            .map(|h| frame_overlap(&h[0], &h[1], params.width, params.height))
             .collect();
         Ok(Self {
             params: params.clone(),
@@ -174,32 +175,6 @@ impl FastPan {
             overlaps,
         })
     }
-}
-
-/// Share of frame `a`'s area (a 12×12 grid of points) that frame `b` sees.
-fn overlap(ha: &Matrix3<f64>, hb: &Matrix3<f64>, width: u32, height: u32) -> f64 {
-    let Some(hb_inv) = hb.try_inverse() else {
-        return 0.0;
-    };
-    let m = hb_inv * ha;
-    let (w, h) = (width as f64, height as f64);
-    let n = 12;
-    let mut inside = 0;
-    for j in 0..n {
-        for i in 0..n {
-            let p = Vector3::new(
-                (i as f64 + 0.5) * w / n as f64,
-                (j as f64 + 0.5) * h / n as f64,
-                1.0,
-            );
-            let q = m * p;
-            let (x, y) = (q.x / q.z, q.y / q.z);
-            if x >= 0.0 && y >= 0.0 && x < w && y < h {
-                inside += 1;
-            }
-        }
-    }
-    inside as f64 / (n * n) as f64
 }
 
 #[cfg(test)]

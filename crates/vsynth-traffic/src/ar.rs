@@ -178,10 +178,7 @@ mod tests {
         // x_t = 0.5 + 1.6 x_{t-1} − 0.8 x_{t-2} + e_t with a deterministic pseudo-random drive.
         let mut x = vec![1.0, 1.5];
         for t in 2..n {
-            let mut h = (t as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
-            h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            h ^= h >> 31;
+            let h = vsynth_core::rng::SplitMix64::new(t as u64).next_u64();
             let e = ((h >> 40) as f64 / (1u64 << 24) as f64 - 0.5) * 0.2;
             x.push(0.5 + 1.6 * x[t - 1] - 0.8 * x[t - 2] + e);
         }

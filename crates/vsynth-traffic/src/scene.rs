@@ -7,7 +7,7 @@
 //! then per vehicle the compressed pixel data of mean and basis and the
 //! coefficients as little-endian f16 (each section preceded by its u64 length).
 
-use image::{GrayImage, ImageFormat, Rgba, RgbaImage};
+use image::{GrayImage, ImageBuffer, ImageFormat, Pixel, PixelWithColorType, Rgba, RgbaImage};
 use serde::{Deserialize, Serialize};
 use vsynth_core::Frame;
 
@@ -62,25 +62,13 @@ pub struct Scene {
     pub stats: SceneStats,
 }
 
-fn png_rgb(f: &Frame) -> Result<Vec<u8>, TrafficError> {
-    let mut out = std::io::Cursor::new(Vec::new());
-    f.write_to(&mut out, ImageFormat::Png)
-        .map_err(|e| TrafficError::invalid("background", "an encodable image", e))?;
-    Ok(out.into_inner())
-}
-
-fn png_gray(f: &GrayImage) -> Result<Vec<u8>, TrafficError> {
-    let mut out = std::io::Cursor::new(Vec::new());
-    f.write_to(&mut out, ImageFormat::Png)
-        .map_err(|e| TrafficError::invalid("occlusion_map", "an encodable image", e))?;
-    Ok(out.into_inner())
-}
-
-fn png_rgba(f: &RgbaImage) -> Result<Vec<u8>, TrafficError> {
-    let mut out = std::io::Cursor::new(Vec::new());
-    f.write_to(&mut out, ImageFormat::Png)
-        .map_err(|e| TrafficError::invalid("preview", "an encodable image", e))?;
-    Ok(out.into_inner())
+/// PNG bytes of an 8-bit image (`vsynth_core::png::encode`); a failure
+/// names `field`.
+fn png<P>(img: &ImageBuffer<P, Vec<u8>>, field: &str) -> Result<Vec<u8>, TrafficError>
+where
+    P: Pixel<Subpixel = u8> + PixelWithColorType,
+{
+    vsynth_core::png::encode(img).map_err(|e| TrafficError::invalid(field, "an encodable image", e))
 }
 
 impl Scene {
@@ -88,7 +76,10 @@ impl Scene {
         background: &Frame,
         occ: &OcclusionMap,
     ) -> Result<(Vec<u8>, Vec<u8>), TrafficError> {
-        Ok((png_rgb(background)?, png_gray(&occ.to_image())?))
+        Ok((
+            png(background, "background")?,
+            png(&occ.to_image(), "occlusion_map")?,
+        ))
     }
 
     /// The decoded background.
@@ -114,7 +105,7 @@ impl Scene {
                 format!("{}x{}", img.width(), img.height()),
             ));
         }
-        self.occlusion_png = png_gray(&OcclusionMap::from_image(img).to_image())?;
+        self.occlusion_png = png(&OcclusionMap::from_image(img).to_image(), "occlusion_map")?;
         Ok(())
     }
 
@@ -145,7 +136,7 @@ impl Scene {
         let d = m.decode()?;
         let mid = (m.first_frame + m.last_frame) as f64 / 2.0;
         let app = crate::model::split_vector(m, &d.mean, m.trajectory.at(mid));
-        png_rgba(&appearance_rgba(&app))
+        png(&appearance_rgba(&app), "preview")
     }
 
     /// RGBA PNG of vehicle `i` reconstructed at model time `t` (source frame, fractional).
@@ -160,7 +151,7 @@ impl Scene {
             ));
         }
         let app = m.decode()?.appearance_at(t);
-        png_rgba(&appearance_rgba(&app))
+        png(&appearance_rgba(&app), "preview")
     }
 
     /// Compact binary encoding (see module docs).

@@ -104,7 +104,9 @@ pub fn cpu_seconds() -> f64 {
         .unwrap_or(0.0)
 }
 
-fn psnr(sum_sq: f64, n: usize) -> f64 {
+/// PSNR (dB, 8-bit peak) of a sum of squared RGB errors over `n` pixels
+/// (0 without pixels; a perfect match is capped at an MSE of 1e-12).
+pub(crate) fn psnr(sum_sq: f64, n: usize) -> f64 {
     if n == 0 {
         return 0.0;
     }

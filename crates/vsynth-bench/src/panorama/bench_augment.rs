@@ -34,6 +34,8 @@ use vsynth_panorama::PanoramaError;
 use vsynth_scenes::camera::{CameraSceneParams, CameraWorld};
 use vsynth_scenes::dynamic_pan::{DynamicPan, DynamicPanParams};
 
+use super::bench::psnr;
+
 /// Metrics of the augmented video in time and of the calibration.
 #[derive(Debug, Clone, Serialize)]
 pub struct AugmentBench {
@@ -77,13 +79,6 @@ pub struct AugmentBench {
 /// Registration noise (pixels, per point of a 3×3 grid) on the procedural
 /// camera's homographies for the `calib_*` metrics.
 pub const CALIB_NOISE_PX: f64 = 0.3;
-
-fn psnr(sum_sq: f64, n: usize) -> f64 {
-    if n == 0 {
-        return 0.0;
-    }
-    10.0 * (255.0f64.powi(2) / (sum_sq / (3 * n) as f64).max(1e-12)).log10()
-}
 
 fn mean_abs(a: [u8; 3], b: [u8; 3]) -> f64 {
     (0..3)

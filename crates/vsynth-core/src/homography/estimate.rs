@@ -217,7 +217,7 @@ pub fn estimate_homography(
 #[cfg(test)]
 mod tests {
     use super::super::dlt::apply;
-    use super::super::rng::SplitMix64;
+    use crate::rng::SplitMix64;
     use super::*;
     use proptest::prelude::*;
 

@@ -16,23 +16,26 @@
 //!   stable.
 //! * [`warp_frame`] / [`warp_plane`] — resample an image into a given output
 //!   canvas through a homography with bilinear sampling and a valid mask.
+//! * [`frame_overlap`] — the share of one frame another sees.
 //!
 //! Points are `[x, y]` pixel coordinates (pixel centres at integers).
 //! A homography `H` maps `x` to `π(H·[x, y, 1]ᵀ)`.
 
 mod dlt;
 mod estimate;
+mod overlap;
 mod ransac;
 mod refine;
-mod rng;
 mod warp;
 
+/// RANSAC's seeded generator is [`crate::rng::SplitMix64`].
+pub use crate::rng::SplitMix64;
 pub use dlt::{apply, fit_dlt, symmetric_transfer_error, transfer_error};
 pub use estimate::{
     estimate_homography, Correspondence, HomographyEstimator, HomographyFit, HomographyModel,
     HomographyParams,
 };
+pub use overlap::frame_overlap;
 pub use ransac::{ransac, Estimator, RansacParams, RansacResult};
 pub use refine::refine_homography;
-pub use rng::SplitMix64;
 pub use warp::{warp_frame, warp_plane, Warped, WarpedPlane};

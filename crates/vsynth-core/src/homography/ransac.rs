@@ -1,7 +1,7 @@
 //! Generic RANSAC [Fischler 81] over any model with minimal samples,
 //! adaptive iteration count and a seeded generator (thesis §4.3.2.1).
 
-use super::rng::SplitMix64;
+use crate::rng::SplitMix64;
 use crate::CoreError;
 
 /// A model family RANSAC can fit.

@@ -232,7 +232,7 @@ fn levenberg_marquardt(problem: &Problem, x0: V8, params: &LmParams) -> Option<(
 #[cfg(test)]
 mod tests {
     use super::super::dlt::{apply, fit_dlt, symmetric_transfer_error};
-    use super::super::rng::SplitMix64;
+    use crate::rng::SplitMix64;
     use super::*;
 
     #[test]

@@ -1,5 +1,5 @@
 //! Image processing kernels: float planes, gradients, pyramids, resampling
-//! ([`sample_rgb`]). The blurs live with their one user, `vsynth-traffic`'s `blur`.
+//! ([`sample_rgb`], [`sample_rgb_grid`]). The blurs live with their one user, `vsynth-traffic`'s `blur`.
 //!
 //! [`Plane`] is the single-channel `f32` image every float kernel works on;
 //! colour images are handled as three planes (see [`planes_from_rgb`]).
@@ -10,4 +10,4 @@ pub mod pyramid;
 mod sample;
 
 pub use plane::{planes_from_rgb, rgb_from_planes, Plane};
-pub use sample::sample_rgb;
+pub use sample::{sample_rgb, sample_rgb_grid};

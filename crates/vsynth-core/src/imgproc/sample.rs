@@ -1,4 +1,5 @@
-//! Sampling a frame at real coordinates (pixel centres at integers).
+//! Bilinear sampling at real coordinates (pixel centres at integers): of a
+//! frame ([`sample_rgb`]) and of a grid of float RGB values ([`sample_rgb_grid`]).
 
 use crate::Frame;
 
@@ -27,9 +28,48 @@ pub fn sample_rgb(f: &Frame, x: f64, y: f64) -> [f32; 3] {
     out
 }
 
+/// Bilinear sample of a `w`×`h` grid of RGB values (row order; a texture,
+/// a coarse correction field) at `(x, y)` in grid units, the coordinates
+/// clamped to the grid; black for an empty or short grid.
+#[inline]
+pub fn sample_rgb_grid(data: &[[f32; 3]], w: usize, h: usize, x: f64, y: f64) -> [f32; 3] {
+    if w == 0 || h == 0 || data.len() < w * h {
+        return [0.0; 3];
+    }
+    let x = x.clamp(0.0, (w - 1) as f64);
+    let y = y.clamp(0.0, (h - 1) as f64);
+    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+    let a = data[y0 * w + x0];
+    let b = data[y0 * w + x1];
+    let c = data[y1 * w + x0];
+    let d = data[y1 * w + x1];
+    let mut out = [0.0; 3];
+    for k in 0..3 {
+        out[k] =
+            (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy;
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_grid_sample_mixes_the_four_neighbours_and_clamps_to_the_grid() {
+        let g = [
+            [0.0, 1.0, 0.5],
+            [1.0, 1.0, 0.5],
+            [0.0, 0.0, 0.5],
+            [1.0, 0.0, 0.5],
+        ];
+        assert_eq!(sample_rgb_grid(&g, 2, 2, 0.5, 0.25), [0.5, 0.75, 0.5]);
+        assert_eq!(sample_rgb_grid(&g, 2, 2, 7.0, -2.0), [1.0, 1.0, 0.5]);
+        assert_eq!(sample_rgb_grid(&g, 2, 2, 1.0, 1.0), [1.0, 0.0, 0.5]);
+        assert_eq!(sample_rgb_grid(&g, 3, 2, 0.0, 0.0), [0.0; 3]);
+    }
 
     #[test]
     fn a_sample_between_pixels_mixes_them_and_outside_reads_the_border() {

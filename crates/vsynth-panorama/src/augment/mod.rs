@@ -38,6 +38,7 @@ use nalgebra::{Matrix3, UnitQuaternion};
 use output_map::OutputMap;
 use rayon::prelude::*;
 use std::collections::HashMap;
+use vsynth_core::imgproc::sample_rgb_grid;
 use vsynth_core::mrf::{BpParams, Schedule};
 use vsynth_core::poisson::{solve, CellKind, PoissonParams, PoissonProblem};
 use vsynth_core::progress::{checkpoint, Progress, SubProgress};
@@ -231,17 +232,7 @@ impl AugmentedPanorama<'_> {
         };
         let fx = ((x as f32 + 0.5) / self.cell as f32 - 0.5).clamp(0.0, (self.cw - 1) as f32);
         let fy = ((y as f32 + 0.5) / self.cell as f32 - 0.5).clamp(0.0, (self.ch - 1) as f32);
-        let (x0, y0) = (fx as usize, fy as usize);
-        let (x1, y1) = ((x0 + 1).min(self.cw - 1), (y0 + 1).min(self.ch - 1));
-        let (ax, ay) = (fx - x0 as f32, fy - y0 as f32);
-        let g = |x: usize, y: usize| c[y * self.cw + x];
-        let mut out = [0f32; 3];
-        for (k, o) in out.iter_mut().enumerate() {
-            let top = g(x0, y0)[k] * (1.0 - ax) + g(x1, y0)[k] * ax;
-            let bot = g(x0, y1)[k] * (1.0 - ax) + g(x1, y1)[k] * ax;
-            *o = top * (1.0 - ay) + bot * ay;
-        }
-        out
+        sample_rgb_grid(c, self.cw, self.ch, fx as f64, fy as f64)
     }
 
     /// Colour of mosaic pixel `(x, y)` in augmented frame `t`: the frame

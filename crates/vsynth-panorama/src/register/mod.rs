@@ -62,6 +62,8 @@ use vsynth_core::Frame;
 
 pub use document::{HomographyRows, RegistrationDoc};
 pub use render::{encode_png, render_mosaic_preview, render_topology};
+/// The share of one frame another sees (`vsynth_core::homography::frame_overlap`).
+pub use vsynth_core::homography::frame_overlap;
 
 use crate::lens::RadialDistortion;
 use crate::PanoramaError;
@@ -641,31 +643,6 @@ fn parallax_warnings(
             ));
         }
     }
-}
-
-/// Share of frame `a`'s area (a 12×12 grid of points) that frame `b` sees,
-/// given both frames' homographies to the reference.
-pub fn frame_overlap(ha: &Matrix3<f64>, hb: &Matrix3<f64>, width: u32, height: u32) -> f64 {
-    let Some(hb_inv) = hb.try_inverse() else {
-        return 0.0;
-    };
-    let m = hb_inv * ha;
-    let (w, h) = (width as f64, height as f64);
-    let n = 12;
-    let mut inside = 0;
-    for j in 0..n {
-        for i in 0..n {
-            let p = [
-                (i as f64 + 0.5) * w / n as f64,
-                (j as f64 + 0.5) * h / n as f64,
-            ];
-            let q = apply(&m, p);
-            if q[0] >= 0.0 && q[1] >= 0.0 && q[0] < w && q[1] < h {
-                inside += 1;
-            }
-        }
-    }
-    inside as f64 / (n * n) as f64
 }
 
 /// Warn when consecutive registered frames overlap by less than

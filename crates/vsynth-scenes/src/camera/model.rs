@@ -7,6 +7,7 @@
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use rayon::prelude::*;
 use vsynth_core::geometry::BinaryMask;
+use vsynth_core::imgproc::sample_rgb_grid;
 use vsynth_core::{CoreError, Frame};
 
 use super::params::CameraSceneParams;
@@ -87,21 +88,7 @@ struct Texture {
 
 impl Texture {
     fn sample(&self, u: f64, v: f64) -> [f32; 3] {
-        let x = (u - self.u0).clamp(0.0, (self.w - 1) as f64);
-        let y = (v - self.v0).clamp(0.0, (self.h - 1) as f64);
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-        let (x1, y1) = ((x0 + 1).min(self.w - 1), (y0 + 1).min(self.h - 1));
-        let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-        let a = self.data[y0 * self.w + x0];
-        let b = self.data[y0 * self.w + x1];
-        let c = self.data[y1 * self.w + x0];
-        let d = self.data[y1 * self.w + x1];
-        let mut out = [0.0; 3];
-        for k in 0..3 {
-            out[k] =
-                (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy;
-        }
-        out
+        sample_rgb_grid(&self.data, self.w, self.h, u - self.u0, v - self.v0)
     }
 }
 
@@ -401,12 +388,6 @@ fn frame_to_reference(rref: &Cam, c: &Cam) -> Result<Matrix3<f64>, CoreError> {
     Ok(hm / s)
 }
 
-/// Apply a homography to a point.
-pub(super) fn apply(hm: &Matrix3<f64>, p: [f64; 2]) -> [f64; 2] {
-    let v = hm * Vector3::new(p[0], p[1], 1.0);
-    [v.x / v.z, v.y / v.z]
-}
-
 /// Texel coordinates of a world direction (`u` right, `v` down): `f_ref`
 /// times the unit direction's x and y.
 /// (Cheaper than azimuth/elevation and injective on the front hemisphere.)
@@ -558,6 +539,7 @@ pub(super) fn gauss(h: u32) -> f32 {
 mod tests {
     use super::*;
     use crate::camera::params::tests::small;
+    use vsynth_core::homography::apply;
 
     #[test]
     fn the_standing_actor_is_in_the_foreground_mask_and_stays_put() {

@@ -11,7 +11,9 @@ use vsynth_core::geometry::BinaryMask;
 use vsynth_core::video::{FrameSource, VideoInfo};
 use vsynth_core::{CoreError, Frame};
 
-use super::model::{angular, apply, camera_at, gauss, hash3, translation, Cam, CameraWorld};
+use vsynth_core::homography::apply;
+
+use super::model::{angular, camera_at, gauss, hash3, translation, Cam, CameraWorld};
 use super::params::CameraSceneParams;
 
 /// The clean static background in the mosaic plane.

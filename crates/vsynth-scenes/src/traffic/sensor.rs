@@ -2,6 +2,8 @@
 //! samples per pixel (n-rooks), the Gaussian optical point-spread, and the
 //! seeded hash noise that textures the road and drives the sensor noise.
 
+use vsynth_core::rng::SplitMix64;
+
 /// n×n stratified sub-pixel offsets in `(-0.5, 0.5)²` with distinct columns and rows
 /// (n-rooks): sample (i, j) sits in cell (i, j) of the n×n grid, at sub-cell (j, i).
 pub(super) fn sample_pattern(n: u32) -> Vec<(f64, f64)> {
@@ -67,15 +69,9 @@ pub(super) fn convolve(img: &[[f64; 3]], w: usize, h: usize, taps: &[f64]) -> Ve
     out
 }
 
-fn hash64(mut x: u64) -> u64 {
-    x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    x ^ (x >> 31)
-}
-
+/// A hash of `x` uniform in `[0, 1)`: the first draw of SplitMix64 seeded with `x`.
 pub(super) fn unit(x: u64) -> f64 {
-    (hash64(x) >> 11) as f64 / (1u64 << 53) as f64
+    SplitMix64::new(x).unit()
 }
 
 pub(super) fn value_noise(seed: u64, x: f64, y: f64) -> f64 {
