@@ -217,8 +217,8 @@ pub fn estimate_homography(
 #[cfg(test)]
 mod tests {
     use super::super::dlt::apply;
-    use crate::rng::SplitMix64;
     use super::*;
+    use crate::rng::SplitMix64;
     use proptest::prelude::*;
 
     fn scene(

@@ -232,8 +232,8 @@ fn levenberg_marquardt(problem: &Problem, x0: V8, params: &LmParams) -> Option<(
 #[cfg(test)]
 mod tests {
     use super::super::dlt::{apply, fit_dlt, symmetric_transfer_error};
-    use crate::rng::SplitMix64;
     use super::*;
+    use crate::rng::SplitMix64;
 
     #[test]
     fn refinement_lowers_the_symmetric_error_of_a_noisy_dlt_fit() {
