@@ -31,7 +31,7 @@ use vsynth_core::track::{track_points, LkParams, LkPyramid};
 use vsynth_core::video::FrameSource;
 use vsynth_core::{Frame, Progress};
 
-use crate::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
+use crate::skeleton::{SkeletonError, SkeletonFrame, SkeletonSequence, Topology};
 use crate::SpritesError;
 
 pub mod previous;
@@ -372,11 +372,12 @@ fn run(
     }
     let nj = topology.len();
     if initial.joints.len() != nj {
-        return Err(SpritesError::JointCount {
+        return Err(SkeletonError::JointCount {
             frame: 0,
             expected: nj,
             got: initial.joints.len(),
-        });
+        }
+        .into());
     }
     let first = first_frame(initial, params, nj);
     let missing: Vec<String> = (0..nj)
@@ -396,13 +397,14 @@ fn run(
         if ok {
             Ok(())
         } else {
-            Err(SpritesError::BadJoint {
+            Err(SkeletonError::BadJoint {
                 frame,
                 joint,
                 name: topology.name(joint).to_string(),
                 expected: format!("a point inside the {}x{} frame", info.width, info.height),
                 got: format!("[{}, {}]", p[0], p[1]),
-            })
+            }
+            .into())
         }
     };
     for (j, p) in first.iter().enumerate() {
@@ -1129,11 +1131,11 @@ mod tests {
         assert!(
             matches!(
                 e,
-                SpritesError::BadJoint {
+                SpritesError::Skeleton(SkeletonError::BadJoint {
                     frame: 0,
                     joint: 4,
                     ..
-                }
+                })
             ),
             "{e}"
         );
