@@ -14,6 +14,8 @@
 pub mod chi2;
 pub mod labels;
 pub mod modes;
+mod multimodal;
+mod series;
 pub mod smooth;
 pub mod static_camera;
 

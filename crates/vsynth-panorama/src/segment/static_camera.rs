@@ -44,6 +44,8 @@ use vsynth_core::video::FrameSource;
 use vsynth_core::Frame;
 
 use super::chi2::chi2_3_inv;
+use super::multimodal::{statistics, ModeTest};
+use super::series::{median_mad, PixelSeries};
 use super::smooth::smooth_mask;
 use crate::error::PanoramaError;
 
@@ -265,23 +267,17 @@ pub fn segment_static_frames(
         (std::borrow::Cow::Borrowed(frames), vec![[1.0; 3]; n])
     };
     let raw: Vec<&[u8]> = frames.iter().map(|f| f.as_raw().as_slice()).collect();
+    let series = PixelSeries::from_frames(&raw, w * h);
     // Per pixel: temporal median and MAD per channel (eq. 4.19).
     let stats: Vec<([u8; 3], [f32; 3])> = (0..w * h)
         .into_par_iter()
         .map(|j| {
             let mut bg = [0u8; 3];
             let mut mad = [0f32; 3];
-            let mut v: Vec<u8> = Vec::with_capacity(n);
             for c in 0..3 {
-                v.clear();
-                v.extend(raw.iter().map(|r| r[3 * j + c]));
-                let mid = n / 2;
-                let m = *v.select_nth_unstable(mid).1;
+                let (m, d) = median_mad(&series.channel(j, c)[..n]);
                 bg[c] = m;
-                for x in v.iter_mut() {
-                    *x = (*x as i16 - m as i16).unsigned_abs() as u8;
-                }
-                mad[c] = *v.select_nth_unstable(mid).1 as f32;
+                mad[c] = d as f32;
             }
             (bg, mad)
         })
@@ -315,111 +311,43 @@ pub fn segment_static_frames(
         .min_support_frames
         .max((params.min_support * n as f64).ceil() as usize);
     // Per pixel and frame, the statistic (X84, then the multi-modal test on
-    // dynamic labels), stored frame-major.
+    // dynamic labels), pixel-major.
     progress.report("segment", 0.5, "per-pixel colour distributions");
-    let r = params.neighbourhood as isize;
-    #[allow(clippy::needless_range_loop)]
-    let per_pixel: Vec<Vec<f32>> = (0..w * h)
-        .into_par_iter()
-        .map(|j| {
-            let (bg, _) = stats[j];
-            let sg = sigma[j];
-            let px = |t: usize, k: usize| [raw[t][3 * k], raw[t][3 * k + 1], raw[t][3 * k + 2]];
-            let d = |a: [u8; 3], b: [u8; 3]| -> f32 {
-                (0..3)
-                    .map(|c| {
-                        let e = (a[c] as f32 - b[c] as f32) / sg[c];
-                        e * e
-                    })
-                    .sum()
-            };
-            let mut out: Vec<f32> = (0..n).map(|t| d(px(t, j), bg)).collect();
-            if !dynamic.data[j] || support >= n {
-                return out;
+    let bg: Vec<[u8; 3]> = stats.iter().map(|(b, _)| *b).collect();
+    let test = ModeTest {
+        tau,
+        run_gap: params.run_gap,
+        support,
+        min_runs: params.min_runs,
+        radius: params.neighbourhood,
+    };
+    let per_pixel = statistics(&series, w, &bg, &sigma, &dynamic, &test);
+    drop(series);
+    // Frame-major, 16 frames per work item (each pixel's 16 values are adjacent).
+    let plane = w * h;
+    let mut per_frame = vec![0f32; n * plane];
+    per_frame
+        .par_chunks_mut(16 * plane)
+        .enumerate()
+        .for_each(|(b, chunk)| {
+            let t0 = 16 * b;
+            let frames_here = chunk.len() / plane;
+            for (j, v) in per_pixel.chunks_exact(n).enumerate() {
+                for (dt, &x) in v[t0..t0 + frames_here].iter().enumerate() {
+                    chunk[dt * plane + j] = x;
+                }
             }
-            let (x, y) = ((j % w) as isize, (j / w) as isize);
-            let around: Vec<usize> = (-r..=r)
-                .flat_map(|dy| (-r..=r).map(move |dx| (x + dx, y + dy)))
-                .filter(|&(a, b)| a >= 0 && b >= 0 && (a as usize) < w && (b as usize) < h)
-                .map(|(a, b)| b as usize * w + a as usize)
-                .collect();
-            let mut own = vec![0f32; n];
-            let mut rest: Vec<f32> = Vec::with_capacity(n * around.len());
-            let mut times: Vec<usize> = Vec::with_capacity(n * around.len());
-            for t in 0..n {
-                if out[t] <= tau {
-                    continue;
-                }
-                let p = px(t, j);
-                for (u, dv) in own.iter_mut().enumerate() {
-                    *dv = d(p, px(u, j));
-                }
-                // The own run: matches around t with gaps ≤ run_gap, widened
-                // by run_gap (the neighbours see a moving actor a frame or
-                // two earlier or later).
-                let (mut lo, mut hi) = (t, t);
-                let mut u = t;
-                while u > 0 {
-                    u -= 1;
-                    if own[u] <= tau {
-                        lo = u;
-                    } else if lo - u > params.run_gap {
-                        break;
-                    }
-                }
-                u = t;
-                while u + 1 < n {
-                    u += 1;
-                    if own[u] <= tau {
-                        hi = u;
-                    } else if u - hi > params.run_gap {
-                        break;
-                    }
-                }
-                let (lo, hi) = (lo.saturating_sub(params.run_gap), hi + params.run_gap);
-                rest.clear();
-                times.clear();
-                // Separate visits of the colour: matching times more than
-                // run_gap frames apart.
-                let visits = |times: &mut Vec<usize>| {
-                    times.sort_unstable();
-                    times.dedup();
-                    1 + times
-                        .windows(2)
-                        .filter(|p| p[1] - p[0] > params.run_gap)
-                        .count()
-                };
-                // The pixel first, then its neighbours, until the support is
-                // there (the k-th distance found is then an upper bound).
-                let mut enough = false;
-                for &k in std::iter::once(&j).chain(around.iter().filter(|&&k| k != j)) {
-                    for u in (0..n).filter(|u| *u < lo || *u > hi) {
-                        let dv = if k == j { own[u] } else { d(p, px(u, k)) };
-                        rest.push(dv);
-                        if dv <= tau {
-                            times.push(u);
-                        }
-                    }
-                    if times.len() >= support && visits(&mut times) >= params.min_runs {
-                        enough = true;
-                        break;
-                    }
-                }
-                if !enough || rest.len() < support {
-                    continue;
-                }
-                let kth = *rest.select_nth_unstable_by(support - 1, f32::total_cmp).1;
-                out[t] = out[t].min(kth);
-            }
-            out
-        })
-        .collect();
+        });
+    drop(per_pixel);
     checkpoint(progress)?;
     progress.report("segment", 0.8, "MRF clean-up");
     let masks: Vec<BinaryMask> = (0..n)
         .into_par_iter()
         .map(|t| {
-            let stat: Vec<Option<f32>> = per_pixel.iter().map(|v| Some(v[t])).collect();
+            let stat: Vec<Option<f32>> = per_frame[t * plane..(t + 1) * plane]
+                .iter()
+                .map(|&v| Some(v))
+                .collect();
             if params.smoothness > 0.0 {
                 smooth_mask(
                     w,
