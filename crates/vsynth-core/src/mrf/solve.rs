@@ -31,6 +31,22 @@ pub fn solve<P: Potentials + ?Sized>(
     params: &BpParams,
     progress: &dyn Progress,
 ) -> Result<BpSolution, MrfError> {
+    let binary = params.pruning.is_none()
+        && !matches!(params.schedule, Schedule::Priority { .. })
+        && graph.label_counts().iter().all(|&l| l == 2);
+    solve_with(graph, potentials, params, progress, binary)
+}
+
+/// [`solve`], with the two-label kernels ([`Binary`]) when `binary` (every
+/// node has two labels, no pruning, a parallel schedule) or the general ones;
+/// both give the same result (the tests compare them).
+pub(crate) fn solve_with<P: Potentials + ?Sized>(
+    graph: &Graph,
+    potentials: &P,
+    params: &BpParams,
+    progress: &dyn Progress,
+    binary: bool,
+) -> Result<BpSolution, MrfError> {
     validate(params)?;
     let n = graph.node_count();
     // Unary table, evaluated once (in parallel: unaries are often patch costs).
@@ -49,6 +65,7 @@ pub fn solve<P: Potentials + ?Sized>(
             what: format!("unary(node {node}, label {})", i - uoff[node]),
         });
     }
+    let binary = binary.then(|| Binary::new(graph, potentials, &unary));
     let unary: Vec<f32> = unary.into_iter().map(|u| u.min(BIG)).collect();
     let layout = Layout::new(graph);
     let mut ctx = Ctx {
@@ -57,8 +74,13 @@ pub fn solve<P: Potentials + ?Sized>(
         unary: &unary,
         uoff: &uoff,
         layout: &layout,
-        active: (0..n).map(|a| (0..graph.num_labels(a)).collect()).collect(),
+        // The two-label kernels never prune and need no label lists.
+        active: match binary {
+            Some(_) => Vec::new(),
+            None => (0..n).map(|a| (0..graph.num_labels(a)).collect()).collect(),
+        },
         damping: params.damping,
+        binary,
     };
     let mut msgs = vec![0f32; layout.total];
     let mut spare = match params.schedule {
@@ -67,7 +89,7 @@ pub fn solve<P: Potentials + ?Sized>(
     };
 
     let mut best_labels = ctx.decode(&msgs);
-    let mut best_energy = energy_unchecked(graph, potentials, &best_labels);
+    let mut best_energy = ctx.energy(&best_labels);
     let mut last_labels = best_labels.clone();
     let mut stable = 0usize;
     let mut converged = false;
@@ -86,7 +108,7 @@ pub fn solve<P: Potentials + ?Sized>(
         };
         iterations = it + 1;
         let labels = ctx.decode(&msgs);
-        let e = energy_unchecked(graph, potentials, &labels);
+        let e = ctx.energy(&labels);
         if e.is_nan() {
             return Err(MrfError::NanPotential {
                 what: "pairwise (energy of a labelling is NaN)".into(),
@@ -128,7 +150,10 @@ pub fn solve<P: Potentials + ?Sized>(
         energy: best_energy,
         iterations,
         converged,
-        active_labels: ctx.active.iter().map(Vec::len).collect(),
+        active_labels: match ctx.binary {
+            Some(_) => graph.label_counts().to_vec(),
+            None => ctx.active.iter().map(Vec::len).collect(),
+        },
     })
 }
 
@@ -171,12 +196,140 @@ struct Ctx<'a, P: ?Sized> {
     unary: &'a [f32],
     uoff: &'a [usize],
     layout: &'a Layout,
-    /// Active (unpruned) label indices per node.
+    /// Active (unpruned) label indices per node (empty with `binary`).
     active: Vec<Vec<usize>>,
     damping: f32,
+    /// The two-label kernels, when they apply.
+    binary: Option<Binary>,
+}
+
+/// Two labels at every node, no pruning: the same message updates as
+/// [`Ctx::send`] and [`Ctx::decode`] on fixed-size pairs, with the pairwise
+/// costs of every edge tabulated once (instead of called inside every
+/// message update) — the same operations in the same order, so the same
+/// floats. Binary segmentations (foreground/background clean-ups) are the
+/// users.
+struct Binary {
+    /// Per node, the unary costs as the potentials give them (for energies).
+    unary: Vec<[f32; 2]>,
+    /// Per edge, `pairwise(e, l_a, l_b)` at `2·l_a + l_b`, as given.
+    pair: Vec<[f32; 4]>,
+}
+
+impl Binary {
+    fn new<P: Potentials + ?Sized>(graph: &Graph, pot: &P, unary: &[f32]) -> Self {
+        Self {
+            unary: unary.chunks_exact(2).map(|u| [u[0], u[1]]).collect(),
+            pair: (0..graph.edge_count())
+                .map(|e| {
+                    [
+                        pot.pairwise(e, 0, 0),
+                        pot.pairwise(e, 0, 1),
+                        pot.pairwise(e, 1, 0),
+                        pot.pairwise(e, 1, 1),
+                    ]
+                })
+                .collect(),
+        }
+    }
+
+    /// `energy_unchecked` from the tables (same terms, same order).
+    fn energy(&self, graph: &Graph, labels: &[usize]) -> f64 {
+        let mut e = 0.0f64;
+        for (u, &l) in self.unary.iter().zip(labels) {
+            e += u[l] as f64;
+        }
+        for (p, &(a, b)) in self.pair.iter().zip(graph.edges()) {
+            e += p[2 * labels[a] + labels[b]] as f64;
+        }
+        e
+    }
 }
 
 impl<P: Potentials + ?Sized> Ctx<'_, P> {
+    /// Energy of a labelling (label indices, no pruning in the binary case).
+    fn energy(&self, labels: &[usize]) -> f64 {
+        match &self.binary {
+            Some(b) => b.energy(self.graph, labels),
+            None => energy_unchecked(self.graph, self.pot, labels),
+        }
+    }
+
+    /// [`Ctx::belief`] of a two-label node.
+    fn belief2<'b>(&self, a: usize, incoming: impl Fn(usize, usize) -> &'b [f32]) -> [f32; 2] {
+        let u = &self.unary[self.uoff[a]..self.uoff[a + 1]];
+        let mut h = [u[0], u[1]];
+        for slot in self.graph.adj_start[a]..self.graph.adj_start[a + 1] {
+            let m = incoming(self.layout.in_off[slot], 2);
+            h[0] += m[0];
+            h[1] += m[1];
+        }
+        h
+    }
+
+    /// [`Ctx::send`] of a two-label node (every neighbour has two labels).
+    fn send2<'b>(
+        &self,
+        b2: &Binary,
+        a: usize,
+        incoming: impl Fn(usize, usize) -> &'b [f32] + Copy,
+        out: &mut [f32],
+        out_start: usize,
+    ) -> f32 {
+        let h = self.belief2(a, incoming);
+        let d = self.damping;
+        let mut change = 0f32;
+        for slot in self.graph.adj_start[a]..self.graph.adj_start[a + 1] {
+            let (e, _, first) = self.graph.adj[slot];
+            let back = incoming(self.layout.in_off[slot], 2);
+            let excl = [(h[0] - back[0]).min(BIG), (h[1] - back[1]).min(BIG)];
+            let t = &b2.pair[e];
+            let mut m = [0f32; 2];
+            let mut mmin = f32::INFINITY;
+            for (l_b, mv) in m.iter_mut().enumerate() {
+                let mut best = f32::INFINITY;
+                for (l_a, &x) in excl.iter().enumerate() {
+                    let p = if first {
+                        t[2 * l_a + l_b]
+                    } else {
+                        t[2 * l_b + l_a]
+                    };
+                    let v = x + p.min(BIG);
+                    if v < best {
+                        best = v;
+                    }
+                }
+                *mv = best;
+                mmin = mmin.min(best);
+            }
+            let norm = if mmin.is_finite() { mmin } else { 0.0 };
+            let start = self.layout.out_off[slot] - out_start;
+            let msg = &mut out[start..start + 2];
+            for (&v, old) in m.iter().zip(msg.iter_mut()) {
+                let v = (v - norm).min(BIG);
+                let nv = if d > 0.0 { (1.0 - d) * v + d * *old } else { v };
+                change = change.max((nv - *old).abs());
+                *old = nv;
+            }
+        }
+        change
+    }
+
+    /// The sending kernel of node `a`: two-label or general.
+    fn send_any<'b>(
+        &self,
+        a: usize,
+        incoming: impl Fn(usize, usize) -> &'b [f32] + Copy,
+        out: &mut [f32],
+        out_start: usize,
+        s: &mut Scratch,
+    ) -> f32 {
+        match &self.binary {
+            Some(b2) => self.send2(b2, a, incoming, out, out_start),
+            None => self.send(a, incoming, out, out_start, s),
+        }
+    }
+
     /// Belief of node `a` over its active labels: unary plus all incoming messages.
     fn belief<'b>(&self, a: usize, incoming: impl Fn(usize, usize) -> &'b [f32], h: &mut Vec<f32>) {
         let act = &self.active[a];
@@ -251,6 +404,16 @@ impl<P: Potentials + ?Sized> Ctx<'_, P> {
 
     /// Active-label index of the minimum belief of every node.
     fn decode(&self, msgs: &[f32]) -> Vec<usize> {
+        if self.binary.is_some() {
+            return (0..self.graph.node_count())
+                .into_par_iter()
+                .with_min_len(CHUNK)
+                .map(|a| {
+                    let h = self.belief2(a, |o, l| &msgs[o..o + l]);
+                    usize::from(h[1] < h[0])
+                })
+                .collect();
+        }
         (0..self.graph.node_count())
             .into_par_iter()
             .map_init(Vec::new, |h, a| {
@@ -269,7 +432,7 @@ impl<P: Potentials + ?Sized> Ctx<'_, P> {
             .map_init(Scratch::default, |s, (nodes, buf, buf_start)| {
                 let mut c = 0f32;
                 for &a in nodes {
-                    c = c.max(self.send(a, |o, l| &old[o..o + l], buf, buf_start, s));
+                    c = c.max(self.send_any(a, |o, l| &old[o..o + l], buf, buf_start, s));
                 }
                 c
             })
@@ -305,7 +468,7 @@ impl<P: Potentials + ?Sized> Ctx<'_, P> {
                 .map_init(Scratch::default, |s, (nodes, buf, buf_start)| {
                     let mut c = 0f32;
                     for &a in nodes {
-                        c = c.max(self.send(a, incoming, buf, buf_start, s));
+                        c = c.max(self.send_any(a, incoming, buf, buf_start, s));
                     }
                     c
                 })

@@ -301,3 +301,49 @@ fn a_canceled_solve_returns_canceled() {
         MrfError::Canceled
     );
 }
+
+#[test]
+fn the_two_label_kernels_give_the_same_solution_as_the_general_ones() {
+    let mut rng = Lcg(2012);
+    let grid = Graph::grid_2d(13, 9, |_, _| 2).unwrap();
+    // An irregular graph: random edges, some duplicated, some nodes isolated.
+    let mut edges = Vec::new();
+    for _ in 0..90 {
+        let a = (rng.next_f32() * 60.0) as usize;
+        let b = (rng.next_f32() * 60.0) as usize;
+        if a != b {
+            edges.push((a, b));
+        }
+    }
+    edges.push(edges[0]);
+    let irregular = Graph::new(vec![2; 62], edges).unwrap();
+    let mut compared = 0;
+    for g in [&grid, &irregular] {
+        for case in 0..12 {
+            let mut p = random_tables(g, &mut rng);
+            if case % 3 == 0 {
+                // Forbidden labels and Potts-like tables.
+                p.unary[case % g.node_count()][1] = f32::INFINITY;
+                for t in p.pairwise.iter_mut().flatten() {
+                    t[0] = 0.0;
+                    t[3] = 0.0;
+                }
+            }
+            for schedule in [Schedule::Flooding, Schedule::Coloured] {
+                let params = BpParams {
+                    max_iterations: 5 + case,
+                    damping: if case % 2 == 0 { 0.0 } else { 0.4 },
+                    stable_iterations: case % 4,
+                    schedule,
+                    ..BpParams::default()
+                };
+                let fast = solve::solve_with(g, &p, &params, &NoProgress, true).unwrap();
+                let general = solve::solve_with(g, &p, &params, &NoProgress, false).unwrap();
+                assert_eq!(fast, general, "case {case}, {schedule:?}");
+                assert_eq!(fast.energy.to_bits(), general.energy.to_bits());
+                compared += 1;
+            }
+        }
+    }
+    assert_eq!(compared, 48);
+}
