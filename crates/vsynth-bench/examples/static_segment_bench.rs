@@ -5,7 +5,8 @@
 //! `-- time [REPS] [THREADS]` times `segment_static_frames` alone on the
 //! full scene of the `segment` peers pair (median of REPS, default 5, in a
 //! rayon pool of THREADS, default 2) and prints its F1 and a digest of the
-//! masks, so two builds can be compared for speed and for equal output.
+//! masks, so two builds can be compared for speed and for equal output,
+//! and the CPU time per run (all threads; less sensitive to a loaded machine).
 
 use vsynth_bench::panorama::bench_segment::{dyn_bg_scene_params, fg_f1};
 use vsynth_core::NoProgress;
@@ -37,12 +38,14 @@ fn time(reps: usize, threads: usize) -> Result<(), Box<dyn std::error::Error>> {
     let params = StaticSegmentParams::default();
     let mut wall = Vec::new();
     let mut seg = None;
+    let cpu0 = cpu_seconds();
     for _ in 0..reps {
         let t = std::time::Instant::now();
         let s = pool.install(|| segment_static_frames(&scene.frames, &params, &NoProgress))?;
         wall.push(t.elapsed().as_secs_f64() * 1e3);
         seg = Some(s);
     }
+    let cpu = (cpu_seconds() - cpu0) / reps as f64;
     let seg = seg.ok_or("no run")?;
     wall.sort_by(f64::total_cmp);
     // FNV-1a over the masks, frame by frame.
@@ -60,10 +63,30 @@ fn time(reps: usize, threads: usize) -> Result<(), Box<dyn std::error::Error>> {
             "reps": reps,
             "segment_ms_median": wall[wall.len() / 2],
             "segment_ms_min": wall[0],
+            "segment_cpu_ms_mean": cpu * 1e3,
             "segment_f1": fg_f1(&seg.masks, &scene.fg_masks),
             "foreground_pixels": fg,
             "mask_digest": format!("{digest:016x}"),
         })
     );
     Ok(())
+}
+
+/// CPU seconds of this process (user + system, all threads) from
+/// `/proc/self/stat` (NaN where it cannot be read).
+fn cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // Fields after the command name (which may hold spaces): utime is the
+    // 12th and stime the 13th, in clock ticks (100 per second on Linux).
+    let rest = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<f64> = rest
+        .split_whitespace()
+        .map(|v| v.parse().unwrap_or(f64::NAN))
+        .collect();
+    match (f.get(11), f.get(12)) {
+        (Some(u), Some(s)) => (u + s) / 100.0,
+        _ => f64::NAN,
+    }
 }

@@ -113,11 +113,15 @@ fn scan(
         if base >= skip.0 && base + LANES <= skip.1 {
             continue;
         }
+        // |v − p| − reach, saturated at 0 and or-ed over the channels: 0
+        // exactly where every channel is within its reach (vectorises to
+        // saturating byte subtractions).
         let mut flags = [0u8; LANES];
-        for i in 0..LANES {
-            flags[i] = u8::from(rb[i].abs_diff(p[0]) <= r0)
-                & u8::from(gb[i].abs_diff(p[1]) <= r1)
-                & u8::from(bb[i].abs_diff(p[2]) <= r2);
+        for (i, f) in flags.iter_mut().enumerate() {
+            let over = (rb[i].saturating_sub(p[0]) | p[0].saturating_sub(rb[i])).saturating_sub(r0)
+                | (gb[i].saturating_sub(p[1]) | p[1].saturating_sub(gb[i])).saturating_sub(r1)
+                | (bb[i].saturating_sub(p[2]) | p[2].saturating_sub(bb[i])).saturating_sub(r2);
+            *f = u8::from(over == 0);
         }
         let mut bits = u128::from_le_bytes(flags);
         while bits != 0 {
