@@ -413,10 +413,7 @@ mod tests {
                 let visits = |times: &mut Vec<usize>| {
                     times.sort_unstable();
                     times.dedup();
-                    1 + times
-                        .windows(2)
-                        .filter(|p| p[1] - p[0] > t.run_gap)
-                        .count()
+                    1 + times.windows(2).filter(|p| p[1] - p[0] > t.run_gap).count()
                 };
                 let mut enough = false;
                 for &k in std::iter::once(&j).chain(around.iter().filter(|&&k| k != j)) {
@@ -497,7 +494,11 @@ mod tests {
             let slow = reference(&raw, w, h, &bg, &sigma, &dynamic, &test);
             assert_eq!(fast.len(), slow.len());
             for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
-                assert_eq!(a.to_bits(), b.to_bits(), "case {case} ({test:?}), value {i}");
+                assert_eq!(
+                    a.to_bits(),
+                    b.to_bits(),
+                    "case {case} ({test:?}), value {i}"
+                );
             }
             let x84: Vec<f32> = {
                 let none = BinaryMask::new(w, h, false);
@@ -524,7 +525,9 @@ mod tests {
         }
         // One pixel, 20 frames: a grey ramp; the scan finds the frames within τ.
         let n = 20;
-        let ch: Vec<u8> = (0..32).map(|t| if t < n { 100 + 3 * t as u8 } else { 0 }).collect();
+        let ch: Vec<u8> = (0..32)
+            .map(|t| if t < n { 100 + 3 * t as u8 } else { 0 })
+            .collect();
         let rgb = [ch.as_slice(), ch.as_slice(), ch.as_slice()];
         let p = [130, 130, 130];
         let mut hits = Vec::new();
