@@ -10,7 +10,9 @@ use super::{Graph, MrfError};
 /// (`label_a` for `edges()[edge].0`). Costs may be `f32::INFINITY` (forbidden)
 /// but never NaN. The solver evaluates `unary` once per (node, label) and
 /// `pairwise` lazily inside every message update, so expensive pairwise costs
-/// (e.g. patch SSD) should be precomputed by the implementor.
+/// (e.g. patch SSD) should be precomputed by the implementor; on graphs with
+/// two labels at every node (without pruning or the priority schedule) it
+/// tabulates `pairwise` once per edge instead. Both must be pure functions.
 pub trait Potentials: Sync {
     /// Cost of giving `node` the label `label`.
     fn unary(&self, node: usize, label: usize) -> f32;
