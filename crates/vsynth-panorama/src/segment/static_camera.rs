@@ -31,6 +31,9 @@
 //!    ripples and glints recur in other runs and fall below `τ`; an actor
 //!    walking by or standing still for a while is one run and stays above
 //!    it, and two other actors of similar colour are fewer than `min_runs`.
+//!    Steps 2–5 run on the frames rearranged pixel-major (`super::series`);
+//!    the test itself is `super::multimodal` (only matching observations are
+//!    visited, with the same result as visiting all of them).
 //! 6. **MRF clean-up** ([`super::smooth`]): binary labels with a unary from
 //!    the statistic and a colour-edge-aware Potts term, solved by BP.
 
