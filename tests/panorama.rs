@@ -145,13 +145,7 @@ async fn a_panning_video_registers_to_the_true_homographies() {
             Duration::from_secs(900),
         )
         .await;
-    let v = aug["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|o| o["name"] == "video")
-        .unwrap()
-        .clone();
+    let v = output_entry(&aug, "video");
     assert_eq!(v["video"]["frame_count"], 40);
     let summary: Value = t.output(&aug, "summary").await.json().await.unwrap();
     // K and R per frame from the self-calibration; the scene's focal is 0.9·w

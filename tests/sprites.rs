@@ -47,13 +47,7 @@ async fn a_puppet_is_tracked_and_animated_into_a_new_motion() {
     let epe = err / n;
     eprintln!("puppet tracking EPE through the API: {epe:.2} px");
     assert!(epe < 4.0, "mean end-point error {epe}");
-    let preview = job["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|o| o["name"] == "preview")
-        .unwrap()
-        .clone();
+    let preview = output_entry(&job, "preview");
     assert_eq!(preview["video"]["frame_count"], 48);
 
     // Animate: the jumping-jack source performs a waving target.
@@ -67,13 +61,7 @@ async fn a_puppet_is_tracked_and_animated_into_a_new_motion() {
     assert!(chosen.iter().all(|f| f["source"].as_u64().unwrap() < 48));
     let plot = t.output(&job, "plot").await;
     assert_eq!(plot.headers()["content-type"], "image/png");
-    let video = job["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|o| o["name"] == "video")
-        .unwrap()
-        .clone();
+    let video = output_entry(&job, "video");
     assert_eq!(video["video"]["frame_count"], 30);
 
     // The §3.4 fallback: the worst-matched target frames are synthesised from
@@ -94,13 +82,7 @@ async fn a_puppet_is_tracked_and_animated_into_a_new_motion() {
         "{synth}"
     );
     assert!(!done.is_empty(), "{synth}");
-    let video = job["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|o| o["name"] == "video")
-        .unwrap()
-        .clone();
+    let video = output_entry(&job, "video");
     assert_eq!(video["video"]["frame_count"], 30);
 
     // Bad skeletons: a wrong joint count and out-of-frame joints are 422s naming the frame.
@@ -239,13 +221,7 @@ async fn a_correction_re_tracks_from_its_frame_only_continuing_the_previous_job(
         run2["tracking"]["tracked_frames"],
         summary["tracked_frames"]
     );
-    let preview = resumed["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|o| o["name"] == "preview")
-        .unwrap()
-        .clone();
+    let preview = output_entry(&resumed, "preview");
     assert_eq!(
         preview["video"]["frame_count"],
         n - k,

@@ -76,13 +76,7 @@ async fn procedural_traffic_goes_from_upload_to_rendered_scenarios_with_ground_t
                 Duration::from_secs(600),
             )
             .await;
-        let video = job["outputs"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|o| o["name"] == "video")
-            .unwrap()
-            .clone();
+        let video = output_entry(&job, "video");
         assert_eq!(video["video"]["width"], 320);
         assert!(
             video["video"]["frame_count"].as_u64().unwrap() >= 60,

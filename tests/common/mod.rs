@@ -275,15 +275,18 @@ pub fn median_job(asset: &str) -> Value {
     json!({"kind": "background.median", "inputs": {"video": asset}})
 }
 
-/// The URL of output `name` of a finished job.
-pub fn output_url(job: &Value, name: &str) -> String {
+/// Output `name` of a finished job (its entry in `outputs`).
+pub fn output_entry(job: &Value, name: &str) -> Value {
     job["outputs"]
         .as_array()
         .and_then(|o| o.iter().find(|o| o["name"] == name))
-        .unwrap_or_else(|| panic!("no output {name} in {job}"))["url"]
-        .as_str()
-        .unwrap()
-        .to_string()
+        .unwrap_or_else(|| panic!("no output {name} in {job}"))
+        .clone()
+}
+
+/// The URL of output `name` of a finished job.
+pub fn output_url(job: &Value, name: &str) -> String {
+    output_entry(job, name)["url"].as_str().unwrap().to_string()
 }
 
 impl TestServer {

@@ -65,18 +65,16 @@ impl LongClip {
             .map(|(i, kind)| {
                 let entry = ((i as f64 + 0.3) * frames as f64 / vehicles.max(1) as f64).round();
                 let speed = (z_start - z_end) / cross;
-                let z_per_frame = (0..frames)
-                    .map(|f| {
-                        let z = z_start - speed * (f as f64 - entry);
-                        (f as f64 >= entry && z > z_end - kind.length_m).then_some(z)
-                    })
-                    .collect();
-                ScriptTrack {
-                    id: i as u64,
+                ScriptTrack::constant_speed(
+                    i as u64,
                     kind,
-                    lane: i % c.lanes,
-                    z_per_frame,
-                }
+                    i % c.lanes,
+                    frames as usize,
+                    entry,
+                    speed,
+                    z_start,
+                    z_end,
+                )
             })
             .collect();
         let annotations = tracks

@@ -18,6 +18,35 @@ pub struct ScriptTrack {
     pub z_per_frame: Vec<Option<f64>>,
 }
 
+impl ScriptTrack {
+    /// A vehicle driving toward the camera at a constant `speed` (m/frame) from
+    /// `z_start` at frame `entry`, present while it has not fully passed `z_end`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn constant_speed(
+        id: u64,
+        kind: VehicleKind,
+        lane: usize,
+        frames: usize,
+        entry: f64,
+        speed: f64,
+        z_start: f64,
+        z_end: f64,
+    ) -> Self {
+        let z_per_frame = (0..frames)
+            .map(|f| {
+                let z = z_start - speed * (f as f64 - entry);
+                (f as f64 >= entry && z > z_end - kind.length_m).then_some(z)
+            })
+            .collect();
+        Self {
+            id,
+            kind,
+            lane,
+            z_per_frame,
+        }
+    }
+}
+
 impl TrafficScene {
     /// Render frame `f` of a script: every track present in that frame.
     pub fn render_script_frame(
@@ -61,18 +90,7 @@ pub fn demo_tracks(scene: &TrafficScene, n: usize, frames: usize) -> Vec<ScriptT
             let speed = (z_start - z_end) / (frames as f64 * 0.55)
                 * (0.9 + 0.2 * unit(c.seed ^ (i as u64 + 99)));
             let entry = (i as f64 * frames as f64 * 0.45 / n.max(1) as f64).round();
-            let z_per_frame = (0..frames)
-                .map(|f| {
-                    let z = z_start - speed * (f as f64 - entry);
-                    (f as f64 >= entry && z > z_end - kind.length_m).then_some(z)
-                })
-                .collect();
-            ScriptTrack {
-                id: i as u64,
-                kind,
-                lane,
-                z_per_frame,
-            }
+            ScriptTrack::constant_speed(i as u64, kind, lane, frames, entry, speed, z_start, z_end)
         })
         .collect()
 }
