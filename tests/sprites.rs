@@ -270,6 +270,11 @@ async fn a_correction_re_tracks_from_its_frame_only_continuing_the_previous_job(
             with_prev.clone(),
             "params.options.corrections[0]",
         ),
+        (
+            json!({"corrections": corrections, "resume_from": k, "drift_correction": false}),
+            with_prev.clone(),
+            "params.options.drift_correction",
+        ),
     ] {
         let (s, b) = t.submit(bad(options.clone(), inputs)).await;
         assert_eq!(

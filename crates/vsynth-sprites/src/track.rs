@@ -56,6 +56,67 @@ pub struct OcclusionMark {
     pub joints: Vec<usize>,
 }
 
+/// The fields of [`TrackParams`] that decide where the tracker puts a joint,
+/// as recorded in a result ([`TrackParams::tracker_settings`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackerSettings {
+    pub lk: LkParams,
+    pub predict_velocity: bool,
+    pub max_limb_stretch: f32,
+    pub drift_correction: bool,
+    pub max_drift_correction: f32,
+    pub min_key_support: f32,
+}
+
+impl TrackerSettings {
+    /// The name of the first setting that differs from `other`'s, with both values.
+    pub fn first_difference(&self, other: &Self) -> Option<(&'static str, String, String)> {
+        let d = |name: &'static str, a: &dyn std::fmt::Debug, b: &dyn std::fmt::Debug| {
+            Some((name, format!("{a:?}"), format!("{b:?}")))
+        };
+        if self.lk != other.lk {
+            return d("lk", &self.lk, &other.lk);
+        }
+        if self.predict_velocity != other.predict_velocity {
+            return d(
+                "predict_velocity",
+                &self.predict_velocity,
+                &other.predict_velocity,
+            );
+        }
+        if self.max_limb_stretch != other.max_limb_stretch {
+            return d(
+                "max_limb_stretch",
+                &self.max_limb_stretch,
+                &other.max_limb_stretch,
+            );
+        }
+        if self.drift_correction != other.drift_correction {
+            return d(
+                "drift_correction",
+                &self.drift_correction,
+                &other.drift_correction,
+            );
+        }
+        if self.max_drift_correction != other.max_drift_correction {
+            return d(
+                "max_drift_correction",
+                &self.max_drift_correction,
+                &other.max_drift_correction,
+            );
+        }
+        if self.min_key_support != other.min_key_support {
+            return d(
+                "min_key_support",
+                &self.min_key_support,
+                &other.min_key_support,
+            );
+        }
+        None
+    }
+}
+
 /// Parameters of [`track`] (JSON with every field optional).
 #[cfg_attr(feature = "schema", derive(utoipa::ToSchema))]
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -122,6 +183,21 @@ impl Default for TrackParams {
 }
 
 impl TrackParams {
+    /// The settings that decide where the tracker puts a joint (not the
+    /// corrections, occlusion marks, frame range or pass threshold). A result
+    /// records them (`settings` of its document) so that [`resume()`] can
+    /// refuse to continue it with other settings.
+    pub fn tracker_settings(&self) -> TrackerSettings {
+        TrackerSettings {
+            lk: self.lk.clone(),
+            predict_velocity: self.predict_velocity,
+            max_limb_stretch: self.max_limb_stretch,
+            drift_correction: self.drift_correction,
+            max_drift_correction: self.max_drift_correction,
+            min_key_support: self.min_key_support,
+        }
+    }
+
     /// Check the ranges of every field (the tracker does this first; job
     /// adapters call it at submission so a bad request is refused up front).
     pub fn validate(&self) -> Result<(), SpritesError> {
@@ -236,17 +312,21 @@ pub struct TrackResult {
     /// templates of the tracker's state: typically frame 0 and the frame
     /// before the resume); empty for a full track.
     pub decoded_before_resume: Vec<usize>,
+    /// The tracker settings of this run ([`TrackParams::tracker_settings`]).
+    pub settings: TrackerSettings,
 }
 
 impl TrackResult {
     /// The `skeletons` document of a `sprites.track` job: the skeleton
     /// sequence (with per-joint confidence), `sources[frame][joint]`, and
-    /// `tracking` (tracked and lost fractions, failures, each joint's first
-    /// failure by name, and which frames this run tracked and read).
+    /// `settings` (the tracker settings of the run), and `tracking` (tracked
+    /// and lost fractions, failures, each joint's first failure by name, and
+    /// which frames this run tracked and read).
     /// [`PreviousTrack::from_json`] reads it back.
     pub fn to_document(&self) -> Result<serde_json::Value, SpritesError> {
         let mut doc: serde_json::Value = serde_json::from_str(&self.sequence.to_json()?)?;
         doc["sources"] = serde_json::to_value(&self.sources)?;
+        doc["settings"] = serde_json::to_value(&self.settings)?;
         let first: serde_json::Map<String, serde_json::Value> = self
             .sequence
             .topology
@@ -749,6 +829,7 @@ fn run(
         tracked_frames: n_frames - k,
         decoded_frames: decoded,
         decoded_before_resume,
+        settings: params.tracker_settings(),
     })
 }
 

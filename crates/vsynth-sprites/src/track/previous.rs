@@ -24,12 +24,13 @@
 //! 422-style error naming the field: the topology, the frame count, frame 0
 //! against `initial`, every correction before `k` against the corrected
 //! joints of `previous` (both ways), and occlusion marks before `k` against
-//! joints `previous` tracked there. The settings themselves cannot be
-//! checked (the document does not carry them).
+//! joints `previous` tracked there, and the tracker settings the document
+//! records (`settings`: a resume with other settings would not continue the
+//! same track).
 
 use serde_json::Value;
 
-use super::{first_frame, JointSource, TrackParams, TrackResult};
+use super::{first_frame, JointSource, TrackParams, TrackResult, TrackerSettings};
 use crate::skeleton::{SkeletonFrame, SkeletonSequence, Topology};
 use crate::SpritesError;
 
@@ -42,6 +43,10 @@ pub struct PreviousTrack {
     pub sources: Vec<Vec<JointSource>>,
     /// Per joint, the first frame its tracking failed (kept for frames before the resume).
     pub first_failure: Vec<Option<usize>>,
+    /// The tracker settings of the earlier run
+    /// ([`TrackParams::tracker_settings`]); None for a document without them
+    /// (then they cannot be checked).
+    pub settings: Option<TrackerSettings>,
 }
 
 /// Whether a position was observed (not filled in): what the tracker keeps as an anchor.
@@ -59,6 +64,7 @@ impl PreviousTrack {
             sequence: r.sequence.clone(),
             sources: r.sources.clone(),
             first_failure: r.first_failure.clone(),
+            settings: Some(r.settings.clone()),
         }
     }
 
@@ -85,6 +91,16 @@ impl PreviousTrack {
                 ))
             }
         };
+        let settings = match doc.get("settings") {
+            Some(v) => Some(serde_json::from_value(v.clone()).map_err(|e| {
+                SpritesError::invalid(
+                    "settings",
+                    "the tracker settings of a sprites.track result",
+                    e,
+                )
+            })?),
+            None => None,
+        };
         let names = doc
             .get("tracking")
             .and_then(|t| t.get("first_failure"))
@@ -104,6 +120,7 @@ impl PreviousTrack {
             sequence,
             sources,
             first_failure,
+            settings,
         })
     }
 
@@ -131,6 +148,15 @@ impl PreviousTrack {
                 format!("a frame before the last of the {frames} tracked"),
                 k,
             ));
+        }
+        if let Some(before) = &self.settings {
+            if let Some((name, was, now)) = before.first_difference(&params.tracker_settings()) {
+                return Err(SpritesError::invalid(
+                    name,
+                    format!("{was}, the setting of the track being resumed"),
+                    now,
+                ));
+            }
         }
         crate::skeleton::check_compatible(topology, &self.sequence.topology).map_err(|e| {
             SpritesError::invalid("previous.topology", "the topology of this track", e)
@@ -486,6 +512,7 @@ mod tests {
                 vec![Tracked, Held],
             ],
             first_failure: vec![Some(2), Some(3)],
+            settings: None,
         };
         let mut corrections = vec![Vec::new(); 5];
         corrections[2].push((1, [13.0, 26.0]));
@@ -562,6 +589,26 @@ mod tests {
             joints: vec![0],
         });
         assert_eq!(check(&p, &previous), Err("occlusions[1]".into()));
+        // Other tracker settings than the run being resumed, also after a
+        // round trip through the stored document; a document without
+        // settings (older results) cannot be checked and is accepted.
+        let reread = PreviousTrack::from_json(&first.to_document().unwrap().to_string()).unwrap();
+        assert_eq!(reread.settings, Some(first_params.tracker_settings()));
+        assert_eq!(check(&at(12), &reread), Ok(()));
+        let mut p = at(12);
+        p.lk.window_radius += 1;
+        assert_eq!(check(&p, &reread), Err("lk".into()));
+        let mut p = at(12);
+        p.max_limb_stretch += 0.25;
+        assert_eq!(check(&p, &reread), Err("max_limb_stretch".into()));
+        let mut p = at(12);
+        p.drift_correction = !p.drift_correction;
+        assert_eq!(check(&p, &previous), Err("drift_correction".into()));
+        let unchecked = PreviousTrack {
+            settings: None,
+            ..previous.clone()
+        };
+        assert_eq!(check(&p, &unchecked), Ok(()));
         // A document without sources is not a tracking result.
         let mut doc = first.to_document().unwrap();
         doc.as_object_mut().unwrap().remove("sources");
