@@ -12,15 +12,24 @@ use crate::occlusion::OcclusionMap;
 
 /// Fraction of a polygon's coverage that falls on static pixels of the occlusion map.
 pub fn occluded_fraction(poly: &[Point], occ: &OcclusionMap) -> f64 {
+    coverage_fraction(poly, 1.0, |x, y| {
+        let inside = x >= 0 && y >= 0 && x < occ.width as i64 && y < occ.height as i64;
+        !inside || !occ.is_fluctuating(x as u32, y as u32)
+    })
+}
+
+/// Fraction of the (2× supersampled) coverage of `poly` on the pixels `(x, y)`
+/// where `hit` holds; `empty` when the polygon covers nothing.
+fn coverage_fraction(poly: &[Point], empty: f64, hit: impl Fn(i64, i64) -> bool) -> f64 {
     let Some(b) = polygon_bounds(poly) else {
-        return 1.0;
+        return empty;
     };
     let x0 = b.0.floor() as i64 - 1;
     let y0 = b.1.floor() as i64 - 1;
     let w = (b.2.ceil() as i64 + 2 - x0).max(1) as usize;
     let h = (b.3.ceil() as i64 + 2 - y0).max(1) as usize;
     let cov = rasterize_coverage_region(poly, x0, y0, w, h, 2);
-    let (mut tot, mut stat) = (0.0, 0.0);
+    let (mut tot, mut on) = (0.0, 0.0);
     for j in 0..h {
         for i in 0..w {
             let c = cov[j * w + i] as f64;
@@ -28,17 +37,15 @@ pub fn occluded_fraction(poly: &[Point], occ: &OcclusionMap) -> f64 {
                 continue;
             }
             tot += c;
-            let (x, y) = (x0 + i as i64, y0 + j as i64);
-            let inside = x >= 0 && y >= 0 && x < occ.width as i64 && y < occ.height as i64;
-            if !inside || !occ.is_fluctuating(x as u32, y as u32) {
-                stat += c;
+            if hit(x0 + i as i64, y0 + j as i64) {
+                on += c;
             }
         }
     }
     if tot > 0.0 {
-        stat / tot
+        on / tot
     } else {
-        1.0
+        empty
     }
 }
 
@@ -91,33 +98,11 @@ pub(super) fn exclude_overlaps(plans: &mut [Plan], params: &AnalyzeParams) {
 
 /// Fraction of the coverage of `poly` whose pixel centres fall inside any of `others`.
 fn covered_fraction(poly: &[Point], others: &[Vec<Point>]) -> f64 {
-    let Some(b) = polygon_bounds(poly) else {
-        return 0.0;
-    };
-    let x0 = b.0.floor() as i64 - 1;
-    let y0 = b.1.floor() as i64 - 1;
-    let w = (b.2.ceil() as i64 + 2 - x0).max(1) as usize;
-    let h = (b.3.ceil() as i64 + 2 - y0).max(1) as usize;
-    let cov = rasterize_coverage_region(poly, x0, y0, w, h, 2);
-    let (mut tot, mut hit) = (0.0, 0.0);
-    for j in 0..h {
-        for i in 0..w {
-            let c = cov[j * w + i] as f64;
-            if c <= 0.0 {
-                continue;
-            }
-            tot += c;
-            let (x, y) = ((x0 + i as i64) as f64, (y0 + j as i64) as f64);
-            if others.iter().any(|q| point_in_polygon(q, x, y)) {
-                hit += c;
-            }
-        }
-    }
-    if tot > 0.0 {
-        hit / tot
-    } else {
-        0.0
-    }
+    coverage_fraction(poly, 0.0, |x, y| {
+        others
+            .iter()
+            .any(|q| point_in_polygon(q, x as f64, y as f64))
+    })
 }
 
 #[cfg(test)]
