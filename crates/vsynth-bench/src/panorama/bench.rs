@@ -123,18 +123,11 @@ pub(crate) fn baselines(m: &Mosaic) -> (Frame, Frame) {
             let mut vals: Vec<[Vec<u8>; 3]> = (0..w)
                 .map(|_| [Vec::new(), Vec::new(), Vec::new()])
                 .collect();
-            for wf in m.frames.iter().flatten() {
-                if y < wf.y0 || y >= wf.y0 + wf.height {
-                    continue;
+            m.for_each_on_row(y, |x, p| {
+                for c in 0..3 {
+                    vals[x][c].push(p[c]);
                 }
-                for x in wf.x0..wf.x0 + wf.width {
-                    if let Some(p) = wf.get(x, y) {
-                        for c in 0..3 {
-                            vals[x][c].push(p[c]);
-                        }
-                    }
-                }
-            }
+            });
             let mut med = vec![0u8; 3 * w];
             let mut mean = vec![0u8; 3 * w];
             for (x, v) in vals.iter_mut().enumerate() {

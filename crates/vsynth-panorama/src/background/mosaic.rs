@@ -139,6 +139,21 @@ impl Mosaic {
         self.frames.iter().filter(|f| f.is_some()).count()
     }
 
+    /// Every observation of mosaic row `y`: `visit(x, pixel)` for each
+    /// registered frame (in frame order) and each of its pixels on that row.
+    pub fn for_each_on_row(&self, y: usize, mut visit: impl FnMut(usize, [u8; 3])) {
+        for wf in self.frames.iter().flatten() {
+            if y < wf.y0 || y >= wf.y0 + wf.height {
+                continue;
+            }
+            for x in wf.x0..wf.x0 + wf.width {
+                if let Some(p) = wf.get(x, y) {
+                    visit(x, p);
+                }
+            }
+        }
+    }
+
     /// Mosaic → reference-frame translation as a homography.
     pub fn mosaic_to_reference(&self) -> Matrix3<f64> {
         Matrix3::new(

@@ -187,21 +187,12 @@ fn mad_map(mosaic: &Mosaic, bg: &Frame) -> Vec<[f32; 3]> {
             let mut diffs: Vec<[Vec<u8>; 3]> = (0..w)
                 .map(|_| [Vec::new(), Vec::new(), Vec::new()])
                 .collect();
-            for wf in mosaic.frames.iter().flatten() {
-                if y < wf.y0 || y >= wf.y0 + wf.height {
-                    continue;
+            mosaic.for_each_on_row(y, |x, p| {
+                for c in 0..3 {
+                    diffs[x][c]
+                        .push((p[c] as i16 - bgr[3 * (y * w + x) + c] as i16).unsigned_abs() as u8);
                 }
-                for x in wf.x0..wf.x0 + wf.width {
-                    if let Some(p) = wf.get(x, y) {
-                        for c in 0..3 {
-                            diffs[x][c].push(
-                                (p[c] as i16 - bgr[3 * (y * w + x) + c] as i16).unsigned_abs()
-                                    as u8,
-                            );
-                        }
-                    }
-                }
-            }
+            });
             diffs
                 .into_iter()
                 .map(|mut d| {
@@ -239,18 +230,11 @@ fn modes_map(
                 return (vec![0; w], Vec::new());
             }
             let mut samples: Vec<Vec<[u8; 3]>> = vec![Vec::new(); w];
-            for wf in mosaic.frames.iter().flatten() {
-                if y < wf.y0 || y >= wf.y0 + wf.height {
-                    continue;
+            mosaic.for_each_on_row(y, |x, p| {
+                if want[x] {
+                    samples[x].push(p);
                 }
-                for x in wf.x0..wf.x0 + wf.width {
-                    if want[x] {
-                        if let Some(p) = wf.get(x, y) {
-                            samples[x].push(p);
-                        }
-                    }
-                }
-            }
+            });
             let mut counts = Vec::with_capacity(w);
             let mut modes = Vec::new();
             for (x, v) in samples.iter().enumerate() {
