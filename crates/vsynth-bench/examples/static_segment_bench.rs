@@ -35,7 +35,10 @@ fn time(reps: usize, threads: usize) -> Result<(), Box<dyn std::error::Error>> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
-    let params = StaticSegmentParams::default();
+    let params: StaticSegmentParams = match std::env::var("VSYNTH_SEG_PARAMS") {
+        Ok(j) => serde_json::from_str(&j)?,
+        Err(_) => StaticSegmentParams::default(),
+    };
     let mut wall = Vec::new();
     let mut seg = None;
     let cpu0 = cpu_seconds();
