@@ -14,6 +14,7 @@ pub mod error;
 pub mod geometry;
 pub mod homography;
 pub mod imgproc;
+pub mod lanes;
 pub mod metrics;
 pub mod mrf;
 pub mod optim;

@@ -18,6 +18,7 @@ mod multimodal;
 mod series;
 pub mod smooth;
 pub mod static_camera;
+mod visits;
 
 use crate::background::{Lattice, Mosaic};
 use crate::error::PanoramaError;

@@ -20,8 +20,10 @@
 
 use rayon::prelude::*;
 use vsynth_core::geometry::BinaryMask;
+use vsynth_core::lanes::near_mask;
 
 use super::series::{PixelSeries, LANES};
+use super::visits::WindowBounds;
 
 /// Settings of the multi-modal test (from `StaticSegmentParams`).
 #[derive(Debug, Clone, Copy)]
@@ -99,7 +101,6 @@ fn scan(
     mut hit: impl FnMut(usize, f32),
 ) {
     let [r, g, b] = rgb;
-    let [r0, r1, r2] = m.reach;
     for (((rb, gb), bb), blk) in r
         .chunks_exact(LANES)
         .zip(g.chunks_exact(LANES))
@@ -110,32 +111,46 @@ fn scan(
         if base >= n {
             break;
         }
-        if base >= skip.0 && base + LANES <= skip.1 {
-            continue;
+        // The frames of the block that count: below `n`, outside `skip`.
+        let mut wanted = u16::MAX;
+        if base + LANES > n {
+            wanted = lanes_below(n - base);
         }
-        // |v − p| − reach, saturated at 0 and or-ed over the channels: 0
-        // exactly where every channel is within its reach (vectorises to
-        // saturating byte subtractions).
-        let mut flags = [0u8; LANES];
-        for (i, f) in flags.iter_mut().enumerate() {
-            let over = (rb[i].saturating_sub(p[0]) | p[0].saturating_sub(rb[i])).saturating_sub(r0)
-                | (gb[i].saturating_sub(p[1]) | p[1].saturating_sub(gb[i])).saturating_sub(r1)
-                | (bb[i].saturating_sub(p[2]) | p[2].saturating_sub(bb[i])).saturating_sub(r2);
-            *f = u8::from(over == 0);
-        }
-        let mut bits = u128::from_le_bytes(flags);
-        while bits != 0 {
-            let i = (bits.trailing_zeros() / 8) as usize;
-            bits &= !(0xffu128 << (8 * i));
-            let u = base + i;
-            if u >= n || (skip.0..skip.1).contains(&u) {
+        if skip.0 < base + LANES && skip.1 > base {
+            let (a, z) = (skip.0.saturating_sub(base), (skip.1 - base).min(LANES));
+            wanted &= !(lanes_below(z) & !lanes_below(a));
+            if wanted == 0 {
                 continue;
             }
+        }
+        // Every channel within its reach (16 lanes at once).
+        let (Some(rl), Some(gl), Some(bl)) = (lane(rb), lane(gb), lane(bb)) else {
+            continue;
+        };
+        let near = near_mask(rl, gl, bl, p, m.reach);
+        let mut bits = near & wanted;
+        while bits != 0 {
+            let i = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
             let d = m.dist(p, [rb[i], gb[i], bb[i]]);
             if d <= tau {
-                hit(u, d);
+                hit(base + i, d);
             }
         }
+    }
+}
+
+/// A block of a channel as the array the lane kernels take.
+fn lane(c: &[u8]) -> Option<&[u8; LANES]> {
+    c.try_into().ok()
+}
+
+/// The lanes `0..k` of a block as bits (all of them for `k ≥ LANES`).
+fn lanes_below(k: usize) -> u16 {
+    if k >= LANES {
+        u16::MAX
+    } else {
+        (1u16 << k) - 1
     }
 }
 
@@ -184,13 +199,46 @@ impl Frames {
     }
 }
 
+/// The `k` smallest distances pushed so far, sorted (the `k`-th smallest of
+/// all of them is the value a selection over the whole list gives).
+#[derive(Default)]
+struct Smallest {
+    k: usize,
+    v: Vec<f32>,
+}
+
+impl Smallest {
+    fn reset(&mut self, k: usize) {
+        self.k = k.max(1);
+        self.v.clear();
+    }
+    fn push(&mut self, d: f32) {
+        if self.v.len() == self.k {
+            if d >= self.v[self.k - 1] {
+                return;
+            }
+            self.v.pop();
+        }
+        let at = self.v.partition_point(|&x| x <= d);
+        self.v.insert(at, d);
+    }
+    /// The `k`-th smallest (the largest kept; +∞ before `k` pushes).
+    fn kth(&self) -> f32 {
+        if self.v.len() == self.k {
+            self.v[self.k - 1]
+        } else {
+            f32::INFINITY
+        }
+    }
+}
+
 /// Per-thread buffers of one pixel's tests.
 #[derive(Default)]
 struct Scratch {
     own: Frames,
     own_dist: Vec<f32>,
     seen: Frames,
-    matched: Vec<f32>,
+    matched: Smallest,
     around: Vec<usize>,
 }
 
@@ -210,12 +258,14 @@ pub fn statistics(
     if n == 0 {
         return out;
     }
+    let testing = test.support < n && dynamic.data.iter().any(|&d| d);
+    let bounds = testing.then(|| WindowBounds::new(series, width, test.radius, test.run_gap));
     out.par_chunks_mut(n)
         .enumerate()
         .for_each_init(Scratch::default, |s, (j, stat)| {
             x84(series.rgb(j), bg[j], sigma[j], stat);
-            if dynamic.data[j] && test.support < n {
-                test_pixel(series, width, j, sigma[j], test, stat, s);
+            if let Some(bounds) = bounds.as_ref().filter(|_| dynamic.data[j]) {
+                test_pixel(series, width, j, sigma[j], test, bounds, stat, s);
             }
         });
     out
@@ -223,12 +273,14 @@ pub fn statistics(
 
 /// The multi-modal test of every flagged frame of pixel `j` (see the module
 /// docs of [`super::static_camera`], step 5).
+#[allow(clippy::too_many_arguments)]
 fn test_pixel(
     series: &PixelSeries,
     width: usize,
     j: usize,
     sigma: [f32; 3],
     test: &ModeTest,
+    bounds: &WindowBounds,
     stat: &mut [f32],
     s: &mut Scratch,
 ) {
@@ -287,12 +339,17 @@ fn test_pixel(
             }
         }
         let skip = (lo.saturating_sub(gap), hi + gap + 1);
+        // Too few windows near the colour for `min_runs` visits: the test
+        // fails whatever the scan finds (`super::visits`).
+        if !bounds.may_visit(j, p, metric.reach, skip, n, test.min_runs) {
+            continue;
+        }
         // `count` is the length of the direct implementation's list of
         // matching times, which it de-duplicates only when the length
         // reaches the support.
         let mut count = 0usize;
         s.seen.reset(n);
-        s.matched.clear();
+        s.matched.reset(test.support);
         let mut enough = false;
         let (seen, matched) = (&mut s.seen, &mut s.matched);
         for u in s.own.iter() {
@@ -326,9 +383,7 @@ fn test_pixel(
             }
         }
         if enough {
-            let kth = *matched
-                .select_nth_unstable_by(test.support - 1, f32::total_cmp)
-                .1;
+            let kth = s.matched.kth();
             *slot = flagged.min(kth);
         }
     }
@@ -547,6 +602,14 @@ mod tests {
             .collect();
         assert_eq!(hits, direct);
         assert!(!hits.is_empty());
+    }
+
+    #[test]
+    fn lanes_below_k_are_the_low_k_bits() {
+        assert_eq!(
+            (lanes_below(0), lanes_below(3), lanes_below(99)),
+            (0, 7, u16::MAX)
+        );
     }
 
     #[test]

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 /// Frames are padded to a multiple of this many values per channel, so scans
 /// run over whole blocks.
-pub const LANES: usize = 16;
+pub use vsynth_core::lanes::LANES;
 
 /// Pixels per work item of the transposition.
 const CHUNK: usize = 64;
