@@ -20,7 +20,7 @@
 
 use rayon::prelude::*;
 use vsynth_core::geometry::BinaryMask;
-use vsynth_core::lanes::near_mask;
+use vsynth_core::lanes::Near;
 
 use super::series::{PixelSeries, LANES};
 use super::visits::WindowBounds;
@@ -44,35 +44,35 @@ pub struct ModeTest {
 /// `((a − b)/σ_c)²` for integer differences up to the reach, where a term
 /// alone still stays ≤ τ.
 struct PixelMetric {
-    sq: [Vec<f32>; 3],
+    /// Per channel, the squared term of each difference up to the reach
+    /// (0 beyond it; never read there).
+    sq: [[f32; 256]; 3],
     reach: [u8; 3],
 }
 
 impl PixelMetric {
     fn new(sigma: [f32; 3], tau: f32) -> Self {
-        let sq = sigma.map(|s| {
-            let mut t = Vec::with_capacity(64);
+        let mut sq = [[0f32; 256]; 3];
+        let mut reach = [0u8; 3];
+        for c in 0..3 {
             for d in 0..=255u8 {
-                let e = d as f32 / s;
+                let e = d as f32 / sigma[c];
                 let v = e * e;
                 if v > tau {
                     break;
                 }
-                t.push(v);
+                sq[c][d as usize] = v;
+                // sq[c][0] = 0 ≤ τ, so the reach is at least 0.
+                reach[c] = d;
             }
-            t
-        });
-        // sq[c][0] = 0 ≤ τ, so every table holds at least one entry.
-        let reach = [0, 1, 2].map(|c| (sq[c].len() - 1) as u8);
+        }
         Self { sq, reach }
     }
 
-    /// The distance of two colours whose channels are all within the reach
+    /// The distance from the per-channel differences, all within the reach
     /// (`((a−b)/σ)²` summed in channel order, as the direct formula does).
-    fn dist(&self, a: [u8; 3], b: [u8; 3]) -> f32 {
-        self.sq[0][a[0].abs_diff(b[0]) as usize]
-            + self.sq[1][a[1].abs_diff(b[1]) as usize]
-            + self.sq[2][a[2].abs_diff(b[2]) as usize]
+    fn dist(&self, d: [u8; 3]) -> f32 {
+        self.sq[0][d[0] as usize] + self.sq[1][d[1] as usize] + self.sq[2][d[2] as usize]
     }
 }
 
@@ -101,6 +101,8 @@ fn scan(
     mut hit: impl FnMut(usize, f32),
 ) {
     let [r, g, b] = rgb;
+    let near = Near::new(p, m.reach);
+    let mut diffs = [[0u8; LANES]; 3];
     for (((rb, gb), bb), blk) in r
         .chunks_exact(LANES)
         .zip(g.chunks_exact(LANES))
@@ -127,12 +129,11 @@ fn scan(
         let (Some(rl), Some(gl), Some(bl)) = (lane(rb), lane(gb), lane(bb)) else {
             continue;
         };
-        let near = near_mask(rl, gl, bl, p, m.reach);
-        let mut bits = near & wanted;
+        let mut bits = near.mask_diffs(rl, gl, bl, &mut diffs) & wanted;
         while bits != 0 {
             let i = bits.trailing_zeros() as usize;
             bits &= bits - 1;
-            let d = m.dist(p, [rb[i], gb[i], bb[i]]);
+            let d = m.dist([diffs[0][i], diffs[1][i], diffs[2][i]]);
             if d <= tau {
                 hit(base + i, d);
             }
@@ -187,6 +188,25 @@ impl Frames {
     }
     /// Runs of set frames separated by more than `gap` frames (1 for none).
     fn visits(&self, gap: usize) -> usize {
+        if gap >= 64 {
+            return self.visits_by_walk(gap);
+        }
+        // A run starts at a set frame with no set frame in the `gap` frames
+        // before it: the set bits not covered by the set shifted up by 1..=gap.
+        let w = &self.0;
+        let mut starts = 0usize;
+        for k in 0..w.len() {
+            let prev = if k > 0 { w[k - 1] } else { 0 };
+            let mut covered = 0u64;
+            for sh in 1..=gap as u32 {
+                covered |= w[k] << sh | prev >> (64 - sh);
+            }
+            starts += (w[k] & !covered).count_ones() as usize;
+        }
+        starts.max(1)
+    }
+    /// [`Frames::visits`] frame by frame.
+    fn visits_by_walk(&self, gap: usize) -> usize {
         let mut prev = None;
         let mut runs = 1;
         for u in self.iter() {
@@ -197,10 +217,24 @@ impl Frames {
         }
         runs
     }
+    /// `self` becomes the frames of `other` outside `lo..hi`.
+    fn assign_outside(&mut self, other: &Frames, lo: usize, hi: usize) {
+        self.0.clone_from(&other.0);
+        for (k, w) in self.0.iter_mut().enumerate() {
+            let (a, z) = (64 * k, 64 * k + 64);
+            if hi <= a || lo >= z {
+                continue;
+            }
+            let from = lo.saturating_sub(a) as u32;
+            let to = (hi - a).min(64) as u32;
+            let upto = |b: u32| if b >= 64 { u64::MAX } else { (1u64 << b) - 1 };
+            *w &= !(upto(to) & !upto(from));
+        }
+    }
 }
 
-/// The `k` smallest distances pushed so far, sorted (the `k`-th smallest of
-/// all of them is the value a selection over the whole list gives).
+/// The distances of the matches, for the `k`-th smallest of them (one
+/// selection at the end: cheaper than keeping them sorted).
 #[derive(Default)]
 struct Smallest {
     k: usize,
@@ -213,22 +247,14 @@ impl Smallest {
         self.v.clear();
     }
     fn push(&mut self, d: f32) {
-        if self.v.len() == self.k {
-            if d >= self.v[self.k - 1] {
-                return;
-            }
-            self.v.pop();
-        }
-        let at = self.v.partition_point(|&x| x <= d);
-        self.v.insert(at, d);
+        self.v.push(d);
     }
-    /// The `k`-th smallest (the largest kept; +∞ before `k` pushes).
-    fn kth(&self) -> f32 {
-        if self.v.len() == self.k {
-            self.v[self.k - 1]
-        } else {
-            f32::INFINITY
+    /// The `k`-th smallest (+∞ before `k` pushes).
+    fn kth(&mut self) -> f32 {
+        if self.v.len() < self.k {
+            return f32::INFINITY;
         }
+        *self.v.select_nth_unstable_by(self.k - 1, f32::total_cmp).1
     }
 }
 
@@ -347,17 +373,13 @@ fn test_pixel(
         // `count` is the length of the direct implementation's list of
         // matching times, which it de-duplicates only when the length
         // reaches the support.
-        let mut count = 0usize;
-        s.seen.reset(n);
+        s.seen.assign_outside(&s.own, skip.0, skip.1);
+        let mut count = s.seen.count();
         s.matched.reset(test.support);
         let mut enough = false;
         let (seen, matched) = (&mut s.seen, &mut s.matched);
-        for u in s.own.iter() {
-            if !(skip.0..skip.1).contains(&u) {
-                count += 1;
-                seen.set(u);
-                matched.push(s.own_dist[u]);
-            }
+        for u in seen.iter() {
+            matched.push(s.own_dist[u]);
         }
         let check = |count: &mut usize, seen: &Frames| {
             if *count >= test.support {
@@ -625,6 +647,17 @@ mod tests {
         assert_eq!(f.visits(0), 7);
         assert_eq!(f.visits(1), 5);
         assert_eq!(f.visits(100), 1);
+        for gap in [0, 1, 3, 7, 63, 64, 200] {
+            assert_eq!(f.visits(gap), f.visits_by_walk(gap), "gap {gap}");
+        }
+        let mut g = Frames::default();
+        g.reset(130);
+        g.assign_outside(&f, 3, 65);
+        assert_eq!(g.iter().collect::<Vec<_>>(), vec![0, 2, 65, 129]);
+        g.assign_outside(&f, 0, 0);
+        assert_eq!(g.iter().collect::<Vec<_>>(), f.iter().collect::<Vec<_>>());
+        g.assign_outside(&f, 64, 200);
+        assert_eq!(g.iter().collect::<Vec<_>>(), vec![0, 2, 3, 10]);
         f.reset(10);
         assert_eq!((f.count(), f.visits(3)), (0, 1));
     }

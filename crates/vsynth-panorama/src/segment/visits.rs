@@ -51,8 +51,11 @@ impl WindowBounds {
                 for c in 0..3 {
                     let ch = &series.channel(j, c)[..n];
                     for (w, block) in ch.chunks(frames).enumerate() {
-                        lo[3 * w + c] = block.iter().copied().min().unwrap_or(0);
-                        hi[3 * w + c] = block.iter().copied().max().unwrap_or(0);
+                        let (a, b) = block
+                            .iter()
+                            .fold((u8::MAX, 0u8), |(a, b), &v| (a.min(v), b.max(v)));
+                        lo[3 * w + c] = a;
+                        hi[3 * w + c] = b;
                     }
                 }
             });
