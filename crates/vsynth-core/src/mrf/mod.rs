@@ -32,11 +32,16 @@
 //! assert_eq!(sol.labels, vec![0, 0, 0]);
 //! ```
 //!
+//! Two-label Potts problems (binary masks) have lean kernels of their own,
+//! [`solve_binary_potts`] on a [`BinaryPotts`] problem: the same result as
+//! [`solve`] under the coloured schedule, for a fraction of the cost.
+//!
 //! Message cost is `O(L_a · L_b)` per edge and direction with `pairwise` called
 //! lazily, so callers with expensive pairwise costs should precompute them
 //! (e.g. into [`TablePotentials::with_tables`]). Infinite costs mean "forbidden"
 //! and are clamped to 1e9 internally; NaN costs are an error.
 
+mod binary_potts;
 mod error;
 mod graph;
 mod layout;
@@ -46,6 +51,7 @@ mod solve;
 #[cfg(test)]
 mod tests;
 
+pub use binary_potts::{solve_binary_potts, BinaryPotts};
 pub use error::MrfError;
 pub use graph::Graph;
 pub use params::{BpParams, BpSolution, PruneMode, PruneParams, Schedule};

@@ -14,7 +14,7 @@ use std::collections::BinaryHeap;
 
 /// Costs are clamped to this so that "forbidden" (infinite) costs never produce
 /// `inf - inf = NaN` inside messages.
-const BIG: f32 = 1e9;
+pub(crate) const BIG: f32 = 1e9;
 
 /// Nodes per parallel work item (small enough to balance, large enough to amortise).
 const CHUNK: usize = 64;
@@ -157,7 +157,7 @@ pub(crate) fn solve_with<P: Potentials + ?Sized>(
     })
 }
 
-fn validate(p: &BpParams) -> Result<(), MrfError> {
+pub(crate) fn validate(p: &BpParams) -> Result<(), MrfError> {
     if p.max_iterations == 0 {
         return Err(MrfError::param("max_iterations", ">= 1", p.max_iterations));
     }
