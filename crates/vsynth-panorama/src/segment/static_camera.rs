@@ -35,13 +35,16 @@
 //!    the test itself is `super::multimodal` (only matching observations are
 //!    visited, with the same result as visiting all of them).
 //! 6. **MRF clean-up** ([`super::smooth`]): binary labels with a unary from
-//!    the statistic and a colour-edge-aware Potts term, solved by BP.
+//!    the statistic and a colour-edge-aware Potts term, solved by BP (the
+//!    two-label Potts kernels), one frame per work item. The candidates of
+//!    every frame are bit-packed in one pass over the pixel-major statistic,
+//!    which the clean-up then reads only inside the grown candidates.
 
 use std::time::Instant;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use vsynth_core::geometry::BinaryMask;
+use vsynth_core::geometry::{BinaryMask, PackedMask};
 use vsynth_core::progress::{checkpoint, Progress};
 use vsynth_core::video::FrameSource;
 use vsynth_core::Frame;
@@ -49,7 +52,7 @@ use vsynth_core::Frame;
 use super::chi2::chi2_3_inv;
 use super::multimodal::{statistics, ModeTest};
 use super::series::{median_mad, PixelSeries};
-use super::smooth::smooth_mask;
+use super::smooth::smooth_candidates;
 use crate::error::PanoramaError;
 
 /// Parameters of [`segment_static`].
@@ -326,47 +329,39 @@ pub fn segment_static_frames(
     };
     let per_pixel = statistics(&series, w, &bg, &sigma, &dynamic, &test);
     drop(series);
-    // Frame-major, 16 frames per work item (each pixel's 16 values are adjacent).
-    let plane = w * h;
-    let mut per_frame = vec![0f32; n * plane];
-    per_frame
-        .par_chunks_mut(16 * plane)
-        .enumerate()
-        .for_each(|(b, chunk)| {
-            let t0 = 16 * b;
-            let frames_here = chunk.len() / plane;
-            for (j, v) in per_pixel.chunks_exact(n).enumerate() {
-                for (dt, &x) in v[t0..t0 + frames_here].iter().enumerate() {
-                    chunk[dt * plane + j] = x;
+    // The candidates `s > τ` of every frame, bit-packed by rows and built in
+    // one pixel-major pass: word `i` of row `y` of frame `t` is
+    // `cand[(y · wpr + i) · n + t]`. The clean-up reads the statistic only
+    // inside the grown candidates, straight from the pixel-major series.
+    let wpr = PackedMask::words_per_row(w);
+    let mut cand = vec![0u64; h * wpr * n];
+    cand.par_chunks_mut(wpr * n)
+        .zip(per_pixel.par_chunks(w * n))
+        .for_each(|(words, row)| {
+            for (x, v) in row.chunks_exact(n).enumerate() {
+                let (words, bit) = (&mut words[(x / 64) * n..(x / 64 + 1) * n], x % 64);
+                for (word, &s) in words.iter_mut().zip(v) {
+                    *word |= u64::from(s > tau) << bit;
                 }
             }
         });
-    drop(per_pixel);
     checkpoint(progress)?;
     progress.report("segment", 0.8, "MRF clean-up");
     let masks: Vec<BinaryMask> = (0..n)
         .into_par_iter()
         .map(|t| {
-            let stat: Vec<Option<f32>> = per_frame[t * plane..(t + 1) * plane]
-                .iter()
-                .map(|&v| Some(v))
-                .collect();
+            let frame_cand = PackedMask::from_fn(w, h, |y, i| cand[(y * wpr + i) * n + t]);
             if params.smoothness > 0.0 {
-                smooth_mask(
-                    w,
-                    h,
-                    &stat,
+                smooth_candidates(
+                    &frame_cand,
+                    |j| Some(per_pixel[j * n + t]),
                     raw[t],
                     tau,
                     params.smoothness,
                     params.smooth_iterations,
                 )
             } else {
-                Ok(BinaryMask {
-                    width: w,
-                    height: h,
-                    data: stat.iter().map(|s| s.is_some_and(|s| s > tau)).collect(),
-                })
+                Ok(frame_cand.to_mask())
             }
         })
         .collect::<Result<_, _>>()?;
