@@ -33,8 +33,9 @@
 //! ```
 //!
 //! Two-label Potts problems (binary masks) have lean kernels of their own,
-//! [`solve_binary_potts`] on a [`BinaryPotts`] problem: the same result as
-//! [`solve`] under the coloured schedule, for a fraction of the cost.
+//! [`solve_binary_potts`] on a [`BinaryPotts`] problem: the result of
+//! [`solve`] under the coloured schedule (up to rounding), for a fraction of
+//! the cost.
 //!
 //! Message cost is `O(L_a · L_b)` per edge and direction with `pairwise` called
 //! lazily, so callers with expensive pairwise costs should precompute them

@@ -169,25 +169,31 @@ fn clean_up_problem(
         }
     };
     let mut unary = Vec::with_capacity(pixels.len());
-    for &j in &pixels {
-        let j = j as usize;
-        let mut u = match stat(j) {
-            Some(s) => [(s / threshold).min(2.0), 1.0],
-            None => [0.0, 1e6],
-        };
-        let (x, y) = (j % width, j / width);
-        let around = [
-            (x > 0, x.wrapping_sub(1), y),
-            (x + 1 < width, x + 1, y),
-            (y > 0, x, y.wrapping_sub(1)),
-            (y + 1 < height, x, y + 1),
-        ];
-        for (ok, kx, ky) in around {
-            if ok && !inside(kx, ky) {
-                u[1] += weight(diff2(j, ky * width + kx));
+    for y in 0..height {
+        for i in 0..wpr {
+            let mut bits = words[y * wpr + i];
+            while bits != 0 {
+                let x = 64 * i + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let j = y * width + x;
+                let mut u = match stat(j) {
+                    Some(s) => [(s / threshold).min(2.0), 1.0],
+                    None => [0.0, 1e6],
+                };
+                let around = [
+                    (x > 0, x.wrapping_sub(1), y),
+                    (x + 1 < width, x + 1, y),
+                    (y > 0, x, y.wrapping_sub(1)),
+                    (y + 1 < height, x, y + 1),
+                ];
+                for (ok, kx, ky) in around {
+                    if ok && !inside(kx, ky) {
+                        u[1] += weight(diff2(j, ky * width + kx));
+                    }
+                }
+                unary.push(u);
             }
         }
-        unary.push(u);
     }
     let weights = edge_d2.iter().map(|&d| weight(d)).collect();
     (
