@@ -13,7 +13,8 @@
 //!   would send the same messages), and only nodes whose incoming messages
 //!   changed are decoded again;
 //! - the energy of a new labelling is summed in full only when an estimate
-//!   updated by the relabelled nodes says it may beat the best one so far.
+//!   updated by the relabelled nodes is too close to the best one's to
+//!   decide which is lower.
 //!
 //! The stopping tests and the result are those of [`super::solve`] (the
 //! lowest-energy labelling decoded over all iterations, stopping on
@@ -155,13 +156,14 @@ pub fn solve_binary_potts(
     problem.check()?;
     let mut bp = Kernel::new(problem);
     let mut labels: Vec<u8> = (0..bp.n).map(|a| bp.decode(a)).collect();
-    let mut best_energy = problem.energy_of(|a| labels[a]);
     let mut best_labels = labels.clone();
-    // The energy of a new labelling is summed in full (in the order of
-    // `energy`, so the same floats) only when it may beat the best one: an
-    // estimate updated by the relabelled nodes' terms, off by far less than
-    // `margin` (rounding of sums of at most n + e terms each at most
-    // `scale`), rules the others out. Without finite costs, always in full.
+    // Energies are compared as `solve` compares them (summed in the order of
+    // `energy`), but summed in full only when needed: an estimate updated by
+    // the relabelled nodes' terms is off by far less than `margin` (the
+    // rounding of sums of at most n + e + (relabelled terms) terms, each at
+    // most `scale`), so an estimate beyond the best one's by more than
+    // `margin` decides alone; closer ones are summed in full. Without finite
+    // costs, always in full.
     let scale = problem
         .unary
         .iter()
@@ -170,7 +172,9 @@ pub fn solve_binary_potts(
         .sum::<f64>();
     let estimable = scale.is_finite() && scale < BIG as f64;
     let margin = 1e-9 * (scale + 1.0);
-    let mut estimate = best_energy;
+    let first = problem.energy_of(|a| labels[a]);
+    let (mut estimate, mut best_estimate) = (first, first);
+    let mut best_exact = Some(first);
     let mut stable = 0usize;
     let mut converged = false;
     let mut iterations = 0usize;
@@ -192,11 +196,20 @@ pub fn solve_binary_potts(
             }
         }
         bp.touched.clear();
-        if relabelled && (!estimable || estimate <= best_energy + margin) {
-            let e = problem.energy_of(|a| labels[a]);
-            estimate = e;
-            if e < best_energy {
-                best_energy = e;
+        if relabelled {
+            let better = if estimable && estimate > best_estimate + margin {
+                false
+            } else if estimable && estimate < best_estimate - margin {
+                true
+            } else {
+                let e = problem.energy_of(|a| labels[a]);
+                estimate = e;
+                let best = *best_exact.get_or_insert_with(|| problem.energy_of(|a| best_labels[a]));
+                e < best
+            };
+            if better {
+                best_estimate = estimate;
+                best_exact = None;
                 best_labels.clone_from(&labels);
             }
         }
@@ -204,7 +217,7 @@ pub fn solve_binary_potts(
         progress.report(
             "mrf",
             iterations as f64 / params.max_iterations as f64,
-            &format!("BP iteration {iterations}, energy {best_energy:.3}"),
+            &format!("BP iteration {iterations}, energy {best_estimate:.3}"),
         );
         if change < params.tolerance
             || (params.stable_iterations > 0 && stable >= params.stable_iterations)
@@ -213,6 +226,7 @@ pub fn solve_binary_potts(
             break;
         }
     }
+    let best_energy = best_exact.unwrap_or_else(|| problem.energy_of(|a| best_labels[a]));
     Ok(BpSolution {
         labels: best_labels.into_iter().map(usize::from).collect(),
         energy: best_energy,
