@@ -1,6 +1,7 @@
 //! Bit-packed binary masks: 64 pixels per word, each row starting on a new
 //! word, for masks that are mostly empty and handled many times (one per
-//! frame): a dilation costs a few word operations per 64 pixels, and the set
+//! frame, as in the clean-up of the thesis §4.3.4 segmentation): a dilation
+//! costs a few word operations per 64 pixels, and the set
 //! pixels are visited in raster order without scanning the empty ones.
 
 use super::BinaryMask;
