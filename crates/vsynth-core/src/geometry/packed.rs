@@ -99,6 +99,19 @@ impl PackedMask {
         self.words.iter().all(|&w| w == 0)
     }
 
+    /// Call `f(x, y)` for every set pixel, in raster order.
+    pub fn for_each_set(&self, mut f: impl FnMut(usize, usize)) {
+        let wpr = Self::words_per_row(self.width());
+        for (k, &w) in self.words().iter().enumerate() {
+            let mut bits = w;
+            while bits != 0 {
+                let x = 64 * (k % wpr) + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                f(x, k / wpr);
+            }
+        }
+    }
+
     /// Set every pixel within Chebyshev distance `r` of a set pixel: the
     /// same mask as [`super::dilate`] of the unpacked mask.
     pub fn dilate(&self, r: usize) -> Self {
@@ -163,6 +176,13 @@ mod tests {
                 assert_eq!(p.to_mask(), m, "{w}×{h}");
                 assert_eq!(p.count(), m.count());
                 assert_eq!(p.is_empty(), m.count() == 0);
+                let mut set = Vec::new();
+                p.for_each_set(|x, y| set.push((x, y)));
+                let want: Vec<(usize, usize)> = (0..h)
+                    .flat_map(|y| (0..w).map(move |x| (x, y)))
+                    .filter(|&(x, y)| m.get(x, y))
+                    .collect();
+                assert_eq!(set, want, "{w}×{h}");
                 for r in 0..4 {
                     let d = p.dilate(r);
                     assert_eq!(d.to_mask(), dilate(&m, r), "{w}×{h}, r = {r}");

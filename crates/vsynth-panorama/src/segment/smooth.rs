@@ -130,26 +130,19 @@ fn clean_up_problem(
     let mut edge_d2 = Vec::with_capacity(2 * nodes as usize);
     // ⟨‖ΔI‖²⟩ over the right/down neighbour pairs inside the region.
     let mut sum = 0u64;
-    for y in 0..height {
-        for i in 0..wpr {
-            let mut bits = words[y * wpr + i];
-            while bits != 0 {
-                let x = 64 * i + bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                let j = y * width + x;
-                let n = pixels.len() as u32;
-                pixels.push(j as u32);
-                if x + 1 < width && inside(x + 1, y) {
-                    edges.push((n, n + 1));
-                    edge_d2.push(diff2(j, j + 1));
-                }
-                if y + 1 < height && inside(x, y + 1) {
-                    edges.push((n, node_at(x, y + 1)));
-                    edge_d2.push(diff2(j, j + width));
-                }
-            }
+    region.for_each_set(|x, y| {
+        let j = y * width + x;
+        let n = pixels.len() as u32;
+        pixels.push(j as u32);
+        if x + 1 < width && inside(x + 1, y) {
+            edges.push((n, n + 1));
+            edge_d2.push(diff2(j, j + 1));
         }
-    }
+        if y + 1 < height && inside(x, y + 1) {
+            edges.push((n, node_at(x, y + 1)));
+            edge_d2.push(diff2(j, j + width));
+        }
+    });
     for &d in &edge_d2 {
         sum += u64::from(d);
     }
@@ -169,32 +162,25 @@ fn clean_up_problem(
         }
     };
     let mut unary = Vec::with_capacity(pixels.len());
-    for y in 0..height {
-        for i in 0..wpr {
-            let mut bits = words[y * wpr + i];
-            while bits != 0 {
-                let x = 64 * i + bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                let j = y * width + x;
-                let mut u = match stat(j) {
-                    Some(s) => [(s / threshold).min(2.0), 1.0],
-                    None => [0.0, 1e6],
-                };
-                let around = [
-                    (x > 0, x.wrapping_sub(1), y),
-                    (x + 1 < width, x + 1, y),
-                    (y > 0, x, y.wrapping_sub(1)),
-                    (y + 1 < height, x, y + 1),
-                ];
-                for (ok, kx, ky) in around {
-                    if ok && !inside(kx, ky) {
-                        u[1] += weight(diff2(j, ky * width + kx));
-                    }
-                }
-                unary.push(u);
+    region.for_each_set(|x, y| {
+        let j = y * width + x;
+        let mut u = match stat(j) {
+            Some(s) => [(s / threshold).min(2.0), 1.0],
+            None => [0.0, 1e6],
+        };
+        let around = [
+            (x > 0, x.wrapping_sub(1), y),
+            (x + 1 < width, x + 1, y),
+            (y > 0, x, y.wrapping_sub(1)),
+            (y + 1 < height, x, y + 1),
+        ];
+        for (ok, kx, ky) in around {
+            if ok && !inside(kx, ky) {
+                u[1] += weight(diff2(j, ky * width + kx));
             }
         }
-    }
+        unary.push(u);
+    });
     let weights = edge_d2.iter().map(|&d| weight(d)).collect();
     (
         BinaryPotts {
