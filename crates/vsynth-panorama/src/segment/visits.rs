@@ -61,8 +61,8 @@ impl WindowBounds {
             });
         if radius > 0 {
             for (buf, min) in [(&mut lo, true), (&mut hi, false)] {
-                let across = filter_rows(buf, width, height, row, radius, min);
-                *buf = filter_columns(&across, width, height, row, radius, min);
+                let across = filter(buf, height, width, row, radius, min);
+                *buf = filter(&across, 1, height, width * row, radius, min);
             }
         }
         Self {
@@ -115,50 +115,21 @@ impl WindowBounds {
     }
 }
 
-/// Elementwise min (or max) over each pixel's horizontal `2r + 1`
-/// neighbours inside the row; `row` values per pixel.
-fn filter_rows(
-    buf: &[u8],
-    width: usize,
-    height: usize,
-    row: usize,
-    r: usize,
-    min: bool,
-) -> Vec<u8> {
+/// Elementwise min (or max) of each item with its `r` neighbours on both
+/// sides along its line: `buf` is `lines × per_line` items of `item` bytes.
+/// Rows of pixels: one line per image row, an item per pixel; columns: one
+/// line of `height` items, each a whole image row.
+fn filter(buf: &[u8], lines: usize, per_line: usize, item: usize, r: usize, min: bool) -> Vec<u8> {
     let mut out = vec![0u8; buf.len()];
-    out.par_chunks_mut(width * row)
-        .zip(buf.par_chunks(width * row))
-        .take(height)
-        .for_each(|(dst, src)| {
-            for x in 0..width {
-                let d = &mut dst[x * row..(x + 1) * row];
-                d.copy_from_slice(&src[x * row..(x + 1) * row]);
-                for k in x.saturating_sub(r)..(x + r + 1).min(width) {
-                    combine(d, &src[k * row..(k + 1) * row], min);
-                }
-            }
-        });
-    out
-}
-
-/// Elementwise min (or max) over each pixel's vertical `2r + 1` neighbours.
-fn filter_columns(
-    buf: &[u8],
-    width: usize,
-    height: usize,
-    row: usize,
-    r: usize,
-    min: bool,
-) -> Vec<u8> {
-    let line = width * row;
-    let mut out = vec![0u8; buf.len()];
-    out.par_chunks_mut(line)
+    out.par_chunks_mut(item)
+        .take(lines * per_line)
         .enumerate()
-        .take(height)
-        .for_each(|(y, dst)| {
-            dst.copy_from_slice(&buf[y * line..(y + 1) * line]);
-            for k in y.saturating_sub(r)..(y + r + 1).min(height) {
-                combine(dst, &buf[k * line..(k + 1) * line], min);
+        .for_each(|(idx, dst)| {
+            let (line, pos) = (idx / per_line, idx % per_line);
+            let at = |k: usize| &buf[(line * per_line + k) * item..][..item];
+            dst.copy_from_slice(at(pos));
+            for k in pos.saturating_sub(r)..(pos + r + 1).min(per_line) {
+                combine(dst, at(k), min);
             }
         });
     out
