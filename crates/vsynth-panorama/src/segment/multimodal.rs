@@ -233,38 +233,13 @@ impl Frames {
     }
 }
 
-/// The distances of the matches, for the `k`-th smallest of them (one
-/// selection at the end: cheaper than keeping them sorted).
-#[derive(Default)]
-struct Smallest {
-    k: usize,
-    v: Vec<f32>,
-}
-
-impl Smallest {
-    fn reset(&mut self, k: usize) {
-        self.k = k.max(1);
-        self.v.clear();
-    }
-    fn push(&mut self, d: f32) {
-        self.v.push(d);
-    }
-    /// The `k`-th smallest (+∞ before `k` pushes).
-    fn kth(&mut self) -> f32 {
-        if self.v.len() < self.k {
-            return f32::INFINITY;
-        }
-        *self.v.select_nth_unstable_by(self.k - 1, f32::total_cmp).1
-    }
-}
-
 /// Per-thread buffers of one pixel's tests.
 #[derive(Default)]
 struct Scratch {
     own: Frames,
     own_dist: Vec<f32>,
     seen: Frames,
-    matched: Smallest,
+    matched: Vec<f32>,
     around: Vec<usize>,
 }
 
@@ -375,7 +350,7 @@ fn test_pixel(
         // reaches the support.
         s.seen.assign_outside(&s.own, skip.0, skip.1);
         let mut count = s.seen.count();
-        s.matched.reset(test.support);
+        s.matched.clear();
         let mut enough = false;
         let (seen, matched) = (&mut s.seen, &mut s.matched);
         for u in seen.iter() {
@@ -405,7 +380,10 @@ fn test_pixel(
             }
         }
         if enough {
-            let kth = s.matched.kth();
+            let kth = *s
+                .matched
+                .select_nth_unstable_by(test.support - 1, f32::total_cmp)
+                .1;
             *slot = flagged.min(kth);
         }
     }

@@ -128,8 +128,6 @@ fn clean_up_problem(
     let mut pixels = Vec::with_capacity(nodes as usize);
     let mut edges = Vec::with_capacity(2 * nodes as usize);
     let mut edge_d2 = Vec::with_capacity(2 * nodes as usize);
-    // ⟨‖ΔI‖²⟩ over the right/down neighbour pairs inside the region.
-    let mut sum = 0u64;
     region.for_each_set(|x, y| {
         let j = y * width + x;
         let n = pixels.len() as u32;
@@ -143,9 +141,8 @@ fn clean_up_problem(
             edge_d2.push(diff2(j, j + width));
         }
     });
-    for &d in &edge_d2 {
-        sum += u64::from(d);
-    }
+    // ⟨‖ΔI‖²⟩ over the right/down neighbour pairs inside the region.
+    let sum: u64 = edge_d2.iter().map(|&d| u64::from(d)).sum();
     let mean = (sum as f64 / edges.len().max(1) as f64).max(1.0);
     let exact = |d2: u32| -> f32 {
         (lambda as f64 * (FLOOR + (1.0 - FLOOR) * (-(d2 as f64) / (2.0 * mean)).exp())) as f32
